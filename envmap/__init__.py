@@ -1,0 +1,52 @@
+"""envmap — light probes and environment maps.
+
+Public API::
+
+    import envmap
+    em = envmap.load("probe.exr")                 # EnvMap (pixels + projection + meta)
+    cube = envmap.convert(em, "cubemap", size=512, filter="area")
+    envmap.save(cube, "probe_cube.exr", layout="hcross")
+
+Frame: right-handed, +Y up, forward F = +Z (``../shared/CONVENTIONS.md``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import projections
+from .envmap import EnvMap
+from .errors import EnvmapError, InputFileError, OutputFileError, UsageError
+from .sampling import FILTERS, convert, sample
+
+__version__ = "0.1.0"
+
+
+def load(path: Any, projection: Any = None, **options: Any) -> EnvMap:
+    """Read an environment map; see :func:`envmap.hdr.io.load`."""
+    from .hdr.io import load as _load
+
+    return _load(path, projection, **options)
+
+
+def save(em: EnvMap, path: Any, **options: Any) -> None:
+    """Write an environment map atomically; see :func:`envmap.hdr.io.save`."""
+    from .hdr.io import save as _save
+
+    return _save(em, path, **options)
+
+
+__all__ = [
+    "FILTERS",
+    "EnvMap",
+    "EnvmapError",
+    "InputFileError",
+    "OutputFileError",
+    "UsageError",
+    "__version__",
+    "convert",
+    "load",
+    "projections",
+    "sample",
+    "save",
+]

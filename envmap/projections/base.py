@@ -1,0 +1,357 @@
+"""The :class:`Projection` interface and the shared machinery of all projections.
+
+A projection maps texture coordinates ``uv (..., 2)`` to unit world directions
+``(..., 3)`` and back (CONVENTIONS.md §2).  Single-image projections use the image's own
+``(u, v)``; the cube map uses the coordinates of its ``hstrip`` atlas,
+``u = (f + s)/6``, ``v = t`` (face ``f``, face coordinates ``s, t``), so that every
+projection has one 2-D parameter space.
+
+Besides the maps, each projection knows its valid region, its exact texel solid angles
+and its *wrap rule*, expressed as an index map from a padded "atlas" of the image to
+source texels (:meth:`Projection.atlas_index`).  Samplers read from that atlas, so
+bilinear/bicubic footprints that cross a seam read the right neighbours without any
+per-projection code in the sampler.
+"""
+
+from __future__ import annotations
+
+import functools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import UsageError
+from ..geometry import normalize
+
+Shape = tuple[int, ...]
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def as_float(x: ArrayLike) -> NDArray[np.floating]:
+    """``x`` as a float32/float64 array (other dtypes → float64)."""
+    a = np.asarray(x)
+    if a.dtype not in (np.float32, np.float64):
+        a = a.astype(np.float64)
+    return a
+
+
+def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
+    """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), CONVENTIONS §0."""
+    return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
+
+
+def texel_centres(h: int, w: int, dtype: type = np.float64) -> NDArray[np.floating]:
+    """``(h, w, 2)`` texel-centre ``(u, v)`` of an ``h × w`` image (CONVENTIONS §1.2)."""
+    u = (np.arange(w, dtype=np.float64) + 0.5) / w
+    v = (np.arange(h, dtype=np.float64) + 0.5) / h
+    uu, vv = np.meshgrid(u, v)
+    return np.stack([uu, vv], axis=-1).astype(dtype, copy=False)
+
+
+def gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Nodes and weights of ``n``-point Gauss–Legendre on ``[0, 1]``."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return (x + 1.0) / 2.0, w / 2.0
+
+
+@dataclass(frozen=True)
+class Projection(ABC):
+    """Abstract projection; concrete projections are frozen dataclasses (hashable)."""
+
+    #: registry name, set by subclasses
+    name = "abstract"
+    #: one-line description for ``--help`` and docs
+    description = ""
+    #: whether :meth:`texel_solid_angle` is a closed form (Σ Ω = 4π to 1e-9)
+    closed_form_solid_angle = True
+    #: whether some texels of the image lie outside the mapped domain
+    has_invalid_texels = False
+    #: number of image axes before the channel axis (2 for images, 3 for cube faces)
+    image_ndim = 2
+
+    # -- shapes ------------------------------------------------------------------------
+    @abstractmethod
+    def shape(self, size: int) -> Shape:
+        """Canonical pixel shape (without channels) for ``size`` = height in texels."""
+
+    def size_of(self, shape: Shape) -> int:
+        """Inverse of :meth:`shape`: the ``size`` (height) of an image shape."""
+        return int(shape[-2])
+
+    def check_shape(self, shape: Shape) -> Shape:
+        """Validate an image shape (without channels); return it as a tuple.
+
+        Raises
+        ------
+        UsageError
+            Naming the actual and the expected shape.
+        """
+        shape = tuple(int(s) for s in shape)
+        if len(shape) != self.image_ndim or min(shape) < 1:
+            raise UsageError(
+                f"{self.name}: image shape {shape} is not a non-empty "
+                f"{self.image_ndim}-axis shape"
+            )
+        want = self.shape(self.size_of(shape))
+        if shape != want:
+            raise UsageError(
+                f"{self.name}: image shape {shape[-2]}x{shape[-1]} (HxW) has the wrong "
+                f"aspect; expected {want[-2]}x{want[-1]}"
+            )
+        return shape
+
+    # -- maps ----------------------------------------------------------------------------
+    @abstractmethod
+    def uv_to_dir(self, uv: ArrayLike) -> tuple[NDArray[np.floating], NDArray[np.bool_]]:
+        """Directions ``(..., 3)`` for ``uv (..., 2)`` and a validity mask ``(...)``.
+
+        Invalid ``uv`` (outside the mapped domain) still get a finite direction where
+        the formula extends naturally; callers must use the mask.
+        """
+
+    @abstractmethod
+    def _dir_to_uv(self, d: NDArray[np.floating]) -> NDArray[np.floating]:
+        """``uv (..., 2)`` for unit directions ``d`` (already normalised)."""
+
+    def dir_to_uv(self, dirs: ArrayLike) -> NDArray[np.floating]:
+        """Texture coordinates ``(..., 2)`` of directions ``(..., 3)``.
+
+        Directions are normalised first; zero or non-finite directions give NaN.
+        Total on the sphere: every unit direction maps into the valid domain.
+        """
+        return self._dir_to_uv(normalize(as_float(dirs)))
+
+    @abstractmethod
+    def uv_density(self, uv: ArrayLike) -> NDArray[np.floating]:
+        """Solid-angle density ``dω/(du dv)`` at ``uv (..., 2)`` (0 outside the domain)."""
+
+    def uv_grid_shape(self, shape: Shape) -> tuple[int, int]:
+        """Rows and columns of the texel grid in ``uv`` space (cube: the hstrip)."""
+        return int(shape[-2]), int(shape[-1])
+
+    # -- texel tables (cached, read-only) -------------------------------------------------
+    def texel_uv(self, shape: Shape, dtype: type = np.float64) -> NDArray[np.floating]:
+        """Texel-centre ``uv``, ``shape + (2,)``."""
+        return _texel_uv_cached(self, tuple(shape), np.dtype(dtype).str)
+
+    def _texel_uv(self, shape: Shape) -> NDArray[np.float64]:
+        h, w = shape
+        return texel_centres(h, w)
+
+    def texel_dirs(
+        self, shape: Shape, dtype: type = np.float64
+    ) -> tuple[NDArray[np.floating], NDArray[np.bool_]]:
+        """Texel-centre directions ``shape + (3,)`` and validity ``shape`` (cached)."""
+        return _texel_dirs_cached(self, tuple(shape), np.dtype(dtype).str)
+
+    def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
+        """Uncached texel-centre directions (projections may override with a faster,
+        separable evaluation)."""
+        return self.uv_to_dir(self.texel_uv(shape))
+
+    def valid_mask(self, shape: Shape) -> NDArray[np.bool_]:
+        """Texels whose centre lies in the mapped domain, ``shape`` bool."""
+        return self.texel_dirs(tuple(shape))[1]
+
+    def texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
+        """Exact solid angle of every texel in steradians, ``shape`` float64 (cached).
+
+        Σ over all texels = 4π (disk projections: each texel counts its part inside the
+        disk).
+        """
+        return _solid_angle_cached(self, tuple(shape))
+
+    @abstractmethod
+    def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]: ...
+
+    # -- wrap rule / sampling support -----------------------------------------------------
+    def atlas_shape(self, shape: Shape, pad: int) -> tuple[int, int]:
+        """Shape of the padded sampling atlas."""
+        h, w = shape
+        return h + 2 * pad, w + 2 * pad
+
+    def atlas_blocks(self, shape: Shape, pad: int) -> list[tuple[tuple, tuple]]:
+        """``(source index, atlas slice)`` pairs copied verbatim into the atlas."""
+        h, w = shape
+        return [((slice(None), slice(None)), (slice(pad, pad + h), slice(pad, pad + w)))]
+
+    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
+        """Flat source-texel index for every atlas texel (−1: no data, reads 0).
+
+        Implements the projection's wrap rule: the atlas is the image surrounded by
+        ``pad`` texels taken from across each seam.
+        """
+        h, w = shape
+        jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
+        return self._wrap_index(shape, ii, jj)
+
+    def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
+        """Flat source index for (possibly out-of-range) texel indices; default clamp."""
+        h, w = shape
+        i = np.clip(ii, 0, w - 1)
+        j = np.clip(jj, 0, h - 1)
+        return (j * w + i).astype(np.int64)
+
+    def uv_to_atlas_xy(self, uv: NDArray[np.floating], shape: Shape, pad: int) -> NDArray:
+        """Continuous atlas pixel coordinates ``(..., 2)`` (x right, y down) of ``uv``,
+        in the convention of ``cv2.remap`` (integer = texel centre)."""
+        h, w = shape
+        x = uv[..., 0] * w + (pad - 0.5)
+        y = uv[..., 1] * h + (pad - 0.5)
+        return np.stack([x, y], axis=-1)
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        """Atlas coordinates of directions: :meth:`dir_to_uv` then :meth:`uv_to_atlas_xy`.
+
+        ``trusted=True`` skips the normalisation (the caller guarantees finite unit
+        vectors, e.g. rotated texel directions); the dtype of ``dirs`` is kept.
+        """
+        d = as_float(dirs)
+        uv = self._dir_to_uv(d) if trusted else self.dir_to_uv(d)
+        return self.uv_to_atlas_xy(uv, shape, pad)
+
+    def __str__(self) -> str:
+        return self.name
+
+
+@functools.lru_cache(maxsize=64)
+def _texel_uv_cached(proj: Projection, shape: Shape, dtype: str) -> np.ndarray:
+    return readonly(np.ascontiguousarray(proj._texel_uv(proj.check_shape(shape)), dtype=dtype))
+
+
+@functools.lru_cache(maxsize=64)
+def _texel_dirs_cached(proj: Projection, shape: Shape, dtype: str) -> tuple:
+    d, valid = proj._texel_dirs(proj.check_shape(shape), np.dtype(dtype))
+    return readonly(np.ascontiguousarray(d, dtype=dtype)), readonly(np.asarray(valid))
+
+
+@functools.lru_cache(maxsize=32)
+def _solid_angle_cached(proj: Projection, shape: Shape) -> np.ndarray:
+    return readonly(np.asarray(proj._texel_solid_angle(proj.check_shape(shape)), np.float64))
+
+
+# -------------------------------------------------------------------------------------
+# Shared helpers for disk projections (mirror ball, angular, dual paraboloid)
+# -------------------------------------------------------------------------------------
+def disk_ab(uv: NDArray[np.floating]) -> tuple[NDArray, NDArray]:
+    """Disk coordinates ``a = 2u − 1`` (right), ``b = 1 − 2v`` (up), CONVENTIONS §2."""
+    return 2.0 * uv[..., 0] - 1.0, 1.0 - 2.0 * uv[..., 1]
+
+
+def disk_uv(a: NDArray, b: NDArray) -> NDArray:
+    return np.stack([(1.0 + a) / 2.0, (1.0 - b) / 2.0], axis=-1)
+
+
+def _quarter_disk_area(x: NDArray, y: NDArray, rmax: float) -> NDArray:
+    """Area of ``{0 ≤ s ≤ x, 0 ≤ t ≤ y, s² + t² ≤ rmax²}`` extended oddly in x and y."""
+    sx, sy = np.sign(x), np.sign(y)
+    x = np.minimum(np.abs(x) / rmax, 1.0)
+    y = np.minimum(np.abs(y) / rmax, 1.0)
+
+    def g(t: NDArray) -> NDArray:  # ∫_0^t sqrt(1 − s²) ds
+        return (t * np.sqrt(np.maximum(1.0 - t * t, 0.0)) + np.arcsin(t)) / 2.0
+
+    xs = np.sqrt(np.maximum(1.0 - y * y, 0.0))  # where the circle meets height y
+    inside = x <= xs
+    area = np.where(inside, x * y, xs * y + g(x) - g(np.minimum(xs, x)))
+    return sx * sy * area * rmax * rmax
+
+
+def rect_disk_area(
+    a0: NDArray, a1: NDArray, b0: NDArray, b1: NDArray, rmax: float = 1.0
+) -> NDArray[np.float64]:
+    """Exact area of ``[a0, a1] × [b0, b1] ∩ {a² + b² ≤ rmax²}`` (inclusion–exclusion)."""
+    f = _quarter_disk_area
+    return f(a1, b1, rmax) - f(a0, b1, rmax) - f(a1, b0, rmax) + f(a0, b0, rmax)
+
+
+def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Texel edges of an ``n × n`` disk image: ``a`` (left→right) and ``b`` (top→bottom)."""
+    e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
+    return e, -e
+
+
+def integrate_over_disk_texels(
+    n: int, density, rmax: float = 1.0, order: int = 8, rim_order: int = 24
+) -> NDArray[np.float64]:
+    """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
+
+    Interior texels use ``order × order`` Gauss–Legendre; texels cut by the rim use
+    Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
+    node, Gauss–Legendre in ``b`` over the exactly clipped chord (the integrand is
+    smooth on each piece; the clipped length has a square-root end that ``rim_order``
+    nodes resolve to far below the 1e-5 budget since the rim carries little area).
+    """
+    ea, eb = disk_texel_edges(n)
+    a0, a1 = ea[:-1][None, :], ea[1:][None, :]
+    b1, b0 = eb[:-1][:, None], eb[1:][:, None]  # top edge b1 > bottom edge b0
+    a0, a1 = np.broadcast_to(a0, (n, n)), np.broadcast_to(a1, (n, n))
+    b0, b1 = np.broadcast_to(b0, (n, n)), np.broadcast_to(b1, (n, n))
+    # farthest / nearest corner distance decides interior / rim / outside
+    fa = np.maximum(np.abs(a0), np.abs(a1))
+    fb = np.maximum(np.abs(b0), np.abs(b1))
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    interior = fa * fa + fb * fb <= rmax * rmax
+    rim = ~interior & (na * na + nb * nb < rmax * rmax)
+    out = np.zeros((n, n), dtype=np.float64)
+
+    x, w = gauss_legendre(order)
+    idx = np.nonzero(interior)
+    if idx[0].size:
+        A0, A1, B0, B1 = a0[idx], a1[idx], b0[idx], b1[idx]
+        acc = np.zeros(A0.shape)
+        for xa, wa in zip(x, w):
+            aa = A0 + (A1 - A0) * xa
+            for xb, wb in zip(x, w):
+                bb = B0 + (B1 - B0) * xb
+                acc += wa * wb * density(aa, bb)
+        out[idx] = acc * (A1 - A0) * (B1 - B0)
+
+    idx = np.nonzero(rim)
+    if idx[0].size:
+        xr, wr = gauss_legendre(rim_order)
+        # smoothstep substitution a = lo + (hi − lo)(3x² − 2x³): its zero slope at both
+        # ends regularises the square-root ends of the clipped chord
+        ar = 3.0 * xr**2 - 2.0 * xr**3
+        jac = 6.0 * xr * (1.0 - xr)
+        A0, A1, B0, B1 = a0[idx], a1[idx], b0[idx], b1[idx]
+        lo = np.maximum(A0, -rmax)
+        hi = np.minimum(A1, rmax)
+        # split [lo, hi] where the chord end crosses the texel's top/bottom edge (kinks)
+        ks = []
+        for bb in (B0, B1):
+            k = np.sqrt(np.maximum(rmax * rmax - bb * bb, 0.0))
+            ks += [k, -k]
+        brk = np.sort(np.stack([lo, hi] + [np.clip(k, lo, hi) for k in ks], axis=-1), axis=-1)
+        acc = np.zeros(A0.shape)
+        for p in range(brk.shape[-1] - 1):
+            s0, s1 = brk[..., p], brk[..., p + 1]
+            for xa, wa in zip(ar, wr * jac):
+                aa = s0 + (s1 - s0) * xa
+                h = np.sqrt(np.maximum(rmax * rmax - aa * aa, 0.0))
+                blo = np.maximum(B0, -h)
+                bhi = np.minimum(B1, h)
+                length = np.maximum(bhi - blo, 0.0)
+                inner = np.zeros(A0.shape)
+                for xb, wb in zip(ar, wr * jac):
+                    inner += wb * density(aa, blo + length * xb)
+                acc += wa * inner * length * (s1 - s0)
+        out[idx] = acc
+    return out
+
+
+def disk_fill_index(valid: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """For every texel of a disk image, the flat index of the nearest valid texel."""
+    from scipy import ndimage
+
+    _, (jn, iN) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    return (jn * valid.shape[1] + iN).astype(np.int64)

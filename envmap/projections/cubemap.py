@@ -1,0 +1,270 @@
+"""Cube map, CONVENTIONS.md §2.2 (OpenGL face table applied to world directions).
+
+Pixels are ``(6, N, N, C)`` with faces +X, −X, +Y, −Y, +Z, −Z.  The 2-D texture
+coordinates used by :class:`Projection` are those of the ``hstrip`` atlas:
+``u = (f + s)/6``, ``v = t``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import UsageError
+from .base import Projection, Shape, as_float, texel_centres
+
+# d = M_f @ (α, β, 1) for face f  (α = 2s − 1 right, β = 2t − 1 down)
+FACE_FROM_AB = np.array(
+    [
+        [[0, 0, 1], [0, -1, 0], [-1, 0, 0]],  # +X: ( 1, −β, −α)
+        [[0, 0, -1], [0, -1, 0], [1, 0, 0]],  # −X: (−1, −β,  α)
+        [[1, 0, 0], [0, 0, 1], [0, 1, 0]],  # +Y: ( α,  1,  β)
+        [[1, 0, 0], [0, 0, -1], [0, -1, 0]],  # −Y: ( α, −1, −β)
+        [[1, 0, 0], [0, -1, 0], [0, 0, 1]],  # +Z: ( α, −β,  1)
+        [[-1, 0, 0], [0, -1, 0], [0, 0, -1]],  # −Z: (−α, −β, −1)
+    ],
+    dtype=np.float64,
+)
+# sc, tc as linear forms of (x, y, z) per face (OpenGL table); ma = |major component|
+FACE_SC = np.array([[0, 0, -1], [0, 0, 1], [1, 0, 0], [1, 0, 0], [1, 0, 0], [-1, 0, 0]], float)
+FACE_TC = np.array([[0, -1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0, -1, 0], [0, -1, 0]], float)
+FACE_AXIS = np.array([0, 0, 1, 1, 2, 2])
+FACE_NAMES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
+
+
+def select_face(d: NDArray[np.floating]) -> NDArray[np.int64]:
+    """Face index of directions ``(..., 3)``: largest |component|, ties X < Y < Z,
+    non-negative component → positive face (CONVENTIONS §2.2)."""
+    ax, ay, az = np.abs(d[..., 0]), np.abs(d[..., 1]), np.abs(d[..., 2])
+    is_x = (ax >= ay) & (ax >= az)
+    is_y = ~is_x & (ay >= az)
+    axis = np.where(is_x, 0, np.where(is_y, 1, 2))
+    comp = np.take_along_axis(d, axis[..., None], axis=-1)[..., 0]
+    return (2 * axis + np.where(comp >= 0, 0, 1)).astype(np.int64)
+
+
+def dir_to_face_st(d: NDArray[np.floating]) -> tuple[NDArray[np.int64], NDArray, NDArray]:
+    """Face and face coordinates ``s, t ∈ [0, 1]`` of unit directions (OpenGL table)."""
+    f = select_face(np.nan_to_num(d))
+    sc = np.einsum("...k,...k->...", FACE_SC.astype(d.dtype)[f], d)
+    tc = np.einsum("...k,...k->...", FACE_TC.astype(d.dtype)[f], d)
+    ma = np.abs(np.take_along_axis(d, FACE_AXIS[f][..., None], axis=-1)[..., 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = (sc / ma + 1.0) / 2.0
+        t = (tc / ma + 1.0) / 2.0
+    return f, s, t
+
+
+def dir_to_face_st_fast(d: NDArray[np.floating]) -> tuple[NDArray, NDArray, NDArray]:
+    """:func:`dir_to_face_st` for finite directions without gathers (hot path)."""
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+    is_x = (ax >= ay) & (ax >= az)
+    is_y = ~is_x & (ay >= az)
+    xn, yn, zn = x < 0, y < 0, z < 0
+    neg = np.where(is_x, xn, np.where(is_y, yn, zn))
+    f = np.where(is_x, 0, np.where(is_y, 2, 4)).astype(np.int8) + neg
+    sc = np.where(is_x, np.where(xn, z, -z), np.where(is_y | ~zn, x, -x))
+    tc = np.where(is_y, np.where(yn, -z, z), -y)
+    ma = np.where(is_x, ax, np.where(is_y, ay, az))
+    inv = d.dtype.type(0.5) / ma
+    s = sc * inv
+    s += d.dtype.type(0.5)
+    t = tc * inv
+    t += d.dtype.type(0.5)
+    return f, s, t
+
+
+def face_st_to_dir(f: NDArray, s: NDArray, t: NDArray) -> NDArray:
+    """Unit directions of face coordinates (inverse of :func:`dir_to_face_st`)."""
+    ab1 = np.stack([2.0 * s - 1.0, 2.0 * t - 1.0, np.ones_like(s)], axis=-1)
+    m = FACE_FROM_AB.astype(ab1.dtype)[f]
+    p = np.einsum("...ij,...j->...i", m, ab1)
+    return p / np.sqrt(np.sum(p * p, axis=-1, keepdims=True))
+
+
+@dataclass(frozen=True)
+class CubeMap(Projection):
+    """Six N×N faces in the order +X, −X, +Y, −Y, +Z, −Z (OpenGL table on world
+    directions; each face image is the mirror image of the view from the centre)."""
+
+    name = "cubemap"
+    description = "6 faces N×N (+X −X +Y −Y +Z −Z), OpenGL face table"
+    image_ndim = 3
+
+    def shape(self, size: int) -> Shape:
+        return (6, int(size), int(size))
+
+    def check_shape(self, shape: Shape) -> Shape:
+        shape = tuple(int(s) for s in shape)
+        if len(shape) != 3 or shape[0] != 6 or shape[1] != shape[2] or shape[1] < 1:
+            raise UsageError(f"cubemap: pixel shape {shape} is not (6, N, N)")
+        return shape
+
+    def size_of(self, shape: Shape) -> int:
+        return int(shape[-1])
+
+    def _texel_uv(self, shape: Shape) -> NDArray:
+        n = shape[1]
+        st = texel_centres(n, n)
+        f = np.arange(6, dtype=np.float64)[:, None, None]
+        return np.stack([(f + st[None, ..., 0]) / 6.0, np.broadcast_to(st[..., 1], (6, n, n))], -1)
+
+    def uv_to_dir(self, uv: ArrayLike) -> tuple[NDArray, NDArray]:
+        uv = as_float(uv)
+        u6 = uv[..., 0] * 6.0
+        # NaN uv (from NaN directions) must stay NaN, not become an out-of-range face
+        f = np.clip(np.nan_to_num(np.floor(u6)), 0, 5).astype(np.int64)
+        s = u6 - f
+        t = uv[..., 1]
+        valid = (uv[..., 0] >= 0) & (uv[..., 0] <= 1) & (t >= 0) & (t <= 1)
+        return face_st_to_dir(f, s, t), valid
+
+    def _dir_to_uv(self, d: NDArray) -> NDArray:
+        f, s, t = dir_to_face_st(d)
+        # keep s < 1 so that u stays on face f (s = 1 exactly would read as face f + 1)
+        s = np.minimum(s, np.nextafter(d.dtype.type(1), d.dtype.type(0)))
+        u = ((f + s) / 6.0).astype(d.dtype, copy=False)
+        # f + s and the division round: for s ≈ 1 the result can be (f + 1)/6, which
+        # uv_to_dir reads as face f + 1.  Step u by ulps until floor(6u) is f again.
+        six = d.dtype.type(6)
+        for _ in range(4):
+            k = np.floor(u * six)
+            u = np.where(k > f, np.nextafter(u, d.dtype.type(0)),
+                         np.where(k < f, np.nextafter(u, d.dtype.type(1)), u))
+        return np.stack([u, t], axis=-1).astype(d.dtype, copy=False)
+
+    def dir_to_face_st(self, dirs: ArrayLike):
+        """``(face, s, t)`` of directions ``(..., 3)`` (normalised first)."""
+        from ..geometry import normalize
+
+        return dir_to_face_st(normalize(as_float(dirs)))
+
+    def uv_density(self, uv: ArrayLike) -> NDArray:
+        uv = as_float(uv)
+        u6 = uv[..., 0] * 6.0
+        s = u6 - np.clip(np.floor(u6), 0, 5)
+        a = 2.0 * s - 1.0
+        b = 2.0 * uv[..., 1] - 1.0
+        return 24.0 / (1.0 + a * a + b * b) ** 1.5  # dα dβ = 24 du dv in hstrip uv
+
+    def uv_grid_shape(self, shape: Shape) -> tuple[int, int]:
+        return int(shape[1]), 6 * int(shape[1])
+
+    def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
+        n = shape[1]
+        e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
+        a, b = np.meshgrid(e, e)  # a along columns (α), b along rows (β)
+        corner = np.arctan2(a * b, np.sqrt(1.0 + a * a + b * b))
+        om = corner[1:, 1:] - corner[1:, :-1] - corner[:-1, 1:] + corner[:-1, :-1]
+        return np.broadcast_to(om, (6, n, n)).copy()
+
+    # atlas: six padded faces on a 3 × 2 grid (keeps both sides < 32767 for cv2.remap
+    # up to N ≈ 10900); face f sits in column f % 3, row f // 3
+    def atlas_shape(self, shape: Shape, pad: int) -> tuple[int, int]:
+        m = shape[1] + 2 * pad
+        return 2 * m, 3 * m
+
+    def atlas_blocks(self, shape: Shape, pad: int) -> list:
+        n = shape[1]
+        m = n + 2 * pad
+        out = []
+        for f in range(6):
+            r, c = divmod(f, 3)
+            dst = (slice(r * m + pad, r * m + pad + n), slice(c * m + pad, c * m + pad + n))
+            out.append(((f, slice(None), slice(None)), dst))
+        return out
+
+    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
+        """Seamless padding: texels across a face edge come from the adjacent face
+        (the topological neighbour, as ARB_seamless_cube_map); corner pads take the
+        face hit by the direction of the extended face plane."""
+        n = shape[1]
+        m = n + 2 * pad
+        k = np.arange(-pad, n + pad)
+        jj, ii = np.meshgrid(k, k, indexing="ij")
+        out = np.empty(self.atlas_shape(shape, pad), dtype=np.int64)
+        inside_i = (ii >= 0) & (ii < n)
+        inside_j = (jj >= 0) & (jj < n)
+        ci = np.clip(ii, 0, n - 1)
+        cj = np.clip(jj, 0, n - 1)
+        corner = ~inside_i & ~inside_j
+        # point on the face edge at the texel's along-edge coordinate, stepped just outside
+        eps = 1e-7
+        s_out = np.where(inside_i, (ci + 0.5) / n, np.where(ii < 0, -eps, 1.0 + eps))
+        t_out = np.where(inside_j, (cj + 0.5) / n, np.where(jj < 0, -eps, 1.0 + eps))
+        # corners: the extended face plane at the pad texel centre itself
+        s_out = np.where(corner, (ii + 0.5) / n, s_out)
+        t_out = np.where(corner, (jj + 0.5) / n, t_out)
+        # across-edge depth in texels (1 for the first pad texel)
+        depth = np.maximum(
+            np.where(ii < 0, -ii, np.where(ii >= n, ii - n + 1, 0)),
+            np.where(jj < 0, -jj, np.where(jj >= n, jj - n + 1, 0)),
+        )
+        step = np.where(corner, 0, depth - 1)
+        for f in range(6):
+            d = face_st_to_dir(np.full(ii.shape, f), s_out, t_out)
+            g, s2, t2 = dir_to_face_st(d)
+            i2 = np.clip(np.floor(s2 * n), 0, n - 1).astype(np.int64)
+            j2 = np.clip(np.floor(t2 * n), 0, n - 1).astype(np.int64)
+            # walk ``depth − 1`` texels inward on the neighbour; the across-edge
+            # coordinate there is the one next to 0 or 1
+            across_s = np.minimum(s2, 1 - s2) < np.minimum(t2, 1 - t2)
+            i2 = np.where(across_s, np.where(s2 < 0.5, i2 + step, i2 - step), i2)
+            j2 = np.where(~across_s, np.where(t2 < 0.5, j2 + step, j2 - step), j2)
+            i2 = np.clip(i2, 0, n - 1)
+            j2 = np.clip(j2, 0, n - 1)
+            idx = g * n * n + j2 * n + i2
+            own = f * n * n + cj * n + ci
+            r, c = divmod(f, 3)
+            out[r * m : (r + 1) * m, c * m : (c + 1) * m] = np.where(inside_i & inside_j, own, idx)
+        return out
+
+    def uv_to_atlas_xy(self, uv: NDArray, shape: Shape, pad: int) -> NDArray:
+        u6 = uv[..., 0] * 6.0
+        f = np.clip(np.nan_to_num(np.floor(u6)), 0, 5)
+        return self._face_xy(f, u6 - f, uv[..., 1], shape, pad)
+
+    def _face_xy(self, f, s, t, shape: Shape, pad: int) -> NDArray:
+        n = shape[1]
+        m = n + 2 * pad
+        faces = np.arange(6)
+        offx = ((faces % 3) * m + (pad - 0.5)).astype(s.dtype)
+        offy = ((faces // 3) * m + (pad - 0.5)).astype(s.dtype)
+        f = np.asarray(f).astype(np.intp, copy=False)
+        out = np.empty(np.shape(s) + (2,), dtype=s.dtype)
+        np.multiply(s, n, out=out[..., 0])
+        out[..., 0] += offx[f]
+        np.multiply(t, n, out=out[..., 1])
+        out[..., 1] += offy[f]
+        return out
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        from ..geometry import normalize
+
+        d = as_float(dirs)
+        if not trusted:
+            d = normalize(d)
+        f, s, t = dir_to_face_st_fast(d)
+        return self._face_xy(f, s, t, shape, pad)
+
+    def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
+        # every component of a face is ±α/|p|, ±β/|p| or ±1/|p|: build those once
+        n = shape[1]
+        e = 2.0 * (np.arange(n) + 0.5) / n - 1.0
+        inv = 1.0 / np.sqrt(1.0 + e[None, :] ** 2 + e[:, None] ** 2)
+        basis = [
+            (e[None, :] * inv).astype(dtype),
+            (e[:, None] * inv).astype(dtype),
+            inv.astype(dtype),
+        ]
+        d = np.empty((6, n, n, 3), dtype=dtype)
+        for f in range(6):
+            for c in range(3):
+                k = int(np.flatnonzero(FACE_FROM_AB[f][c])[0])
+                np.multiply(basis[k], dtype.type(FACE_FROM_AB[f][c][k]), out=d[f, ..., c])
+        return d, np.ones((6, n, n), dtype=bool)

@@ -1,0 +1,116 @@
+"""Lat-long (equirectangular) projection, CONVENTIONS.md §2.1."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .base import Projection, Shape, as_float
+
+
+@dataclass(frozen=True)
+class LatLong(Projection):
+    """Equirectangular map: ``u`` = longitude (−Z at the edges, +Z at the centre),
+    ``v`` = polar angle from +Y.
+
+    Parameters
+    ----------
+    pole_aware : bool
+        Wrap rule across the poles.  ``True`` (default) continues row −1 as row 0 at
+        column ``i + W/2`` (the neighbour across the pole, W even); ``False`` clamps
+        rows like OIIO and Mitsuba.  Columns are always periodic.
+    """
+
+    pole_aware: bool = True
+    name = "latlong"
+    description = "equirectangular W×H (2:1), +Z at the centre, +Y up"
+
+    def shape(self, size: int) -> Shape:
+        return (int(size), 2 * int(size))
+
+    def check_shape(self, shape: Shape) -> Shape:
+        shape = tuple(int(s) for s in shape)
+        if len(shape) != 2 or min(shape) < 1:
+            return super().check_shape(shape)
+        return shape  # any W × H is a lat-long (2:1 gives square texels)
+
+    def uv_to_dir(self, uv: ArrayLike) -> tuple[NDArray, NDArray]:
+        uv = as_float(uv)
+        lam = np.pi * (1.0 - 2.0 * uv[..., 0])
+        theta = np.pi * uv[..., 1]
+        st = np.sin(theta)
+        d = np.stack([np.sin(lam) * st, np.cos(theta), np.cos(lam) * st], axis=-1)
+        valid = (uv[..., 1] >= 0) & (uv[..., 1] <= 1)
+        return d, valid
+
+    def _dir_to_uv(self, d: NDArray) -> NDArray:
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        u = 0.5 - np.arctan2(x, z) / (2.0 * np.pi)
+        u = u - np.floor(u)
+        rho = np.sqrt(x * x + z * z)
+        u = np.where(rho == 0, 0.5, u).astype(d.dtype, copy=False)
+        v = np.arctan2(rho, y) / np.pi
+        return np.stack([u, v], axis=-1)
+
+    def uv_density(self, uv: ArrayLike) -> NDArray:
+        uv = as_float(uv)
+        return 2.0 * np.pi**2 * np.sin(np.pi * np.clip(uv[..., 1], 0.0, 1.0))
+
+    def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
+        # separable: longitude per column, polar angle per row
+        h, w = shape
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w)
+        theta = np.pi * (np.arange(h) + 0.5) / h
+        st = np.sin(theta)[:, None]
+        x = (st * np.sin(lam)[None, :]).astype(dtype)
+        z = (st * np.cos(lam)[None, :]).astype(dtype)
+        y = np.broadcast_to(np.cos(theta).astype(dtype)[:, None], (h, w))
+        d = np.stack([x, y, z], axis=-1)
+        return d, np.ones((h, w), dtype=bool)
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        d = as_float(dirs)
+        if not trusted:
+            return super().dir_to_atlas_xy(d, shape, pad)
+        # fused, in-place form of _dir_to_uv + uv_to_atlas_xy (the hot path of convert)
+        h, w = shape
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
+        ux = out[..., 0]
+        np.arctan2(x, z, out=ux)
+        ux *= d.dtype.type(-w / (2.0 * np.pi))
+        ux += d.dtype.type(w / 2.0)
+        ux[ux >= w] -= w  # u = 1 (atan2 = −π) wraps to 0
+        rho = x * x
+        rho += z * z
+        ux[rho == 0] = w / 2.0  # poles: u = 0.5
+        np.sqrt(rho, out=rho)
+        vy = out[..., 1]
+        np.arctan2(rho, y, out=vy)
+        vy *= d.dtype.type(h / np.pi)
+        out += d.dtype.type(pad - 0.5)
+        return out
+
+    def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
+        h, w = shape
+        j = np.arange(h + 1, dtype=np.float64)
+        c = np.cos(np.pi * j / h)
+        row = (2.0 * np.pi / w) * (c[:-1] - c[1:])
+        return np.repeat(row[:, None], w, axis=1)
+
+    def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
+        h, w = shape
+        i = np.asarray(ii)
+        j = np.asarray(jj)
+        if self.pole_aware and w % 2 == 0:
+            over_top = j < 0
+            over_bot = j >= h
+            i = np.where(over_top | over_bot, i + w // 2, i)
+            j = np.where(over_top, -1 - j, np.where(over_bot, 2 * h - 1 - j, j))
+        j = np.clip(j, 0, h - 1)
+        i = np.mod(i, w)
+        return (j * w + i).astype(np.int64)

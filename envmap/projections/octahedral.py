@@ -1,0 +1,107 @@
+"""Octahedral map (Cigolle et al. 2014, pole +Y), CONVENTIONS.md §2.6."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import UsageError
+from .base import Projection, Shape, as_float, sigma
+
+
+def _oct_point(p: NDArray, q: NDArray) -> NDArray:
+    """Octahedron point ``P(p, q)`` with ``|P|₁ = 1`` (not normalised)."""
+    h = 1.0 - np.abs(p) - np.abs(q)
+    lower = h < 0
+    px = np.where(lower, (1.0 - np.abs(q)) * sigma(p), p)
+    pz = np.where(lower, (1.0 - np.abs(p)) * sigma(q), q)
+    return np.stack([px, h, pz], axis=-1)
+
+
+def _triangle_solid_angle(a: NDArray, b: NDArray, c: NDArray) -> NDArray:
+    """Van Oosterom–Strackee solid angle of planar triangles (vertices ``(..., 3)``)."""
+    la = np.linalg.norm(a, axis=-1)
+    lb = np.linalg.norm(b, axis=-1)
+    lc = np.linalg.norm(c, axis=-1)
+    num = np.abs(np.einsum("...i,...i->...", a, np.cross(b, c)))
+    den = (
+        la * lb * lc
+        + np.einsum("...i,...i->...", a, b) * lc
+        + np.einsum("...i,...i->...", a, c) * lb
+        + np.einsum("...i,...i->...", b, c) * la
+    )
+    return 2.0 * np.arctan2(num, den)
+
+
+@dataclass(frozen=True)
+class Octahedral(Projection):
+    name = "octahedral"
+    description = "octahedral N×N (N even), +Y at the centre, −Y at the corners"
+
+    def shape(self, size: int) -> Shape:
+        return (int(size), int(size))
+
+    def check_shape(self, shape: Shape) -> Shape:
+        shape = super().check_shape(shape)
+        if shape[0] % 2:
+            raise UsageError(f"octahedral: size {shape[0]} must be even")
+        return shape
+
+    def uv_to_dir(self, uv: ArrayLike) -> tuple[NDArray, NDArray]:
+        uv = as_float(uv)
+        p = 2.0 * uv[..., 0] - 1.0
+        q = 2.0 * uv[..., 1] - 1.0
+        d = _oct_point(p, q)
+        d = d / np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+        valid = (np.abs(p) <= 1) & (np.abs(q) <= 1)
+        return d, valid
+
+    def _dir_to_uv(self, d: NDArray) -> NDArray:
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        ell = np.abs(x) + np.abs(y) + np.abs(z)
+        pp = x / ell
+        qp = z / ell
+        lower = y < 0
+        p = np.where(lower, (1.0 - np.abs(qp)) * sigma(pp), pp)
+        q = np.where(lower, (1.0 - np.abs(pp)) * sigma(qp), qp)
+        return np.stack([(p + 1.0) / 2.0, (q + 1.0) / 2.0], axis=-1).astype(d.dtype, copy=False)
+
+    def uv_density(self, uv: ArrayLike) -> NDArray:
+        uv = as_float(uv)
+        pt = _oct_point(2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 1] - 1.0)
+        return 4.0 / np.sum(pt * pt, axis=-1) ** 1.5
+
+    def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
+        n = shape[0]
+        e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
+        p0, q0 = np.meshgrid(e[:-1], e[:-1])
+        p1, q1 = np.meshgrid(e[1:], e[1:])
+        pc, qc = (p0 + p1) / 2, (q0 + q1) / 2
+        c00, c10 = _oct_point(p0, q0), _oct_point(p1, q0)
+        c01, c11 = _oct_point(p0, q1), _oct_point(p1, q1)
+        # split along the diagonal parallel to the diamond edge, direction (1, −σpσq)
+        anti = (sigma(pc) * sigma(qc) > 0)[..., None]
+        t1a = np.where(anti, c00, c00)
+        t1b = np.where(anti, c10, c10)
+        t1c = np.where(anti, c01, c11)
+        t2a = np.where(anti, c11, c00)
+        t2b = np.where(anti, c01, c11)
+        t2c = np.where(anti, c10, c01)
+        return _triangle_solid_angle(t1a, t1b, t1c) + _triangle_solid_angle(t2a, t2b, t2c)
+
+    def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
+        """Mirrored fold: (0, v) ≡ (0, 1 − v), (1, v) ≡ (1, 1 − v), (u, 0) ≡ (1 − u, 0),
+        (u, 1) ≡ (1 − u, 1) (§2.6), applied to texel indices."""
+        n = shape[0]
+        i, j = np.asarray(ii).copy(), np.asarray(jj).copy()
+        m = i < 0
+        i, j = np.where(m, -1 - i, i), np.where(m, n - 1 - j, j)
+        m = i >= n
+        i, j = np.where(m, 2 * n - 1 - i, i), np.where(m, n - 1 - j, j)
+        m = j < 0
+        j, i = np.where(m, -1 - j, j), np.where(m, n - 1 - i, i)
+        m = j >= n
+        j, i = np.where(m, 2 * n - 1 - j, j), np.where(m, n - 1 - i, i)
+        return (np.clip(j, 0, n - 1) * n + np.clip(i, 0, n - 1)).astype(np.int64)

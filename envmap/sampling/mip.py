@@ -1,0 +1,51 @@
+"""Solid-angle weighted mip pyramids of environment maps (any projection)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UsageError
+from ..projections.base import Projection
+
+
+def downsample2(pixels: NDArray[np.float32], proj: Projection) -> NDArray[np.float32] | None:
+    """Halve the last two image axes with a 2×2 box weighted by ``Ω · valid``.
+
+    Each coarse texel is the solid-angle weighted mean of the four texels it covers
+    (all projections' texel grids nest this way).  Returns ``None`` when the shape
+    cannot be halved (odd sides, or the projection rejects the half shape).
+    """
+    shape = pixels.shape[:-1]
+    h, w = shape[-2:]
+    if h % 2 or w % 2 or h < 2 or w < 2:
+        return None
+    half = shape[:-2] + (h // 2, w // 2)
+    try:
+        proj.check_shape(half)
+    except UsageError:
+        return None
+    wgt = proj.texel_solid_angle(shape) * proj.valid_mask(shape)
+    lead = shape[:-2]
+    c = pixels.shape[-1]
+    p = pixels.astype(np.float64).reshape(lead + (h // 2, 2, w // 2, 2, c))
+    wr = wgt.reshape(lead + (h // 2, 2, w // 2, 2))
+    ax = (len(lead) + 1, len(lead) + 3)
+    num = np.sum(p * wr[..., None], axis=ax)
+    den = np.sum(wr, axis=ax)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den[..., None] > 0, num / den[..., None], 0.0)
+    return out.astype(np.float32)
+
+
+def mip_pyramid(
+    pixels: NDArray[np.float32], proj: Projection, levels: int
+) -> list[NDArray[np.float32]]:
+    """Level 0 (``pixels``) and up to ``levels − 1`` successive halvings."""
+    out = [pixels]
+    while len(out) < levels:
+        nxt = downsample2(out[-1], proj)
+        if nxt is None:
+            break
+        out.append(nxt)
+    return out
