@@ -98,9 +98,7 @@ def as_rotation(rotation: object) -> NDArray[np.float64] | None:
         try:
             parts = [float(x) for x in rotation.split(",")]
         except ValueError:
-            raise UsageError(
-                f"rotation {rotation!r} is not 'YAW,PITCH,ROLL' in degrees"
-            ) from None
+            raise UsageError(f"rotation {rotation!r} is not 'YAW,PITCH,ROLL' in degrees") from None
         if not 1 <= len(parts) <= 3:
             raise UsageError(f"rotation {rotation!r} is not 'YAW,PITCH,ROLL' in degrees")
         m = yaw_pitch_roll(*parts)

@@ -60,7 +60,9 @@ class SkySunPatches:
         """Radiance ``(..., 3)`` arriving from unit directions ``d (..., 3)``."""
         d = normalize(np.asarray(d, dtype=np.float64))
         y = d[..., 1:2]
-        z, h, g = (np.asarray(c, dtype=np.float64) for c in (self.zenith, self.horizon, self.ground))
+        z, h, g = (
+            np.asarray(c, dtype=np.float64) for c in (self.zenith, self.horizon, self.ground)
+        )
         t = np.clip(y, 0.0, 1.0)
         sky = h + (z - h) * np.sqrt(t)
         # soft transition below the horizon (smooth over 0 > y > −0.1)

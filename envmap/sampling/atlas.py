@@ -27,29 +27,38 @@ _CHUNK_H = 8192
 
 @dataclass(frozen=True)
 class AtlasPlan:
-    """How to build a padded atlas: verbatim block copies plus a small gather."""
+    """How to build a padded atlas: verbatim block copies, then every other atlas
+    texel as a weighted sum of ``K`` source texels (``fix_src``/``fix_w``: ``(k, K)``;
+    index −1 reads 0)."""
 
     atlas_shape: tuple[int, int]
     blocks: tuple
     fix_dst: NDArray[np.int64]
     fix_src: NDArray[np.int64]
+    fix_w: NDArray[np.float32]
 
 
 @functools.lru_cache(maxsize=32)
 def atlas_plan(proj: Projection, shape: Shape, pad: int) -> AtlasPlan:
     """Cached :class:`AtlasPlan` for a projection, image shape and pad width."""
-    idx = proj.atlas_index(shape, pad)
+    idx, wt = proj.atlas_taps(shape, pad)
     ash = proj.atlas_shape(shape, pad)
+    kk = idx.shape[-1]
     ident = np.full(ash, -1, dtype=np.int64)
     src_index = np.arange(int(np.prod(shape)), dtype=np.int64).reshape(shape)
     blocks = tuple(proj.atlas_blocks(shape, pad))
     for src_sl, dst_sl in blocks:
         ident[dst_sl] = src_index[src_sl]
-    fix = np.flatnonzero(idx.ravel() != ident.ravel())
-    src = idx.ravel()[fix]
-    for a in (fix, src):
+    idx = idx.reshape(-1, kk)
+    wt = wt.reshape(-1, kk)
+    one_tap = (idx[:, 0] == ident.ravel()) & (wt[:, 0] == 1) & np.all(wt[:, 1:] == 0, axis=1)
+    fix = np.flatnonzero(~one_tap)
+    src = np.ascontiguousarray(idx[fix])
+    w = np.ascontiguousarray(wt[fix], dtype=np.float32)
+    w[src < 0] = 0.0
+    for a in (fix, src, w):
         a.setflags(write=False)
-    return AtlasPlan(ash, blocks, fix, src)
+    return AtlasPlan(ash, blocks, fix, src, w)
 
 
 def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDArray[np.float32]:
@@ -62,8 +71,10 @@ def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDAr
         atlas[dst_sl] = pixels[src_sl]
     if plan.fix_dst.size:
         flat_src = pixels.reshape(-1, c)
-        vals = flat_src[np.maximum(plan.fix_src, 0)]
-        vals[plan.fix_src < 0] = 0.0
+        safe = np.maximum(plan.fix_src, 0)
+        vals = flat_src[safe[:, 0]] * plan.fix_w[:, :1]
+        for k in range(1, plan.fix_src.shape[1]):
+            vals += flat_src[safe[:, k]] * plan.fix_w[:, k : k + 1]
         atlas.reshape(-1, c)[plan.fix_dst] = vals
     return atlas
 

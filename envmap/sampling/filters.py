@@ -38,12 +38,13 @@ class Filter:
 
 
 FILTERS: Registry[Filter] = Registry("filter")
-FILTERS.add("nearest", Filter("nearest", "nearest texel", cv2.INTER_NEAREST, 1, snap=True),
-            "point")
-FILTERS.add("bilinear", Filter("bilinear", "bilinear, seam-aware", cv2.INTER_LINEAR, 2),
-            "linear")
-FILTERS.add("bicubic", Filter("bicubic", "bicubic (may overshoot near HDR edges)",
-                              cv2.INTER_CUBIC, 3), "cubic")
+FILTERS.add("nearest", Filter("nearest", "nearest texel", cv2.INTER_NEAREST, 1, snap=True), "point")
+FILTERS.add("bilinear", Filter("bilinear", "bilinear, seam-aware", cv2.INTER_LINEAR, 2), "linear")
+FILTERS.add(
+    "bicubic",
+    Filter("bicubic", "bicubic (may overshoot near HDR edges)", cv2.INTER_CUBIC, 3),
+    "cubic",
+)
 FILTERS.add(
     "area",
     Filter(

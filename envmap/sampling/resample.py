@@ -12,8 +12,8 @@ from __future__ import annotations
 import logging
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -163,8 +163,12 @@ def _pool() -> ThreadPoolExecutor:
 # point filters
 # ------------------------------------------------------------------------------------
 def point_maps(
-    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape,
-    m: NDArray | None, filt: _filters.Filter,
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    filt: _filters.Filter,
 ) -> NDArray[np.float32]:
     """Cached float32 atlas coordinates ``(h, w, 2)`` of every target texel centre."""
     key = ("point", src, src_shape, dst, dst_shape, _matrix_key(m), filt.pad, filt.snap)
@@ -193,8 +197,14 @@ def _src_texel_solid_angle(src: Projection, src_shape: Shape, d: NDArray) -> NDA
 
 
 def footprint_plan(
-    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape,
-    m: NDArray | None, max_samples: int, n_levels: int, pad: int,
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    max_samples: int,
+    n_levels: int,
+    pad: int,
 ) -> tuple[int, list[tuple[int, NDArray, NDArray]], NDArray]:
     """Supersampling plan of the ``area`` filter.
 
@@ -210,49 +220,50 @@ def footprint_plan(
     if hit is not None:
         return hit[0], hit[2], hit[1]  # type: ignore[return-value]
 
-    om_dst = dst.texel_solid_angle(dst_shape)
-    d0, valid0 = dst.texel_dirs(dst_shape, np.float64)
-    ratio = om_dst / _src_texel_solid_angle(src, src_shape, _source_dirs(d0, m))
+    sgh, sgw = src.uv_grid_shape(src_shape)
+    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
+    d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
+    ds0 = _source_dirs(d0, m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
     finite = ratio[valid0 & np.isfinite(ratio)]
     r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
-    k = int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-9), 1, max_samples))
+    k = int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
 
     gh, gw = dst.uv_grid_shape(dst_shape)
-    uv0 = dst.texel_uv(dst_shape, np.float64)
+    uv0 = dst.texel_uv(dst_shape, np.float32)
     rshape = _remap_shape(dst, dst_shape)
-    acc: dict[int, list[tuple[NDArray, NDArray]]] = {}
-    norm = np.zeros(dst_shape, dtype=np.float64)
+    level_shapes = [
+        src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
+    ]
+    terms: list[tuple[int, NDArray, NDArray]] = []
+    norm = np.zeros(dst_shape, dtype=np.float32)
+    foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
     for oy in offs:
         for ox in offs:
-            uv = uv0 + np.array([ox / gw, oy / gh])
+            uv = uv0 + np.array([ox / gw, oy / gh], dtype=np.float32)
             d, valid = dst.uv_to_dir(uv)
-            w = np.where(valid, dst.uv_density(uv), 0.0)
-            ds = _source_dirs(d, m)
+            w = np.where(valid, dst.uv_density(uv), 0.0).astype(np.float32)
+            uv_s = src._dir_to_uv(_source_dirs(d, m))
             with np.errstate(divide="ignore", invalid="ignore"):
-                rho = (om_dst / (k * k)) / _src_texel_solid_angle(src, src_shape, ds)
+                rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
                 lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
-            lod = np.clip(lod, 0.0, n_levels - 1)
-            lo = np.floor(lod).astype(np.int64)
+            lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
+            lo = np.floor(lod)
             frac = lod - lo
             norm += w
-            for level in np.unique(lo):
-                for lev, wl in ((level, 1.0 - frac), (level + 1, frac)):
-                    sel = (lo == level) & (wl > 0) & (w > 0)
-                    if lev >= n_levels or not np.any(sel):
-                        continue
-                    acc.setdefault(int(lev), []).append((ds, np.where(sel, w * wl, 0.0)))
-    terms = []
-    for lev, items in sorted(acc.items()):
-        lshape = src_shape[:-2] + (src_shape[-2] >> lev, src_shape[-1] >> lev)
-        for ds, wt in items:
-            xy = src.dir_to_atlas_xy(ds.astype(np.float32), lshape, pad).astype(np.float32)
-            xy[~(wt > 0)] = _OUTSIDE
-            xy[~np.isfinite(xy)] = _OUTSIDE
-            terms.append(
-                (lev, xy.reshape(rshape + (2,)), wt.astype(np.float32).reshape(rshape))
-            )
-    norm_r = norm.reshape(rshape).astype(np.float32)
+            for lv in np.unique(np.concatenate([np.unique(lo), np.unique(lo[frac > 0]) + 1])):
+                lv = int(lv)
+                if lv >= n_levels:
+                    continue
+                wt = w * np.where(lo == lv, 1.0 - frac, np.where(lo == lv - 1, frac, 0.0))
+                if not np.any(wt > 0):
+                    continue
+                xy = src.uv_to_atlas_xy(uv_s, level_shapes[lv], pad).astype(np.float32)
+                xy[~(wt > 0) | ~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+                terms.append((lv, xy.reshape(rshape + (2,)), wt.astype(np.float32).reshape(rshape)))
+    norm_r = norm.reshape(rshape)
     MAP_CACHE.put(key, (k, norm_r, terms))  # type: ignore[arg-type]
     return k, terms, norm_r
 
@@ -272,8 +283,12 @@ def _levels_needed(src: Projection, src_shape: Shape) -> int:
 
 
 def _footprint_resample(
-    em: EnvMap, dst: Projection, dst_shape: Shape, m: NDArray | None,
-    filt: _filters.Filter, max_samples: int,
+    em: EnvMap,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    filt: _filters.Filter,
+    max_samples: int,
 ) -> tuple[NDArray, int]:
     src, src_shape = em.projection, em.shape
     k, terms, norm = footprint_plan(
@@ -285,8 +300,8 @@ def _footprint_resample(
     out = np.zeros(norm.shape + (em.channels,), dtype=np.float32)
     for lev, xy, wt in terms:
         if lev not in atlases:
-            atlases[lev] = source_atlas(em, filt.pad) if lev == 0 else build_atlas(
-                pyramid[lev], src, filt.pad
+            atlases[lev] = (
+                source_atlas(em, filt.pad) if lev == 0 else build_atlas(pyramid[lev], src, filt.pad)
             )
         out += wt[..., None] * remap(atlases[lev], xy, filt.interpolation)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -420,7 +435,9 @@ def convert(
 
 
 def sample(
-    em: EnvMap, dirs: ArrayLike, filter: str | _filters.Filter = "bilinear"  # noqa: A002
+    em: EnvMap,
+    dirs: ArrayLike,
+    filter: str | _filters.Filter = "bilinear",  # noqa: A002
 ) -> NDArray[np.float32]:
     """Look up ``em`` at directions ``(..., 3)`` of its own frame → ``(..., C)``.
 

@@ -1,0 +1,127 @@
+"""The ``envmap`` command line: one module per subcommand, ``main(argv) -> int``.
+
+Exit codes: 0 ok, 1 bad input or output file, 2 bad usage (DESIGN.md §5.11).  Errors
+are one line on stderr, never a traceback (``--debug`` shows it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from ..errors import EnvmapError, InputFileError, OutputFileError, UsageError
+from ..registry import Registry
+
+#: subcommand name → module (each has HELP, add_arguments(parser), run(args) -> int)
+COMMANDS: Registry[str] = Registry("command")
+COMMANDS.add("convert", "envmap.cli.convert")
+COMMANDS.add("info", "envmap.cli.info")
+COMMANDS.add("demo", "envmap.cli.demo")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of exiting, so main() owns the exit code."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def registry_choice(registry: Registry) -> object:
+    """argparse ``type=`` that resolves names and aliases through a registry, with the
+    registry's "did you mean" message on a miss."""
+
+    def parse(value: str) -> str:
+        try:
+            return registry.canonical(value)
+        except UsageError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    parse.__name__ = registry.kind
+    return parse
+
+
+def registry_epilog() -> str:
+    from .. import projections
+    from ..sampling import FILTERS
+
+    return f"projections: {', '.join(projections.names())}\nfilters: {', '.join(FILTERS.names())}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = _Parser(
+        prog="envmap",
+        description="Light probes and environment maps: convert, inspect, prefilter.",
+        epilog=registry_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"envmap {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log what is chosen")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS.names():
+        mod = importlib.import_module(COMMANDS.get(name))
+        p = sub.add_parser(
+            name,
+            help=mod.HELP,
+            description=mod.HELP,
+            epilog=registry_epilog(),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (never raises for expected errors)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:  # --help / --version
+            return int(e.code or 0)
+        logging.basicConfig(
+            level=logging.INFO if args.verbose else logging.WARNING,
+            format="envmap: %(message)s",
+        )
+        if not getattr(args, "_run", None):
+            parser.print_help(sys.stderr)
+            return 2
+        return int(args._run(args) or 0)
+    except (InputFileError, OutputFileError) as e:
+        if debug:
+            raise
+        _say(e)
+        return 1
+    except (UsageError, EnvmapError) as e:
+        if debug:
+            raise
+        _say(e)
+        return 2
+    except KeyboardInterrupt:
+        print("envmap: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print("envmap: error: out of memory (try a smaller --size)", file=sys.stderr)
+        return 1
+    except Exception as e:  # never a traceback for the user; --debug shows it
+        if debug:
+            raise
+        _say(f"internal error: {type(e).__name__}: {e} (rerun with --debug for details)")
+        return 1
+
+
+def _say(e: object) -> None:
+    msg = " ".join(str(e).split()) or type(e).__name__
+    print(f"envmap: error: {msg}", file=sys.stderr)
+
+
+def run() -> None:  # console-script entry point
+    sys.exit(main())

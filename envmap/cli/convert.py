@@ -1,0 +1,91 @@
+"""``envmap convert IN OUT --to PROJECTION``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "convert an environment map to another projection, size, layout or convention"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from .. import projections
+    from ..conventions import REGISTRY as CONVENTIONS
+    from ..layouts import REGISTRY as LAYOUTS
+    from ..sampling import FILTERS
+    from . import registry_choice
+
+    p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
+    p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
+    p.add_argument(
+        "--to",
+        required=True,
+        type=registry_choice(projections.REGISTRY),
+        metavar="PROJECTION",
+        help="target projection: " + ", ".join(projections.names()),
+    )
+    p.add_argument(
+        "--from",
+        dest="source",
+        type=registry_choice(projections.REGISTRY),
+        metavar="PROJECTION",
+        help="source projection (default: file metadata, else the image shape; "
+        "square images need it)",
+    )
+    p.add_argument(
+        "--size",
+        type=int,
+        help="target height in texels (cube: face size); default keeps the source resolution",
+    )
+    p.add_argument(
+        "--layout",
+        type=registry_choice(LAYOUTS),
+        metavar="LAYOUT",
+        help="cube layout of the output (default hstrip): " + ", ".join(LAYOUTS.names()),
+    )
+    p.add_argument(
+        "--filter",
+        default="bilinear",
+        type=registry_choice(FILTERS),
+        metavar="FILTER",
+        help="resampling filter (default %(default)s): " + ", ".join(FILTERS.names()),
+    )
+    p.add_argument(
+        "--rotate",
+        metavar="YAW,PITCH,ROLL",
+        help="rotate the content by yaw (about +Y), pitch, roll in degrees",
+    )
+    p.add_argument(
+        "--convention",
+        type=registry_choice(CONVENTIONS),
+        metavar="CONVENTION",
+        help="pixel/orientation convention of the output file: " + ", ".join(CONVENTIONS.names()),
+    )
+    p.add_argument(
+        "--input-convention",
+        type=registry_choice(CONVENTIONS),
+        metavar="CONVENTION",
+        help="convention of the input (default: from its metadata)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing output")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import convert, load, save
+    from ..errors import UsageError
+
+    if args.size is not None and args.size < 1:
+        raise UsageError(f"--size must be ≥ 1, got {args.size}")
+    em = load(args.input, args.source, convention=args.input_convention)
+    out = convert(em, args.to, size=args.size, filter=args.filter, rotation=args.rotate)
+    save(
+        out,
+        args.output,
+        layout=args.layout,
+        convention=args.convention,
+        force=args.force,
+        input_paths=[args.input],
+    )
+    step = out.meta.get("provenance", ("",))[-1]
+    print(f"{args.output}: {step}", file=sys.stdout)
+    return 0

@@ -1,0 +1,119 @@
+"""``envmap demo``: the main job on an embedded default probe."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+HELP = (
+    "render a synthetic probe (sky + sun + coloured patches), convert it to every "
+    "projection and write the maps and a contact sheet to demo_out/"
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="demo_out", help="output folder (default %(default)s)")
+    p.add_argument(
+        "--size",
+        type=int,
+        default=256,
+        help="lat-long height of the rendered probe (default %(default)s)",
+    )
+    p.add_argument("--filter", default="area", help="conversion filter (default %(default)s)")
+
+
+def tonemap_tile(em, height: int):
+    """Tone-mapped 8-bit-ready sRGB tile of a map (cube shown as a horizontal cross)."""
+    import cv2
+    import numpy as np
+
+    from ..layouts import faces_to_image
+    from ..metrics import srgb_encode
+
+    px = em.pixels[..., :3]
+    if em.projection.name == "cubemap":
+        px = faces_to_image(px, "hcross")
+    img = srgb_encode(np.clip(px / (1.0 + px), 0.0, 1.0) * 1.6)  # Reinhard-ish preview
+    img = np.clip(img, 0, 1).astype(np.float32)
+    w = max(1, round(img.shape[1] * height / img.shape[0]))
+    return cv2.resize(img, (w, height), interpolation=cv2.INTER_AREA)
+
+
+def contact_sheet(maps: dict, height: int = 200):
+    """Tiles side by side in two rows with their names; float RGB in [0, 1]."""
+    import cv2
+    import numpy as np
+
+    tiles = []
+    for name, em in maps.items():
+        t = tonemap_tile(em, height)
+        label = np.zeros((28, t.shape[1], 3), np.uint8)
+        cv2.putText(
+            label, name, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA
+        )
+        tiles.append(np.concatenate([label.astype(np.float32) / 255.0, t], axis=0))
+    rows, row, width = [], [], 0
+    limit = sum(t.shape[1] for t in tiles) / 2
+    for t in tiles:
+        row.append(t)
+        width += t.shape[1]
+        if width >= limit and len(rows) == 0:
+            rows.append(row)
+            row, width = [], 0
+    if row:
+        rows.append(row)
+    gap = 8
+    widths = [sum(t.shape[1] for t in r) + gap * (len(r) - 1) for r in rows]
+    sheet = np.full((len(rows) * (tiles[0].shape[0] + gap) - gap, max(widths), 3), 0.08, np.float32)
+    y = 0
+    for r in rows:
+        x = 0
+        for t in r:
+            sheet[y : y + t.shape[0], x : x + t.shape[1]] = t
+            x += t.shape[1] + gap
+        y += tiles[0].shape[0] + gap
+    return sheet
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import probes_synth as ps
+
+    from .. import convert, projections, save
+    from ..errors import UsageError
+    from ..hdr.io import write_image
+    from ..metrics import flux_error, srgb_decode
+
+    if args.size < 8:
+        raise UsageError(f"--size must be ≥ 8, got {args.size}")
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, spp=4)
+    print(
+        f"rendered sky+sun+patches probe, lat-long {probe.shape} ({time.perf_counter() - t0:.2f} s)"
+    )
+    maps = {"latlong": probe}
+    for name in projections.names():
+        if name == "latlong":
+            continue
+        size = args.size if name != "cubemap" else args.size // 2
+        size += size % 2
+        t = time.perf_counter()
+        out = convert(probe, name, size=size, filter=args.filter)
+        back = convert(out, "latlong", size=args.size, filter="bilinear")
+        err = float(np.max(flux_error(back, probe)))
+        maps[name] = out
+        print(
+            f"  {name:16s} {str(list(out.shape)):16s} {1e3 * (time.perf_counter() - t):7.1f} ms"
+            f"   flux round trip {100 * err:.3f} %"
+        )
+    for name, em in maps.items():
+        path = os.path.join(args.out, f"probe_{name}.exr")
+        save(em, path, force=True, layout="hcross" if name == "cubemap" else None)
+    sheet = contact_sheet(maps)
+    sheet_path = os.path.join(args.out, "contact_sheet.png")
+    write_image(sheet_path, srgb_decode(sheet).astype(np.float32), force=True)
+    print(f"wrote {len(maps)} maps and {sheet_path} in {time.perf_counter() - t0:.2f} s")
+    return 0

@@ -1,0 +1,31 @@
+"""Shared fixtures: analytic probes rendered once per session."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+import probes_synth as ps
+from probes_synth import SkySunPatches
+
+#: smooth sky only (no sun, no patches): bilinear resampling error is tiny here, so
+#: any orientation or seam mistake shows up as a large error
+SMOOTH = SkySunPatches(sun_rgb=(0.0, 0.0, 0.0), sun_radius_deg=0.0, patches=())
+
+
+@functools.lru_cache(maxsize=64)
+def rendered(which: str, projection: str, size: int, spp: int = 8):
+    fn = {"probe": ps.DEFAULT_PROBE, "smooth": SMOOTH}[which]
+    return ps.render(fn, projection, size, spp=spp)
+
+
+@pytest.fixture(scope="session")
+def render_cached():
+    return rendered
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

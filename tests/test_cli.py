@@ -1,0 +1,234 @@
+"""The ``envmap`` CLI: commands, outputs, exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import envmap
+from envmap.cli import main
+
+
+@pytest.fixture(scope="module")
+def probe_file(tmp_path_factory):
+    from conftest import rendered
+
+    d = tmp_path_factory.mktemp("cli")
+    path = d / "probe.exr"
+    envmap.save(rendered("probe", "latlong", 64, 4), str(path))
+    return path
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_line_error(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert lines[0].startswith("envmap: error: ")
+    return lines[0]
+
+
+def test_help_lists_registries(capsys):
+    code, out, _ = run(["--help"], capsys)
+    assert code == 0
+    for name in envmap.projections.names() + envmap.FILTERS.names():
+        assert name in out
+    code, out, _ = run(["convert", "--help"], capsys)
+    assert code == 0
+    for name in envmap.projections.names() + envmap.FILTERS.names():
+        assert name in out
+    assert "hstrip" in out and "openexr" in out
+
+
+@pytest.mark.parametrize("ext", ["exr", "png", "hdr", "tif"])
+def test_layout_hstrip_writes_exactly_6n_by_n(probe_file, tmp_path, capsys, ext):
+    out = tmp_path / f"cube.{ext}"
+    code, stdout, err = run(
+        ["convert", probe_file, out, "--to", "cubemap", "--size", 16, "--layout", "hstrip"], capsys
+    )
+    assert code == 0, err
+    px, _ = envmap.hdr.io.read_image(str(out))
+    assert px.shape[:2] == (16, 96)
+    # texel-centre content equal to the API's conversion, face by face
+    api = envmap.convert(envmap.load(str(probe_file)), "cubemap", size=16)
+    ref = np.concatenate(list(api.pixels[..., :3]), axis=1)
+    # float formats exact; RGBE's shared exponent: ≤ 1 % of the pixel's largest channel;
+    # 8-bit sRGB: ≤ 0.02 absolute on [0, 1] (half a code step is ≤ 0.0078 after decoding)
+    tol = {"exr": 1e-6, "tif": 1e-6, "hdr": 0.01, "png": 0.02}[ext]
+    scale = np.maximum(np.abs(ref).max(axis=-1, keepdims=True), 1.0 if ext == "png" else 1e-3)
+    clipped = np.clip(ref, 0, 1) if ext == "png" else ref
+    assert np.max(np.abs(px[..., :3] - clipped) / scale) <= tol
+
+
+def test_convert_round_trip_and_info_json(probe_file, tmp_path, capsys):
+    cube = tmp_path / "cube.exr"
+    back = tmp_path / "back.exr"
+    assert (
+        run(["convert", probe_file, cube, "--to", "cubemap", "--layout", "hcross"], capsys)[0] == 0
+    )
+    assert run(["convert", cube, back, "--to", "latlong", "--size", 64], capsys)[0] == 0
+    code, out, _ = run(["info", back, "--json"], capsys)
+    assert code == 0
+    info = json.loads(out)
+    assert info["projection"] == "latlong" and info["shape"] == [64, 128]
+    assert abs(info["solid_angle_sum_over_4pi"] - 1) < 1e-9
+    src = envmap.load(str(probe_file))
+    assert np.allclose(info["flux"], src.flux()[:3], rtol=0.005)  # flux kept within 0.5 %
+    code, out, _ = run(["info", cube], capsys)
+    assert code == 0 and "cubemap" in out and "hcross" in out and "stops" in out
+
+
+def test_rotate_and_filter_options(probe_file, tmp_path, capsys):
+    out = tmp_path / "rot.exr"
+    code, _, err = run(
+        [
+            "convert",
+            probe_file,
+            out,
+            "--to",
+            "latlong",
+            "--size",
+            32,
+            "--rotate",
+            "90,0,0",
+            "--filter",
+            "nearest",
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    got = envmap.load(str(out))
+    want = envmap.convert(
+        envmap.load(str(probe_file)), "latlong", size=32, filter="nearest", rotation=(90, 0, 0)
+    )
+    assert np.array_equal(got.pixels, want.pixels)
+
+
+def test_missing_input_is_exit_1(tmp_path, capsys):
+    code, _, err = run(
+        ["convert", tmp_path / "nope.exr", tmp_path / "o.exr", "--to", "cubemap"], capsys
+    )
+    assert code == 1
+    assert "nope.exr" in one_line_error(err)
+    assert not (tmp_path / "o.exr").exists()
+
+
+@pytest.mark.parametrize("content", [b"", b"not an image at all", b"\x76\x2f\x31\x01garbage"])
+def test_bad_files_are_exit_1(tmp_path, capsys, content):
+    bad = tmp_path / "bad.exr"
+    bad.write_bytes(content)
+    code, _, err = run(["info", bad], capsys)
+    assert code == 1
+    assert "bad.exr" in one_line_error(err)
+
+
+def test_truncated_file_is_exit_1(probe_file, tmp_path, capsys):
+    data = probe_file.read_bytes()
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(data[: len(data) // 2])
+    code, _, err = run(["convert", cut, tmp_path / "o.exr", "--to", "cubemap"], capsys)
+    assert code == 1
+    assert "cut.exr" in one_line_error(err)
+    assert not (tmp_path / "o.exr").exists()
+
+
+def test_unknown_projection_is_exit_2(probe_file, tmp_path, capsys):
+    code, _, err = run(["convert", probe_file, tmp_path / "o.exr", "--to", "cubemp"], capsys)
+    assert code == 2
+    assert "did you mean 'cubemap'" in one_line_error(err)
+
+
+def test_square_image_needs_from(tmp_path, capsys):
+    sq = tmp_path / "square.exr"
+    envmap.hdr.io.write_image(str(sq), np.ones((16, 16, 3), np.float32))
+    code, _, err = run(["convert", sq, tmp_path / "o.exr", "--to", "latlong"], capsys)
+    assert code == 2
+    line = one_line_error(err)
+    assert "--from" in line and "mirror_ball" in line and "square.exr" in line
+    code, _, err = run(
+        [
+            "convert",
+            sq,
+            tmp_path / "o.exr",
+            "--to",
+            "latlong",
+            "--from",
+            "mirror_ball",
+            "--size",
+            8,
+        ],
+        capsys,
+    )
+    assert code == 0, err
+
+
+def test_wrong_aspect_for_stated_projection_is_exit_1(probe_file, tmp_path, capsys):
+    code, _, err = run(
+        ["convert", probe_file, tmp_path / "o.exr", "--to", "latlong", "--from", "mirror_ball"],
+        capsys,
+    )
+    assert code == 1
+    assert "probe.exr" in one_line_error(err)
+
+
+def test_existing_output_needs_force_and_input_is_never_overwritten(probe_file, tmp_path, capsys):
+    out = tmp_path / "o.exr"
+    out.write_bytes(b"keep me")
+    code, _, err = run(["convert", probe_file, out, "--to", "cubemap", "--size", 8], capsys)
+    assert code != 0 and "--force" in one_line_error(err)
+    assert out.read_bytes() == b"keep me"
+    assert (
+        run(["convert", probe_file, out, "--to", "cubemap", "--size", 8, "--force"], capsys)[0] == 0
+    )
+    before = probe_file.read_bytes()
+    code, _, err = run(["convert", probe_file, probe_file, "--to", "latlong", "--force"], capsys)
+    assert code != 0 and "probe.exr" in one_line_error(err)
+    assert probe_file.read_bytes() == before
+    assert sorted(os.listdir(probe_file.parent)) == ["probe.exr"]  # no temp files left
+
+
+def test_bad_size_is_exit_2(probe_file, tmp_path, capsys):
+    code, _, err = run(
+        ["convert", probe_file, tmp_path / "o.exr", "--to", "cubemap", "--size", "0"], capsys
+    )
+    assert code == 2
+    one_line_error(err)
+
+
+def test_console_entry_point(tmp_path):
+    """``python -m envmap`` runs the same CLI (the console script calls it too)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "envmap", "--help"], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0 and "convert" in r.stdout
+    r = subprocess.run(
+        [sys.executable, "-m", "envmap", "info", str(tmp_path / "x.exr")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "x.exr" in r.stderr
+
+
+def test_demo_writes_every_projection_and_a_contact_sheet(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code, stdout, err = run(["demo", "--out", out, "--size", 32], capsys)
+    assert code == 0, err
+    names = sorted(os.listdir(out))
+    assert "contact_sheet.png" in names
+    for p in envmap.projections.names():
+        assert f"probe_{p}.exr" in names
+        em = envmap.load(str(out / f"probe_{p}.exr"))
+        assert em.projection.name == p
+    # rerunning the demo overwrites its own outputs
+    assert run(["demo", "--out", out, "--size", 32], capsys)[0] == 0
