@@ -1,0 +1,240 @@
+"""Codecs: the functions that read and write one image file.
+
+* OpenImageIO reads every format but PFM, and writes TIFF, Radiance HDR, PNG and JPEG.
+* EXR is written with the OpenEXR package so that every attribute, ``oiio:updirection``
+  included, reaches the file.
+* PFM has a small exact codec of its own because OIIO 3.2's PFM reader does not flip
+  rows.
+* 8/16-bit formats are sRGB: decoded to linear on read, encoded, clipped and quantised on
+  write; an alpha channel (2 or 4 channels) is kept linear and stored as given (never
+  premultiplied or divided).
+
+A reader is ``reader(path, max_pixels) -> (pixels, attrs)``; a writer is
+``writer(path, stored_pixels, attrs, sample_type)`` and writes one file at ``path``, which
+already exists and is empty (:mod:`envmap.hdr.atomic` gives it a temporary path).  The
+formats that use them are in :mod:`envmap.hdr.formats`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputFileError
+from .atomic import _one_line
+
+if TYPE_CHECKING:
+    from .formats import SampleType
+
+
+def _oiio():
+    import OpenImageIO as oiio  # leaf dependency
+
+    return oiio
+
+
+# -------------------------------------------------------------------------------------
+# sRGB for integer formats
+# -------------------------------------------------------------------------------------
+def _alpha_index(c: int) -> int | None:
+    return {2: 1, 4: 3}.get(c)
+
+
+def _encode_ldr(px: NDArray, st: SampleType) -> NDArray:
+    """Linear float → sRGB-encoded, clipped, quantised integers (alpha stays linear)."""
+    from ..metrics import srgb_encode
+
+    x = np.nan_to_num(np.asarray(px, dtype=np.float64), nan=0.0, posinf=1.0, neginf=0.0)
+    x = np.clip(x, 0.0, 1.0)
+    a = _alpha_index(x.shape[-1])
+    colour = [i for i in range(x.shape[-1]) if i != a]
+    x[..., colour] = srgb_encode(x[..., colour])
+    return np.round(np.clip(x, 0.0, 1.0) * st.max_code).astype(st.numpy)
+
+
+def _decode_ldr(px: NDArray[np.float32], alpha: int | None) -> NDArray[np.float32]:
+    from ..metrics import srgb_decode
+
+    out = np.asarray(px, dtype=np.float64)
+    colour = [i for i in range(out.shape[-1]) if i != alpha]
+    out[..., colour] = srgb_decode(out[..., colour])
+    return out.astype(np.float32)
+
+
+# -------------------------------------------------------------------------------------
+# Readers
+# -------------------------------------------------------------------------------------
+def _check_size(path: str, w: int, h: int, max_pixels: int) -> None:
+    if w * h > max_pixels:
+        raise InputFileError(
+            f"{path}: a {w}x{h} image has {w * h} pixels, more than max_pixels={max_pixels}"
+        )
+
+
+def _read_oiio(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    oiio = _oiio()
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)  # channels as stored, no premultiplying
+    inp = oiio.ImageInput.open(path, config)
+    if inp is None:
+        raise InputFileError(f"{path}: cannot read: {_one_line(oiio.geterror())}")
+    try:
+        spec = inp.spec()
+        w, h, c = spec.width, spec.height, spec.nchannels
+        _check_size(path, w, h * max(spec.depth, 1), max_pixels)
+        if spec.depth > 1:
+            raise InputFileError(f"{path}: volume images (depth {spec.depth}) are not supported")
+        data = inp.read_image("float")
+        err = inp.geterror()
+        if data is None or err:
+            raise InputFileError(f"{path}: cannot read pixels: {_one_line(err)}")
+        attrs = {a.name: a.value for a in spec.extra_attribs}
+        integer = spec.format.basetype not in (
+            oiio.BASETYPE.FLOAT,
+            oiio.BASETYPE.HALF,
+            oiio.BASETYPE.DOUBLE,
+        )
+        alpha = spec.alpha_channel if spec.alpha_channel >= 0 else None
+    finally:
+        inp.close()
+    px = np.asarray(data, dtype=np.float32).reshape(h, w, c)
+    cs = str(attrs.get("oiio:ColorSpace", "")).lower()
+    if integer and not (cs.startswith("lin") or "linear" in cs):
+        px = _decode_ldr(px, alpha)
+    return px, attrs
+
+
+def _read_pfm(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    """Portable float map: ``PF`` (3 channels) / ``Pf`` (1), rows bottom → top, the sign
+    of the scale gives the byte order (negative: little-endian)."""
+    with open(path, "rb") as f:
+        head = f.read(512)
+        tokens, pos = [], 0
+        while len(tokens) < 4:
+            while pos < len(head) and head[pos : pos + 1].isspace():
+                pos += 1
+            start = pos
+            while pos < len(head) and not head[pos : pos + 1].isspace():
+                pos += 1
+            if start == pos:
+                raise InputFileError(f"{path}: not a PFM file (incomplete header)")
+            tokens.append(head[start:pos])
+        magic = tokens[0]
+        if magic not in (b"PF", b"Pf"):
+            raise InputFileError(f"{path}: not a PFM file (magic {magic[:8]!r})")
+        try:
+            w, h, scale = int(tokens[1]), int(tokens[2]), float(tokens[3])
+        except ValueError:
+            raise InputFileError(f"{path}: not a PFM file (bad header)") from None
+        if w < 1 or h < 1 or scale == 0.0 or not np.isfinite(scale):
+            raise InputFileError(f"{path}: not a PFM file (size {w}x{h}, scale {scale})")
+        _check_size(path, w, h, max_pixels)
+        c = 3 if magic == b"PF" else 1
+        f.seek(pos + 1)  # exactly one whitespace character ends the header
+        need = w * h * c * 4
+        raw = f.read(need)
+    if len(raw) < need:
+        raise InputFileError(
+            f"{path}: truncated PFM: {len(raw)} of {need} bytes of pixel data present"
+        )
+    px = np.frombuffer(raw, dtype="<f4" if scale < 0 else ">f4").reshape(h, w, c)
+    return np.ascontiguousarray(px[::-1], dtype=np.float32), {}
+
+
+# -------------------------------------------------------------------------------------
+# Writers (each writes one file at ``path``, which already exists and is empty)
+# -------------------------------------------------------------------------------------
+def _oiio_attribute(spec: Any, name: str, value: Any) -> None:
+    oiio = _oiio()
+    if isinstance(value, (tuple, list, np.ndarray)):
+        vals = tuple(float(x) for x in np.asarray(value).ravel())
+        spec.attribute(name, oiio.TypeDesc(f"float[{len(vals)}]"), vals)
+    elif isinstance(value, (bool, np.bool_, int, np.integer)):
+        spec.attribute(name, int(value))
+    elif isinstance(value, (float, np.floating)):
+        spec.attribute(name, float(value))
+    else:
+        spec.attribute(name, str(value))
+
+
+def _write_oiio(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
+    oiio = _oiio()
+    h, w, c = px.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.TypeDesc(st.oiio))
+    spec.attribute("oiio:UnassociatedAlpha", 1)  # store the channels as given
+    for k, v in attrs.items():
+        _oiio_attribute(spec, k, v)
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        raise RuntimeError(_one_line(oiio.geterror()))
+    try:
+        ok = out.open(path, spec) and out.write_image(np.ascontiguousarray(px))
+        err = out.geterror()
+        ok = out.close() and ok
+        err = err or out.geterror()
+        if not ok:
+            raise RuntimeError(_one_line(err or oiio.geterror() or "OpenImageIO write failed"))
+    finally:
+        del out  # OIIO flushes some files only when the output object is destroyed
+
+
+def _exr_channels(px: NDArray) -> dict[str, NDArray]:
+    c = px.shape[-1]
+    named = {1: "Y", 2: "YA", 3: "RGB", 4: "RGBA"}.get(c)
+    if named is not None:
+        return {name: np.ascontiguousarray(px[..., i]) for i, name in enumerate(named)}
+    names = ["R", "G", "B", "A"] + [f"c{i:02d}" for i in range(4, c)]
+    return {name: np.ascontiguousarray(px[..., i]) for i, name in enumerate(names)}
+
+
+#: OpenEXR header keys the writer owns (never taken from attributes)
+_EXR_OWN = {
+    "channels",
+    "compression",
+    "dataWindow",
+    "displayWindow",
+    "lineOrder",
+    "type",
+    "pixelAspectRatio",
+    "screenWindowCenter",
+    "screenWindowWidth",
+    "tiles",
+}
+
+
+def _write_exr(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
+    """OpenEXR through the OpenEXR package (ZIP, scanlines); ``textureformat`` becomes
+    OpenEXR's typed ``envmap`` attribute, like OIIO's own EXR writer does."""
+    import OpenEXR
+
+    envmaps = {
+        "LatLong Environment": OpenEXR.ENVMAP_LATLONG,
+        "CubeFace Environment": OpenEXR.ENVMAP_CUBE,
+    }
+    header: dict[str, Any] = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for k, v in attrs.items():
+        if k in _EXR_OWN:
+            continue
+        if k == "textureformat":
+            if v in envmaps:
+                header["envmap"] = envmaps[v]
+        elif isinstance(v, (tuple, list, np.ndarray)):
+            header[k] = np.asarray(v, dtype=np.float32).ravel()
+        elif isinstance(v, (bool, np.bool_, int, np.integer)):
+            header[k] = int(v)
+        elif isinstance(v, (float, np.floating)):
+            header[k] = float(v)
+        else:
+            header[k] = str(v)
+    with OpenEXR.File(header, _exr_channels(px)) as f:
+        f.write(path)
+
+
+def _write_pfm(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
+    h, w, c = px.shape
+    head = f"{'PF' if c == 3 else 'Pf'}\n{w} {h}\n-1.0\n".encode("ascii")
+    with open(path, "wb") as f:
+        f.write(head)
+        f.write(np.ascontiguousarray(px[::-1], dtype="<f4").tobytes())
