@@ -92,7 +92,7 @@ class EnvMap:
         v = self._derived.get(key)
         if v is None:
             v = make()
-            if len(self._derived) >= 4:
+            if len(self._derived) >= 12:
                 self._derived.pop(next(iter(self._derived)))
             self._derived[key] = v
         return v

@@ -20,15 +20,21 @@ UP = np.array([0.0, 1.0, 0.0])
 def normalize(v: ArrayLike) -> NDArray[np.floating]:
     """Unit vectors along ``v`` ``(..., 3)``; zero or non-finite inputs give NaN.
 
+    Any finite non-zero vector normalises, however large or small its components.
+
     The dtype is kept for float32/float64 input (others become float64).
     """
     v = np.asarray(v)
     if not np.issubdtype(v.dtype, np.floating):
         v = v.astype(np.float64)
-    n = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # divide by the largest |component| first, so that finite vectors whose squared
+    # norm would over- or underflow (1e200, 1e-200) still normalise
+    m = np.max(np.abs(v), axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        v = v / m
+        n = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
         out = v / n
-    bad = ~(np.isfinite(n) & (n > 0))
+    bad = ~(np.isfinite(n) & (n > 0) & np.isfinite(m))
     if np.any(bad):
         out = np.where(bad, np.nan, out)
     return out
@@ -110,7 +116,8 @@ def as_rotation(rotation: object) -> NDArray[np.float64] | None:
             m = yaw_pitch_roll(*arr.tolist())
         else:
             raise UsageError(
-                f"rotation must be a 3×3 matrix or (yaw, pitch, roll) degrees, got shape {arr.shape}"
+                "rotation must be a 3×3 matrix or (yaw, pitch, roll) degrees, "
+                f"got shape {arr.shape}"
             )
     if not np.all(np.isfinite(m)):
         raise UsageError("rotation matrix has non-finite entries")

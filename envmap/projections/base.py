@@ -41,6 +41,12 @@ def as_float(x: ArrayLike) -> NDArray[np.floating]:
     return a
 
 
+def unit_dirs(dirs: ArrayLike) -> NDArray[np.floating]:
+    """:func:`~envmap.geometry.normalize` of a float32/float64 copy of ``dirs``: zero or
+    non-finite vectors give NaN (CONVENTIONS §0)."""
+    return normalize(as_float(dirs))
+
+
 def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
     """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), CONVENTIONS §0."""
     return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
@@ -125,7 +131,7 @@ class Projection(ABC):
         Directions are normalised first; zero or non-finite directions give NaN.
         Total on the sphere: every unit direction maps into the valid domain.
         """
-        return self._dir_to_uv(normalize(as_float(dirs)))
+        return self._dir_to_uv(unit_dirs(dirs))
 
     @abstractmethod
     def uv_density(self, uv: ArrayLike) -> NDArray[np.floating]:
@@ -190,6 +196,18 @@ class Projection(ABC):
         h, w = shape
         jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
         return self._wrap_index(shape, ii, jj)
+
+    def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
+        """Refined wrap rule: each atlas texel as a weighted sum of source texels.
+
+        Returns ``(index, weight)`` of shape ``atlas_shape + (K,)``.  The default is the
+        one-tap form of :meth:`atlas_index`; projections whose seams do not map texel
+        centres onto texel centres (cube edges, the paraboloid rim) interpolate the
+        far side at the exact extended position, so a bilinear footprint that straddles
+        the seam is as accurate as one inside the image.
+        """
+        idx = self.atlas_index(shape, pad)
+        return idx[..., None], np.ones(idx.shape + (1,), dtype=np.float32)
 
     def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
         """Flat source index for (possibly out-of-range) texel indices; default clamp."""
@@ -270,7 +288,12 @@ def rect_disk_area(
 ) -> NDArray[np.float64]:
     """Exact area of ``[a0, a1] × [b0, b1] ∩ {a² + b² ≤ rmax²}`` (inclusion–exclusion)."""
     f = _quarter_disk_area
-    return f(a1, b1, rmax) - f(a0, b1, rmax) - f(a1, b0, rmax) + f(a0, b0, rmax)
+    area = f(a1, b1, rmax) - f(a0, b1, rmax) - f(a1, b0, rmax) + f(a0, b0, rmax)
+    # the four O(1) terms cancel only to ±1e-15: a rectangle that misses the disk has
+    # area 0 exactly, and no area is negative
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
 
 
 def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -309,9 +332,9 @@ def integrate_over_disk_texels(
     if idx[0].size:
         A0, A1, B0, B1 = a0[idx], a1[idx], b0[idx], b1[idx]
         acc = np.zeros(A0.shape)
-        for xa, wa in zip(x, w):
+        for xa, wa in zip(x, w, strict=True):
             aa = A0 + (A1 - A0) * xa
-            for xb, wb in zip(x, w):
+            for xb, wb in zip(x, w, strict=True):
                 bb = B0 + (B1 - B0) * xb
                 acc += wa * wb * density(aa, bb)
         out[idx] = acc * (A1 - A0) * (B1 - B0)
@@ -335,18 +358,38 @@ def integrate_over_disk_texels(
         acc = np.zeros(A0.shape)
         for p in range(brk.shape[-1] - 1):
             s0, s1 = brk[..., p], brk[..., p + 1]
-            for xa, wa in zip(ar, wr * jac):
+            for xa, wa in zip(ar, wr * jac, strict=True):
                 aa = s0 + (s1 - s0) * xa
                 h = np.sqrt(np.maximum(rmax * rmax - aa * aa, 0.0))
                 blo = np.maximum(B0, -h)
                 bhi = np.minimum(B1, h)
                 length = np.maximum(bhi - blo, 0.0)
                 inner = np.zeros(A0.shape)
-                for xb, wb in zip(ar, wr * jac):
+                for xb, wb in zip(ar, wr * jac, strict=True):
                     inner += wb * density(aa, blo + length * xb)
                 acc += wa * inner * length * (s1 - s0)
         out[idx] = acc
     return out
+
+
+def bilinear_taps(
+    x: NDArray, y: NDArray, w: int, h: int, base: NDArray | int = 0
+) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+    """Four-tap bilinear ``(index, weight)`` ``(..., 4)`` at continuous texel
+    coordinates ``x, y`` (integer = texel centre) of a ``h × w`` grid whose flat indices
+    start at ``base``; coordinates are clamped to the grid."""
+    x = np.clip(x, 0.0, w - 1.0)
+    y = np.clip(y, 0.0, h - 1.0)
+    i0 = np.minimum(np.floor(x).astype(np.int64), w - 1)
+    j0 = np.minimum(np.floor(y).astype(np.int64), h - 1)
+    fx, fy = x - i0, y - j0
+    i1 = np.minimum(i0 + 1, w - 1)
+    j1 = np.minimum(j0 + 1, h - 1)
+    idx = np.stack([j0 * w + i0, j0 * w + i1, j1 * w + i0, j1 * w + i1], axis=-1) + np.asarray(
+        base
+    )[..., None]
+    wt = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=-1)
+    return idx.astype(np.int64), wt.astype(np.float32)
 
 
 def disk_fill_index(valid: NDArray[np.bool_]) -> NDArray[np.int64]:

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import UsageError
-from .base import Projection, Shape, as_float, texel_centres
+from .base import Projection, Shape, as_float, bilinear_taps, texel_centres, unit_dirs
 
 # d = M_f @ (α, β, 1) for face f  (α = 2s − 1 right, β = 2t − 1 down)
 FACE_FROM_AB = np.array(
@@ -138,9 +138,7 @@ class CubeMap(Projection):
 
     def dir_to_face_st(self, dirs: ArrayLike):
         """``(face, s, t)`` of directions ``(..., 3)`` (normalised first)."""
-        from ..geometry import normalize
-
-        return dir_to_face_st(normalize(as_float(dirs)))
+        return dir_to_face_st(unit_dirs(dirs))
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
         uv = as_float(uv)
@@ -222,6 +220,29 @@ class CubeMap(Projection):
             out[r * m : (r + 1) * m, c * m : (c + 1) * m] = np.where(inside_i & inside_j, own, idx)
         return out
 
+    def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
+        """Pad texels interpolate the neighbouring face bilinearly at the direction of
+        the extended face plane (exact position, unlike the topological neighbour,
+        which is up to half a texel off along the edge)."""
+        n = shape[1]
+        m = n + 2 * pad
+        k = np.arange(-pad, n + pad)
+        jj, ii = np.meshgrid(k, k, indexing="ij")
+        inside = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n)
+        idx = np.empty(self.atlas_shape(shape, pad) + (4,), dtype=np.int64)
+        wt = np.empty(self.atlas_shape(shape, pad) + (4,), dtype=np.float32)
+        for f in range(6):
+            d = face_st_to_dir(np.full(ii.shape, f), (ii + 0.5) / n, (jj + 0.5) / n)
+            g, s2, t2 = dir_to_face_st(d)
+            ti, tw = bilinear_taps(s2 * n - 0.5, t2 * n - 0.5, n, n, g * n * n)
+            own = f * n * n + np.clip(jj, 0, n - 1) * n + np.clip(ii, 0, n - 1)
+            ti = np.where(inside[..., None], np.stack([own] + [own] * 3, -1), ti)
+            tw = np.where(inside[..., None], np.array([1, 0, 0, 0], np.float32), tw)
+            r, c = divmod(f, 3)
+            idx[r * m : (r + 1) * m, c * m : (c + 1) * m] = ti
+            wt[r * m : (r + 1) * m, c * m : (c + 1) * m] = tw
+        return idx, wt
+
     def uv_to_atlas_xy(self, uv: NDArray, shape: Shape, pad: int) -> NDArray:
         u6 = uv[..., 0] * 6.0
         f = np.clip(np.nan_to_num(np.floor(u6)), 0, 5)
@@ -244,11 +265,9 @@ class CubeMap(Projection):
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
     ) -> NDArray:
-        from ..geometry import normalize
-
         d = as_float(dirs)
         if not trusted:
-            d = normalize(d)
+            d = unit_dirs(d)
         f, s, t = dir_to_face_st_fast(d)
         return self._face_xy(f, s, t, shape, pad)
 

@@ -53,10 +53,6 @@ class _Disk(Projection):
         jj, ii = np.divmod(near, m)
         return ((jj - pad) * n + (ii - pad)).astype(np.int64)
 
-    def _rim_dir_fix(self, a: NDArray, b: NDArray, z: NDArray) -> tuple:
-        rho = np.sqrt(a * a + b * b)
-        return rho
-
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """``(cos φ, sin φ, θ)`` of directions about F, with the ``x = y = 0`` rule of
@@ -113,7 +109,6 @@ class MirrorBall(_Disk):
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         n = shape[0]
         ea, eb = disk_texel_edges(n)
-        a0, a1 = np.meshgrid(ea[:-1], ea[1:])[0], np.meshgrid(ea[1:], ea[1:])[0]
         b1 = np.repeat(eb[:-1][:, None], n, axis=1)
         b0 = np.repeat(eb[1:][:, None], n, axis=1)
         a0 = np.broadcast_to(ea[:-1][None, :], (n, n))

@@ -15,6 +15,7 @@ from .base import (
     Projection,
     Shape,
     as_float,
+    bilinear_taps,
     disk_fill_index,
     disk_texel_edges,
     integrate_over_disk_texels,
@@ -82,6 +83,38 @@ class DualParaboloid(Projection):
         rim = integrate_over_disk_texels(n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2)
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
+
+    def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
+        """Texels outside a disk interpolate the other half bilinearly (over its valid
+        texels only) at the direction of the extended paraboloid."""
+        h, w = shape
+        ha, wa = h + 2 * pad, w + 2 * pad
+        ii = np.arange(-pad, w + pad)[None, :] + np.zeros((ha, 1), dtype=np.int64)
+        jj = np.arange(-pad, h + pad)[:, None] + np.zeros((1, wa), dtype=np.int64)
+        u = (ii + 0.5) / w
+        v = (jj + 0.5) / h
+        back = u >= 0.5
+        up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
+        a = 2.0 * up - 1.0
+        b = 1.0 - 2.0 * v
+        r2 = a * a + b * b
+        sgn = np.where(back, -1.0, 1.0)
+        d = np.stack([sgn * 2.0 * a, 2.0 * b, sgn * (1.0 - r2)], axis=-1) / (1.0 + r2)[..., None]
+        uv2 = self._dir_to_uv(d)
+        idx, wt = bilinear_taps(uv2[..., 0] * w - 0.5, uv2[..., 1] * h - 0.5, w, h)
+        valid = self.valid_mask(shape).ravel()
+        wt = np.where(valid[idx], wt, 0.0).astype(np.float32)
+        tot = wt.sum(-1, keepdims=True)
+        nearest = self.atlas_index(shape, pad)
+        no_valid = tot[..., 0] <= 0
+        wt = np.where(no_valid[..., None], np.array([1, 0, 0, 0], np.float32), wt / np.where(
+            tot > 0, tot, 1.0))
+        idx = np.where(no_valid[..., None], nearest[..., None], idx)
+        inside = (r2 <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
+        own = jj * w + ii
+        idx = np.where(inside[..., None], own[..., None], idx)
+        wt = np.where(inside[..., None], np.array([1, 0, 0, 0], np.float32), wt)
+        return idx.astype(np.int64), wt.astype(np.float32)
 
     def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
         """Wrap rule: the rim is a seam between the halves.  Texels outside a disk read

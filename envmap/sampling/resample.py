@@ -273,6 +273,17 @@ def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
     return em.derived(("atlas", pad), lambda: build_atlas(em.pixels, em.projection, pad))
 
 
+def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]:
+    """Padded atlas of mip level ``level`` of ``em`` (pyramid and atlases cached on the
+    immutable map, so repeated conversions of one source pay for them once)."""
+    if level == 0:
+        return source_atlas(em, pad)
+    pyramid = em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+    return em.derived(
+        ("mip_atlas", level, pad), lambda: build_atlas(pyramid[level], em.projection, pad)
+    )
+
+
 def _levels_needed(src: Projection, src_shape: Shape) -> int:
     n = 1
     h, w = src_shape[-2:]
@@ -295,15 +306,14 @@ def _footprint_resample(
         src, src_shape, dst, dst_shape, m, max_samples, _levels_needed(src, src_shape), filt.pad
     )
     top = max((lev for lev, _, _ in terms), default=0)
-    pyramid = mip_pyramid(em.pixels, src, top + 1)
     atlases: dict[int, NDArray] = {}
     out = np.zeros(norm.shape + (em.channels,), dtype=np.float32)
     for lev, xy, wt in terms:
         if lev not in atlases:
-            atlases[lev] = (
-                source_atlas(em, filt.pad) if lev == 0 else build_atlas(pyramid[lev], src, filt.pad)
-            )
-        out += wt[..., None] * remap(atlases[lev], xy, filt.interpolation)
+            atlases[lev] = mip_atlas(em, lev, top, filt.pad)
+        res = remap(atlases[lev], xy, filt.interpolation)
+        np.multiply(res, wt[..., None], out=res)
+        out += res
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where(norm[..., None] > 0, out / norm[..., None], 0.0).astype(np.float32)
     return out, k
