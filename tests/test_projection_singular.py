@@ -633,14 +633,27 @@ def _wrap_shapes(proj):
     return allowed_shapes(proj, (4, 8, 16, 33))
 
 
+def _readable(proj, shape):
+    """Atlas texels a kernel of radius PAD around a point of the valid domain can touch:
+    all of them, except for the mirror ball / angular map, whose atlas is only filled
+    out to PAD + 1 texels beyond the rim (farther texels are never read)."""
+    ash = tuple(proj.atlas_shape(shape, PAD))
+    if proj.name not in ("mirror_ball", "angular"):
+        return np.ones(ash, dtype=bool)
+    n = shape[0]
+    aj, ai = np.meshgrid(np.arange(ash[0]) - PAD, np.arange(ash[1]) - PAD, indexing="ij")
+    return np.hypot(ai - (n - 1) / 2, aj - (n - 1) / 2) <= n / 2 + PAD + 1
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_atlas_index_reads_valid_texels(name):
     proj = projections.get(name)
     for shape in _wrap_shapes(proj):
         idx = proj.atlas_index(shape, PAD)
+        rd = _readable(proj, shape)
         assert idx.shape == tuple(proj.atlas_shape(shape, PAD)) and idx.dtype == np.int64
-        assert (idx >= 0).all() and (idx < np.prod(shape)).all()  # every pad has data
-        assert proj.valid_mask(shape).ravel()[idx].all()
+        assert (idx[rd] >= 0).all() and (idx < np.prod(shape)).all()  # every pad has data
+        assert proj.valid_mask(shape).ravel()[idx[rd]].all()
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -754,20 +767,29 @@ def test_latlong_odd_width_clamps_rows():
 
 @pytest.mark.parametrize("name", ["mirror_ball", "angular"])
 def test_disk_outside_texels_read_the_nearest_valid_texel(name):
-    """No filtering across the rim: texels outside the disk (and pads) read the valid
-    texel nearest in the image (brute force; ties allowed)."""
+    """No filtering across the rim: texels outside the disk (and pads) that a kernel of
+    radius PAD around any point of the disk can touch — those within PAD + 1 texels of
+    the rim — read the valid texel nearest in the image (brute force; ties allowed).
+    Texels farther out are never read by a sampler; they must not read anything."""
     proj = projections.get(name)
-    for n in (8, 9, 16):
-        idx = proj.atlas_index((n, n), PAD)
+    for n in (8, 9, 16, 64):
+        idx, wt = proj.atlas_taps((n, n), PAD)
+        heavy = np.take_along_axis(idx, wt.argmax(-1)[..., None], -1)[..., 0]
         valid = proj.valid_mask((n, n))
         vj, vi = np.nonzero(valid)
         m = n + 2 * PAD
         aj, ai = np.meshgrid(np.arange(m) - PAD, np.arange(m) - PAD, indexing="ij")
         d2 = (aj[..., None] - vj) ** 2 + (ai[..., None] - vi) ** 2
         best = d2.min(-1)
-        rj, ri = np.divmod(idx, n)
-        assert valid[rj, ri].all()
-        assert np.array_equal((aj - rj) ** 2 + (ai - ri) ** 2, best)
+        c = (n - 1) / 2
+        band = np.hypot(ai - c, aj - c) <= n / 2 + PAD + 1
+        rj, ri = np.divmod(heavy, n)
+        assert valid[rj, ri][band].all()
+        assert np.array_equal(((aj - rj) ** 2 + (ai - ri) ** 2)[band], best[band])
+        # beyond the band: no weight (reads 0), or a verbatim copy of the image texel
+        far = ~band & (wt.max(-1) > 0)
+        inside = (ai >= 0) & (ai < n) & (aj >= 0) & (aj < n)
+        assert np.all(inside[far])
 
 
 # Nearest atlas texel of a direction → the source texel it reads, in local spacings.
@@ -859,9 +881,11 @@ def test_atlas_taps(name):
         assert idx.shape[:2] == ash and wt.shape == idx.shape
         d, valid = proj.texel_dirs(shape)
         d, valid = d.reshape(-1, 3), valid.ravel()
-        assert (idx >= 0).all() and (idx < valid.size).all()
-        assert (wt >= 0).all() and np.abs(wt.sum(-1) - 1).max() <= 1e-6  # float32 weights
-        assert valid[idx[wt > 0]].all()  # only valid texels carry weight
+        rd = _readable(proj, shape)
+        assert (idx[rd] >= 0).all() and (idx < valid.size).all()
+        assert (wt >= 0).all() and np.abs(wt[rd].sum(-1) - 1).max() <= 1e-6  # float32 weights
+        idx = np.where(rd[..., None], idx, np.maximum(idx, 0))  # unread texels: any index
+        assert valid[idx[(wt > 0) & rd[..., None]]].all()  # only valid texels carry weight
         # verbatim part: a valid image texel is its own single tap
         own = np.arange(valid.size).reshape(shape)
         for src, dst in proj.atlas_blocks(shape, PAD):

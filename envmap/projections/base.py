@@ -8,7 +8,7 @@ projection has one 2-D parameter space.
 
 Besides the maps, each projection knows its valid region, its exact texel solid angles
 and its *wrap rule*, expressed as an index map from a padded "atlas" of the image to
-source texels (:meth:`Projection.atlas_index`).  Samplers read from that atlas, so
+source texels (:meth:`Projection.atlas_fixups`).  Samplers read from that atlas, so
 bilinear/bicubic footprints that cross a seam read the right neighbours without any
 per-projection code in the sampler.
 """
@@ -101,8 +101,7 @@ class Projection(ABC):
         shape = tuple(int(s) for s in shape)
         if len(shape) != self.image_ndim or min(shape) < 1:
             raise UsageError(
-                f"{self.name}: image shape {shape} is not a non-empty "
-                f"{self.image_ndim}-axis shape"
+                f"{self.name}: image shape {shape} is not a non-empty {self.image_ndim}-axis shape"
             )
         want = self.shape(self.size_of(shape))
         if shape != want:
@@ -187,27 +186,68 @@ class Projection(ABC):
         h, w = shape
         return [((slice(None), slice(None)), (slice(pad, pad + h), slice(pad, pad + w)))]
 
-    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
-        """Flat source-texel index for every atlas texel (−1: no data, reads 0).
+    def atlas_fixups(
+        self, shape: Shape, pad: int
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float32]]:
+        """The wrap rule, for the atlas texels not copied verbatim by :meth:`atlas_blocks`.
 
-        Implements the projection's wrap rule: the atlas is the image surrounded by
-        ``pad`` texels taken from across each seam.
+        Returns ``(dst, index, weight)``: flat atlas positions ``(n,)`` and, for each, the
+        flat source texels ``(n, K)`` and weights ``(n, K)`` it is made of (index −1
+        reads 0).  Only the padding (and, for disks, the texels outside the disk) is
+        evaluated, so building a plan costs O(perimeter), not O(image).
         """
+        ii, jj = self._fixup_texels(shape, pad)
+        idx, wt = self._fixup_taps(shape, pad, ii, jj)
+        wa = self.atlas_shape(shape, pad)[1]
+        dst = (jj + pad) * wa + (ii + pad)
+        return dst.astype(np.int64), idx.astype(np.int64), wt.astype(np.float32)
+
+    def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
+        """Texel indices (possibly out of range) of the atlas texels to fix: the ring of
+        ``pad`` texels around a single image."""
         h, w = shape
         jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
-        return self._wrap_index(shape, ii, jj)
+        ring = (ii < 0) | (ii >= w) | (jj < 0) | (jj >= h)
+        return ii[ring], jj[ring]
+
+    def _fixup_taps(
+        self, shape: Shape, pad: int, ii: NDArray, jj: NDArray
+    ) -> tuple[NDArray, NDArray]:
+        """Taps of texels ``(ii, jj)`` (one tap from :meth:`_wrap_index` by default)."""
+        idx = self._wrap_index(shape, ii, jj)
+        return idx[:, None], np.ones(idx.shape + (1,), dtype=np.float32)
 
     def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
-        """Refined wrap rule: each atlas texel as a weighted sum of source texels.
+        """The wrap rule on the whole atlas: ``(index, weight)`` ``atlas_shape + (K,)``.
 
-        Returns ``(index, weight)`` of shape ``atlas_shape + (K,)``.  The default is the
-        one-tap form of :meth:`atlas_index`; projections whose seams do not map texel
-        centres onto texel centres (cube edges, the paraboloid rim) interpolate the
-        far side at the exact extended position, so a bilinear footprint that straddles
-        the seam is as accurate as one inside the image.
+        Texels copied verbatim have one tap of weight 1 on themselves; the others come
+        from :meth:`atlas_fixups`.  Projections whose seams do not map texel centres
+        onto texel centres (cube edges, the paraboloid rim) interpolate the far side at
+        the exact extended position, so a bilinear footprint straddling the seam is as
+        accurate as one inside the image.
         """
-        idx = self.atlas_index(shape, pad)
-        return idx[..., None], np.ones(idx.shape + (1,), dtype=np.float32)
+        ash = self.atlas_shape(shape, pad)
+        dst, fidx, fw = self.atlas_fixups(shape, pad)
+        k = fidx.shape[1] if fidx.ndim == 2 else 1
+        idx = np.full((ash[0] * ash[1], k), -1, dtype=np.int64)
+        wt = np.zeros((ash[0] * ash[1], k), dtype=np.float32)
+        ident = np.full(ash, -1, dtype=np.int64)
+        src_index = np.arange(int(np.prod(shape)), dtype=np.int64).reshape(shape)
+        for src_sl, dst_sl in self.atlas_blocks(shape, pad):
+            ident[dst_sl] = src_index[src_sl]
+        own = ident.ravel() >= 0
+        idx[own] = ident.ravel()[own][:, None]  # unused taps repeat the texel, weight 0
+        wt[own, 0] = 1.0
+        idx[dst] = fidx
+        wt[dst] = fw
+        return idx.reshape(ash + (k,)), wt.reshape(ash + (k,))
+
+    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
+        """Flat source-texel index for every atlas texel: the heaviest tap of
+        :meth:`atlas_taps` (−1: no data, reads 0)."""
+        idx, wt = self.atlas_taps(shape, pad)
+        k = np.argmax(wt, axis=-1)
+        return np.take_along_axis(idx, k[..., None], axis=-1)[..., 0]
 
     def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
         """Flat source index for (possibly out-of-range) texel indices; default clamp."""
@@ -385,16 +425,45 @@ def bilinear_taps(
     fx, fy = x - i0, y - j0
     i1 = np.minimum(i0 + 1, w - 1)
     j1 = np.minimum(j0 + 1, h - 1)
-    idx = np.stack([j0 * w + i0, j0 * w + i1, j1 * w + i0, j1 * w + i1], axis=-1) + np.asarray(
-        base
-    )[..., None]
+    idx = (
+        np.stack([j0 * w + i0, j0 * w + i1, j1 * w + i0, j1 * w + i1], axis=-1)
+        + np.asarray(base)[..., None]
+    )
     wt = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=-1)
     return idx.astype(np.int64), wt.astype(np.float32)
 
 
-def disk_fill_index(valid: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """For every texel of a disk image, the flat index of the nearest valid texel."""
-    from scipy import ndimage
+def nearest_disk_texel(
+    i: NDArray, j: NDArray, n: int, rmax: float = 1.0
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Nearest texel (column, row) of an ``n × n`` disk image whose centre lies in the
+    disk ``r ≤ rmax``, for texel-index positions ``(i, j)`` (texel centres at integers;
+    any position, inside the image or not).
 
-    _, (jn, iN) = ndimage.distance_transform_edt(~valid, return_indices=True)
-    return (jn * valid.shape[1] + iN).astype(np.int64)
+    Searches the 5 × 5 texels around the point's radial projection one texel inside
+    the rim, which always holds the nearest valid texel; cost O(points).
+    """
+    i = np.asarray(i, dtype=np.float64)
+    j = np.asarray(j, dtype=np.float64)
+    c = (n - 1) / 2.0
+    di, dj = i - c, j - c
+    r = np.hypot(di, dj)
+    rin = max(rmax * n / 2.0 - 1.0, 0.0)
+    scale = np.where(r > rin, rin / np.where(r > 0, r, 1.0), 1.0)
+    pi = np.rint(c + di * scale).astype(np.int64)
+    pj = np.rint(c + dj * scale).astype(np.int64)
+    best = np.full(i.shape, np.inf)
+    bi = np.zeros(i.shape, dtype=np.int64)
+    bj = np.zeros(i.shape, dtype=np.int64)
+    for oj in range(-2, 3):
+        for oi in range(-2, 3):
+            ci, cj = pi + oi, pj + oj
+            a = 2.0 * (ci + 0.5) / n - 1.0
+            b = 2.0 * (cj + 0.5) / n - 1.0
+            ok = (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n) & (a * a + b * b <= rmax * rmax)
+            d2 = np.where(ok, (i - ci) ** 2 + (j - cj) ** 2, np.inf)
+            better = d2 < best
+            best = np.where(better, d2, best)
+            bi = np.where(better, ci, bi)
+            bj = np.where(better, cj, bj)
+    return bi, bj

@@ -132,8 +132,11 @@ class CubeMap(Projection):
         six = d.dtype.type(6)
         for _ in range(4):
             k = np.floor(u * six)
-            u = np.where(k > f, np.nextafter(u, d.dtype.type(0)),
-                         np.where(k < f, np.nextafter(u, d.dtype.type(1)), u))
+            u = np.where(
+                k > f,
+                np.nextafter(u, d.dtype.type(0)),
+                np.where(k < f, np.nextafter(u, d.dtype.type(1)), u),
+            )
         return np.stack([u, t], axis=-1).astype(d.dtype, copy=False)
 
     def dir_to_face_st(self, dirs: ArrayLike):
@@ -175,73 +178,28 @@ class CubeMap(Projection):
             out.append(((f, slice(None), slice(None)), dst))
         return out
 
-    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
-        """Seamless padding: texels across a face edge come from the adjacent face
-        (the topological neighbour, as ARB_seamless_cube_map); corner pads take the
-        face hit by the direction of the extended face plane."""
+    def atlas_fixups(self, shape: Shape, pad: int) -> tuple:
+        """Seamless padding: each pad texel interpolates the neighbouring face bilinearly
+        at the direction of the extended face plane (its exact position, unlike the
+        topological neighbour of ARB_seamless_cube_map, which is up to half a texel off
+        along the edge); corner pads land on whichever face that direction selects."""
         n = shape[1]
         m = n + 2 * pad
         k = np.arange(-pad, n + pad)
         jj, ii = np.meshgrid(k, k, indexing="ij")
-        out = np.empty(self.atlas_shape(shape, pad), dtype=np.int64)
-        inside_i = (ii >= 0) & (ii < n)
-        inside_j = (jj >= 0) & (jj < n)
-        ci = np.clip(ii, 0, n - 1)
-        cj = np.clip(jj, 0, n - 1)
-        corner = ~inside_i & ~inside_j
-        # point on the face edge at the texel's along-edge coordinate, stepped just outside
-        eps = 1e-7
-        s_out = np.where(inside_i, (ci + 0.5) / n, np.where(ii < 0, -eps, 1.0 + eps))
-        t_out = np.where(inside_j, (cj + 0.5) / n, np.where(jj < 0, -eps, 1.0 + eps))
-        # corners: the extended face plane at the pad texel centre itself
-        s_out = np.where(corner, (ii + 0.5) / n, s_out)
-        t_out = np.where(corner, (jj + 0.5) / n, t_out)
-        # across-edge depth in texels (1 for the first pad texel)
-        depth = np.maximum(
-            np.where(ii < 0, -ii, np.where(ii >= n, ii - n + 1, 0)),
-            np.where(jj < 0, -jj, np.where(jj >= n, jj - n + 1, 0)),
-        )
-        step = np.where(corner, 0, depth - 1)
-        for f in range(6):
-            d = face_st_to_dir(np.full(ii.shape, f), s_out, t_out)
-            g, s2, t2 = dir_to_face_st(d)
-            i2 = np.clip(np.floor(s2 * n), 0, n - 1).astype(np.int64)
-            j2 = np.clip(np.floor(t2 * n), 0, n - 1).astype(np.int64)
-            # walk ``depth − 1`` texels inward on the neighbour; the across-edge
-            # coordinate there is the one next to 0 or 1
-            across_s = np.minimum(s2, 1 - s2) < np.minimum(t2, 1 - t2)
-            i2 = np.where(across_s, np.where(s2 < 0.5, i2 + step, i2 - step), i2)
-            j2 = np.where(~across_s, np.where(t2 < 0.5, j2 + step, j2 - step), j2)
-            i2 = np.clip(i2, 0, n - 1)
-            j2 = np.clip(j2, 0, n - 1)
-            idx = g * n * n + j2 * n + i2
-            own = f * n * n + cj * n + ci
-            r, c = divmod(f, 3)
-            out[r * m : (r + 1) * m, c * m : (c + 1) * m] = np.where(inside_i & inside_j, own, idx)
-        return out
-
-    def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
-        """Pad texels interpolate the neighbouring face bilinearly at the direction of
-        the extended face plane (exact position, unlike the topological neighbour,
-        which is up to half a texel off along the edge)."""
-        n = shape[1]
-        m = n + 2 * pad
-        k = np.arange(-pad, n + pad)
-        jj, ii = np.meshgrid(k, k, indexing="ij")
-        inside = (ii >= 0) & (ii < n) & (jj >= 0) & (jj < n)
-        idx = np.empty(self.atlas_shape(shape, pad) + (4,), dtype=np.int64)
-        wt = np.empty(self.atlas_shape(shape, pad) + (4,), dtype=np.float32)
+        ring = (ii < 0) | (ii >= n) | (jj < 0) | (jj >= n)
+        ii, jj = ii[ring], jj[ring]
+        wa = self.atlas_shape(shape, pad)[1]
+        dst, idx, wt = [], [], []
         for f in range(6):
             d = face_st_to_dir(np.full(ii.shape, f), (ii + 0.5) / n, (jj + 0.5) / n)
-            g, s2, t2 = dir_to_face_st(d)
-            ti, tw = bilinear_taps(s2 * n - 0.5, t2 * n - 0.5, n, n, g * n * n)
-            own = f * n * n + np.clip(jj, 0, n - 1) * n + np.clip(ii, 0, n - 1)
-            ti = np.where(inside[..., None], np.stack([own] + [own] * 3, -1), ti)
-            tw = np.where(inside[..., None], np.array([1, 0, 0, 0], np.float32), tw)
+            g, s2, t2 = dir_to_face_st_fast(d)
+            ti, tw = bilinear_taps(s2 * n - 0.5, t2 * n - 0.5, n, n, g.astype(np.int64) * n * n)
             r, c = divmod(f, 3)
-            idx[r * m : (r + 1) * m, c * m : (c + 1) * m] = ti
-            wt[r * m : (r + 1) * m, c * m : (c + 1) * m] = tw
-        return idx, wt
+            dst.append((r * m + jj + pad) * wa + (c * m + ii + pad))
+            idx.append(ti)
+            wt.append(tw)
+        return np.concatenate(dst), np.concatenate(idx), np.concatenate(wt)
 
     def uv_to_atlas_xy(self, uv: NDArray, shape: Shape, pad: int) -> NDArray:
         u6 = uv[..., 0] * 6.0

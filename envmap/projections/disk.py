@@ -17,12 +17,11 @@ from .base import (
     Shape,
     as_float,
     disk_ab,
-    disk_fill_index,
     disk_texel_edges,
     disk_uv,
     integrate_over_disk_texels,
+    nearest_disk_texel,
     rect_disk_area,
-    texel_centres,
 )
 
 
@@ -39,19 +38,40 @@ class _Disk(Projection):
     def shape(self, size: int) -> Shape:
         return (int(size), int(size))
 
-    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
-        """Wrap rule: no filtering across the rim.  Texels outside the disk (and the
-        padding) read the nearest valid texel, so a footprint at the rim only ever
-        blends valid samples."""
+    def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
+        """Wrap rule: no filtering across the rim.  Texels whose centre is outside the
+        disk, out to ``pad + 1`` texels beyond the rim (every texel a kernel of radius
+        ``pad`` around a point of the disk can touch), read the nearest valid texel, so
+        a footprint at the rim only ever blends valid samples and a photo's background
+        never leaks in.  Texels farther out are never read and are zero in the atlas."""
         n = shape[0]
-        m = n + 2 * pad
-        uv = texel_centres(m, m)
-        uv = (uv * m - pad) / n
-        a, b = disk_ab(uv)
-        valid = a * a + b * b <= self.rmax**2
-        near = disk_fill_index(valid)
-        jj, ii = np.divmod(near, m)
-        return ((jj - pad) * n + (ii - pad)).astype(np.int64)
+        c = (n - 1) / 2.0
+        r = self.rmax * n / 2.0  # disk radius in texels
+        r_in, r_out = max(r - 1.5, 0.0), r + pad + 1.0
+        # per row, the columns of the band r_in < radius ≤ r_out (O(perimeter))
+        cols, rows = [], []
+        for j in range(-pad, n + pad):
+            dy2 = (j - c) ** 2
+            x_out = np.sqrt(max(r_out * r_out - dy2, 0.0))
+            x_in = np.sqrt(max(r_in * r_in - dy2, 0.0)) if dy2 < r_in * r_in else -1.0
+            lo = max(int(np.floor(c - x_out)), -pad)
+            hi = min(int(np.ceil(c + x_out)), n + pad - 1)
+            i = np.arange(lo, hi + 1)
+            if x_in >= 0:
+                i = i[np.abs(i - c) >= x_in - 1]
+            cols.append(i)
+            rows.append(np.full(i.shape, j))
+        ii = np.concatenate(cols)
+        jj = np.concatenate(rows)
+        a = 2.0 * (ii + 0.5) / n - 1.0
+        b = 2.0 * (jj + 0.5) / n - 1.0
+        fix = (a * a + b * b > self.rmax**2) & (np.hypot(ii - c, jj - c) <= r_out)
+        return ii[fix], jj[fix]
+
+    def _fixup_taps(self, shape: Shape, pad: int, ii: NDArray, jj: NDArray) -> tuple:
+        n = shape[0]
+        bi, bj = nearest_disk_texel(ii, jj, n, self.rmax)
+        return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
 
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:

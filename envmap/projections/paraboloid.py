@@ -16,10 +16,9 @@ from .base import (
     Shape,
     as_float,
     bilinear_taps,
-    disk_fill_index,
     disk_texel_edges,
     integrate_over_disk_texels,
-    texel_centres,
+    nearest_disk_texel,
 )
 
 
@@ -84,66 +83,44 @@ class DualParaboloid(Projection):
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
 
-    def atlas_taps(self, shape: Shape, pad: int) -> tuple[NDArray[np.int64], NDArray]:
-        """Texels outside a disk interpolate the other half bilinearly (over its valid
-        texels only) at the direction of the extended paraboloid."""
+    def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
+        """The padding and the texels outside each half's disk."""
         h, w = shape
-        ha, wa = h + 2 * pad, w + 2 * pad
-        ii = np.arange(-pad, w + pad)[None, :] + np.zeros((ha, 1), dtype=np.int64)
-        jj = np.arange(-pad, h + pad)[:, None] + np.zeros((1, wa), dtype=np.int64)
-        u = (ii + 0.5) / w
-        v = (jj + 0.5) / h
-        back = u >= 0.5
-        up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
-        a = 2.0 * up - 1.0
-        b = 1.0 - 2.0 * v
-        r2 = a * a + b * b
-        sgn = np.where(back, -1.0, 1.0)
-        d = np.stack([sgn * 2.0 * a, 2.0 * b, sgn * (1.0 - r2)], axis=-1) / (1.0 + r2)[..., None]
-        uv2 = self._dir_to_uv(d)
-        idx, wt = bilinear_taps(uv2[..., 0] * w - 0.5, uv2[..., 1] * h - 0.5, w, h)
-        valid = self.valid_mask(shape).ravel()
-        wt = np.where(valid[idx], wt, 0.0).astype(np.float32)
-        tot = wt.sum(-1, keepdims=True)
-        nearest = self.atlas_index(shape, pad)
-        no_valid = tot[..., 0] <= 0
-        wt = np.where(no_valid[..., None], np.array([1, 0, 0, 0], np.float32), wt / np.where(
-            tot > 0, tot, 1.0))
-        idx = np.where(no_valid[..., None], nearest[..., None], idx)
-        inside = (r2 <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
-        own = jj * w + ii
-        idx = np.where(inside[..., None], own[..., None], idx)
-        wt = np.where(inside[..., None], np.array([1, 0, 0, 0], np.float32), wt)
-        return idx.astype(np.int64), wt.astype(np.float32)
+        jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
+        a, b = self._local_ab(ii, jj, shape)
+        inside = (a * a + b * b <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
+        return ii[~inside], jj[~inside]
 
-    def atlas_index(self, shape: Shape, pad: int) -> NDArray[np.int64]:
-        """Wrap rule: the rim is a seam between the halves.  Texels outside a disk read
-        the other half at the direction the extended paraboloid gives there (the
-        mirrored azimuth), so footprints cross the rim seamlessly."""
+    @staticmethod
+    def _local_ab(ii: NDArray, jj: NDArray, shape: Shape) -> tuple[NDArray, NDArray]:
+        """Disk coordinates of (possibly out-of-range) texel centres; columns left of
+        the middle belong to the front half, the others to the back half."""
         h, w = shape
-        n = h
-        uv_img = texel_centres(h + 2 * pad, w + 2 * pad)
-        # atlas texel centres in image uv (may be outside [0, 1])
-        u = (uv_img[..., 0] * (w + 2 * pad) - pad) / w
-        v = (uv_img[..., 1] * (h + 2 * pad) - pad) / h
-        back = u >= 0.5
-        up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
-        a = 2.0 * up - 1.0
-        b = 1.0 - 2.0 * v
+        u = (ii + 0.5) / w
+        up = np.where(u >= 0.5, 2.0 * u - 1.0, 2.0 * u)
+        return 2.0 * up - 1.0, 1.0 - 2.0 * (jj + 0.5) / h
+
+    def _fixup_taps(self, shape: Shape, pad: int, ii: NDArray, jj: NDArray) -> tuple:
+        """Wrap rule: the rim is a seam between the halves.  A texel outside a disk
+        interpolates the other half bilinearly (over its valid texels) at the direction
+        of the extended paraboloid — the mirrored azimuth — so footprints cross the rim
+        seamlessly; with no valid tap there, the nearest valid texel of that half."""
+        h, w = shape
+        a, b = self._local_ab(ii, jj, shape)
         r2 = a * a + b * b
-        sgn = np.where(back, -1.0, 1.0)
+        sgn = np.where((ii + 0.5) / w >= 0.5, -1.0, 1.0)
         d = np.stack([sgn * 2.0 * a, 2.0 * b, sgn * (1.0 - r2)], axis=-1) / (1.0 + r2)[..., None]
         uv2 = self._dir_to_uv(d)
-        i2 = np.clip(np.floor(uv2[..., 0] * w), 0, w - 1).astype(np.int64)
-        j2 = np.clip(np.floor(uv2[..., 1] * h), 0, h - 1).astype(np.int64)
-        # a texel on the far side may itself be just outside its disk: take the
-        # nearest valid texel of the image there
-        valid = self.valid_mask(shape)
-        near = disk_fill_index(valid)
-        idx = near[j2, i2]
-        ii = np.arange(-pad, w + pad)[None, :]
-        jj = np.arange(-pad, h + pad)[:, None]
-        own = (jj * w + ii) + 0 * ii
-        inside = (r2 <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
-        del n
-        return np.where(inside, own, idx).astype(np.int64)
+        x, y = uv2[..., 0] * w - 0.5, uv2[..., 1] * h - 0.5
+        idx, wt = bilinear_taps(x, y, w, h)
+        valid = self.valid_mask(shape).ravel()
+        wt = np.where(valid[idx], wt, 0.0)
+        tot = wt.sum(-1, keepdims=True)
+        # fallback: nearest valid texel of the half the point landed in
+        back = x >= w / 2 - 0.5
+        bi, bj = nearest_disk_texel(np.where(back, x - h, x), y, h)
+        near = bj * w + np.where(back, bi + h, bi)
+        none = tot[:, 0] <= 0
+        idx = np.where(none[:, None], near[:, None], idx)
+        wt = np.where(none[:, None], np.array([1.0, 0, 0, 0]), wt / np.where(tot > 0, tot, 1.0))
+        return idx, wt.astype(np.float32)

@@ -1,7 +1,7 @@
 """Padded sampling atlases and the cv2.remap wrapper.
 
 An atlas is the source image surrounded by ``pad`` texels filled by the projection's
-wrap rule (:meth:`envmap.projections.Projection.atlas_index`): periodic columns and
+wrap rule (:meth:`envmap.projections.Projection.atlas_fixups`): periodic columns and
 across-the-pole rows for lat-long, adjacent faces for the cube, the mirrored fold for
 octahedral, the other hemisphere for the dual paraboloid, the nearest valid texel
 outside a disk.  A bilinear or bicubic footprint anywhere in the valid domain then
@@ -41,24 +41,15 @@ class AtlasPlan:
 @functools.lru_cache(maxsize=32)
 def atlas_plan(proj: Projection, shape: Shape, pad: int) -> AtlasPlan:
     """Cached :class:`AtlasPlan` for a projection, image shape and pad width."""
-    idx, wt = proj.atlas_taps(shape, pad)
-    ash = proj.atlas_shape(shape, pad)
-    kk = idx.shape[-1]
-    ident = np.full(ash, -1, dtype=np.int64)
-    src_index = np.arange(int(np.prod(shape)), dtype=np.int64).reshape(shape)
-    blocks = tuple(proj.atlas_blocks(shape, pad))
-    for src_sl, dst_sl in blocks:
-        ident[dst_sl] = src_index[src_sl]
-    idx = idx.reshape(-1, kk)
-    wt = wt.reshape(-1, kk)
-    one_tap = (idx[:, 0] == ident.ravel()) & (wt[:, 0] == 1) & np.all(wt[:, 1:] == 0, axis=1)
-    fix = np.flatnonzero(~one_tap)
-    src = np.ascontiguousarray(idx[fix])
-    w = np.ascontiguousarray(wt[fix], dtype=np.float32)
+    dst, src, w = proj.atlas_fixups(shape, pad)
+    w = np.ascontiguousarray(w, dtype=np.float32)
+    src = np.ascontiguousarray(src)
     w[src < 0] = 0.0
-    for a in (fix, src, w):
+    for a in (dst, src, w):
         a.setflags(write=False)
-    return AtlasPlan(ash, blocks, fix, src, w)
+    return AtlasPlan(
+        proj.atlas_shape(shape, pad), tuple(proj.atlas_blocks(shape, pad)), dst, src, w
+    )
 
 
 def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDArray[np.float32]:
@@ -72,9 +63,12 @@ def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDAr
     if plan.fix_dst.size:
         flat_src = pixels.reshape(-1, c)
         safe = np.maximum(plan.fix_src, 0)
-        vals = flat_src[safe[:, 0]] * plan.fix_w[:, :1]
-        for k in range(1, plan.fix_src.shape[1]):
-            vals += flat_src[safe[:, k]] * plan.fix_w[:, k : k + 1]
+        if plan.fix_src.shape[1] == 1 and bool(np.all(plan.fix_w == 1)):
+            vals = flat_src[safe[:, 0]]
+        else:
+            vals = flat_src[safe[:, 0]] * plan.fix_w[:, :1]
+            for k in range(1, plan.fix_src.shape[1]):
+                vals += flat_src[safe[:, k]] * plan.fix_w[:, k : k + 1]
         atlas.reshape(-1, c)[plan.fix_dst] = vals
     return atlas
 
