@@ -47,6 +47,17 @@ def unit_dirs(dirs: ArrayLike) -> NDArray[np.floating]:
     return normalize(as_float(dirs))
 
 
+def ring_texels(h: int, w: int, pad: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Column and row indices of the ``pad``-wide ring around an ``h × w`` image
+    (rows −pad…−1 and h…h+pad−1 in full, then the side columns), O(perimeter)."""
+    cols = np.arange(-pad, w + pad)
+    side = np.concatenate([np.arange(-pad, 0), np.arange(w, w + pad)])
+    top = np.concatenate([np.arange(-pad, 0), np.arange(h, h + pad)])
+    ii = np.concatenate([np.tile(cols, top.size), np.tile(side, h)])
+    jj = np.concatenate([np.repeat(top, cols.size), np.repeat(np.arange(h), side.size)])
+    return ii.astype(np.int64), jj.astype(np.int64)
+
+
 def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
     """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), CONVENTIONS §0."""
     return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
@@ -155,6 +166,16 @@ class Projection(ABC):
         """Texel-centre directions ``shape + (3,)`` and validity ``shape`` (cached)."""
         return _texel_dirs_cached(self, tuple(shape), np.dtype(dtype).str)
 
+    def texel_dirs_cached(self, shape: Shape, dtype: type = np.float64) -> bool:
+        """Whether :meth:`texel_dirs` for this grid is already in the cache."""
+        return _texel_dirs_cached.contains(self, tuple(shape), np.dtype(dtype).str)
+
+    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+        """Texel-centre directions ``(hi − lo, 3)`` of flat texels ``lo … hi − 1``
+        (C order).  Projections with separable grids override this to build a block
+        without the whole table; the default slices :meth:`texel_dirs`."""
+        return self.texel_dirs(shape, dtype)[0].reshape(-1, 3)[lo:hi]
+
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         """Uncached texel-centre directions (projections may override with a faster,
         separable evaluation)."""
@@ -206,9 +227,7 @@ class Projection(ABC):
         """Texel indices (possibly out of range) of the atlas texels to fix: the ring of
         ``pad`` texels around a single image."""
         h, w = shape
-        jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
-        ring = (ii < 0) | (ii >= w) | (jj < 0) | (jj >= h)
-        return ii[ring], jj[ring]
+        return ring_texels(h, w, pad)
 
     def _fixup_taps(
         self, shape: Shape, pad: int, ii: NDArray, jj: NDArray
@@ -285,7 +304,35 @@ def _texel_uv_cached(proj: Projection, shape: Shape, dtype: str) -> np.ndarray:
     return readonly(np.ascontiguousarray(proj._texel_uv(proj.check_shape(shape)), dtype=dtype))
 
 
-@functools.lru_cache(maxsize=64)
+def lru_table(maxsize: int):
+    """``functools.lru_cache`` for table builders, plus ``contains(*args)`` (is the
+    table already built?) and ``cache_clear()``.  Thread-safe enough for tables: a
+    race builds the same immutable table twice."""
+
+    def deco(fn):
+        from collections import OrderedDict
+
+        store: OrderedDict = OrderedDict()
+
+        @functools.wraps(fn)
+        def wrapper(*args):
+            if args in store:
+                store.move_to_end(args)
+                return store[args]
+            v = fn(*args)
+            store[args] = v
+            while len(store) > maxsize:
+                store.popitem(last=False)
+            return v
+
+        wrapper.contains = lambda *args: args in store  # type: ignore[attr-defined]
+        wrapper.cache_clear = store.clear  # type: ignore[attr-defined]
+        return wrapper
+
+    return deco
+
+
+@lru_table(maxsize=64)
 def _texel_dirs_cached(proj: Projection, shape: Shape, dtype: str) -> tuple:
     d, valid = proj._texel_dirs(proj.check_shape(shape), np.dtype(dtype))
     return readonly(np.ascontiguousarray(d, dtype=dtype)), readonly(np.asarray(valid))

@@ -13,7 +13,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import UsageError
-from .base import Projection, Shape, as_float, bilinear_taps, texel_centres, unit_dirs
+from .base import (
+    Projection,
+    Shape,
+    as_float,
+    bilinear_taps,
+    ring_texels,
+    texel_centres,
+    unit_dirs,
+)
 
 # d = M_f @ (α, β, 1) for face f  (α = 2s − 1 right, β = 2t − 1 down)
 FACE_FROM_AB = np.array(
@@ -185,10 +193,7 @@ class CubeMap(Projection):
         along the edge); corner pads land on whichever face that direction selects."""
         n = shape[1]
         m = n + 2 * pad
-        k = np.arange(-pad, n + pad)
-        jj, ii = np.meshgrid(k, k, indexing="ij")
-        ring = (ii < 0) | (ii >= n) | (jj < 0) | (jj >= n)
-        ii, jj = ii[ring], jj[ring]
+        ii, jj = ring_texels(n, n, pad)
         wa = self.atlas_shape(shape, pad)[1]
         dst, idx, wt = [], [], []
         for f in range(6):
@@ -228,6 +233,30 @@ class CubeMap(Projection):
             d = unit_dirs(d)
         f, s, t = dir_to_face_st_fast(d)
         return self._face_xy(f, s, t, shape, pad)
+
+    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+        n = shape[1]
+        if lo % n or hi % n:
+            return super().texel_dirs_block(shape, lo, hi, dtype)
+        # whole face rows: per face, outer products of column and row tables
+        e = (2.0 * (np.arange(n) + 0.5) / n - 1.0).astype(dtype)
+        d = np.empty(((hi - lo) // n, n, 3), dtype=dtype)
+        r0 = lo // n
+        for r_start in range(r0, hi // n):
+            if r_start != r0 and r_start % n:
+                continue
+            face = r_start // n
+            r_stop = min(hi // n, (face + 1) * n)
+            a = e[None, :]
+            b = e[r_start % n : r_start % n + (r_stop - r_start), None]
+            inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
+            basis = (a * inv, b * inv, inv)
+            m = FACE_FROM_AB[face]
+            out = d[r_start - r0 : r_stop - r0]
+            for c in range(3):
+                k = int(np.flatnonzero(m[c])[0])
+                np.multiply(basis[k], np.dtype(dtype).type(m[c][k]), out=out[..., c])
+        return d.reshape(-1, 3)
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         # every component of a face is ±α/|p|, ±β/|p| or ±1/|p|: build those once

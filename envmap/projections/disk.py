@@ -38,6 +38,36 @@ class _Disk(Projection):
     def shape(self, size: int) -> Shape:
         return (int(size), int(size))
 
+    def _radius_of_angle(self, theta: NDArray) -> NDArray:
+        """Disk radius of directions at angle ``θ`` from F."""
+        raise NotImplementedError
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        d = as_float(dirs)
+        if not trusted:
+            return super().dir_to_atlas_xy(d, shape, pad)
+        # fused float32 hot path of convert (float32 map coordinates are good to
+        # ~1e-4 texel at N = 4096; the exact float64 path is dir_to_uv)
+        n = shape[0]
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        rho = np.sqrt(x * x + y * y)
+        k = self._radius_of_angle(np.arctan2(rho, z))
+        on_axis = rho == 0
+        k /= np.where(on_axis, d.dtype.type(1), rho)
+        out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
+        half = d.dtype.type(n / 2.0)
+        c = d.dtype.type(n / 2.0 + pad - 0.5)
+        np.multiply(x, k, out=out[..., 0])
+        np.multiply(y, k, out=out[..., 1])
+        # on the axis: F → centre (k·0 = 0), −F → (a, b) = (1, 0) by the atan2(0,0) rule
+        out[..., 0] = np.where(on_axis & (z < 0), 1.0, out[..., 0])
+        out[..., 0] *= half
+        out[..., 1] *= -half
+        out += c
+        return out
+
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the
         disk, out to ``pad + 1`` texels beyond the rim (every texel a kernel of radius
@@ -48,21 +78,24 @@ class _Disk(Projection):
         c = (n - 1) / 2.0
         r = self.rmax * n / 2.0  # disk radius in texels
         r_in, r_out = max(r - 1.5, 0.0), r + pad + 1.0
-        # per row, the columns of the band r_in < radius ≤ r_out (O(perimeter))
-        cols, rows = [], []
-        for j in range(-pad, n + pad):
-            dy2 = (j - c) ** 2
-            x_out = np.sqrt(max(r_out * r_out - dy2, 0.0))
-            x_in = np.sqrt(max(r_in * r_in - dy2, 0.0)) if dy2 < r_in * r_in else -1.0
-            lo = max(int(np.floor(c - x_out)), -pad)
-            hi = min(int(np.ceil(c + x_out)), n + pad - 1)
-            i = np.arange(lo, hi + 1)
-            if x_in >= 0:
-                i = i[np.abs(i - c) >= x_in - 1]
-            cols.append(i)
-            rows.append(np.full(i.shape, j))
-        ii = np.concatenate(cols)
-        jj = np.concatenate(rows)
+        # per row, the columns of the band r_in < radius ≤ r_out, as two runs (left and
+        # right of the centre), vectorised over rows: O(perimeter)
+        rows = np.arange(-pad, n + pad)
+        dy2 = (rows - c) ** 2
+        x_out = np.sqrt(np.maximum(r_out * r_out - dy2, 0.0))
+        x_in = np.where(dy2 < r_in * r_in, np.sqrt(np.maximum(r_in * r_in - dy2, 0.0)) - 1.0, -1.0)
+        lo_l = np.maximum(np.floor(c - x_out), -pad).astype(np.int64)
+        hi_r = np.minimum(np.ceil(c + x_out), n + pad - 1).astype(np.int64)
+        hole = x_in > 0  # rows crossing the inner disk: skip |i − c| < x_in
+        hi_l = np.where(hole, np.minimum(np.ceil(c - x_in), hi_r), hi_r).astype(np.int64)
+        lo_r = np.where(hole, np.maximum(np.floor(c + x_in), hi_l + 1), hi_r + 1).astype(np.int64)
+        starts = np.concatenate([lo_l, lo_r])
+        counts = np.maximum(np.concatenate([hi_l - lo_l + 1, hi_r - lo_r + 1]), 0)
+        rr = np.concatenate([rows, rows])
+        total = int(counts.sum())
+        offs = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        ii = np.repeat(starts, counts) + offs
+        jj = np.repeat(rr, counts)
         a = 2.0 * (ii + 0.5) / n - 1.0
         b = 2.0 * (jj + 0.5) / n - 1.0
         fix = (a * a + b * b > self.rmax**2) & (np.hypot(ii - c, jj - c) <= r_out)
@@ -115,6 +148,9 @@ class MirrorBall(_Disk):
         d = d / np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
         return d, r2 <= self.rmax**2
 
+    def _radius_of_angle(self, theta: NDArray) -> NDArray:
+        return np.sin(theta / 2.0)
+
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside: float32 arithmetic here costs ~2 ulp of uv, which the map's
         # conditioning turns into > 1e-6 rad (float32 round trip, CONVENTIONS §2)
@@ -152,6 +188,12 @@ class Angular(_Disk):
         d = np.stack([a * k, b * k, np.cos(np.pi * r)], axis=-1)
         d = d / np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
         return d, r <= 1.0
+
+    def _radius_of_angle(self, theta: NDArray) -> NDArray:
+        return np.sin(theta / 2.0)
+
+    def _radius_of_angle(self, theta: NDArray) -> NDArray:
+        return theta / np.pi
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside (see MirrorBall._dir_to_uv)

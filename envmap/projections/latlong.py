@@ -70,6 +70,20 @@ class LatLong(Projection):
         d = np.stack([x, y, z], axis=-1)
         return d, np.ones((h, w), dtype=bool)
 
+    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+        h, w = shape
+        if lo % w or (hi % w and hi != h * w):
+            return super().texel_dirs_block(shape, lo, hi, dtype)
+        # whole rows: outer products of per-row and per-column tables
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w)
+        theta = np.pi * (np.arange(lo // w, -(-hi // w)) + 0.5) / h
+        st = np.sin(theta).astype(dtype)[:, None]
+        d = np.empty((theta.size, w, 3), dtype=dtype)
+        np.multiply(st, np.sin(lam).astype(dtype)[None, :], out=d[..., 0])
+        d[..., 1] = np.cos(theta).astype(dtype)[:, None]
+        np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[..., 2])
+        return d.reshape(-1, 3)
+
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
     ) -> NDArray:

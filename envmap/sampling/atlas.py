@@ -36,6 +36,10 @@ class AtlasPlan:
     fix_dst: NDArray[np.int64]
     fix_src: NDArray[np.int64]
     fix_w: NDArray[np.float32]
+    #: blocks and fix-ups cover every atlas texel (then no zero fill is needed)
+    covered: bool = False
+    #: all fix-ups are single taps of weight 1 (a plain gather)
+    gather_only: bool = False
 
 
 @functools.lru_cache(maxsize=32)
@@ -47,9 +51,12 @@ def atlas_plan(proj: Projection, shape: Shape, pad: int) -> AtlasPlan:
     w[src < 0] = 0.0
     for a in (dst, src, w):
         a.setflags(write=False)
-    return AtlasPlan(
-        proj.atlas_shape(shape, pad), tuple(proj.atlas_blocks(shape, pad)), dst, src, w
-    )
+    blocks = tuple(proj.atlas_blocks(shape, pad))
+    ash = proj.atlas_shape(shape, pad)
+    in_blocks = sum((d[0].stop - d[0].start) * (d[1].stop - d[1].start) for _, d in blocks)
+    covered = in_blocks + np.unique(dst).size >= ash[0] * ash[1]
+    gather_only = src.shape[1] == 1 and bool(np.all(w == 1))
+    return AtlasPlan(ash, blocks, dst, src, w, bool(covered), gather_only)
 
 
 def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDArray[np.float32]:
@@ -57,13 +64,14 @@ def build_atlas(pixels: NDArray[np.float32], proj: Projection, pad: int) -> NDAr
     shape = tuple(pixels.shape[:-1])
     c = pixels.shape[-1]
     plan = atlas_plan(proj, shape, pad)
-    atlas = np.zeros(plan.atlas_shape + (c,), dtype=np.float32)
+    alloc = np.empty if plan.covered else np.zeros
+    atlas = alloc(plan.atlas_shape + (c,), dtype=np.float32)
     for src_sl, dst_sl in plan.blocks:
         atlas[dst_sl] = pixels[src_sl]
     if plan.fix_dst.size:
         flat_src = pixels.reshape(-1, c)
         safe = np.maximum(plan.fix_src, 0)
-        if plan.fix_src.shape[1] == 1 and bool(np.all(plan.fix_w == 1)):
+        if plan.gather_only:
             vals = flat_src[safe[:, 0]]
         else:
             vals = flat_src[safe[:, 0]] * plan.fix_w[:, :1]

@@ -117,29 +117,51 @@ def _remap_shape(proj: Projection, shape: Shape) -> tuple[int, int]:
     return shape
 
 
-_BLOCK = 1 << 15  # texels per block: keeps every temporary in the CPU cache
+_BLOCK = 1 << 17  # texels per block (measured best on 2 cores: 128k, 2 threads)
 
 
 def directions_to_atlas_xy(
-    src: Projection, src_shape: Shape, d: NDArray, m: NDArray | None, pad: int
+    src: Projection,
+    src_shape: Shape,
+    d: NDArray | None,
+    m: NDArray | None,
+    pad: int,
+    dst: Projection | None = None,
+    dst_shape: Shape | None = None,
 ) -> NDArray[np.float32]:
-    """Float32 atlas coordinates ``(n, 2)`` of unit directions ``d (n, 3)`` after the
-    transform ``M⁻¹``, computed block by block (cache-resident temporaries);
-    non-finite results are moved outside the atlas (read 0)."""
-    n = d.shape[0]
+    """Float32 atlas coordinates ``(n, 2)`` of unit directions after the transform
+    ``M⁻¹``, computed block by block on worker threads (cache-resident temporaries);
+    non-finite results are moved outside the atlas (read 0).
+
+    The directions are ``d (n, 3)``, or, with ``d=None``, the texel centres of
+    ``dst``/``dst_shape`` generated block by block (no full direction table is built).
+    """
+    if d is not None:
+        n = d.shape[0]
+        dtype = d.dtype
+    else:
+        n = int(np.prod(dst_shape))
+        dtype = np.dtype(np.float32)
     out = np.empty((n, 2), dtype=np.float32)
-    mt = None if m is None else m.astype(d.dtype)
+    mt = None if m is None else m.astype(dtype)
+    block = _BLOCK
+    if d is None:  # whole image rows per block, so grids can be generated separably
+        row = int(dst_shape[-1])
+        block = max(1, _BLOCK // row) * row
 
     def work(i: int) -> None:
-        blk = d[i : i + _BLOCK]
+        if d is not None:
+            blk = d[i : i + block]
+        else:
+            blk = dst.texel_dirs_block(dst_shape, i, min(i + block, n), dtype)
         if mt is not None:
             blk = blk @ mt
         r = src.dir_to_atlas_xy(blk, src_shape, pad, trusted=True)
         r[~np.isfinite(r)] = _OUTSIDE
-        out[i : i + _BLOCK] = r
+        out[i : i + block] = r
 
-    starts = range(0, n, _BLOCK)
-    if n >= 4 * _BLOCK and _WORKERS > 1:
+    starts = range(0, n, block)
+    if n >= 4 * block and _WORKERS > 1:
         # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
         list(_pool().map(work, starts))
     else:
@@ -175,11 +197,15 @@ def point_maps(
     hit = MAP_CACHE.get(key)
     if hit is not None:
         return hit[0]
-    d, valid = dst.texel_dirs(dst_shape, np.float32)
-    xy = directions_to_atlas_xy(src, src_shape, d.reshape(-1, 3), m, filt.pad)
+    if dst.texel_dirs_cached(dst_shape, np.float32):
+        d, _ = dst.texel_dirs(dst_shape, np.float32)
+        xy = directions_to_atlas_xy(src, src_shape, d.reshape(-1, 3), m, filt.pad)
+    else:  # first use of this target grid: generate its directions block by block
+        xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
     if filt.snap:
         np.floor(xy + np.float32(0.5), out=xy)
-    xy[~valid.ravel()] = _OUTSIDE
+    if dst.has_invalid_texels:
+        xy[~dst.valid_mask(dst_shape).ravel()] = _OUTSIDE
     xy = xy.reshape(_remap_shape(dst, dst_shape) + (2,))
     xy.setflags(write=False)
     MAP_CACHE.put(key, (xy,))
