@@ -87,10 +87,18 @@ def dir_to_face_st_fast(d: NDArray[np.floating]) -> tuple[NDArray, NDArray, NDAr
 
 def face_st_to_dir(f: NDArray, s: NDArray, t: NDArray) -> NDArray:
     """Unit directions of face coordinates (inverse of :func:`dir_to_face_st`)."""
-    ab1 = np.stack([2.0 * s - 1.0, 2.0 * t - 1.0, np.ones_like(s)], axis=-1)
-    m = FACE_FROM_AB.astype(ab1.dtype)[f]
-    p = np.einsum("...ij,...j->...i", m, ab1)
-    return p / np.sqrt(np.sum(p * p, axis=-1, keepdims=True))
+    s = np.asarray(s)
+    t = np.asarray(t)
+    dt = np.result_type(s.dtype, t.dtype, np.float32)
+    a = (2.0 * s - 1.0).astype(dt, copy=False)
+    b = (2.0 * t - 1.0).astype(dt, copy=False)
+    inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
+    m = FACE_FROM_AB.astype(dt)
+    f = np.asarray(f)
+    out = np.empty(np.broadcast_shapes(f.shape, a.shape) + (3,), dtype=dt)
+    for c in range(3):  # p_c = M[f, c, 0] α + M[f, c, 1] β + M[f, c, 2]; one gather each
+        out[..., c] = (m[f, c, 0] * a + m[f, c, 1] * b + m[f, c, 2]) * inv
+    return out
 
 
 @dataclass(frozen=True)
@@ -124,9 +132,10 @@ class CubeMap(Projection):
         uv = as_float(uv)
         u6 = uv[..., 0] * 6.0
         # NaN uv (from NaN directions) must stay NaN, not become an out-of-range face
-        f = np.clip(np.nan_to_num(np.floor(u6)), 0, 5).astype(np.int64)
-        s = u6 - f
-        t = uv[..., 1]
+        ff = np.clip(np.nan_to_num(np.floor(u6)), 0, 5)  # float, same dtype as uv
+        f = ff.astype(np.int64)
+        s = u6 - ff
+        t = np.ascontiguousarray(uv[..., 1])
         valid = (uv[..., 0] >= 0) & (uv[..., 0] <= 1) & (t >= 0) & (t <= 1)
         return face_st_to_dir(f, s, t), valid
 

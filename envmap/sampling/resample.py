@@ -279,10 +279,8 @@ def footprint_plan(
             lo = np.floor(lod)
             frac = lod - lo
             norm += w
-            for lv in np.unique(np.concatenate([np.unique(lo), np.unique(lo[frac > 0]) + 1])):
-                lv = int(lv)
-                if lv >= n_levels:
-                    continue
+            lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+            for lv in range(lo_min, min(lo_max + 2, n_levels)):
                 wt = w * np.where(lo == lv, 1.0 - frac, np.where(lo == lv - 1, frac, 0.0))
                 if not np.any(wt > 0):
                     continue
