@@ -1,0 +1,42 @@
+"""The benchmark script keeps working (a smoke test; timings are not asserted —
+performance lives in benchmarks/, recorded in BENCHMARKS.md)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_bench_convert_quick(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "bench_convert.py"),
+            "--quick",
+            "--repeats",
+            "1",
+            "--filters",
+            "bilinear,area",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "bench_convert.json").read_text())
+    rows = data["results"]
+    assert len(rows) == 6  # 3 jobs × 2 filters
+    assert data["machine"] and data["command_line"]
+    for row in rows:
+        assert row["ratio_second_remap"] > 0 and row["ratio_first_remap"] > 0
+        # the error against the analytic probe is finite and small even at quick sizes
+        assert 0 < row["e_rel_luminance"] < 0.5
+        if row["filter"] == "bilinear":
+            assert row["remap_matches_convert"]  # the baseline is the same computation
