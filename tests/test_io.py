@@ -17,7 +17,14 @@ from envmap.errors import InputFileError, OutputFileError, UsageError
 from envmap.hdr import io
 from envmap.metrics import srgb_encode
 
-PROBES = sorted(glob.glob("/work/shared/probes/*.exr"))
+# the real CC0 probes live in ../shared/probes beside the checkout (CI lays shared/ there)
+SHARED_PROBES = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "probes")
+PROBES = sorted(glob.glob(os.path.join(SHARED_PROBES, "*.exr")))
+
+
+def test_real_probes_are_there():
+    """Guard: the parametrised tests below must not silently run on nothing."""
+    assert [os.path.basename(p) for p in PROBES] == ["apartment.exr", "dawn.exr", "esplanade.exr"]
 
 # tolerances of the stored sample types
 HALF_REL = 1e-3  # 11-bit mantissa: ≤ 2^-11 ≈ 4.9e-4 relative
