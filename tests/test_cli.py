@@ -232,3 +232,15 @@ def test_demo_writes_every_projection_and_a_contact_sheet(tmp_path, capsys):
         assert em.projection.name == p
     # rerunning the demo overwrites its own outputs
     assert run(["demo", "--out", out, "--size", 32], capsys)[0] == 0
+
+
+def test_info_reports_the_stored_sample_type(tmp_path, capsys):
+    from conftest import rendered
+
+    path = tmp_path / "half.exr"
+    envmap.save(rendered("probe", "latlong", 16, 2), str(path), dtype="half")
+    code, out, _ = run(["info", path, "--json"], capsys)
+    info = json.loads(out)
+    assert code == 0 and info["dtype"] == "half" and info["channels"] == 3
+    # half quantisation moves the flux by < 1e-3 relative
+    assert np.allclose(info["flux"], rendered("probe", "latlong", 16, 2).flux(), rtol=1e-3)

@@ -91,6 +91,7 @@ def _read_oiio(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[st
         if data is None or err:
             raise InputFileError(f"{path}: cannot read pixels: {_one_line(err)}")
         attrs = {a.name: a.value for a in spec.extra_attribs}
+        attrs["_envmap_file_dtype"] = str(spec.format)  # as stored: half, float, uint8 …
         integer = spec.format.basetype not in (
             oiio.BASETYPE.FLOAT,
             oiio.BASETYPE.HALF,

@@ -259,6 +259,8 @@ def load(
             meta[k] = fmeta[k]
     em = conv.to_internal(EnvMap(data, proj, meta))
     extra = {"source": p, "convention": conv.name}
+    if "_envmap_file_dtype" in attrs:
+        extra["file_dtype"] = str(attrs["_envmap_file_dtype"])
     if lay is not None:
         extra["layout"] = lay
     return em.with_meta(**extra)
