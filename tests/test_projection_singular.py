@@ -13,40 +13,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from projection_helpers import allowed_shapes, angle, unit
 
 from envmap import projections
-from envmap.errors import UsageError
 
 NAMES = projections.names()
 EPSILONS = (1e-3, 1e-6, 1e-9)
 PHIS = np.linspace(0.0, 2.0 * np.pi, 13)[:-1] + 0.1  # azimuths, off the axes
 
 
-def unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def angle(a, b) -> np.ndarray:
-    """CONVENTIONS §0 (atan2 form)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
-
 def sigma(t):
     """σ(t) = +1 if t ≥ 0 else −1 (σ(−0.0) = +1), CONVENTIONS §0."""
     return np.where(np.asarray(t) >= 0, 1.0, -1.0)
-
-
-def allowed_shapes(proj, sizes):
-    out = []
-    for n in sizes:
-        try:
-            out.append(proj.check_shape(proj.shape(n)))
-        except UsageError:
-            pass
-    return out
 
 
 def nearest_texel(u, n):

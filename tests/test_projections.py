@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from projection_helpers import allowed_shapes, angle, unit
 
 from envmap import projections
 from envmap.errors import UsageError
@@ -27,31 +28,8 @@ S2 = np.sqrt(0.5)
 
 
 # -- helpers ------------------------------------------------------------------------------
-def unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def angle(a, b) -> np.ndarray:
-    """CONVENTIONS §0: stable near 0 and π (``acos`` would lose half the digits)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
-
-
 def random_dirs(n: int, seed: int) -> np.ndarray:
     return unit(np.random.default_rng(seed).normal(size=(n, 3)))
-
-
-def allowed_shapes(proj, sizes) -> list[tuple[int, ...]]:
-    """``proj.shape(size)`` for the sizes the projection accepts (octahedral: even)."""
-    out = []
-    for n in sizes:
-        try:
-            out.append(proj.check_shape(proj.shape(n)))
-        except UsageError:
-            pass
-    return out
 
 
 def texel_boxes(proj, shape):

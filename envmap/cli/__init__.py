@@ -43,6 +43,29 @@ def registry_choice(registry: Registry) -> object:
     return parse
 
 
+def add_input_options(p: argparse.ArgumentParser) -> None:
+    """``IN``, ``--from`` and ``--input-convention``: how every command reads a map."""
+    from .. import projections
+    from ..conventions import REGISTRY as CONVENTIONS
+
+    p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
+    p.add_argument(
+        "--from",
+        dest="source",
+        type=registry_choice(projections.REGISTRY),
+        metavar="PROJECTION",
+        help="source projection (default: file metadata, else the image shape; square "
+        "images need it): " + ", ".join(projections.names()),
+    )
+    p.add_argument(
+        "--input-convention",
+        type=registry_choice(CONVENTIONS),
+        metavar="CONVENTION",
+        help="convention of the input (default: from its metadata): "
+        + ", ".join(CONVENTIONS.names()),
+    )
+
+
 def registry_epilog() -> str:
     from .. import projections
     from ..sampling import FILTERS

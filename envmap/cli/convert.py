@@ -13,9 +13,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..conventions import REGISTRY as CONVENTIONS
     from ..layouts import REGISTRY as LAYOUTS
     from ..sampling import FILTERS
-    from . import registry_choice
+    from . import add_input_options, registry_choice
 
-    p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
+    add_input_options(p)
     p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
     p.add_argument(
         "--to",
@@ -23,14 +23,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=registry_choice(projections.REGISTRY),
         metavar="PROJECTION",
         help="target projection: " + ", ".join(projections.names()),
-    )
-    p.add_argument(
-        "--from",
-        dest="source",
-        type=registry_choice(projections.REGISTRY),
-        metavar="PROJECTION",
-        help="source projection (default: file metadata, else the image shape; "
-        "square images need it)",
     )
     p.add_argument(
         "--size",
@@ -60,12 +52,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=registry_choice(CONVENTIONS),
         metavar="CONVENTION",
         help="pixel/orientation convention of the output file: " + ", ".join(CONVENTIONS.names()),
-    )
-    p.add_argument(
-        "--input-convention",
-        type=registry_choice(CONVENTIONS),
-        metavar="CONVENTION",
-        help="convention of the input (default: from its metadata)",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 

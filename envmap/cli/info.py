@@ -9,24 +9,9 @@ HELP = "print projection, shape, statistics and flux of an environment map"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..conventions import REGISTRY as CONVENTIONS
-    from . import registry_choice
+    from . import add_input_options
 
-    p.add_argument("input", metavar="IN", help="input image")
-    p.add_argument(
-        "--from",
-        dest="source",
-        type=registry_choice(projections.REGISTRY),
-        metavar="PROJECTION",
-        help="projection if the file does not say (square images)",
-    )
-    p.add_argument(
-        "--input-convention",
-        type=registry_choice(CONVENTIONS),
-        metavar="CONVENTION",
-        help="convention of the input (default: from its metadata)",
-    )
+    add_input_options(p)
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
