@@ -32,7 +32,7 @@ def tonemap_tile(em, height: int):
     from ..metrics import srgb_encode
 
     px = em.pixels[..., :3]
-    if em.projection.name == "cubemap":
+    if em.projection.image_ndim == 3:  # cube faces: show them as a cross
         px = faces_to_image(px, "hcross")
     img = srgb_encode(np.clip(px / (1.0 + px), 0.0, 1.0) * 1.6)  # Reinhard-ish preview
     img = np.clip(img, 0, 1).astype(np.float32)
@@ -98,10 +98,8 @@ def run(args: argparse.Namespace) -> int:
     for name in projections.names():
         if name == "latlong":
             continue
-        size = args.size if name != "cubemap" else args.size // 2
-        size += size % 2
         t = time.perf_counter()
-        out = convert(probe, name, size=size, filter=args.filter)
+        out = convert(probe, name, filter=args.filter)  # size: keeps the probe's resolution
         back = convert(out, "latlong", size=args.size, filter="bilinear")
         err = float(np.max(flux_error(back, probe)))
         maps[name] = out
@@ -111,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         )
     for name, em in maps.items():
         path = os.path.join(args.out, f"probe_{name}.exr")
-        save(em, path, force=True, layout="hcross" if name == "cubemap" else None)
+        save(em, path, force=True, layout="hcross" if em.projection.image_ndim == 3 else None)
     sheet = contact_sheet(maps)
     sheet_path = os.path.join(args.out, "contact_sheet.png")
     write_image(sheet_path, srgb_decode(sheet).astype(np.float32), force=True)

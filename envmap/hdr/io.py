@@ -223,7 +223,7 @@ def load(
             "to read its pixels as they are"
         )
 
-    if proj.name == "cubemap":
+    if proj.image_ndim == 3:  # a cube map: its faces come in a layout
         lay = (
             "faces"
             if faces_mode
@@ -318,7 +318,8 @@ def save(
     lay = _layouts.get(layout).name if layout is not None else None
     proj = em.projection.name
     faces_path = FACE_TOKEN in p
-    if proj == "cubemap":
+    multi_face = em.projection.image_ndim == 3  # a cube map: written in a layout
+    if multi_face:
         need = conv.cube_layout()
         if lay is None:
             lay = "faces" if faces_path else need or "hstrip"
@@ -341,7 +342,7 @@ def save(
             (p.replace(FACE_TOKEN, n), file_em.pixels[f], {**meta, "face": n})
             for f, n in enumerate(_layouts.FACE_FILE_NAMES)
         ]
-    elif proj == "cubemap":
+    elif multi_face:
         images = [(p, _layouts.faces_to_image(file_em.pixels, lay), meta)]
     else:
         images = [(p, file_em.pixels, meta)]
