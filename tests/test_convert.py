@@ -345,3 +345,19 @@ def test_bad_arguments():
         envmap.convert(em, "octahedral", size=15)  # octahedral needs an even size
     with pytest.raises(envmap.UsageError, match="orthonormal"):
         envmap.convert(em, "cubemap", size=4, rotation=np.diag([1.0, 1.0, -1.0]))
+
+
+def test_area_filter_is_bilinear_when_no_texel_covers_more_than_one_source_texel():
+    """Upsampling: each target texel is smaller than the source texels it reads, so the
+    footprint filter reduces exactly to its centre sample."""
+    rng = np.random.default_rng(7)
+    # a mirror ball has uniform texel solid angles (16/N²), larger here than every
+    # target texel; a lat-long source would not do: its pole rows are tiny texels
+    em = EnvMap(rng.random((32, 32, 3), dtype=np.float32), "mirror_ball")
+    for to, size in (("cubemap", 64), ("latlong", 128), ("octahedral", 128)):
+        a = envmap.convert(em, to, size=size, filter="area")
+        b = envmap.convert(em, to, size=size, filter="bilinear")
+        assert np.array_equal(a.pixels, b.pixels), to
+    ll = EnvMap(rng.random((32, 64, 3), dtype=np.float32), "latlong")
+    a = envmap.convert(ll, "latlong", size=128, filter="area")
+    assert np.array_equal(a.pixels, envmap.convert(ll, "latlong", size=128).pixels)

@@ -297,6 +297,25 @@ def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
     return em.derived(("atlas", pad), lambda: build_atlas(em.pixels, em.projection, pad))
 
 
+def footprint_needed(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m: NDArray | None
+) -> bool:
+    """Whether any valid target texel covers more than one source texel (else the
+    ``area`` filter is exactly its single centre sample, i.e. bilinear)."""
+    key = ("footprint?", src, src_shape, dst, dst_shape, _matrix_key(m))
+    hit = MAP_CACHE.get(key)
+    if hit is not None:
+        return bool(hit[0])
+    d, valid = dst.texel_dirs(dst_shape, np.float32)
+    gh, gw = src.uv_grid_shape(src_shape)
+    om = dst.texel_solid_angle(dst_shape).astype(np.float32) * np.float32(gh * gw)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = om / src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
+    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
+    MAP_CACHE.put(key, (np.array(need),))
+    return need
+
+
 def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]:
     """Padded atlas of mip level ``level`` of ``em`` (pyramid and atlases cached on the
     immutable map, so repeated conversions of one source pay for them once)."""
@@ -449,9 +468,9 @@ def convert(
     if m is None and dst == src and dst_shape == em.shape:
         out = em.pixels
         k = 1
-    elif filt.footprint:
+    elif filt.footprint and footprint_needed(src, em.shape, dst, dst_shape, m):
         out, k = _footprint_resample(em, dst, dst_shape, m, filt, int(max_samples))
-    else:
+    else:  # point filters, and `area` where no target texel covers > 1 source texel
         xy = point_maps(src, em.shape, dst, dst_shape, m, filt)
         out = remap(source_atlas(em, filt.pad), xy, filt.interpolation)
         k = 1
