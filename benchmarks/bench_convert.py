@@ -213,6 +213,20 @@ def measure(job: Job, filt_name: str, refs: References, args: argparse.Namespace
 
     first = median_time(convert, args.repeats, warmup=0, setup=fresh, budget_s=args.first_budget)
 
+    # first call with new maps only: the remap maps and the source atlas are computed,
+    # the per-shape tables (texel directions, solid angles, atlas plans) are warm — a
+    # batch converting many probes of one size pays this per probe for new shapes
+    def fresh_maps() -> envmap.EnvMap:
+        from envmap.sampling import MAP_CACHE
+
+        MAP_CACHE.clear()
+        return envmap.EnvMap(src.pixels, src.projection)
+
+    convert(fresh_maps())  # warm the tables
+    first_maps = median_time(
+        convert, args.repeats, warmup=0, setup=fresh_maps, budget_s=args.first_budget
+    )
+
     e_rel = rel_rmse_luminance(out, ref)
     ferr = flux_error(out, ref)
     r2 = second.median / remap_t.median
@@ -226,6 +240,8 @@ def measure(job: Job, filt_name: str, refs: References, args: argparse.Namespace
         "provenance": out.meta["provenance"][-1],
         "second_call": second.as_dict(),
         "first_call": first.as_dict(),
+        "first_call_maps_only": first_maps.as_dict(),
+        "ratio_first_maps_remap": first_maps.median / remap_t.median,
         "remap": remap_t.as_dict(),
         "remap_filter": base.name,
         "remap_matches_convert": same,
@@ -303,9 +319,11 @@ def print_table(rows: list[dict]) -> None:
         "filter",
         "2nd call ms",
         "1st call ms",
+        "1st (maps) ms",
         "remap ms",
         "2nd/remap",
         "1st/remap",
+        "1st(maps)/remap",
         f"2nd≤{TARGET_SECOND:g}×",
         f"1st≤{TARGET_FIRST:g}×",
         "e_rel",
@@ -321,9 +339,11 @@ def print_table(rows: list[dict]) -> None:
                 r["filter"],
                 _ms(r["second_call"]),
                 _ms(r["first_call"]),
+                _ms(r["first_call_maps_only"]),
                 _ms(r["remap"]) + star,
                 f"{r['ratio_second_remap']:.2f}",
                 f"{r['ratio_first_remap']:.2f}",
+                f"{r['ratio_first_maps_remap']:.2f}",
                 ("PASS" if r["pass_second"] else "MISS") + tag,
                 ("PASS" if r["pass_first"] else "MISS") + tag,
                 f"{r['e_rel_luminance']:.4f}",
