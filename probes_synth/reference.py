@@ -1,0 +1,247 @@
+"""Ground-truth shading: the reflectance equation integrated numerically.
+
+``L_r = ∫ f_r(ω, E) L(ω) (N·ω)⁺ dω`` for the materials of CONVENTIONS §5 under a
+*distant* environment ``L(ω)`` (no near geometry), with an error estimate.  This is the
+reference for prefiltered IBL, irradiance maps and SH (the scale conventions of §5.3):
+
+* ``lambert`` (albedo ρ): ``L_r = ρ Ē(N)``, ``Ē(N) = (1/π) ∫ L (N·ω)⁺ dω``;
+* ``phong`` (course specular, literal sum): ``(k_S C_S / π) ∫_{N·ω>0} L max(ω·R_E, 0)^h dω``
+  — equal to ``k_S C_S (2/(h+1)) P_h(R_E)`` without the gate;
+* ``blinn_phong``: ``(k_S C_S / π) ∫_{N·ω>0} L max(N·H, 0)^h dω``, ``H = normalize(ω + E)``;
+* ``normalized=True`` scales the specular term so that a constant environment seen at
+  normal incidence reflects exactly ``k_S C_S``: ``(h+1)/2`` for Phong (envmap's
+  energy-normalised default, §5.3) and ``(h+2) / (8 (1 − 2^{−(h+2)/2}))`` for
+  Blinn–Phong (the literal Blinn lobe integrates to ``8 (1 − 2^{−(h+2)/2})/(h+2)`` at
+  V = N); a diffuse term ``k_D C_D Ē(N)`` is added for the course materials.
+
+Method: the smooth part of ``L`` is integrated by importance sampling each term's lobe
+(cosine lobe; Phong lobe about R_E; Blinn half-vector lobe about N) with ``batches``
+independent stratified estimates — their mean is the result and their standard error
+the error estimate.  A small bright sun disk (optional) is integrated separately and
+densely over its cap, so it neither dominates the variance nor is missed by the lobe
+samples.  Deterministic for a given ``seed``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from envmap.errors import UsageError
+from envmap.geometry import normalize, reflect
+
+Radiance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
+@dataclass(frozen=True)
+class SunDisk:
+    """A uniform disk light at infinity: unit direction, angular radius (rad), RGB."""
+
+    direction: tuple[float, float, float]
+    radius: float
+    radiance: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Course material (CONVENTIONS §5.1) or Lambert.
+
+    ``kind`` is ``lambert`` (uses ``albedo``), ``phong`` or ``blinn_phong`` (use
+    ``c_d, c_s, k_d, k_s, h``; ``k_a`` is not part of the reflectance integral).
+    """
+
+    kind: str = "lambert"
+    albedo: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    c_d: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    c_s: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    k_d: float = 1.0
+    k_s: float = 1.0
+    h: float = 50.0
+    normalized: bool = True
+
+
+@dataclass(frozen=True)
+class Shading:
+    """Result: outgoing radiance ``(..., 3)`` and its 1-σ error estimate ``(..., 3)``,
+    with the diffuse and specular parts separately."""
+
+    value: NDArray[np.float64]
+    error: NDArray[np.float64]
+    diffuse: NDArray[np.float64]
+    specular: NDArray[np.float64]
+
+
+def _frame(n: NDArray) -> tuple[NDArray, NDArray]:
+    """Two unit tangents ``(..., 3)`` orthogonal to unit ``n`` (Duff et al. 2017)."""
+    s = np.where(n[..., 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (s + n[..., 2])
+    b = n[..., 0] * n[..., 1] * a
+    t1 = np.stack([1.0 + s * n[..., 0] ** 2 * a, s * b, -s * n[..., 0]], axis=-1)
+    t2 = np.stack([b, s + n[..., 1] ** 2 * a, -n[..., 1]], axis=-1)
+    return t1, t2
+
+
+def _lobe_dirs(axis: NDArray, u: NDArray, v: NDArray, exponent: float) -> tuple[NDArray, NDArray]:
+    """Directions about ``axis (m, 3)`` with pdf ∝ cos^exponent (per steradian) for
+    uniform ``u, v (m, k)``; returns ``(dirs (m, k, 3), pdf (m, k))``."""
+    cos_t = u ** (1.0 / (exponent + 1.0))
+    sin_t = np.sqrt(np.maximum(1.0 - cos_t * cos_t, 0.0))
+    phi = 2.0 * np.pi * v
+    t1, t2 = _frame(axis)
+    d = (
+        (sin_t * np.cos(phi))[..., None] * t1[:, None, :]
+        + (sin_t * np.sin(phi))[..., None] * t2[:, None, :]
+        + cos_t[..., None] * axis[:, None, :]
+    )
+    pdf = (exponent + 1.0) / (2.0 * np.pi) * cos_t**exponent
+    return d, pdf
+
+
+def _stratified(m: int, k: int, rng: np.random.Generator) -> tuple[NDArray, NDArray]:
+    """``k`` stratified points per row (a jittered √k × √k grid, k a square)."""
+    g = int(round(np.sqrt(k)))
+    i, j = np.meshgrid(np.arange(g), np.arange(g), indexing="ij")
+    u = (i.ravel()[None, :] + rng.random((m, g * g))) / g
+    v = (j.ravel()[None, :] + rng.random((m, g * g))) / g
+    return u, v
+
+
+def _sun_term(sun: SunDisk, weight: Callable[[NDArray], NDArray], n_cap: int = 4096) -> NDArray:
+    """∫ over the sun's cap of ``weight(ω)`` × its radiance, by a dense Fibonacci-like
+    set of ``n_cap`` equal-area points on the cap (measured error ≤ 1e-5 of the sun
+    term for a cosine weight)."""
+    s = normalize(np.asarray(sun.direction, dtype=np.float64))
+    cos_r = np.cos(sun.radius)
+    k = np.arange(n_cap) + 0.5
+    cos_t = 1.0 - (1.0 - cos_r) * k / n_cap
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * k
+    sin_t = np.sqrt(np.maximum(1.0 - cos_t**2, 0.0))
+    t1, t2 = _frame(s[None])
+    d = (
+        (sin_t * np.cos(phi))[:, None] * t1
+        + (sin_t * np.sin(phi))[:, None] * t2
+        + cos_t[:, None] * s
+    )
+    omega = 2.0 * np.pi * (1.0 - cos_r)
+    w = weight(d)  # (m, n_cap)
+    return (w.mean(axis=-1) * omega)[..., None] * np.asarray(sun.radiance, dtype=np.float64)
+
+
+def reference_shading(
+    radiance: Radiance,
+    normals: ArrayLike,
+    views: ArrayLike,
+    material: Material,
+    *,
+    sun: SunDisk | None = None,
+    samples: int = 1024,
+    batches: int = 8,
+    seed: int = 0,
+) -> Shading:
+    """Outgoing radiance towards ``views`` of surface points with ``normals``.
+
+    Parameters
+    ----------
+    radiance : callable
+        Distant radiance ``L(ω)`` of unit directions ``(..., 3)`` → ``(..., 3)``
+        (without the sun disk if ``sun`` is given).
+    normals, views : array_like, (..., 3)
+        Unit normal and unit direction towards the eye (both pointing away from the
+        surface, CONVENTIONS §5.1); broadcast against each other.
+    material : Material
+    sun : SunDisk, optional
+        A small bright disk integrated separately over its cap.
+    samples : int
+        Lobe samples per batch (rounded to a square).
+    batches : int
+        Independent estimates; the error is their standard error.
+    seed : int
+
+    Returns
+    -------
+    Shading
+        ``value``, ``error`` (1 σ), ``diffuse``, ``specular``; all ``(..., 3)``.
+    """
+    if material.kind not in ("lambert", "phong", "blinn_phong"):
+        raise UsageError(f"unknown material kind {material.kind!r} (lambert, phong, blinn_phong)")
+    n, e = np.broadcast_arrays(
+        normalize(np.asarray(normals, float)), normalize(np.asarray(views, float))
+    )
+    lead = n.shape[:-1]
+    n = n.reshape(-1, 3)
+    e = e.reshape(-1, 3)
+    m = n.shape[0]
+    rng = np.random.default_rng(seed)
+    h = float(material.h)
+    if not material.normalized:
+        spec_scale = 1.0
+    elif material.kind == "phong":
+        spec_scale = (h + 1.0) / 2.0
+    else:  # Blinn: the literal lobe integrates to 8(1 − 2^−(h+2)/2)/(h+2) at V = N
+        spec_scale = (h + 2.0) / (8.0 * (1.0 - 2.0 ** (-(h + 2.0) / 2.0)))
+    if material.kind == "lambert":
+        kd = np.asarray(material.albedo, float)
+        ks = np.zeros(3)
+    else:
+        kd = material.k_d * np.asarray(material.c_d, float)
+        ks = material.k_s * np.asarray(material.c_s, float) * spec_scale
+    r_e = reflect(e, n)
+
+    diff_b, spec_b = [], []
+    for _ in range(batches):
+        u, v = _stratified(m, samples, rng)
+        # diffuse: cosine lobe about N, estimator (1/π) L cos / pdf = L (pdf = cos/π)
+        d, _ = _lobe_dirs(n, u, v, 1.0)
+        diff_b.append(radiance(d).mean(axis=1))
+        if not np.any(ks):
+            spec_b.append(np.zeros((m, 3)))
+            continue
+        u, v = _stratified(m, samples, rng)
+        if material.kind == "phong":
+            # ω ~ cos^h about R_E: (1/π) L (ω·R_E)^h [N·ω>0] / pdf = (2/(h+1)) L [N·ω>0]
+            d, _ = _lobe_dirs(r_e, u, v, h)
+            gate = (np.einsum("mki,mi->mk", d, n) > 0)[..., None]
+            spec_b.append((radiance(d) * gate).mean(axis=1) * (2.0 / (h + 1.0)))
+        else:
+            # H ~ cos^h about N, ω = reflect(E) about H: pdf_ω = pdf_H / (4 ω·H)
+            hv, pdf_h = _lobe_dirs(n, u, v, h)
+            d = 2.0 * np.einsum("mki,mi->mk", hv, e)[..., None] * hv - e[:, None, :]
+            oh = np.einsum("mki,mki->mk", d, hv)
+            ok = (np.einsum("mki,mi->mk", d, n) > 0) & (oh > 0)
+            nh = np.einsum("mki,mi->mk", hv, n)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                w = np.where(ok, nh**h * 4.0 * oh / (np.pi * pdf_h), 0.0)
+            spec_b.append((radiance(d) * w[..., None]).mean(axis=1))
+    diff_b = np.stack(diff_b)
+    spec_b = np.stack(spec_b)
+    diffuse = diff_b.mean(0) * kd
+    specular = spec_b.mean(0) * ks
+    var = (diff_b * kd).var(0, ddof=1) + (spec_b * ks).var(0, ddof=1)
+    err = np.sqrt(var / batches)
+
+    if sun is not None:
+
+        def w_diff(d: NDArray) -> NDArray:
+            return np.maximum(d @ n.T, 0.0).T / np.pi
+
+        diffuse = diffuse + _sun_term(sun, w_diff) * kd
+        if np.any(ks):
+
+            def w_spec(d: NDArray) -> NDArray:
+                up = (d @ n.T).T > 0
+                if material.kind == "phong":
+                    lobe = np.maximum(d @ r_e.T, 0.0).T ** h
+                else:
+                    hv = normalize(d[None, :, :] + e[:, None, :])
+                    lobe = np.maximum(np.einsum("mki,mi->mk", hv, n), 0.0) ** h
+                return np.where(up, lobe, 0.0) / np.pi
+
+            specular = specular + _sun_term(sun, w_spec) * ks
+    value = diffuse + specular
+    shape = lead + (3,)
+    return Shading(
+        value.reshape(shape), err.reshape(shape), diffuse.reshape(shape), specular.reshape(shape)
+    )
