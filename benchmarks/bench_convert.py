@@ -74,7 +74,8 @@ import envmap  # noqa: E402
 import probes_synth  # noqa: E402
 from envmap.metrics import flux_error, rel_rmse_luminance  # noqa: E402
 from envmap.sampling import filters as filters_mod  # noqa: E402
-from envmap.sampling.resample import MAP_CACHE, point_maps, source_atlas  # noqa: E402
+from envmap.sampling.footprint import source_atlas  # noqa: E402
+from envmap.sampling.maps import MAP_CACHE, point_maps  # noqa: E402
 
 TARGET_SECOND = 1.5  # × remap, bilinear second call
 TARGET_FIRST = 4.0  # × remap, bilinear first call

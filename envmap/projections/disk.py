@@ -12,10 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import (
-    Projection,
-    Shape,
-    as_float,
+from .base import Projection, Shape, as_float
+from .diskmath import (
     disk_ab,
     disk_texel_edges,
     disk_uv,

@@ -11,15 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import (
-    Projection,
-    Shape,
-    as_float,
-    bilinear_taps,
-    disk_texel_edges,
-    integrate_over_disk_texels,
-    nearest_disk_texel,
-)
+from .base import Projection, Shape, as_float, bilinear_taps
+from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
 
 
 def _q(x: NDArray, y: NDArray) -> NDArray:

@@ -1,0 +1,162 @@
+"""Geometry shared by the disk projections (mirror ball, angular map, paraboloid
+halves): disk coordinates, exact texel ∩ disk areas, quadrature over clipped texels and
+the nearest valid texel (CONVENTIONS §2, §2.3–2.5)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .base import gauss_legendre
+
+
+# -------------------------------------------------------------------------------------
+# Shared helpers for disk projections (mirror ball, angular, dual paraboloid)
+# -------------------------------------------------------------------------------------
+def disk_ab(uv: NDArray[np.floating]) -> tuple[NDArray, NDArray]:
+    """Disk coordinates ``a = 2u − 1`` (right), ``b = 1 − 2v`` (up), CONVENTIONS §2."""
+    return 2.0 * uv[..., 0] - 1.0, 1.0 - 2.0 * uv[..., 1]
+
+
+def disk_uv(a: NDArray, b: NDArray) -> NDArray:
+    return np.stack([(1.0 + a) / 2.0, (1.0 - b) / 2.0], axis=-1)
+
+
+def _quarter_disk_area(x: NDArray, y: NDArray, rmax: float) -> NDArray:
+    """Area of ``{0 ≤ s ≤ x, 0 ≤ t ≤ y, s² + t² ≤ rmax²}`` extended oddly in x and y."""
+    sx, sy = np.sign(x), np.sign(y)
+    x = np.minimum(np.abs(x) / rmax, 1.0)
+    y = np.minimum(np.abs(y) / rmax, 1.0)
+
+    def g(t: NDArray) -> NDArray:  # ∫_0^t sqrt(1 − s²) ds
+        return (t * np.sqrt(np.maximum(1.0 - t * t, 0.0)) + np.arcsin(t)) / 2.0
+
+    xs = np.sqrt(np.maximum(1.0 - y * y, 0.0))  # where the circle meets height y
+    inside = x <= xs
+    area = np.where(inside, x * y, xs * y + g(x) - g(np.minimum(xs, x)))
+    return sx * sy * area * rmax * rmax
+
+
+def rect_disk_area(
+    a0: NDArray, a1: NDArray, b0: NDArray, b1: NDArray, rmax: float = 1.0
+) -> NDArray[np.float64]:
+    """Exact area of ``[a0, a1] × [b0, b1] ∩ {a² + b² ≤ rmax²}`` (inclusion–exclusion)."""
+    f = _quarter_disk_area
+    area = f(a1, b1, rmax) - f(a0, b1, rmax) - f(a1, b0, rmax) + f(a0, b0, rmax)
+    # the four O(1) terms cancel only to ±1e-15: a rectangle that misses the disk has
+    # area 0 exactly, and no area is negative
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
+
+
+def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Texel edges of an ``n × n`` disk image: ``a`` (left→right) and ``b`` (top→bottom)."""
+    e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
+    return e, -e
+
+
+def integrate_over_disk_texels(
+    n: int, density, rmax: float = 1.0, order: int = 8, rim_order: int = 24
+) -> NDArray[np.float64]:
+    """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
+
+    Interior texels use ``order × order`` Gauss–Legendre; texels cut by the rim use
+    Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
+    node, Gauss–Legendre in ``b`` over the exactly clipped chord (the integrand is
+    smooth on each piece; the clipped length has a square-root end that ``rim_order``
+    nodes resolve to far below the 1e-5 budget since the rim carries little area).
+    """
+    ea, eb = disk_texel_edges(n)
+    a0, a1 = ea[:-1][None, :], ea[1:][None, :]
+    b1, b0 = eb[:-1][:, None], eb[1:][:, None]  # top edge b1 > bottom edge b0
+    a0, a1 = np.broadcast_to(a0, (n, n)), np.broadcast_to(a1, (n, n))
+    b0, b1 = np.broadcast_to(b0, (n, n)), np.broadcast_to(b1, (n, n))
+    # farthest / nearest corner distance decides interior / rim / outside
+    fa = np.maximum(np.abs(a0), np.abs(a1))
+    fb = np.maximum(np.abs(b0), np.abs(b1))
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    interior = fa * fa + fb * fb <= rmax * rmax
+    rim = ~interior & (na * na + nb * nb < rmax * rmax)
+    out = np.zeros((n, n), dtype=np.float64)
+
+    x, w = gauss_legendre(order)
+    idx = np.nonzero(interior)
+    if idx[0].size:
+        A0, A1, B0, B1 = a0[idx], a1[idx], b0[idx], b1[idx]
+        acc = np.zeros(A0.shape)
+        for xa, wa in zip(x, w, strict=True):
+            aa = A0 + (A1 - A0) * xa
+            for xb, wb in zip(x, w, strict=True):
+                bb = B0 + (B1 - B0) * xb
+                acc += wa * wb * density(aa, bb)
+        out[idx] = acc * (A1 - A0) * (B1 - B0)
+
+    idx = np.nonzero(rim)
+    if idx[0].size:
+        xr, wr = gauss_legendre(rim_order)
+        # smoothstep substitution a = lo + (hi − lo)(3x² − 2x³): its zero slope at both
+        # ends regularises the square-root ends of the clipped chord
+        ar = 3.0 * xr**2 - 2.0 * xr**3
+        jac = 6.0 * xr * (1.0 - xr)
+        A0, A1, B0, B1 = a0[idx], a1[idx], b0[idx], b1[idx]
+        lo = np.maximum(A0, -rmax)
+        hi = np.minimum(A1, rmax)
+        # split [lo, hi] where the chord end crosses the texel's top/bottom edge (kinks)
+        ks = []
+        for bb in (B0, B1):
+            k = np.sqrt(np.maximum(rmax * rmax - bb * bb, 0.0))
+            ks += [k, -k]
+        brk = np.sort(np.stack([lo, hi] + [np.clip(k, lo, hi) for k in ks], axis=-1), axis=-1)
+        acc = np.zeros(A0.shape)
+        for p in range(brk.shape[-1] - 1):
+            s0, s1 = brk[..., p], brk[..., p + 1]
+            for xa, wa in zip(ar, wr * jac, strict=True):
+                aa = s0 + (s1 - s0) * xa
+                h = np.sqrt(np.maximum(rmax * rmax - aa * aa, 0.0))
+                blo = np.maximum(B0, -h)
+                bhi = np.minimum(B1, h)
+                length = np.maximum(bhi - blo, 0.0)
+                inner = np.zeros(A0.shape)
+                for xb, wb in zip(ar, wr * jac, strict=True):
+                    inner += wb * density(aa, blo + length * xb)
+                acc += wa * inner * length * (s1 - s0)
+        out[idx] = acc
+    return out
+
+
+def nearest_disk_texel(
+    i: NDArray, j: NDArray, n: int, rmax: float = 1.0
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Nearest texel (column, row) of an ``n × n`` disk image whose centre lies in the
+    disk ``r ≤ rmax``, for texel-index positions ``(i, j)`` (texel centres at integers;
+    any position, inside the image or not).
+
+    Searches the 5 × 5 texels around the point's radial projection one texel inside
+    the rim, which always holds the nearest valid texel; cost O(points).
+    """
+    i = np.asarray(i, dtype=np.float64)
+    j = np.asarray(j, dtype=np.float64)
+    c = (n - 1) / 2.0
+    di, dj = i - c, j - c
+    r = np.hypot(di, dj)
+    rin = max(rmax * n / 2.0 - 1.0, 0.0)
+    scale = np.where(r > rin, rin / np.where(r > 0, r, 1.0), 1.0)
+    pi = np.rint(c + di * scale).astype(np.int64)
+    pj = np.rint(c + dj * scale).astype(np.int64)
+    best = np.full(i.shape, np.inf)
+    bi = np.zeros(i.shape, dtype=np.int64)
+    bj = np.zeros(i.shape, dtype=np.int64)
+    for oj in range(-2, 3):
+        for oi in range(-2, 3):
+            ci, cj = pi + oi, pj + oj
+            a = 2.0 * (ci + 0.5) / n - 1.0
+            b = 2.0 * (cj + 0.5) / n - 1.0
+            ok = (ci >= 0) & (ci < n) & (cj >= 0) & (cj < n) & (a * a + b * b <= rmax * rmax)
+            d2 = np.where(ok, (i - ci) ** 2 + (j - cj) ** 2, np.inf)
+            better = d2 < best
+            best = np.where(better, d2, best)
+            bi = np.where(better, ci, bi)
+            bj = np.where(better, cj, bj)
+    return bi, bj

@@ -1,0 +1,164 @@
+"""The ``area`` (antialiasing) filter: supersampling of each target texel's footprint
+over a solid-angle weighted mip pyramid of the source, trilinear between levels."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..envmap import EnvMap
+from ..projections.base import Projection, Shape
+from . import filters as _filters
+from .atlas import build_atlas, remap
+from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
+from .mip import mip_pyramid
+
+
+# ------------------------------------------------------------------------------------
+# footprint (antialiasing) filter
+# ------------------------------------------------------------------------------------
+def _src_texel_solid_angle(src: Projection, src_shape: Shape, d: NDArray) -> NDArray:
+    """Approximate solid angle of the source texel at directions ``d`` (density based)."""
+    gh, gw = src.uv_grid_shape(src_shape)
+    with np.errstate(invalid="ignore"):
+        return src.uv_density(src.dir_to_uv(d)).astype(np.float64) / (gh * gw)
+
+
+def footprint_plan(
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    max_samples: int,
+    n_levels: int,
+    pad: int,
+) -> tuple[int, list[tuple[int, NDArray, NDArray]], NDArray]:
+    """Supersampling plan of the ``area`` filter.
+
+    Returns ``(k, terms, norm)``: ``k`` samples per axis; ``terms`` a list of
+    ``(level, xy, weight)`` — remap the level-``level`` atlas at ``xy`` and add
+    ``weight ×`` the result; ``norm`` the per-texel sum of weights (0 → invalid).
+    Sample weights are the target's solid-angle density at each sub-texel point, so
+    the result is the texel's solid-angle average; each sample reads the source mip
+    level whose texel matches the sample's footprint (trilinear between levels).
+    """
+    key = ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
+    hit = MAP_CACHE.get(key)
+    if hit is not None:
+        return hit[0], hit[2], hit[1]  # type: ignore[return-value]
+
+    sgh, sgw = src.uv_grid_shape(src_shape)
+    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
+    d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
+    ds0 = _source_dirs(d0, m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
+    finite = ratio[valid0 & np.isfinite(ratio)]
+    r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
+    k = int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
+
+    gh, gw = dst.uv_grid_shape(dst_shape)
+    uv0 = dst.texel_uv(dst_shape, np.float32)
+    rshape = _remap_shape(dst, dst_shape)
+    level_shapes = [
+        src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
+    ]
+    terms: list[tuple[int, NDArray, NDArray]] = []
+    norm = np.zeros(dst_shape, dtype=np.float32)
+    foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
+    offs = (np.arange(k) + 0.5) / k - 0.5
+    for oy in offs:
+        for ox in offs:
+            uv = uv0 + np.array([ox / gw, oy / gh], dtype=np.float32)
+            d, valid = dst.uv_to_dir(uv)
+            w = np.where(valid, dst.uv_density(uv), 0.0).astype(np.float32)
+            uv_s = src._dir_to_uv(_source_dirs(d, m))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
+                lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
+            lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
+            lo = np.floor(lod)
+            frac = lod - lo
+            norm += w
+            lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+            for lv in range(lo_min, min(lo_max + 2, n_levels)):
+                wt = w * np.where(lo == lv, 1.0 - frac, np.where(lo == lv - 1, frac, 0.0))
+                if not np.any(wt > 0):
+                    continue
+                xy = src.uv_to_atlas_xy(uv_s, level_shapes[lv], pad).astype(np.float32)
+                xy[~(wt > 0) | ~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+                terms.append((lv, xy.reshape(rshape + (2,)), wt.astype(np.float32).reshape(rshape)))
+    norm_r = norm.reshape(rshape)
+    MAP_CACHE.put(key, (k, norm_r, terms))  # type: ignore[arg-type]
+    return k, terms, norm_r
+
+
+def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
+    """The padded sampling atlas of ``em`` (cached on the immutable map)."""
+    return em.derived(("atlas", pad), lambda: build_atlas(em.pixels, em.projection, pad))
+
+
+def footprint_needed(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m: NDArray | None
+) -> bool:
+    """Whether any valid target texel covers more than one source texel (else the
+    ``area`` filter is exactly its single centre sample, i.e. bilinear)."""
+    key = ("footprint?", src, src_shape, dst, dst_shape, _matrix_key(m))
+    hit = MAP_CACHE.get(key)
+    if hit is not None:
+        return bool(hit[0])
+    d, valid = dst.texel_dirs(dst_shape, np.float32)
+    gh, gw = src.uv_grid_shape(src_shape)
+    om = dst.texel_solid_angle(dst_shape).astype(np.float32) * np.float32(gh * gw)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = om / src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
+    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
+    MAP_CACHE.put(key, (np.array(need),))
+    return need
+
+
+def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]:
+    """Padded atlas of mip level ``level`` of ``em`` (pyramid and atlases cached on the
+    immutable map, so repeated conversions of one source pay for them once)."""
+    if level == 0:
+        return source_atlas(em, pad)
+    pyramid = em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+    return em.derived(
+        ("mip_atlas", level, pad), lambda: build_atlas(pyramid[level], em.projection, pad)
+    )
+
+
+def _levels_needed(src: Projection, src_shape: Shape) -> int:
+    n = 1
+    h, w = src_shape[-2:]
+    while h % 2 == 0 and w % 2 == 0 and min(h, w) >= 2:
+        h, w = h // 2, w // 2
+        n += 1
+    return n
+
+
+def _footprint_resample(
+    em: EnvMap,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    filt: _filters.Filter,
+    max_samples: int,
+) -> tuple[NDArray, int]:
+    src, src_shape = em.projection, em.shape
+    k, terms, norm = footprint_plan(
+        src, src_shape, dst, dst_shape, m, max_samples, _levels_needed(src, src_shape), filt.pad
+    )
+    top = max((lev for lev, _, _ in terms), default=0)
+    atlases: dict[int, NDArray] = {}
+    out = np.zeros(norm.shape + (em.channels,), dtype=np.float32)
+    for lev, xy, wt in terms:
+        if lev not in atlases:
+            atlases[lev] = mip_atlas(em, lev, top, filt.pad)
+        res = remap(atlases[lev], xy, filt.interpolation)
+        np.multiply(res, wt[..., None], out=res)
+        out += res
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(norm[..., None] > 0, out / norm[..., None], 0.0).astype(np.float32)
+    return out, k

@@ -1,0 +1,198 @@
+"""Remap coordinate maps: direction → source-atlas coordinates, computed block by block
+on worker threads, and their bounded LRU cache."""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import UsageError
+from ..geometry import as_rotation, rotation_is_identity
+from ..projections.base import Projection, Shape
+from . import filters as _filters
+
+_OUTSIDE = -10.0
+
+
+# ------------------------------------------------------------------------------------
+# bounded map cache
+# ------------------------------------------------------------------------------------
+class MapCache:
+    """LRU cache of remap coordinate maps, bounded by total bytes."""
+
+    def __init__(self, max_bytes: int = 512 * 2**20) -> None:
+        self.max_bytes = int(max_bytes)
+        self._d: OrderedDict[tuple, tuple] = OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    @staticmethod
+    def _size(v: tuple) -> int:
+        return sum(a.nbytes for a in v if isinstance(a, np.ndarray))
+
+    def get(self, key: tuple):
+        with self._lock:
+            v = self._d.get(key)
+            if v is None:
+                self.misses += 1
+                return None
+            self._d.move_to_end(key)
+            self.hits += 1
+            return v
+
+    def put(self, key: tuple, value: tuple) -> None:
+        n = self._size(value)
+        if n > self.max_bytes // 2:
+            return
+        with self._lock:
+            if key in self._d:
+                return
+            self._d[key] = value
+            self._bytes += n
+            while self._bytes > self.max_bytes and self._d:
+                _, old = self._d.popitem(last=False)
+                self._bytes -= self._size(old)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+            self._bytes = 0
+
+    @property
+    def nbytes(self) -> int:
+        return self._bytes
+
+
+MAP_CACHE = MapCache()
+
+
+def _matrix_key(m: NDArray | None) -> bytes:
+    return b"" if m is None else np.round(m, 14).tobytes()
+
+
+def _as_transform(rotation: Any, transform: Any) -> NDArray[np.float64] | None:
+    """Combine ``rotation`` (proper) and ``transform`` (orthogonal, det ±1)."""
+    m = as_rotation(rotation)
+    if transform is not None:
+        t = np.asarray(transform, dtype=np.float64)
+        if t.shape != (3, 3) or not np.allclose(t @ t.T, np.eye(3), atol=1e-6):
+            raise UsageError("transform must be an orthogonal 3×3 matrix")
+        m = t if m is None else m @ t
+    return None if rotation_is_identity(m) else m
+
+
+def _source_dirs(dst_dirs: NDArray, m: NDArray | None) -> NDArray:
+    """``M⁻¹ d`` for target directions (row form ``d @ M``; M orthogonal)."""
+    if m is None:
+        return dst_dirs
+    return dst_dirs @ m.astype(dst_dirs.dtype)
+
+
+def _remap_shape(proj: Projection, shape: Shape) -> tuple[int, int]:
+    """2-D shape of a target image for remap (cube faces stacked vertically)."""
+    if len(shape) == 3:
+        return shape[0] * shape[1], shape[2]
+    return shape
+
+
+_BLOCK = 1 << 17  # texels per block (measured best on 2 cores: 128k, 2 threads)
+
+
+def directions_to_atlas_xy(
+    src: Projection,
+    src_shape: Shape,
+    d: NDArray | None,
+    m: NDArray | None,
+    pad: int,
+    dst: Projection | None = None,
+    dst_shape: Shape | None = None,
+) -> NDArray[np.float32]:
+    """Float32 atlas coordinates ``(n, 2)`` of unit directions after the transform
+    ``M⁻¹``, computed block by block on worker threads (cache-resident temporaries);
+    non-finite results are moved outside the atlas (read 0).
+
+    The directions are ``d (n, 3)``, or, with ``d=None``, the texel centres of
+    ``dst``/``dst_shape`` generated block by block (no full direction table is built).
+    """
+    if d is not None:
+        n = d.shape[0]
+        dtype = d.dtype
+    else:
+        n = int(np.prod(dst_shape))
+        dtype = np.dtype(np.float32)
+    out = np.empty((n, 2), dtype=np.float32)
+    mt = None if m is None else m.astype(dtype)
+    block = _BLOCK
+    if d is None:  # whole image rows per block, so grids can be generated separably
+        row = int(dst_shape[-1])
+        block = max(1, _BLOCK // row) * row
+
+    def work(i: int) -> None:
+        if d is not None:
+            blk = d[i : i + block]
+        else:
+            blk = dst.texel_dirs_block(dst_shape, i, min(i + block, n), dtype)
+        if mt is not None:
+            blk = blk @ mt
+        r = src.dir_to_atlas_xy(blk, src_shape, pad, trusted=True)
+        r[~np.isfinite(r)] = _OUTSIDE
+        out[i : i + block] = r
+
+    starts = range(0, n, block)
+    if n >= 4 * block and _WORKERS > 1:
+        # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
+        list(_pool().map(work, starts))
+    else:
+        for i in starts:
+            work(i)
+    return out
+
+
+_WORKERS = max(1, min(8, os.cpu_count() or 1))
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="envmap-maps")
+    return _POOL
+
+
+# ------------------------------------------------------------------------------------
+# point filters
+# ------------------------------------------------------------------------------------
+def point_maps(
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    filt: _filters.Filter,
+) -> NDArray[np.float32]:
+    """Cached float32 atlas coordinates ``(h, w, 2)`` of every target texel centre."""
+    key = ("point", src, src_shape, dst, dst_shape, _matrix_key(m), filt.pad, filt.snap)
+    hit = MAP_CACHE.get(key)
+    if hit is not None:
+        return hit[0]
+    if dst.texel_dirs_cached(dst_shape, np.float32):
+        d, _ = dst.texel_dirs(dst_shape, np.float32)
+        xy = directions_to_atlas_xy(src, src_shape, d.reshape(-1, 3), m, filt.pad)
+    else:  # first use of this target grid: generate its directions block by block
+        xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
+    if filt.snap:
+        np.floor(xy + np.float32(0.5), out=xy)
+    if dst.has_invalid_texels:
+        xy[~dst.valid_mask(dst_shape).ravel()] = _OUTSIDE
+    xy = xy.reshape(_remap_shape(dst, dst_shape) + (2,))
+    xy.setflags(write=False)
+    MAP_CACHE.put(key, (xy,))
+    return xy
