@@ -1,9 +1,43 @@
 """probes_synth — synthetic probes with exact ground truth for envmap's tests.
 
-This first part provides analytic environments (:class:`SkySunPatches`) and
-texel-average rendering into any envmap projection (:func:`render`).
+* Scenes: :class:`Scene` (sky, sun, objects) from dataclasses, dicts, JSON or TOML;
+  built-in scenes ``sky_sun``, ``studio``, ``room``, ``checker``, ``axes``, ``furnace``
+  (:func:`get_scene`).
+* :func:`trace`: a vectorised numpy ray tracer (spheres, planes, boxes, rectangles;
+  one mirror bounce; sun and area lights with shadows).
+* :func:`render_probe`: the radiance seen from a point, rendered directly into any
+  envmap projection as texel averages (the sun disk added exactly).
+* :func:`reference_shading`: the reflectance integral under a distant environment,
+  with an error estimate (the reference for IBL, irradiance and SH).
+* :class:`SkySunPatches` / :func:`render`: the analytic test probe of the core.
 """
 
 from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, render
+from .reference import Material, Shading, SunDisk, reference_shading
+from .render import render_probe
+from .scene import Scene, SceneError, Sun, load_scene, scene_from_dict
+from .scenes import get_scene, scene_names
+from .tracer import primary_hits, probe_radiance, trace
 
-__all__ = ["DEFAULT_PROBE", "Patch", "SkySunPatches", "integrate_sphere", "render"]
+__all__ = [
+    "DEFAULT_PROBE",
+    "Material",
+    "Patch",
+    "Scene",
+    "SceneError",
+    "Shading",
+    "SkySunPatches",
+    "Sun",
+    "SunDisk",
+    "get_scene",
+    "integrate_sphere",
+    "load_scene",
+    "primary_hits",
+    "probe_radiance",
+    "reference_shading",
+    "render",
+    "render_probe",
+    "scene_from_dict",
+    "scene_names",
+    "trace",
+]
