@@ -13,8 +13,8 @@
 """
 
 from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, render
+from .probe import render_probe
 from .reference import Material, Shading, SunDisk, reference_shading
-from .render import render_probe
 from .scene import Scene, SceneError, Sun, load_scene, scene_from_dict
 from .scenes import get_scene, scene_names
 from .tracer import primary_hits, probe_radiance, trace

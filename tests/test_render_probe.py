@@ -12,7 +12,7 @@ import pytest
 
 import envmap
 from probes_synth.analytic import SkySunPatches
-from probes_synth.render import render_probe
+from probes_synth.probe import render_probe
 from probes_synth.scene import ConstantSky, Emissive, Scene, Sphere
 from probes_synth.scenes import get_scene
 
