@@ -244,3 +244,47 @@ def test_info_reports_the_stored_sample_type(tmp_path, capsys):
     assert code == 0 and info["dtype"] == "half" and info["channels"] == 3
     # half quantisation moves the flux by < 1e-3 relative
     assert np.allclose(info["flux"], rendered("probe", "latlong", 16, 2).flux(), rtol=1e-3)
+
+
+def test_synth_writes_a_probe_with_metadata(tmp_path, capsys):
+    out = tmp_path / "furnace.exr"
+    code, stdout, err = run(
+        ["synth", "furnace", out, "--to", "octahedral", "--size", 16, "--spp", 1], capsys
+    )
+    assert code == 0, err
+    em = envmap.load(str(out))
+    assert em.projection.name == "octahedral" and em.shape == (16, 16)
+    assert np.allclose(em.pixels, 1.0)  # the furnace is L ≡ 1
+    assert any("synth furnace" in p for p in em.meta["provenance"])
+    # a scene file, and a probe point away from the origin
+    (tmp_path / "s.json").write_text('{"sky": {"kind": "constant", "rgb": [0.5, 0.5, 0.5]}}')
+    code, _, err = run(
+        [
+            "synth",
+            tmp_path / "s.json",
+            tmp_path / "s.exr",
+            "--to",
+            "latlong",
+            "--size",
+            8,
+            "--position",
+            "1,2,3",
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    assert np.allclose(envmap.load(str(tmp_path / "s.exr")).pixels, 0.5)
+
+
+def test_synth_errors(tmp_path, capsys):
+    code, _, err = run(["synth", "nosuchscene", tmp_path / "x.exr", "--to", "latlong"], capsys)
+    assert code == 2 and "nosuchscene" in one_line_error(err)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"sky": {"kind": "bogus"}}')
+    code, _, err = run(["synth", bad, tmp_path / "x.exr", "--to", "latlong"], capsys)
+    assert code == 1 and "bad.json" in one_line_error(err)
+    code, _, err = run(
+        ["synth", "room", tmp_path / "x.exr", "--to", "latlong", "--position", "1,2"], capsys
+    )
+    assert code == 2 and "X,Y,Z" in one_line_error(err)
+    assert not (tmp_path / "x.exr").exists()

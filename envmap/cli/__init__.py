@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -19,6 +20,7 @@ from ..registry import Registry
 COMMANDS: Registry[str] = Registry("command")
 COMMANDS.add("convert", "envmap.cli.convert")
 COMMANDS.add("info", "envmap.cli.info")
+COMMANDS.add("synth", "envmap.cli.synth")
 COMMANDS.add("demo", "envmap.cli.demo")
 
 
@@ -128,6 +130,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         _say(e)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        except OSError:
+            pass
+        return 0
     except KeyboardInterrupt:
         print("envmap: interrupted", file=sys.stderr)
         return 130

@@ -7,17 +7,23 @@ import os
 import time
 
 HELP = (
-    "render a synthetic probe (sky + sun + coloured patches), convert it to every "
-    "projection and write the maps and a contact sheet to demo_out/"
+    "render a synthetic probe (a probes_synth scene, default the room), convert it to "
+    "every projection and write the maps and a contact sheet to demo_out/"
 )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", help="output folder (default %(default)s)")
     p.add_argument(
+        "--scene",
+        default="room",
+        help="probes_synth scene name or file, or 'patches' for the analytic sky + sun + "
+        "coloured patches (default %(default)s)",
+    )
+    p.add_argument(
         "--size",
         type=int,
-        default=256,
+        default=128,
         help="lat-long height of the rendered probe (default %(default)s)",
     )
     p.add_argument("--filter", default="area", help="conversion filter (default %(default)s)")
@@ -90,10 +96,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--size must be ≥ 8, got {args.size}")
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
-    probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, spp=4)
-    print(
-        f"rendered sky+sun+patches probe, lat-long {probe.shape} ({time.perf_counter() - t0:.2f} s)"
-    )
+    if args.scene == "patches":
+        probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, spp=4)
+    else:
+        from .synth import load_any_scene
+
+        probe = ps.render_probe(load_any_scene(args.scene), "latlong", args.size, spp=2)
+    dt = time.perf_counter() - t0
+    print(f"rendered the {args.scene!r} probe, lat-long {probe.shape} ({dt:.2f} s)")
     maps = {"latlong": probe}
     for name in projections.names():
         if name == "latlong":
