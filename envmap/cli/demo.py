@@ -82,6 +82,30 @@ def contact_sheet(maps: dict, height: int = 200):
     return sheet
 
 
+def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
+    """Mirror sphere ray traced vs environment mapped at growing offsets: a figure
+    (rows: offsets 0, 0.25, 0.5, 1; columns: traced, mapped, |difference| × 4; +3 EV,
+    Reinhard) and the error table."""
+    import numpy as np
+
+    from probes_synth.compare import envmap_vs_raytrace
+
+    from ..metrics import srgb_decode
+
+    res = envmap_vs_raytrace(scene, (0.0, 0.25, 0.5, 1.0), radius=0.1, image_size=128, pixel_spp=2)
+    print("  mirror sphere r = 0.1, ray traced vs environment mapped (rel. RMSE of Y):")
+    print("    offset " + "  ".join(f"{c.offset:6.2f}" for c in res))
+    print("    error  " + "  ".join(f"{c.rel_rmse:6.3f}" for c in res))
+    rows = []
+    for c in res:
+        tiles = [8.0 * c.traced, 8.0 * c.mapped, 32.0 * np.abs(c.traced - c.mapped)]  # +3 EV
+        rows.append(np.concatenate([np.clip(t / (1 + t), 0, 1) for t in tiles], axis=1))
+    fig = np.concatenate(rows, axis=0).astype(np.float32)
+    path = os.path.join(out_dir, "envmap_vs_raytrace.png")
+    # tiles are display values already (Reinhard); store them as they are
+    write_image(path, srgb_decode(fig).astype(np.float32), force=True)
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -96,11 +120,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--size must be ≥ 8, got {args.size}")
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
+    from .synth import load_any_scene
+
     if args.scene == "patches":
         probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, spp=4)
     else:
-        from .synth import load_any_scene
-
         probe = ps.render_probe(load_any_scene(args.scene), "latlong", args.size, spp=2)
     dt = time.perf_counter() - t0
     print(f"rendered the {args.scene!r} probe, lat-long {probe.shape} ({dt:.2f} s)")
@@ -120,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     for name, em in maps.items():
         path = os.path.join(args.out, f"probe_{name}.exr")
         save(em, path, force=True, layout="hcross" if em.projection.image_ndim == 3 else None)
+    if args.scene != "patches":
+        _envmap_vs_raytrace_figure(load_any_scene(args.scene), args.out, write_image)
     sheet = contact_sheet(maps)
     sheet_path = os.path.join(args.out, "contact_sheet.png")
     write_image(sheet_path, srgb_decode(sheet).astype(np.float32), force=True)
