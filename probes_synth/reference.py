@@ -145,9 +145,11 @@ def reference_shading(
 
     Parameters
     ----------
-    radiance : callable
+    radiance : callable or Scene
         Distant radiance ``L(ω)`` of unit directions ``(..., 3)`` → ``(..., 3)``
-        (without the sun disk if ``sun`` is given).
+        (without the sun disk if ``sun`` is given), or a probes_synth ``Scene``: its
+        analytic sky, with its sun as ``sun`` (objects are ignored: this is the
+        distant-environment reference).
     normals, views : array_like, (..., 3)
         Unit normal and unit direction towards the eye (both pointing away from the
         surface, CONVENTIONS §5.1); broadcast against each other.
@@ -165,6 +167,15 @@ def reference_shading(
     Shading
         ``value``, ``error`` (1 σ), ``diffuse``, ``specular``; all ``(..., 3)``.
     """
+    if hasattr(radiance, "radiance_distant"):  # a probes_synth Scene: sky + exact sun
+        scene = radiance
+        radiance = scene.sky
+        if sun is None and scene.sun is not None:
+            sun = SunDisk(
+                tuple(scene.sun.direction),
+                float(np.radians(scene.sun.radius_deg)),
+                tuple(float(x) for x in scene.sun.radiance),
+            )
     if material.kind not in ("lambert", "phong", "blinn_phong"):
         raise UsageError(f"unknown material kind {material.kind!r} (lambert, phong, blinn_phong)")
     n, e = np.broadcast_arrays(

@@ -113,3 +113,22 @@ def test_same_seed_same_result_and_bad_material():
     assert np.array_equal(a.value, b.value)
     with pytest.raises(ValueError, match="unknown material"):
         reference_shading(lin_y, NORMALS, NORMALS, Material("ggx"))
+
+
+def test_scene_input_uses_the_sky_and_the_exact_sun():
+    """A Scene: its analytic sky by lobe sampling plus its sun over the cap; against a
+    reference built by hand from the same parts, and the sun's share against the
+    closed form L sin²r (N·s)."""
+    from probes_synth import get_scene
+
+    scene = get_scene("sky_sun")
+    n = unit([[0.0, 1.0, 0.0], [0.5, 0.7, 0.3]])
+    a = reference_shading(scene, n, n, Material("lambert"), seed=1)
+    sun = SunDisk(scene.sun.direction, np.radians(scene.sun.radius_deg), scene.sun.radiance)
+    b = reference_shading(scene.sky, n, n, Material("lambert"), sun=sun, seed=1)
+    assert np.array_equal(a.value, b.value)
+    sky_only = reference_shading(scene.sky, n, n, Material("lambert"), seed=1)
+    sun_part = a.value - sky_only.value
+    s = np.asarray(scene.sun.direction)
+    exact = np.sin(np.radians(scene.sun.radius_deg)) ** 2 * np.clip(n @ s, 0, None)[:, None]
+    assert np.allclose(sun_part, exact * np.asarray(scene.sun.radiance), rtol=1e-5)
