@@ -13,9 +13,10 @@
 """
 
 from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, render
+from .loading import load_scene, scene_from_dict
 from .probe import render_probe
 from .reference import Material, Shading, SunDisk, reference_shading
-from .scene import Scene, SceneError, Sun, load_scene, scene_from_dict
+from .scene import Scene, SceneError, Sun
 from .scenes import get_scene, scene_names
 from .tracer import primary_hits, probe_radiance, trace
 

@@ -1,28 +1,18 @@
 """Scene description for the synthetic ray tracer: skies, sun, materials, shapes.
 
-Everything is a frozen dataclass; names in a scene file (``"kind"`` of skies, materials
-and textures, ``"shape"`` of objects) are resolved through the registries
-:data:`SKIES`, :data:`MATERIALS`, :data:`TEXTURES` and :data:`SHAPES`.  Radiance is
-linear RGB, positions are in scene units, directions follow CONVENTIONS §1.1
-(right-handed, +Y up, forward +Z).
-
-File format (JSON or TOML, same structure)::
-
-    {"sky": {"kind": "daylight"},
-     "sun": {"direction": [0.3, 0.8, 0.5], "radius_deg": 0.27},
-     "ambient": [0, 0, 0],
-     "objects": [{"shape": "sphere", "center": [0, 1, 3], "radius": 1,
-                  "material": {"kind": "diffuse", "albedo": [0.8, 0.8, 0.8],
-                               "texture": {"kind": "checker", "scale": 0.5}}}]}
+Everything is a frozen dataclass; names in a scene file (``"kind"`` of skies and
+materials, ``"shape"`` of objects) are resolved through the registries :data:`SKIES`,
+:data:`MATERIALS` and :data:`SHAPES` (textures: :mod:`probes_synth.textures`).  Radiance
+is linear RGB, positions are in scene units, directions follow CONVENTIONS §1.1
+(right-handed, +Y up, forward +Z).  Reading scene files (JSON or TOML) is
+:mod:`probes_synth.loading`; the textures are re-exported here.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,6 +21,8 @@ from numpy.typing import ArrayLike, NDArray
 from envmap.errors import UsageError
 from envmap.geometry import normalize
 from envmap.registry import Registry
+
+from .textures import TEXTURES, Checker, Noise, Stripes, perlin3
 
 Vec3 = tuple[float, float, float]
 F64 = NDArray[np.float64]
@@ -160,80 +152,6 @@ class Sun:
     def irradiance(self) -> F64:
         """E⊥ = L·Ω (RGB) at normal incidence."""
         return _v3(self.radiance) * self.solid_angle
-
-
-# ------------------------------------------------------------------------------------
-# procedural textures (diffuse colour as a function of the 3D hit point)
-# ------------------------------------------------------------------------------------
-TEXTURES: Registry[type] = Registry("texture kind")
-_EPS_TEX = 1e-7  # keeps points exactly on a cell boundary (y = 0 ground) on one side
-
-
-@TEXTURES.register("checker")
-@dataclass(frozen=True)
-class Checker:
-    """3D checkerboard of cell size ``scale``: ``colors[(⌊x/s⌋+⌊y/s⌋+⌊z/s⌋) mod 2]``."""
-
-    scale: float = 1.0
-    colors: tuple[Vec3, Vec3] = ((0.9, 0.9, 0.9), (0.1, 0.1, 0.1))
-
-    def __call__(self, p: F64) -> F64:
-        """Colour ``(..., 3)`` at points ``p (..., 3)``."""
-        k = np.floor(p / self.scale + _EPS_TEX).astype(np.int64).sum(axis=-1) & 1
-        return np.where(k[..., None] == 1, _v3(self.colors[1]), _v3(self.colors[0]))
-
-
-@TEXTURES.register("stripes")
-@dataclass(frozen=True)
-class Stripes:
-    """Stripes of width ``scale`` across world axis ``axis`` (0 = x, 1 = y, 2 = z)."""
-
-    scale: float = 1.0
-    colors: tuple[Vec3, Vec3] = ((0.9, 0.9, 0.9), (0.1, 0.1, 0.1))
-    axis: int = 0
-
-    def __call__(self, p: F64) -> F64:
-        """Colour ``(..., 3)`` at points ``p (..., 3)``."""
-        k = np.floor(p[..., self.axis] / self.scale + _EPS_TEX).astype(np.int64) & 1
-        return np.where(k[..., None] == 1, _v3(self.colors[1]), _v3(self.colors[0]))
-
-
-def perlin3(p: F64, seed: int = 0) -> F64:
-    """Deterministic 3D Perlin gradient noise in about [−1, 1] at points ``p (..., 3)``.
-
-    Integer lattice, 12 edge gradients, a permutation table from ``seed``, quintic fade.
-    """
-    perm = np.random.default_rng(seed).permutation(256)
-    perm = np.concatenate([perm, perm])
-    e = [(1, 1), (-1, 1), (1, -1), (-1, -1)]
-    grads = _v3([(a, b, 0) for a, b in e] + [(a, 0, b) for a, b in e] + [(0, a, b) for a, b in e])
-    cell = np.floor(p)
-    f = p - cell
-    ci = cell.astype(np.int64) & 255
-    w = f * f * f * (f * (f * 6 - 15) + 10)
-    out = np.zeros(p.shape[:-1])
-    for corner in np.ndindex(2, 2, 2):
-        c = np.asarray(corner)
-        h = perm[perm[perm[ci[..., 0] + c[0]] + ci[..., 1] + c[1]] + ci[..., 2] + c[2]] % 12
-        dot = np.sum(grads[h] * (f - c), axis=-1)
-        wt = np.prod(np.where(c == 1, w, 1 - w), axis=-1)
-        out += wt * dot
-    return out
-
-
-@TEXTURES.register("noise")
-@dataclass(frozen=True)
-class Noise:
-    """``lerp(colors[0], colors[1], clip(0.5 + 0.5·perlin3(p/scale), 0, 1))``."""
-
-    scale: float = 1.0
-    colors: tuple[Vec3, Vec3] = ((0.9, 0.9, 0.9), (0.1, 0.1, 0.1))
-    seed: int = 0
-
-    def __call__(self, p: F64) -> F64:
-        """Colour ``(..., 3)`` at points ``p (..., 3)``."""
-        t = np.clip(0.5 + 0.5 * perlin3(p / self.scale, self.seed), 0, 1)[..., None]
-        return _v3(self.colors[0]) * (1 - t) + _v3(self.colors[1]) * t
 
 
 # ------------------------------------------------------------------------------------
@@ -410,130 +328,29 @@ class Scene:
         return out
 
 
-# ------------------------------------------------------------------------------------
-# loading
-# ------------------------------------------------------------------------------------
-def _convert(value: Any, typ: str, where: str) -> Any:
-    if typ == "Vec3" or typ == "Vec3 | None":
-        if value is None and typ.endswith("None"):
-            return None
-        arr = np.asarray(value, dtype=np.float64) if _is_seq(value) else None
-        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-            raise SceneError(f"{where}: expected 3 finite numbers, got {value!r}")
-        return tuple(float(c) for c in arr)
-    if typ == "tuple[Vec3, Vec3]":
-        if not _is_seq(value) or len(value) != 2:
-            raise SceneError(f"{where}: expected two RGB colours, got {value!r}")
-        return tuple(_convert(c, "Vec3", f"{where}[{i}]") for i, c in enumerate(value))
-    if typ in ("float", "int"):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise SceneError(f"{where}: expected a number, got {value!r}")
-        if typ == "int" and int(value) != value:
-            raise SceneError(f"{where}: expected an integer, got {value!r}")
-        return float(value) if typ == "float" else int(value)
-    if typ == "bool":
-        if not isinstance(value, bool):
-            raise SceneError(f"{where}: expected true/false, got {value!r}")
-        return value
-    return value
-
-
-def _is_seq(x: Any) -> bool:
-    return isinstance(x, (list, tuple, np.ndarray))
-
-
-def _build(reg: Registry[type], key: str, data: Any, where: str) -> Any:
-    """Instantiate ``reg[data[key]]`` from the other entries of the mapping ``data``."""
-    if not isinstance(data, dict):
-        raise SceneError(f"{where}: expected a table/object, got {data!r}")
-    if key not in data:
-        raise SceneError(f"{where}: missing {key!r} (one of {', '.join(reg.names())})")
-    try:
-        cls = reg.get(str(data[key]))
-    except UsageError as e:
-        raise SceneError(f"{where}: {e}") from None
-    return _instantiate(cls, {k: v for k, v in data.items() if k != key}, where)
-
-
-def _instantiate(cls: type, data: dict[str, Any], where: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        raise SceneError(
-            f"{where}: unknown key(s) {unknown} for {cls.__name__} (valid: {sorted(fields)})"
-        )
-    kw = {}
-    for name, value in data.items():
-        sub = f"{where}.{name}"
-        if name == "material":
-            kw[name] = _build(MATERIALS, "kind", value, sub)
-        elif name == "texture":
-            kw[name] = None if value is None else _build(TEXTURES, "kind", value, sub)
-        else:
-            kw[name] = _convert(value, str(fields[name].type), sub)
-    try:
-        return cls(**kw)
-    except SceneError as e:
-        raise SceneError(f"{where}: {e}") from None
-    except TypeError as e:
-        raise SceneError(f"{where}: {e}") from None
-
-
-def scene_from_dict(data: dict[str, Any]) -> Scene:
-    """Build a :class:`Scene` from a plain mapping (the JSON/TOML structure above).
-
-    A ``daylight`` sky without ``sun_direction`` takes the sun's direction.
-
-    Raises
-    ------
-    SceneError
-        Unknown keys or kinds, wrong types, invalid values — with the path to the entry.
-    """
-    if not isinstance(data, dict):
-        raise SceneError(f"scene: expected a table/object, got {type(data).__name__}")
-    unknown = sorted(set(data) - {"sky", "sun", "objects", "ambient"})
-    if unknown:
-        raise SceneError(f"scene: unknown key(s) {unknown} (valid: ambient, objects, sky, sun)")
-    sun_d = data.get("sun")
-    sun = None if sun_d is None else _instantiate(Sun, dict(sun_d), "scene.sun")
-    sky_d = dict(data.get("sky", {"kind": "constant"}))
-    if sun is not None and str(sky_d.get("kind", "")).lower() == "daylight":
-        sky_d.setdefault("sun_direction", list(sun.direction))
-    sky = _build(SKIES, "kind", sky_d, "scene.sky")
-    objs = data.get("objects", [])
-    if not _is_seq(objs):
-        raise SceneError("scene.objects: expected a list")
-    objects = tuple(_build(SHAPES, "shape", o, f"scene.objects[{i}]") for i, o in enumerate(objs))
-    ambient = _convert(data.get("ambient", (0.0, 0.0, 0.0)), "Vec3", "scene.ambient")
-    return Scene(sky=sky, sun=sun, objects=objects, ambient=ambient)
-
-
-def scene_from_json(text: str) -> Scene:
-    """Parse a JSON scene description (see :func:`scene_from_dict`)."""
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise SceneError(f"invalid JSON scene: {e}") from None
-    return scene_from_dict(data)
-
-
-def scene_from_toml(text: str) -> Scene:
-    """Parse a TOML scene description (needs Python ≥ 3.11 for :mod:`tomllib`)."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        raise SceneError("TOML scenes need Python ≥ 3.11 (tomllib); use JSON") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"invalid TOML scene: {e}") from None
-    return scene_from_dict(data)
-
-
-def load_scene(path: str | Path) -> Scene:
-    """Load a scene from a ``.json`` or ``.toml`` file."""
-    p = Path(path)
-    readers = {".json": scene_from_json, ".toml": scene_from_toml}
-    if p.suffix.lower() not in readers:
-        raise SceneError(f"{p}: unknown scene file type {p.suffix!r} (use .json or .toml)")
-    return readers[p.suffix.lower()](p.read_text(encoding="utf-8"))
+__all__ = [
+    "MATERIALS",
+    "SHAPES",
+    "SKIES",
+    "TEXTURES",
+    "BlinnPhong",
+    "Box",
+    "Checker",
+    "ConstantSky",
+    "DaylightSky",
+    "Diffuse",
+    "Emissive",
+    "GradientSky",
+    "Mirror",
+    "Noise",
+    "Phong",
+    "Plane",
+    "Rect",
+    "Scene",
+    "SceneError",
+    "Sphere",
+    "Stripes",
+    "Sun",
+    "Vec3",
+    "perlin3",
+]

@@ -26,6 +26,7 @@ def test_real_probes_are_there():
     """Guard: the parametrised tests below must not silently run on nothing."""
     assert [os.path.basename(p) for p in PROBES] == ["apartment.exr", "dawn.exr", "esplanade.exr"]
 
+
 # tolerances of the stored sample types
 HALF_REL = 1e-3  # 11-bit mantissa: ≤ 2^-11 ≈ 4.9e-4 relative
 RGBE_REL = 0.01  # shared 8-bit exponent: ≤ 1/256 of the pixel's largest channel (+ rounding)

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from probes_synth import loading as L
 from probes_synth import scene as S
 from probes_synth import tracer as T
 from probes_synth.scenes import get_scene, scene_names
@@ -29,12 +30,12 @@ SCENE_DICT = {
 
 
 def test_load_dict_and_json() -> None:
-    sc = S.scene_from_dict(SCENE_DICT)
+    sc = L.scene_from_dict(SCENE_DICT)
     assert sc.sun.direction == (0.0, 1.0, 0.0)
     assert sc.objects[1].normal == (0.0, 1.0, 0.0)
     assert isinstance(sc.objects[0].material, S.Phong)
     assert isinstance(sc.objects[1].material.texture, S.Noise)
-    assert S.scene_from_json(json.dumps(SCENE_DICT)) == sc
+    assert L.scene_from_json(json.dumps(SCENE_DICT)) == sc
 
 
 @pytest.mark.skipif(sys.version_info < (3, 11), reason="tomllib needs Python 3.11")
@@ -52,7 +53,7 @@ material = { kind = "mirror", reflectance = [0.9, 0.9, 0.9] }
 """
     p = tmp_path / "s.toml"
     p.write_text(text)
-    sc = S.load_scene(p)
+    sc = L.load_scene(p)
     assert isinstance(sc.sky, S.DaylightSky)
     assert np.allclose(sc.sky.sun_direction, sc.sun.direction)  # filled from the sun
     assert sc.sun.radius_deg == 0.27 and sc.sun.radiance[0] > 1e4
@@ -73,14 +74,14 @@ material = { kind = "mirror", reflectance = [0.9, 0.9, 0.9] }
 )
 def test_invalid_scene(patch, msg) -> None:
     with pytest.raises(S.SceneError, match=msg):
-        S.scene_from_dict(patch)
+        L.scene_from_dict(patch)
 
 
 def test_invalid_json_and_suffix(tmp_path) -> None:
     with pytest.raises(S.SceneError, match="invalid JSON"):
-        S.scene_from_json("{nope")
+        L.scene_from_json("{nope")
     with pytest.raises(S.SceneError, match="unknown scene file type"):
-        S.load_scene(tmp_path / "a.yaml")
+        L.load_scene(tmp_path / "a.yaml")
 
 
 # ------------------------------------------------------------------------------------

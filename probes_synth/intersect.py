@@ -1,0 +1,307 @@
+"""Ray–object intersection for :mod:`probes_synth.scene` scenes (vectorised numpy).
+
+The kernels (``intersect_spheres`` …) take rays ``o, d (n, 3)`` (``d`` unit) and the
+packed arrays of one shape kind, test all objects of that kind at once and return
+``(t (n,), normal (n, 3), k (n,))``: nearest distance (inf on a miss), the unit normal
+facing the ray, and the index of the object hit (−1 on a miss).  :func:`pack` packs a
+scene per shape kind, :func:`intersect` finds the nearest hit over all of it, and
+:func:`primary_hits` does so for many rays over a thread pool.  Shading is
+:mod:`probes_synth.tracer`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .scene import Box, Plane, Rect, Scene, Sphere
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+TMIN = 1e-9
+ROLE_CODE = {"emit": 0, "surface": 1, "mirror": 2}
+
+
+class Hit(NamedTuple):
+    """Nearest hits: distance ``t (n,)`` (inf = miss), normal ``(n, 3)`` facing the ray,
+    object index into ``scene.objects`` ``(n,)`` (−1 = miss)."""
+
+    t: F64
+    normal: F64
+    obj: I64
+
+
+def _rowdot(a: F64, b: F64) -> F64:
+    return np.einsum("ij,ij->i", a, b)
+
+
+def _face(n: F64, d: F64) -> F64:
+    return np.where(_rowdot(n, d)[:, None] > 0, -n, n)
+
+
+def _nearest(t: F64) -> tuple[F64, I64]:
+    k = np.argmin(t, axis=1)
+    tk = np.take_along_axis(t, k[:, None], axis=1)[:, 0]
+    return tk, np.where(np.isfinite(tk), k, -1)
+
+
+# ------------------------------------------------------------------------------------
+# intersection kernels: (n, m) distance matrices, then the nearest per ray
+# ------------------------------------------------------------------------------------
+def sphere_t(o: F64, d: F64, centers: F64, radii: F64, tmin: float = TMIN) -> F64:
+    """Distances ``(n, m)`` to ``m`` spheres (inf = miss); nearest root beyond ``tmin``."""
+    b = _rowdot(o, d)[:, None] - d @ centers.T
+    c = (
+        _rowdot(o, o)[:, None]
+        - 2.0 * (o @ centers.T)
+        + (np.sum(centers * centers, axis=1) - radii * radii)
+    )
+    disc = b * b - c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t = -b - sq
+    t = np.where(t > tmin, t, -b + sq)
+    return np.where((disc >= 0) & (t > tmin), t, np.inf)
+
+
+def intersect_spheres(o: F64, d: F64, centers: F64, radii: F64, tmin: float = TMIN):
+    """Nearest sphere hit: ``(t (n,), normal (n, 3), k (n,))``."""
+    t, k = _nearest(sphere_t(o, d, centers, radii, tmin))
+    p = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
+    n = (p - centers[np.maximum(k, 0)]) / radii[np.maximum(k, 0)][:, None]
+    return t, _face(n, d), k
+
+
+def plane_t(o: F64, d: F64, points: F64, normals: F64, tmin: float = TMIN) -> F64:
+    """Distances ``(n, m)`` to ``m`` two-sided planes (unit normals)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (np.sum(points * normals, axis=1) - o @ normals.T) / (d @ normals.T)
+    return np.where(t > tmin, t, np.inf)
+
+
+def intersect_planes(o: F64, d: F64, points: F64, normals: F64, tmin: float = TMIN):
+    """Nearest plane hit: ``(t (n,), normal (n, 3), k (n,))``."""
+    t, k = _nearest(plane_t(o, d, points, normals, tmin))
+    return t, _face(normals[np.maximum(k, 0)], d), k
+
+
+def rect_frame(center: F64, u: F64, v: F64) -> tuple[F64, F64, F64]:
+    """Unit normals ``(m, 3)`` and dual axes ``du, dv (m, 3)`` of parallelograms, so
+    that ``(p − c)·du = a`` and ``(p − c)·dv = b`` for ``p = c + a·u + b·v``."""
+    n = np.cross(u, v)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    du = np.cross(v, n)
+    du /= np.sum(u * du, axis=1, keepdims=True)
+    dv = np.cross(n, u)
+    dv /= np.sum(v * dv, axis=1, keepdims=True)
+    return n, du, dv
+
+
+def rect_t(o: F64, d: F64, center: F64, u: F64, v: F64, tmin: float = TMIN) -> F64:
+    """Distances ``(n, m)`` to ``m`` two-sided parallelograms ``c + a·u + b·v``."""
+    n, du, dv = rect_frame(center, u, v)
+    t = plane_t(o, d, center, n, tmin)
+    tf = np.where(np.isfinite(t), t, 0.0)
+    a = o @ du.T - np.sum(center * du, axis=1) + tf * (d @ du.T)
+    b = o @ dv.T - np.sum(center * dv, axis=1) + tf * (d @ dv.T)
+    return np.where((np.abs(a) <= 1) & (np.abs(b) <= 1), t, np.inf)
+
+
+def intersect_rects(o: F64, d: F64, center: F64, u: F64, v: F64, tmin: float = TMIN):
+    """Nearest parallelogram hit: ``(t (n,), normal (n, 3), k (n,))``."""
+    t, k = _nearest(rect_t(o, d, center, u, v, tmin))
+    n, _, _ = rect_frame(center, u, v)
+    return t, _face(n[np.maximum(k, 0)], d), k
+
+
+def box_t(
+    o: F64, d: F64, bmin: F64, bmax: F64, inside: NDArray[np.bool_], tmin: float = TMIN
+) -> F64:
+    """Distances ``(n, m)`` to ``m`` axis-aligned boxes (slab method); an ``inside`` box
+    is hit only on its inner faces (at the exit distance)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1 = (bmin[None] - o[:, None]) * inv[:, None]
+        t2 = (bmax[None] - o[:, None]) * inv[:, None]
+    tnear = np.fmax.reduce(np.fmin(t1, t2), axis=2)
+    tfar = np.fmin.reduce(np.fmax(t1, t2), axis=2)
+    t = np.where(inside[None] | (tnear <= tmin), tfar, tnear)
+    return np.where((tnear <= tfar) & (t > tmin), t, np.inf)
+
+
+def box_normal(p: F64, bmin: F64, bmax: F64) -> F64:
+    """Axis normals ``(n, 3)`` of the faces nearest to points ``p`` on boxes (per row)."""
+    dist = np.concatenate([np.abs(p - bmin), np.abs(p - bmax)], axis=1)
+    f = np.argmin(dist, axis=1)
+    n = np.zeros_like(p)
+    n[np.arange(len(p)), f % 3] = np.where(f < 3, -1.0, 1.0)
+    return n
+
+
+def intersect_boxes(o: F64, d: F64, bmin: F64, bmax: F64, inside, tmin: float = TMIN):
+    """Nearest box hit: ``(t (n,), normal (n, 3), k (n,))``."""
+    t, k = _nearest(box_t(o, d, bmin, bmax, np.asarray(inside, dtype=bool), tmin))
+    kk = np.maximum(k, 0)
+    p = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
+    return t, _face(box_normal(p, bmin[kk], bmax[kk]), d), k
+
+
+# ------------------------------------------------------------------------------------
+# packed scene
+# ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Packed:
+    """A scene's objects packed per shape kind, plus per-object material tables."""
+
+    kinds: dict[type, tuple[I64, tuple[F64, ...]]]  # shape class → (object ids, arrays)
+    windows: tuple[F64, F64, F64, F64]  # centres, normals, du, dv of window rects
+    role: I64
+    emission: F64
+    course: F64  # (N, 10): C_D(3) C_S(3) k_A k_D k_S h
+    blinn: NDArray[np.bool_]
+    reflectance: F64
+    textures: tuple[tuple[int, Any], ...]
+
+
+def _arrays(objs: list[Any]) -> tuple[F64, ...]:
+    keys = [k for k in objs[0].__dict__ if k not in ("material", "window")]
+    a = {k: np.array([getattr(o, k) for o in objs], dtype=np.float64) for k in keys}
+    return {
+        Sphere: lambda: (a["center"], a["radius"]),
+        Plane: lambda: (a["point"], a["normal"]),
+        Box: lambda: (a["min"], a["max"], a["inside"].astype(bool)),
+        Rect: lambda: (a["center"], a["u"], a["v"]),
+    }[type(objs[0])]()
+
+
+_T_FUN = {Sphere: sphere_t, Plane: plane_t, Box: box_t, Rect: rect_t}
+
+
+@functools.lru_cache(maxsize=16)
+def pack(scene: Scene) -> Packed:
+    """Pack ``scene`` for the kernels (cached per scene value)."""
+    objs = scene.objects
+    n = len(objs)
+    role = np.array([ROLE_CODE[o.material.role] for o in objs], dtype=np.int64)
+    emission = np.zeros((n, 3))
+    course = np.zeros((n, 10))
+    refl = np.zeros((n, 3))
+    blinn_flag = np.zeros(n, dtype=bool)
+    textures = []
+    groups: dict[type, list[int]] = {}
+    win = [o for o in objs if isinstance(o, Rect) and o.window]
+    for i, o in enumerate(objs):
+        if not (isinstance(o, Rect) and o.window):
+            groups.setdefault(type(o), []).append(i)
+        m = o.material
+        emission[i] = getattr(m, "radiance", (0, 0, 0))
+        refl[i] = getattr(m, "reflectance", (0, 0, 0))
+        if m.role == "surface":
+            cd, cs, ka, kd, ks, h, blinn = m.course()
+            course[i] = (*cd, *cs, ka, kd, ks, h)
+            blinn_flag[i] = blinn
+            if m.texture is not None:
+                textures.append((i, m.texture))
+    kinds = {
+        cls: (np.array(ids, dtype=np.int64), _arrays([objs[i] for i in ids]))
+        for cls, ids in groups.items()
+    }
+    if win:
+        c = np.array([w.center for w in win], dtype=np.float64)
+        u = np.array([w.u for w in win], dtype=np.float64)
+        v = np.array([w.v for w in win], dtype=np.float64)
+        wn, du, dv = rect_frame(c, u, v)
+        windows = (c, wn, du, dv)
+    else:
+        windows = tuple(np.zeros((0, 3)) for _ in range(4))
+    return Packed(kinds, windows, role, emission, course, blinn_flag, refl, tuple(textures))
+
+
+def _cut_windows(t: F64, o: F64, d: F64, inside: NDArray[np.bool_], windows) -> F64:
+    """Set to inf the inner-face box hits that fall inside a window rect."""
+    wc, wn, du, dv = windows
+    if len(wc) == 0 or not inside.any():
+        return t
+    t = t.copy()
+    for j in np.flatnonzero(inside):
+        tj = t[:, j]
+        fin = np.isfinite(tj)
+        p = o[fin] + tj[fin, None] * d[fin]
+        cut = np.zeros(len(p), dtype=bool)
+        for c, n, a_, b_ in zip(wc, wn, du, dv, strict=True):
+            q = p - c
+            tol = 1e-6 * (1.0 + np.abs(c).max())
+            cut |= (np.abs(q @ n) <= tol) & (np.abs(q @ a_) <= 1) & (np.abs(q @ b_) <= 1)
+        idx = np.flatnonzero(fin)[cut]
+        t[idx, j] = np.inf
+    return t
+
+
+def intersect(packed: Packed, o: F64, d: F64, tmin: float = TMIN) -> Hit:
+    """Nearest hit of rays ``o, d (n, 3)`` over all objects of a packed scene."""
+    n = len(o)
+    best_t = np.full(n, np.inf)
+    best_obj = np.full(n, -1, dtype=np.int64)
+    best_cls = np.full(n, -1, dtype=np.int64)
+    classes = list(packed.kinds)
+    for ci, cls in enumerate(classes):
+        ids, arrs = packed.kinds[cls]
+        t = _T_FUN[cls](o, d, *arrs, tmin)
+        if cls is Box:
+            t = _cut_windows(t, o, d, arrs[2], packed.windows)
+        tk, k = _nearest(t)
+        better = tk < best_t
+        best_t = np.where(better, tk, best_t)
+        best_obj = np.where(better, ids[np.maximum(k, 0)], best_obj)
+        best_cls = np.where(better, ci, best_cls)
+    normal = np.zeros((n, 3))
+    p = o + np.where(np.isfinite(best_t), best_t, 0.0)[:, None] * d
+    for ci, cls in enumerate(classes):
+        m = best_cls == ci
+        if not m.any():
+            continue
+        ids, arrs = packed.kinds[cls]
+        local = np.searchsorted(ids, best_obj[m])
+        normal[m] = _normals(cls, p[m], arrs, local)
+    return Hit(best_t, _face(normal, d), best_obj)
+
+
+_NORMAL_FUN = {
+    Sphere: lambda p, a, k: (p - a[0][k]) / a[1][k][:, None],
+    Plane: lambda p, a, k: a[1][k],
+    Box: lambda p, a, k: box_normal(p, a[0][k], a[1][k]),
+    Rect: lambda p, a, k: rect_frame(*a)[0][k],
+}
+
+
+def _normals(cls: type, p: F64, arrs: tuple[F64, ...], k: I64) -> F64:
+    """Outward (un-faced) normals at points ``p`` on objects ``k`` of one kind."""
+    return _NORMAL_FUN[cls](p, arrs, k)
+
+
+def primary_hits(
+    scene: Scene, origins: ArrayLike, dirs: ArrayLike, *, chunk: int = 1 << 15,
+    threads: int | None = None,
+) -> Hit:  # fmt: skip
+    """Nearest hits of many rays (unit ``dirs (n, 3)``), chunked over a thread pool
+    (numpy releases the GIL; ``threads`` None = one per usable core)."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+    o = np.broadcast_to(np.asarray(origins, dtype=np.float64), d.shape)
+    packed = pack(scene)
+    n = len(d)
+    t, nrm, obj = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.int64)
+
+    def work(s: int) -> None:
+        h = intersect(packed, o[s : s + chunk], d[s : s + chunk])
+        t[s : s + chunk], nrm[s : s + chunk], obj[s : s + chunk] = h
+
+    workers = threads or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    with ThreadPoolExecutor(max(1, workers)) as ex:
+        list(ex.map(work, range(0, n, chunk)))
+    return Hit(t, nrm, obj)
