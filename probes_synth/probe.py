@@ -99,19 +99,11 @@ def _splat_sun(scene: Scene, proj: Projection, shape, origin: NDArray, n_cap: in
     ``n_cap`` equal-area points, each unoccluded point carries ``L_sun Ω_sun / n_cap``
     into the texel it falls in (divided by that texel's solid angle).  The total is
     exact up to visibility; the split between texels is good to ~1/n_cap."""
+    from .reference import cap_points
     from .tracer import intersect, pack
 
     sun = scene.sun
-    s = np.asarray(sun.direction, dtype=np.float64)
-    cos_r = np.cos(np.radians(sun.radius_deg))
-    k = np.arange(n_cap) + 0.5
-    ct = 1.0 - (1.0 - cos_r) * k / n_cap
-    st = np.sqrt(np.maximum(1.0 - ct * ct, 0.0))
-    phi = np.pi * (3.0 - np.sqrt(5.0)) * k
-    t1 = np.cross(s, [0.0, 1.0, 0.0] if abs(s[1]) < 0.9 else [1.0, 0.0, 0.0])
-    t1 /= np.linalg.norm(t1)
-    t2 = np.cross(s, t1)
-    d = (st * np.cos(phi))[:, None] * t1 + (st * np.sin(phi))[:, None] * t2 + ct[:, None] * s
+    d = cap_points(sun.direction, np.radians(sun.radius_deg), n_cap)
     if scene.objects:
         hit = intersect(pack(scene), np.broadcast_to(origin, d.shape).copy(), d)
         d = d[hit.obj < 0]

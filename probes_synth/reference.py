@@ -109,23 +109,28 @@ def _stratified(m: int, k: int, rng: np.random.Generator) -> tuple[NDArray, NDAr
     return u, v
 
 
-def _sun_term(sun: SunDisk, weight: Callable[[NDArray], NDArray], n_cap: int = 4096) -> NDArray:
-    """∫ over the sun's cap of ``weight(ω)`` × its radiance, by a dense Fibonacci-like
-    set of ``n_cap`` equal-area points on the cap (measured error ≤ 1e-5 of the sun
-    term for a cosine weight)."""
-    s = normalize(np.asarray(sun.direction, dtype=np.float64))
-    cos_r = np.cos(sun.radius)
-    k = np.arange(n_cap) + 0.5
-    cos_t = 1.0 - (1.0 - cos_r) * k / n_cap
+def cap_points(direction: ArrayLike, radius: float, n: int) -> NDArray[np.float64]:
+    """``n`` equal-area points ``(n, 3)`` covering the spherical cap of angular radius
+    ``radius`` (rad) about ``direction`` (a Fibonacci spiral in cos θ and φ)."""
+    s = normalize(np.asarray(direction, dtype=np.float64))
+    cos_r = np.cos(radius)
+    k = np.arange(n) + 0.5
+    cos_t = 1.0 - (1.0 - cos_r) * k / n
     phi = np.pi * (3.0 - np.sqrt(5.0)) * k
     sin_t = np.sqrt(np.maximum(1.0 - cos_t**2, 0.0))
     t1, t2 = _frame(s[None])
-    d = (
+    return (
         (sin_t * np.cos(phi))[:, None] * t1
         + (sin_t * np.sin(phi))[:, None] * t2
         + cos_t[:, None] * s
     )
-    omega = 2.0 * np.pi * (1.0 - cos_r)
+
+
+def _sun_term(sun: SunDisk, weight: Callable[[NDArray], NDArray], n_cap: int = 4096) -> NDArray:
+    """∫ over the sun's cap of ``weight(ω)`` × its radiance, by :func:`cap_points`
+    (measured error ≤ 1e-5 of the sun term for a cosine weight)."""
+    d = cap_points(sun.direction, sun.radius, n_cap)
+    omega = 2.0 * np.pi * (1.0 - np.cos(sun.radius))
     w = weight(d)  # (m, n_cap)
     return (w.mean(axis=-1) * omega)[..., None] * np.asarray(sun.radiance, dtype=np.float64)
 
