@@ -288,3 +288,29 @@ def test_synth_errors(tmp_path, capsys):
     )
     assert code == 2 and "X,Y,Z" in one_line_error(err)
     assert not (tmp_path / "x.exr").exists()
+
+
+def test_sh_and_irradiance_commands(tmp_path, capsys):
+    """A constant map L = 2: L00 = 2·√(4π) (Y00 = 1/(2√π)), the other coefficients 0, and
+    Ē ≡ 2 everywhere (CONVENTIONS §4.2–4.4)."""
+    src = tmp_path / "const.exr"
+    envmap.save(envmap.EnvMap(np.full((32, 64, 3), 2.0, np.float32), "latlong"), str(src))
+    code, out, err = run(["sh", src, "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(out)
+    c = np.array(data["coefficients"])
+    assert data["order"] == 2 and c.shape == (9, 3)
+    assert np.allclose(c[0], 2 * np.sqrt(4 * np.pi), rtol=1e-9)
+    # texel-centre quadrature of a 32×64 grid leaves Y20 (polar axis +Z, not the grid's
+    # +Y) at 5.5e-3 ≈ 4e-4 of L00; the odd bands cancel by symmetry
+    assert np.all(np.abs(c[1:]) <= 1e-3 * c[0])
+    assert len(data["threejs"]) == 27
+    irr, js = tmp_path / "irr.exr", tmp_path / "irr.json"
+    code, _, err = run(["irradiance", src, irr, "--to", "octahedral", "--size", 8,
+                        "--sh-json", js], capsys)
+    assert code == 0, err
+    em = envmap.load(str(irr))
+    assert em.projection.name == "octahedral" and np.allclose(em.pixels, 2.0, rtol=1e-3)
+    assert json.loads(js.read_text())["coefficients"] == data["coefficients"]
+    code, _, err = run(["sh", src, "--order", "3", "--window", "nonnegative"], capsys)
+    assert code == 2 and "order 2" in one_line_error(err)

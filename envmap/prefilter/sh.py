@@ -355,18 +355,27 @@ def sh_window(sh: SH, name: str = "none") -> SH:
 
 
 def sh_irradiance_map(
-    em: EnvMap, projection: str, size: int, order: int = 2, window: str = "none"
+    em: EnvMap | SH, projection: str, size: int, order: int = 2, window: str = "none"
 ) -> EnvMap:
     """Ē = E/π of ``em`` (order-L SH, optional window) at the texel centres of a new map.
 
-    Returns an :class:`EnvMap` in ``projection`` at ``size`` (float32; invalid texels 0).
+    ``em`` may also be an already projected (and windowed) :class:`SH`; ``order`` and
+    ``window`` are then not used.  Returns an :class:`EnvMap` in ``projection`` at
+    ``size`` (float32; invalid texels 0).
     """
     from .. import projections
 
     proj = projections.get(projection)
     shape = proj.check_shape(proj.shape(size))
-    sh = sh_window(sh_project(em, order), window)
+    if isinstance(em, SH):
+        sh, meta = em, {}
+        step = f"sh_irradiance(order={em.order})"
+    else:
+        sh = sh_window(sh_project(em, order), window)
+        meta = {"colorspace": em.colorspace}
+        step = f"sh_irradiance(order={order}, {window})"
+        meta["provenance"] = tuple(em.meta.get("provenance", ()))
     dirs, valid = proj.texel_dirs(shape)
     px = np.where(valid[..., None], sh_to_diffuse(sh, np.where(valid[..., None], dirs, 1.0)), 0)
-    prov = tuple(em.meta.get("provenance", ())) + (f"sh_irradiance(order={order}, {window})",)
-    return EnvMap(px.astype(np.float32), proj, {"colorspace": em.colorspace, "provenance": prov})
+    meta["provenance"] = tuple(meta.get("provenance", ())) + (step,)
+    return EnvMap(px.astype(np.float32), proj, meta)

@@ -1,0 +1,65 @@
+"""``envmap irradiance IN OUT``: the diffuse (irradiance / π) map, from SH."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "write the irradiance map Ē = E/π (CONVENTIONS §4.2) of an environment map, via SH"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from .. import projections
+    from ..layouts import REGISTRY as LAYOUTS
+    from . import add_input_options, registry_choice
+    from .sh import add_sh_options
+
+    add_input_options(p)
+    p.add_argument("output", metavar="OUT", help="output image")
+    p.add_argument(
+        "--to",
+        type=registry_choice(projections.REGISTRY),
+        default="cubemap",
+        metavar="PROJECTION",
+        help="projection of the map (default cubemap)",
+    )
+    p.add_argument("--size", type=int, default=32, help="size (default %(default)s)")
+    add_sh_options(p, "--sh-order")
+    p.add_argument("--sh-json", metavar="FILE", help="also write the coefficients as JSON")
+    p.add_argument(
+        "--layout",
+        type=registry_choice(LAYOUTS),
+        metavar="LAYOUT",
+        help="cube layout of the output (default hstrip)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import save
+    from ..errors import UsageError
+    from ..hdr.atomic import _check_target, _text_job, _write_atomically
+    from ..prefilter import sh_irradiance_map, sh_to_json
+    from .sh import project
+
+    if args.size < 1:
+        raise UsageError(f"--size must be ≥ 1, got {args.size}")
+    if args.sh_json:
+        _check_target(args.sh_json, args.force, [args.input], "SH JSON")
+    em, sh = project(args)
+    out = sh_irradiance_map(sh, args.to, args.size).with_meta(
+        colorspace=em.colorspace,
+        provenance=tuple(em.meta.get("provenance", ()))
+        + (f"irradiance: SH order {args.order}, window {args.window}",),
+    )
+    save(out, args.output, layout=args.layout, force=args.force, input_paths=[args.input])
+    if args.sh_json:
+        text = json.dumps(sh_to_json(sh), indent=2) + "\n"
+        _write_atomically([(args.sh_json, _text_job(text))])
+    print(
+        f"{args.output}: Ē from SH order {args.order} (window {args.window}) → "
+        f"{out.projection.name}{list(out.shape)}",
+        file=sys.stdout,
+    )
+    return 0
