@@ -70,6 +70,36 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_output_options(
+    p: argparse.ArgumentParser, to_default: str | None = None, size_help: str = ""
+) -> None:
+    """``OUT``, ``--to``, ``--size``, ``--layout`` and ``--force``: how every command that
+    writes a map names and shapes it (``--to`` is required unless ``to_default``)."""
+    from .. import projections
+    from ..layouts import REGISTRY as LAYOUTS
+
+    p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
+    p.add_argument(
+        "--to",
+        required=to_default is None,
+        default=to_default,
+        type=registry_choice(projections.REGISTRY),
+        metavar="PROJECTION",
+        help="projection of the output"
+        + (f" (default {to_default})" if to_default else "")
+        + ": "
+        + ", ".join(projections.names()),
+    )
+    p.add_argument("--size", type=int, help=size_help or "height in texels (cube: face size)")
+    p.add_argument(
+        "--layout",
+        type=registry_choice(LAYOUTS),
+        metavar="LAYOUT",
+        help="cube layout of the output (default hstrip): " + ", ".join(LAYOUTS.names()),
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing output")
+
+
 def registry_epilog() -> str:
     from .. import projections
     from ..sampling import FILTERS

@@ -9,31 +9,15 @@ HELP = "convert an environment map to another projection, size, layout or conven
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
     from ..conventions import REGISTRY as CONVENTIONS
-    from ..layouts import REGISTRY as LAYOUTS
     from ..sampling import FILTERS
-    from . import add_input_options, registry_choice
+    from . import add_input_options, add_output_options, registry_choice
 
     add_input_options(p)
-    p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
-    p.add_argument(
-        "--to",
-        required=True,
-        type=registry_choice(projections.REGISTRY),
-        metavar="PROJECTION",
-        help="target projection: " + ", ".join(projections.names()),
-    )
-    p.add_argument(
-        "--size",
-        type=int,
-        help="target height in texels (cube: face size); default keeps the source resolution",
-    )
-    p.add_argument(
-        "--layout",
-        type=registry_choice(LAYOUTS),
-        metavar="LAYOUT",
-        help="cube layout of the output (default hstrip): " + ", ".join(LAYOUTS.names()),
+    add_output_options(
+        p,
+        size_help="target height in texels (cube: face size); default keeps the source "
+        "resolution at the target's densest texels",
     )
     p.add_argument(
         "--filter",
@@ -53,7 +37,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="CONVENTION",
         help="pixel/orientation convention of the output file: " + ", ".join(CONVENTIONS.names()),
     )
-    p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,30 +10,13 @@ HELP = "write the irradiance map Ē = E/π (CONVENTIONS §4.2) of an environment
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..layouts import REGISTRY as LAYOUTS
-    from . import add_input_options, registry_choice
+    from . import add_input_options, add_output_options
     from .sh import add_sh_options
 
     add_input_options(p)
-    p.add_argument("output", metavar="OUT", help="output image")
-    p.add_argument(
-        "--to",
-        type=registry_choice(projections.REGISTRY),
-        default="cubemap",
-        metavar="PROJECTION",
-        help="projection of the map (default cubemap)",
-    )
-    p.add_argument("--size", type=int, default=32, help="size (default %(default)s)")
+    add_output_options(p, to_default="cubemap", size_help="size of the map (default 32)")
     add_sh_options(p, "--sh-order")
     p.add_argument("--sh-json", metavar="FILE", help="also write the coefficients as JSON")
-    p.add_argument(
-        "--layout",
-        type=registry_choice(LAYOUTS),
-        metavar="LAYOUT",
-        help="cube layout of the output (default hstrip)",
-    )
-    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,6 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from ..prefilter import sh_irradiance_map, sh_to_json
     from .sh import project
 
+    args.size = 32 if args.size is None else args.size
     if args.size < 1:
         raise UsageError(f"--size must be ≥ 1, got {args.size}")
     if args.sh_json:

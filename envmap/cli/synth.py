@@ -20,9 +20,7 @@ def _vec3(text: str) -> tuple[float, float, float]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..layouts import REGISTRY as LAYOUTS
-    from . import registry_choice
+    from . import add_output_options
 
     try:
         from probes_synth import scene_names
@@ -31,15 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     except ImportError:  # pragma: no cover - probes_synth ships with envmap
         names = "?"
     p.add_argument("scene", metavar="SCENE", help=f"built-in scene ({names}) or a .toml/.json file")
-    p.add_argument("output", metavar="OUT", help="output image (EXR keeps the metadata)")
-    p.add_argument(
-        "--to",
-        required=True,
-        type=registry_choice(projections.REGISTRY),
-        metavar="PROJECTION",
-        help="projection: " + ", ".join(projections.names()),
-    )
-    p.add_argument("--size", type=int, default=256, help="height in texels (default %(default)s)")
+    add_output_options(p, size_help="height in texels (default 256)")
     p.add_argument(
         "--spp", type=int, default=4, help="samples per texel axis (default %(default)s)"
     )
@@ -51,13 +41,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="probe point in scene units (default 0,0,0)",
     )
     p.add_argument("--seed", type=int, default=0, help="sampling seed (default %(default)s)")
-    p.add_argument(
-        "--layout",
-        type=registry_choice(LAYOUTS),
-        metavar="LAYOUT",
-        help="cube layout of the output (default hstrip)",
-    )
-    p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
 def load_any_scene(spec: str):
@@ -85,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from .. import save
     from ..errors import UsageError
 
+    args.size = 256 if args.size is None else args.size
     if args.size < 1 or args.spp < 1:
         raise UsageError(f"--size and --spp must be ≥ 1, got {args.size}, {args.spp}")
     from probes_synth import render_probe
