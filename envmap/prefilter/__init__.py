@@ -1,7 +1,11 @@
-"""Prefiltering: spherical harmonics (CONVENTIONS §4.3–4.6)."""
+"""Prefiltering: lobes, brute-force Phong prefiltering and mip chains (CONVENTIONS §3,
+§4.1), spherical harmonics (§4.3–4.6)."""
 
 from __future__ import annotations
 
+from .brute import prefilter_brute
+from .lobes import LOBES, Lobe, get_lobe
+from .mipchain import MipChain, build_mipchain, load_mipchain, save_mipchain
 from .sh import (
     PROJECT_METHODS,
     SH,
@@ -22,6 +26,14 @@ from .sh import (
 from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
 
 __all__ = [
+    "LOBES",
+    "Lobe",
+    "MipChain",
+    "build_mipchain",
+    "get_lobe",
+    "load_mipchain",
+    "prefilter_brute",
+    "save_mipchain",
     "PROJECT_METHODS",
     "SH",
     "WINDOWS",

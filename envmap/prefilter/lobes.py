@@ -1,0 +1,150 @@
+"""Filter lobes of prefiltered radiance maps (CONVENTIONS §3, §3.5).
+
+Every lobe is reduced to the **normalised Phong lobe** about the reflected direction R,
+``D_n(ω) = (n+1)/(2π) · max(R·ω, 0)^n`` (a density on the sphere, §3.1), with a Phong
+exponent ``n = conv(h)`` computed from the material exponent ``h`` (§3.5):
+
+============  ==============  ======================================================
+name          ``conv(h)``     meaning
+============  ==============  ======================================================
+phong         ``h``           Phong lobe (cmft ``phong``)
+phongbrdf     ``h + 1``       Phong lobe times the cosine (cmft ``phongbrdf``)
+blinn_phong   ``h / 4``       Blinn–Phong exponent → Phong (§3.3; cmft ``blinn``)
+blinnbrdf     ``h / 4 + 1``   Blinn–Phong times the cosine (cmft ``blinnbrdf``)
+cosine        ``1``           irradiance: ``P_1 = Ē = E/π`` (§4.2), ``h`` ignored
+ggx           —               declared only (see :data:`GGX_NOTE`); raises
+============  ==============  ======================================================
+
+Names are resolved through :data:`LOBES` (a :class:`~envmap.registry.Registry`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import UsageError
+from ..registry import Registry
+
+#: default relative threshold ε of the support cut-off (cmft's value, §3.4)
+DEFAULT_EPS = 1e-5
+
+GGX_NOTE = """GGX (Trowbridge–Reitz) lobes are declared but not implemented.
+
+Roughness ↔ level mappings of the common runtimes (for a chain of M levels):
+
+* glTF Sample Viewer / Khronos IBL sampler: ``lod = roughness · (M − 1)`` (linear in the
+  perceptual roughness ``r``; the GGX α = r²).
+* Filament: ``lod = L₁ · r · (2 − r)`` with ``L₁ = iblRoughnessOneLevel`` (a quadratic
+  fit of ``log2(r) + L₁``; ``L₁ = 4`` by default), i.e. level ``m`` holds
+  ``r = 1 − sqrt(1 − m / L₁)``.
+
+Equivalent Phong exponent (Walter et al. 2007): Blinn–Phong ``n_B ≈ 2/α² − 2``, i.e.
+Phong ``n ≈ (2/α² − 2) / 4`` near normal incidence (§3.3).  The GGX lobe has much longer
+tails than any Phong lobe, so this is only a width match.
+"""
+
+
+def _as_exponent(h: ArrayLike) -> NDArray[np.float64]:
+    a = np.asarray(h, dtype=np.float64)
+    if np.any(~np.isfinite(a)) or np.any(a < 0):
+        raise UsageError(f"exponents must be finite and ≥ 0, got {h!r}")
+    return a
+
+
+def phong_hwhm(n: ArrayLike) -> NDArray[np.float64]:
+    """Half width at half maximum of ``max(cos θ, 0)^n`` (radians), §3.2.
+
+    ``θ½ = acos(2^{−1/n})``; ``n = 0`` (a flat hemisphere) gives π/2.
+    """
+    a = _as_exponent(n)
+    with np.errstate(divide="ignore"):
+        return np.where(a > 0, np.arccos(np.exp2(-1.0 / np.maximum(a, 1e-300))), np.pi / 2)
+
+
+def phong_cutoff(n: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64]:
+    """Support cut-off ``θ_ε = acos(ε^{1/n})`` (radians), §3.4; π/2 for ``n = 0``.
+
+    The normalised lobe holds mass ``ε^{(n+1)/n}`` beyond ``θ_ε``.
+    """
+    if not 0.0 < eps < 1.0:
+        raise UsageError(f"eps must be in (0, 1), got {eps}")
+    a = _as_exponent(n)
+    return np.where(a > 0, np.arccos(np.power(eps, 1.0 / np.maximum(a, 1e-300))), np.pi / 2)
+
+
+def phong_exponent_from_hwhm(theta: ArrayLike) -> NDArray[np.float64]:
+    """Inverse of :func:`phong_hwhm`: ``n = −ln 2 / ln cos θ½`` (θ½ in radians)."""
+    t = np.asarray(theta, dtype=np.float64)
+    return -math.log(2.0) / np.log(np.cos(t))
+
+
+@dataclass(frozen=True)
+class Lobe:
+    """A prefilter lobe: how a material exponent maps to the Phong filter exponent.
+
+    Parameters
+    ----------
+    name : str
+        Registry name.
+    conv_fn : callable
+        ``h (float64 array) → n`` Phong exponent (§3.5).
+    description : str
+        One line for docs and ``--help``.
+    """
+
+    name: str
+    conv_fn: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+    description: str
+
+    def conv(self, h: ArrayLike) -> NDArray[np.float64] | float:
+        """Phong exponent ``n`` used to filter for material exponent ``h`` (§3.5).
+
+        Returns a float for a scalar ``h``, else an array of ``h``'s shape.
+        """
+        n = self.conv_fn(_as_exponent(h))
+        return float(n) if np.ndim(n) == 0 else n
+
+    def cutoff(self, h: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64] | float:
+        """Angle about R (radians) beyond which the filter lobe is below ``ε`` × peak."""
+        c = phong_cutoff(self.conv(h), eps)
+        return float(c) if np.ndim(c) == 0 else c
+
+    def hwhm(self, h: ArrayLike) -> NDArray[np.float64] | float:
+        """Half width at half maximum (radians) of the filter lobe about R."""
+        w = phong_hwhm(self.conv(h))
+        return float(w) if np.ndim(w) == 0 else w
+
+
+def _ggx(h: NDArray[np.float64]) -> NDArray[np.float64]:
+    raise UsageError("ggx prefiltering is not implemented yet")
+
+
+#: lobe registry (``phong``, ``phongbrdf``, ``blinn_phong``, ``blinnbrdf``, ``cosine``,
+#: ``ggx``); aliases ``blinn`` and ``irradiance``
+LOBES: Registry[Lobe] = Registry("lobe")
+LOBES.add("phong", Lobe("phong", lambda h: h, "normalised Phong lobe, n = h"))
+LOBES.add("phongbrdf", Lobe("phongbrdf", lambda h: h + 1.0, "Phong × cosine, n = h + 1"))
+LOBES.add(
+    "blinn_phong",
+    Lobe("blinn_phong", lambda h: h / 4.0, "Blinn–Phong exponent h → Phong n = h/4"),
+    "blinn",
+)
+LOBES.add(
+    "blinnbrdf", Lobe("blinnbrdf", lambda h: h / 4.0 + 1.0, "Blinn–Phong × cosine, n = h/4 + 1")
+)
+LOBES.add(
+    "cosine",
+    Lobe("cosine", lambda h: np.ones_like(h), "irradiance Ē = E/π (n = 1, h ignored)"),
+    "irradiance",
+)
+LOBES.add("ggx", Lobe("ggx", _ggx, "GGX (declared, not implemented; see GGX_NOTE)"))
+
+
+def get_lobe(lobe: str | Lobe) -> Lobe:
+    """A :class:`Lobe` from a registry name (or the lobe itself)."""
+    return lobe if isinstance(lobe, Lobe) else LOBES.get(lobe)
