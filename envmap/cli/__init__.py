@@ -20,6 +20,7 @@ from ..registry import Registry
 COMMANDS: Registry[str] = Registry("command")
 COMMANDS.add("convert", "envmap.cli.convert")
 COMMANDS.add("info", "envmap.cli.info")
+COMMANDS.add("prefilter", "envmap.cli.prefilter")
 COMMANDS.add("sh", "envmap.cli.sh")
 COMMANDS.add("irradiance", "envmap.cli.irradiance")
 COMMANDS.add("synth", "envmap.cli.synth")

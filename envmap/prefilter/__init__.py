@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from .brute import prefilter_brute
 from .lobes import LOBES, Lobe, get_lobe
-from .mipchain import MipChain, build_mipchain, load_mipchain, save_mipchain
+from .mipchain import METHODS, MipChain, build_mipchain, load_mipchain, save_mipchain
 from .sh import (
     PROJECT_METHODS,
     SH,
@@ -24,9 +24,13 @@ from .sh import (
     sh_window,
 )
 from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
+from .shfilter import prefilter_sh, sh_order_for
 
 __all__ = [
     "LOBES",
+    "METHODS",
+    "prefilter_sh",
+    "sh_order_for",
     "Lobe",
     "MipChain",
     "build_mipchain",
@@ -53,3 +57,14 @@ __all__ = [
     "sh_to_threejs",
     "sh_window",
 ]
+
+
+class _CallablePackage(__import__("types").ModuleType):
+    """``envmap.prefilter(em, lobe=..., levels=M, size=N0, to=projection)`` is
+    :func:`build_mipchain` — the package stays importable as ``envmap.prefilter``."""
+
+    def __call__(self, em, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return build_mipchain(em, *args, **kwargs)
+
+
+__import__("sys").modules[__name__].__class__ = _CallablePackage

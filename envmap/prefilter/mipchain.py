@@ -137,6 +137,15 @@ METHODS: Registry[Callable[..., EnvMap]] = Registry("prefilter method")
 METHODS.add("brute", lambda src, n, proj, size: prefilter_brute(src, n, proj, size))
 
 
+def _sh_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
+    from .shfilter import prefilter_sh
+
+    return prefilter_sh(src, n, proj, size)
+
+
+METHODS.add("sh", _sh_method)
+
+
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
@@ -181,7 +190,8 @@ def build_mipchain(
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5.
     method : str
-        Filter method (:data:`METHODS`; only ``brute`` for now).
+        Filter method (:data:`METHODS`): ``brute`` (direct discrete integral) or ``sh``
+        (frequency space, for wide lobes; capped order for narrow ones).
 
     Notes
     -----

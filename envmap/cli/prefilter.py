@@ -1,0 +1,87 @@
+"""``envmap prefilter IN OUT_DIR``: a prefiltered mip chain (CONVENTIONS §3.5, §4.1)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+HELP = "write a prefiltered radiance mip chain (one file per level + manifest.json)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from .. import projections
+    from ..layouts import REGISTRY as LAYOUTS
+    from ..prefilter import LOBES, METHODS
+    from . import add_input_options, registry_choice
+
+    add_input_options(p)
+    p.add_argument("output", metavar="OUT_DIR", help="folder for level_NN.exr + manifest.json")
+    p.add_argument(
+        "--lobe",
+        type=registry_choice(LOBES),
+        default="phong",
+        metavar="LOBE",
+        help="lobe (default phong): " + ", ".join(LOBES.names()),
+    )
+    p.add_argument("--levels", type=int, help="number of levels (default log2(size) + 1)")
+    p.add_argument("--size", type=int, help="level-0 size (default the input's)")
+    p.add_argument(
+        "--to",
+        type=registry_choice(projections.REGISTRY),
+        default="cubemap",
+        metavar="PROJECTION",
+        help="projection of the levels (default cubemap)",
+    )
+    p.add_argument(
+        "--method",
+        type=registry_choice(METHODS),
+        default="brute",
+        metavar="METHOD",
+        help="filter method (default brute): " + ", ".join(METHODS.names()),
+    )
+    p.add_argument("--gloss-scale", type=float, default=10.0, help="s of §3.5 (default 10)")
+    p.add_argument("--gloss-bias", type=float, default=1.0, help="b of §3.5 (default 1)")
+    p.add_argument(
+        "--layout",
+        type=registry_choice(LAYOUTS),
+        default="hstrip",
+        metavar="LAYOUT",
+        help="cube layout of the level files (default hstrip)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing chain")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import load
+    from ..errors import UsageError
+    from ..prefilter import build_mipchain, save_mipchain
+
+    for name in ("levels", "size"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise UsageError(f"--{name} must be ≥ 1, got {v}")
+    em = load(args.input, args.source, convention=args.input_convention)
+    t0 = time.perf_counter()
+    chain = build_mipchain(
+        em,
+        lobe=args.lobe,
+        levels=args.levels,
+        size=args.size,
+        to=args.to,
+        gloss_scale=args.gloss_scale,
+        gloss_bias=args.gloss_bias,
+        method=args.method,
+    )
+    files = save_mipchain(chain, args.output, layout=args.layout, force=args.force)
+    for m, lv in enumerate(chain.levels):
+        print(
+            f"  level {m}: {lv.projection.name}{list(lv.shape)}  h = "
+            f"{chain.material_exponents[m]:.4g}  n = {chain.exponents[m]:.4g}"
+        )
+    print(
+        f"{args.output}: {len(chain.levels)} levels ({args.lobe}, {args.method}) in "
+        f"{time.perf_counter() - t0:.2f} s, {len(files)} files",
+        file=sys.stdout,
+    )
+    return 0
