@@ -62,3 +62,12 @@ def test_callable_package_and_cli(probe, tmp_path, capsys):
     assert np.array_equal(back.levels[1].pixels, chain.levels[1].pixels)
     assert main(["prefilter", str(src), str(out), "--size", "8"]) == 1  # exists, no --force
     assert main(["prefilter", str(src), str(out), "--levels", "0"]) == 2
+    exr = tmp_path / "chain.exr"  # one tiled, mip-mapped OpenEXR
+    assert (
+        main(["prefilter", str(src), str(exr), "--size", "8", "--levels", "3", "--method", "sh"])
+        == 0
+    )
+    from envmap.prefilter import load_mipchain_exr
+
+    one = load_mipchain_exr(str(exr))
+    assert np.array_equal(one.levels[2].pixels, chain.levels[2].pixels)

@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-HELP = "write a prefiltered radiance mip chain (one file per level + manifest.json)"
+HELP = "write a prefiltered radiance mip chain (a folder + manifest.json, or a mip-mapped EXR)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -16,7 +16,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from . import add_input_options, registry_choice
 
     add_input_options(p)
-    p.add_argument("output", metavar="OUT_DIR", help="folder for level_NN.exr + manifest.json")
+    p.add_argument(
+        "output",
+        metavar="OUT",
+        help="a folder (level_NN.exr + manifest.json), or FILE.exr for one tiled, "
+        "mip-mapped OpenEXR with a MIP level per chain level",
+    )
     p.add_argument(
         "--lobe",
         type=registry_choice(LOBES),
@@ -55,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .. import load
     from ..errors import UsageError
-    from ..prefilter import build_mipchain, save_mipchain
+    from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
 
     for name in ("levels", "size"):
         v = getattr(args, name)
@@ -73,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
         gloss_bias=args.gloss_bias,
         method=args.method,
     )
-    files = save_mipchain(chain, args.output, layout=args.layout, force=args.force)
+    save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
+    files = save(chain, args.output, layout=args.layout, force=args.force)
     for m, lv in enumerate(chain.levels):
         print(
             f"  level {m}: {lv.projection.name}{list(lv.shape)}  h = "

@@ -4,8 +4,17 @@
 from __future__ import annotations
 
 from .brute import prefilter_brute
+from .fis import prefilter_fis
 from .lobes import LOBES, Lobe, get_lobe
-from .mipchain import METHODS, MipChain, build_mipchain, load_mipchain, save_mipchain
+from .mipchain import (
+    METHODS,
+    MipChain,
+    build_mipchain,
+    load_mipchain,
+    load_mipchain_exr,
+    save_mipchain,
+    save_mipchain_exr,
+)
 from .sh import (
     PROJECT_METHODS,
     SH,
@@ -28,6 +37,9 @@ from .shfilter import prefilter_sh, sh_order_for
 
 __all__ = [
     "LOBES",
+    "load_mipchain_exr",
+    "prefilter_fis",
+    "save_mipchain_exr",
     "METHODS",
     "prefilter_sh",
     "sh_order_for",

@@ -6,8 +6,9 @@ Phong exponent ``n_m = conv(h_m)`` of the lobe (:mod:`envmap.prefilter.lobes`). 
 material exponent ``h`` is looked up at the fractional level
 ``m(h) = (M − 1)(1 − (log2 h − b)/s)``, clamped to ``[0, M − 1]``, trilinearly.
 
-Files: :func:`save_mipchain` writes one image per level plus ``manifest.json``; a single
-mip-mapped (tiled) EXR is not written yet.
+Files: :func:`save_mipchain` writes one image per level plus ``manifest.json``;
+:func:`save_mipchain_exr` one tiled, mip-mapped float OpenEXR (one MIP level per chain
+level, :mod:`envmap.prefilter.mipchain_exr`).  Both read back bit-exactly.
 """
 
 from __future__ import annotations
@@ -146,6 +147,15 @@ def _sh_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
 METHODS.add("sh", _sh_method)
 
 
+def _fis_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
+    from .fis import prefilter_fis
+
+    return prefilter_fis(src, n, proj, size)
+
+
+METHODS.add("fis", _fis_method)
+
+
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
@@ -190,8 +200,9 @@ def build_mipchain(
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5.
     method : str
-        Filter method (:data:`METHODS`): ``brute`` (direct discrete integral) or ``sh``
-        (frequency space, for wide lobes; capped order for narrow ones).
+        Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
+        (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
+        (filtered importance sampling, 64 samples).
 
     Notes
     -----
@@ -286,3 +297,20 @@ def load_mipchain(folder: str | os.PathLike) -> MipChain:
         if isinstance(exc, UsageError | InputFileError):
             raise
         raise InputFileError(f"{man_path}: not a readable mip-chain manifest ({exc})") from exc
+
+
+def save_mipchain_exr(
+    chain: MipChain, path: str | os.PathLike, layout: str = "hstrip", force: bool = False
+) -> list[str]:
+    """One tiled, mip-mapped float EXR, MIP level ``m`` = chain level ``m`` (cube maps in
+    ``layout``); see :func:`envmap.prefilter.mipchain_exr.save_mipchain_exr`."""
+    from .mipchain_exr import save_mipchain_exr as save_exr
+
+    return save_exr(chain, path, layout=layout, force=force)
+
+
+def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
+    """Read a chain written by :func:`save_mipchain_exr` (bit-exact)."""
+    from .mipchain_exr import load_mipchain_exr as load_exr
+
+    return load_exr(path)
