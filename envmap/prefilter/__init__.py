@@ -34,11 +34,13 @@ from .sh import (
 )
 from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
 from .shfilter import prefilter_sh, sh_order_for
+from .spatial import prefilter_spatial
 from .sun import DirectionalLight, extract_sun, irradiance_with_sun
 
 __all__ = [
     "DirectionalLight",
     "LOBES",
+    "prefilter_spatial",
     "extract_sun",
     "irradiance_with_sun",
     "load_mipchain_exr",

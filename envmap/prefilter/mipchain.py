@@ -156,6 +156,15 @@ def _fis_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
 METHODS.add("fis", _fis_method)
 
 
+def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
+    from .spatial import prefilter_spatial
+
+    return prefilter_spatial(src, n, proj, size, source_size=src.size)
+
+
+METHODS.add("spatial", _spatial_method)
+
+
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
@@ -202,7 +211,8 @@ def build_mipchain(
     method : str
         Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
         (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
-        (filtered importance sampling, 64 samples).
+        (filtered importance sampling, 64 samples) or ``spatial`` (sparse lobe-truncated
+        kernel over the texels inside the cut-off cone, ε = 1e-4).
 
     Notes
     -----

@@ -1,0 +1,369 @@
+"""Spatial Phong prefiltering with the lobe's support cut-off (CONVENTIONS §3.4, §4.1).
+
+``P_n(R) ≈ Σ_i Ω_i L_i K(R·d_i)`` like :func:`~envmap.prefilter.prefilter_brute`, but the
+sum runs only over the source texels inside the cut-off cone ``θ_ε = acos(ε^{1/n})``
+about each target direction R (DESIGN §7: "spatial filtering with a lobe cut-off where
+lobes are narrow").  The normalised lobe's mass outside θ_ε is exactly ``ε^{(n+1)/n}``,
+so the truncation changes each texel by at most that fraction of the lobe-weighted
+radiance outside the cone; in the solid-angle weighted L2 norm (zonal convolution,
+Young's inequality) ``‖P_brute − P_spatial‖ ≤ ε^{(n+1)/n} ‖L‖`` (analytic normalisation).
+
+How it works
+------------
+* The valid source texel directions (3-D unit vectors, seam-free on every projection)
+  go into a :class:`scipy.spatial.cKDTree`; the target directions are matched against it
+  with the chord radius ``2 sin(θ_ε/2)`` widened by half a source texel diagonal, so
+  texels straddling the cone are kept.
+* The pairs form a CSR matrix of weights ``Ω_i K(R·d_i)`` (powers as
+  ``exp(n·(log c − log c_max,row))``, so no exponent overflows or underflows a row to
+  zero), each row normalised analytically (``(n+1)/2π``) or by its own kernel sum
+  (discrete), with :func:`prefilter_brute`'s ``auto`` rule: analytic unless the
+  analytic kernel sum deviates from 1 by more than ``kernel_tol`` at some target texel.
+* Source resolution: unless ``source_size`` is given, the source is first reduced
+  (``convert(em, "cubemap", s, filter="area")``) to the coarsest cube face size ``s`` at
+  which the lobe's HWHM ``acos(2^{-1/n})`` still spans ≥ 2 of the largest (face-centre)
+  texels, ``2·atan(1/s)``; never finer than the input (then the input is used as is).
+  A blurry level is therefore never computed from a full-resolution source.
+* The matrix depends only on the two grids, n and ε, so it is cached per
+  ``(source grid, target grid, n, ε, kernel_tol)`` in a small bounded dict and reused
+  across images.
+
+Cost
+----
+Building: O(T · k) with T target texels and k ≈ S·(1 − cos θ_cone)/2 source texels per
+cone (S valid source texels); applying: O(T · k · C).  With the automatic source size,
+k is roughly constant in n (the cone shrinks as ``sqrt(−2 ln ε / n)`` while the source
+grid is refined as ``1/HWHM ∝ sqrt(n)``) — about 2–3·10² texels for ε = 1e−4 — until the
+source's own resolution caps it; then k falls as 1/n.  Brute force is O(T · S).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .. import projections
+from ..envmap import EnvMap, _wrap_owned
+from ..errors import UsageError
+from ..projections.base import Projection
+from .brute import DEFAULT_KERNEL_TOL
+
+#: default relative cut-off of the lobe (``K(θ_ε) = ε · K(0)``)
+DEFAULT_EPS = 1e-4
+#: how many sparse matrices :func:`prefilter_spatial` keeps (least recently used dropped)
+CACHE_SIZE = 8
+#: bound on the (target, source) pairs gathered at once while building a matrix
+_PAIRS_PER_BLOCK = 4_000_000
+
+_CACHE: OrderedDict[tuple, SpatialKernel] = OrderedDict()
+
+
+@dataclass(frozen=True)
+class SpatialKernel:
+    """The normalised sparse prefilter operator between two grids.
+
+    ``matrix`` is CSR ``(T_valid, S_valid)`` float64: rows are the valid target texels
+    (flat indices ``dst_index`` into the target image), columns the valid source texels
+    (flat indices ``src_index`` into the source image); ``P = matrix @ L[src_index]``.
+    """
+
+    matrix: sp.csr_matrix
+    src_index: NDArray[np.int64]
+    dst_index: NDArray[np.int64]
+    src_projection: Projection
+    src_shape: tuple[int, ...]
+    dst_projection: Projection
+    dst_shape: tuple[int, ...]
+    n: float
+    eps: float
+    theta: float  #: cut-off angle θ_ε (rad)
+    margin: float  #: half source texel diagonal added to the cone (rad)
+    mode: str  #: 'analytic' or 'discrete'
+    deviation: float  #: max |(n+1)/(2π) Σ_in Ω K − 1| over the rows
+
+    @property
+    def nnz_per_row(self) -> float:
+        return self.matrix.nnz / max(self.matrix.shape[0], 1)
+
+
+def cutoff_angle(n: float, eps: float = DEFAULT_EPS) -> float:
+    """``θ_ε = acos(ε^{1/n})`` (§3.4); ``π/2`` for ``n = 0``."""
+    if n <= 0:
+        return math.pi / 2
+    return math.acos(min(1.0, math.exp(math.log(eps) / n)))
+
+
+def hwhm(n: float) -> float:
+    """Half width at half maximum of the Phong lobe, ``acos(2^{-1/n})`` (rad)."""
+    if n <= 0:
+        return math.pi / 2
+    return math.acos(math.exp(-math.log(2.0) / n))
+
+
+def auto_source_size(n: float, texels_per_hwhm: float = 2.0) -> int:
+    """Coarsest cube face size whose face-centre texel (``2·atan(1/s)``, the largest) is
+    at most ``HWHM / texels_per_hwhm`` wide."""
+    h = hwhm(n)
+    return max(1, math.ceil(1.0 / math.tan(h / (2.0 * texels_per_hwhm)) - 1e-9))
+
+
+def _equivalent_face_size(em: EnvMap) -> int:
+    """Face size of a cube map with as many valid texels as ``em``."""
+    if em.projection.name == "cubemap":
+        return int(em.shape[1])
+    return max(1, int(math.ceil(math.sqrt(int(em.valid.sum()) / 6.0))))
+
+
+def spatial_source(em: EnvMap, n: float, source_size: int | None = None) -> EnvMap:
+    """The source :func:`prefilter_spatial` filters: ``em`` itself, or its ``area``
+    reduction to a cube map of face size ``source_size`` (default
+    :func:`auto_source_size`), never finer than ``em``."""
+    from ..sampling.resample import convert
+
+    s = auto_source_size(n) if source_size is None else int(source_size)
+    if s < 1:
+        raise UsageError(f"source_size must be ≥ 1, got {s}")
+    if source_size is None and s >= _equivalent_face_size(em):
+        return em
+    if em.projection.name == "cubemap" and s == em.shape[1]:
+        return em
+    if source_size is not None and s > _equivalent_face_size(em):
+        raise UsageError(
+            f"source_size {s} is finer than the input ({_equivalent_face_size(em)} per face)"
+        )
+    return convert(em, "cubemap", s, filter="area")
+
+
+def _grid_key(proj: Projection, shape: tuple[int, ...]) -> tuple:
+    return (proj.name, repr(proj), tuple(shape))
+
+
+def _half_diagonal(ds: NDArray, tree: cKDTree) -> float:
+    """Half the largest texel diagonal (rad), from the distance to the 4th nearest
+    neighbour (≈ one texel side on a locally square grid; max over texels)."""
+    if ds.shape[0] < 2:
+        return math.pi
+    k = min(5, ds.shape[0])
+    dist, _ = tree.query(ds, k=k)
+    side_chord = float(np.max(dist[:, -1]))
+    side = 2.0 * math.asin(min(1.0, side_chord / 2.0))
+    return side * math.sqrt(0.5)
+
+
+def spatial_kernel(
+    src: EnvMap,
+    n: float,
+    projection: str | Projection | None = None,
+    size: int | None = None,
+    *,
+    eps: float = DEFAULT_EPS,
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+    normalization: str = "auto",
+    cache: bool = True,
+) -> SpatialKernel:
+    """Build (or fetch from the cache) the sparse operator from ``src``'s grid to the
+    target grid for the normalised Phong lobe of exponent ``n`` (see the module notes).
+    Only ``src``'s grid matters, not its pixels."""
+    n = float(n)
+    if not math.isfinite(n) or n < 0:
+        raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
+    eps = float(eps)
+    if not 0.0 < eps < 1.0:
+        raise UsageError(f"eps must be in (0, 1), got {eps}")
+    if normalization not in ("auto", "analytic", "discrete"):
+        raise UsageError(f"unknown normalization {normalization!r}")
+    dst = src.projection if projection is None else projections.get(projection)
+    size = src.size if size is None else int(size)
+    dst_shape = tuple(dst.check_shape(dst.shape(size)))
+    key = (
+        _grid_key(src.projection, src.shape),
+        _grid_key(dst, dst_shape),
+        n,
+        eps,
+        float(kernel_tol),
+        normalization,
+    )
+    if cache and key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+
+    omega_all = src.solid_angle.reshape(-1)
+    src_index = np.flatnonzero(src.valid.reshape(-1) & (omega_all > 0))
+    ds = np.ascontiguousarray(src.directions(np.float64).reshape(-1, 3)[src_index])
+    omega = omega_all[src_index]
+    dt_all = dst.texel_dirs(dst_shape, np.float64)[0].reshape(-1, 3)
+    dst_index = np.flatnonzero(dst.valid_mask(dst_shape).reshape(-1))
+    dt = np.ascontiguousarray(dt_all[dst_index])
+    n_t, n_s = dt.shape[0], ds.shape[0]
+
+    tree = cKDTree(ds)
+    theta = cutoff_angle(n, eps)
+    margin = _half_diagonal(ds, tree)
+    cone = min(math.pi, theta + margin)
+    radius = 2.0 * math.sin(cone / 2.0) * (1.0 + 1e-12) + 1e-15
+
+    # rows in blocks so that the gathered pairs stay bounded
+    frac = min(1.0, (1.0 - math.cos(cone)) / 2.0 * 1.2 + 1e-3)
+    rows_per_block = max(1, int(_PAIRS_PER_BLOCK / max(1.0, frac * n_s)))
+    blocks: list[sp.csr_matrix] = []
+    logmax = np.zeros(n_t)
+    wsum = np.zeros(n_t)
+    for lo in range(0, n_t, rows_per_block):
+        hi = min(lo + rows_per_block, n_t)
+        pairs = cKDTree(dt[lo:hi]).sparse_distance_matrix(tree, radius, output_type="ndarray")
+        chord = pairs["v"]
+        if n == 0.0:
+            # hard 90° edge: the sign of c must match the dot product's (brute force)
+            c = np.einsum("ij,ij->i", dt[lo + pairs["i"]], ds[pairs["j"]])
+        else:
+            c = 1.0 - 0.5 * chord * chord  # cos of the angle (accurate near c = 1)
+        keep = c > 0.0
+        # COO → CSR groups the rows (counting sort, no duplicates: one pair per (i, j))
+        blk = sp.csr_matrix((c[keep], (pairs["i"][keep], pairs["j"][keep])), shape=(hi - lo, n_s))
+        counts = np.diff(blk.indptr)
+        if np.any(counts == 0):  # cannot happen with the texel margin; be safe
+            raise RuntimeError("a target texel found no source texel in its cone")
+        starts = blk.indptr[:-1]
+        if n == 0.0:
+            k = np.ones_like(blk.data)
+            lm = np.zeros(hi - lo)
+        else:
+            logc = np.log(blk.data)
+            lmc = np.maximum.reduceat(logc, starts)
+            logc -= np.repeat(lmc, counts)
+            logc *= n
+            k = np.exp(logc, out=logc)  # relative weights in (0, 1], max 1 per row
+            lm = n * lmc
+        k *= omega[blk.indices]
+        blk.data = k
+        blocks.append(blk)
+        logmax[lo:hi] = lm
+        wsum[lo:hi] = np.add.reduceat(k, starts)
+
+    if not blocks:
+        mat = sp.csr_matrix((n_t, n_s))
+    elif len(blocks) == 1:
+        mat = blocks[0]
+    else:
+        mat = sp.vstack(blocks, format="csr")
+    norm = (n + 1.0) / (2.0 * math.pi)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale_an = norm * np.exp(logmax)
+        ksum = scale_an * wsum
+        dev = float(np.max(np.abs(ksum - 1.0))) if n_t else 0.0
+        mode = normalization
+        if mode == "auto":
+            mode = "analytic" if dev <= kernel_tol else "discrete"
+        if mode == "analytic":
+            row_scale = scale_an
+        else:
+            row_scale = 1.0 / np.where(wsum > 0, wsum, 1.0)
+    mat.data *= np.repeat(row_scale, np.diff(mat.indptr))
+    ker = SpatialKernel(
+        matrix=mat,
+        src_index=src_index,
+        dst_index=dst_index,
+        src_projection=src.projection,
+        src_shape=tuple(src.shape),
+        dst_projection=dst,
+        dst_shape=dst_shape,
+        n=n,
+        eps=eps,
+        theta=theta,
+        margin=margin,
+        mode=mode,
+        deviation=dev,
+    )
+    if cache:
+        _CACHE[key] = ker
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return ker
+
+
+def clear_cache() -> None:
+    """Drop every cached sparse operator."""
+    _CACHE.clear()
+
+
+def prefilter_spatial(
+    em: EnvMap,
+    n: float,
+    projection: str | Projection | None = None,
+    size: int | None = None,
+    *,
+    eps: float = DEFAULT_EPS,
+    source_size: int | None = None,
+    normalization: str = "auto",
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+) -> EnvMap:
+    """Prefilter ``em`` with the normalised Phong lobe of exponent ``n`` (§4.1), summing
+    only over source texels inside the cut-off cone ``θ_ε = acos(ε^{1/n})`` (§3.4).
+
+    Parameters
+    ----------
+    em : EnvMap
+        Source radiance (any projection; invalid texels and non-finite values ignored).
+    n : float
+        Phong exponent, ``n ≥ 0``.
+    projection : str or Projection, optional
+        Target projection (default: the source's).
+    size : int, optional
+        Target size as in :func:`envmap.convert` (default: ``em``'s).
+    eps : float
+        Relative cut-off of the lobe: source texels with ``K < ε K(0)`` (beyond the
+        cone widened by half a texel diagonal) are skipped; the normalised lobe's mass
+        outside is ``ε^{(n+1)/n}``, the bound on the relative (L2) truncation error.
+    source_size : int, optional
+        Cube face size the source is reduced to first (``area`` filter).  Default: the
+        coarsest at which the lobe HWHM spans ≥ 2 texels, never finer than ``em``
+        (see :func:`spatial_source`).
+    normalization : {'auto', 'analytic', 'discrete'}
+        As :func:`prefilter_brute`; ``auto`` picks ``analytic`` unless the analytic
+        kernel sum of some row deviates from 1 by more than ``kernel_tol``.
+    kernel_tol : float
+        Threshold of ``auto``.
+
+    Returns
+    -------
+    EnvMap
+        ``P_n`` at the target texel centres, float32 (accumulated in float64); invalid
+        target texels are 0.
+
+    Notes
+    -----
+    Cost ~ (target texels) × (source texels in the cone) × channels, plus the one-off
+    build of the sparse matrix (cached per grids, n, ε; see the module notes).
+    """
+    if not isinstance(em, EnvMap):
+        raise UsageError(f"prefilter_spatial needs an EnvMap, got {type(em).__name__}")
+    n = float(n)
+    if not math.isfinite(n) or n < 0:
+        raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
+    size = em.size if size is None else int(size)
+    dst = em.projection if projection is None else projections.get(projection)
+    src = spatial_source(em, n, source_size)
+    ker = spatial_kernel(
+        src, n, dst, size, eps=eps, kernel_tol=kernel_tol, normalization=normalization
+    )
+    ch = src.channels
+    px = src.pixels.reshape(-1, ch)[ker.src_index].astype(np.float64)
+    px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+    out = np.zeros((int(np.prod(ker.dst_shape)), ch), dtype=np.float32)
+    out[ker.dst_index] = ker.matrix @ px
+    step = (
+        f"prefilter spatial phong n={n:g} eps={eps:g} {em.projection.name}{list(em.shape)}"
+        f" (source {src.projection.name}{list(src.shape)}) → {dst.name}{list(ker.dst_shape)}"
+        f" normalization={ker.mode} (max |ΣΩK−1| = {ker.deviation:.3g},"
+        f" {ker.nnz_per_row:.0f} texels/cone)"
+    )
+    md: dict[str, Any] = dict(em.meta)
+    md["provenance"] = tuple(md.get("provenance", ())) + (step,)
+    return _wrap_owned(out.reshape(ker.dst_shape + (ch,)), dst, md)
