@@ -36,6 +36,15 @@ def save(em: EnvMap, path: Any, **options: Any) -> None:
     return _save(em, path, **options)
 
 
+def __getattr__(name: str) -> Any:
+    # heavy subpackages load on first use: ``envmap.prefilter(em, ...)`` builds a MipChain
+    if name in ("prefilter", "metrics", "hdr", "layouts", "conventions"):
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'envmap' has no attribute {name!r}")
+
+
 __all__ = [
     "FILTERS",
     "EnvMap",
@@ -46,6 +55,8 @@ __all__ = [
     "__version__",
     "convert",
     "load",
+    "metrics",
+    "prefilter",
     "projections",
     "sample",
     "save",
