@@ -162,9 +162,11 @@ def test_gloss_mip_sanity_table():
     m = np.linspace(0, 8, 17)
     np.testing.assert_allclose(material_exponent_level(level_material_exponent(m, 9), 9), m,
                                atol=1e-12)  # fmt: skip
-    # source rule: centre texel atan(2/N) ≤ HWHM/2 → N = ceil(2/tan(0.745°)) = 154 for n = 2048
-    assert source_size_for(2048, 10_000) == 154
+    # source rule: centre texel atan(2/N) ≤ HWHM/4 (N ≥ ceil(4/tan(0.745°)) = 308 for
+    # n = 2048), N a power-of-two reduction of the input: 10240 >> 5 = 320
+    assert source_size_for(2048, 10_240) == 320
     assert source_size_for(2048, 16) == 16
+    assert source_size_for(2.0, 256) == 16  # HWHM 45°: ≥ 4/tan(22.5°) = 9.7 → 16
 
 
 # ---- mip chain -----------------------------------------------------------------------

@@ -15,6 +15,7 @@ from .mipchain import (
     save_mipchain,
     save_mipchain_exr,
 )
+from .planner import plan_level, prefilter_auto
 from .sh import (
     PROJECT_METHODS,
     SH,
@@ -40,6 +41,8 @@ from .sun import DirectionalLight, extract_sun, irradiance_with_sun
 __all__ = [
     "DirectionalLight",
     "LOBES",
+    "plan_level",
+    "prefilter_auto",
     "prefilter_spatial",
     "extract_sun",
     "irradiance_with_sun",

@@ -165,6 +165,15 @@ def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
 METHODS.add("spatial", _spatial_method)
 
 
+def _auto_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
+    from .planner import prefilter_auto
+
+    return prefilter_auto(src, n, proj, size)
+
+
+METHODS.add("auto", _auto_method)
+
+
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
@@ -173,13 +182,20 @@ def _equivalent_cube_size(em: EnvMap) -> int:
 def source_size_for(n: float, max_size: int) -> int:
     """Cube face size of the source a level with Phong exponent ``n`` is filtered from.
 
-    Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most half the
-    lobe HWHM θ½ (§3.2), i.e. ``N = ceil(2 / tan(θ½ / 2))``, so the HWHM covers ≥ 2
-    source texels; never above ``max_size`` (the input's resolution) nor below 1.
+    Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most a quarter
+    of the lobe HWHM θ½ (§3.2), ``N ≥ 4 / tan(θ½ / 2)``, so the HWHM covers ≥ 4 source
+    texels; and ``N`` is the input's size halved a whole number of times (``max_size >>
+    k``), so the antialiased downsampling is an exact solid-angle-weighted box average
+    rather than a resampling at a fractional ratio (which measurably biased the blurry
+    levels next to a bright sun: 1e-2 vs brute at HWHM ≥ 2 texels, fractional sizes).
+    Never above ``max_size`` (the input's resolution).
     """
     half = float(phong_hwhm(n)) / 2.0
-    need = math.ceil(2.0 / math.tan(half)) if half > 0 else max_size
-    return int(min(max_size, max(1, need)))
+    need = math.ceil(4.0 / math.tan(half)) if half > 0 else max_size
+    size = int(max_size)
+    while size % 2 == 0 and size // 2 >= max(1, need):
+        size //= 2
+    return size
 
 
 def build_mipchain(
@@ -212,7 +228,9 @@ def build_mipchain(
         Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
         (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
         (filtered importance sampling, 64 samples) or ``spatial`` (sparse lobe-truncated
-        kernel over the texels inside the cut-off cone, ε = 1e-4).
+        kernel over the texels inside the cut-off cone, ε = 1e-4) or ``auto`` (per level
+        the cheaper of ``sh`` and ``spatial`` predicted to meet 1e-3,
+        :mod:`envmap.prefilter.planner`).
 
     Notes
     -----
