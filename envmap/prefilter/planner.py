@@ -21,8 +21,9 @@ import math
 from dataclasses import dataclass
 
 from ..envmap import EnvMap
+from .lobes import phong_cutoff
 from .shfilter import prefilter_sh, sh_order_for
-from .spatial import cutoff_angle, prefilter_spatial
+from .spatial import prefilter_spatial
 
 MAX_SH_ORDER = 24
 DEFAULT_TOLERANCE = 1e-3
@@ -51,7 +52,7 @@ def plan_level(n: float, src_texels: int, dst_texels: int, tolerance: float) -> 
             Plan("sh", (order + 1) ** 2 * (src_texels + dst_texels), tolerance, sh_order=order)
         )
     eps = tolerance / 10.0
-    theta = float(cutoff_angle(n, eps))
+    theta = float(phong_cutoff(n, eps))
     cone = src_texels * (1.0 - math.cos(theta)) / 2.0  # texels inside the cut-off cone
     plans.append(
         Plan("spatial", dst_texels * max(cone, 1.0), eps ** ((n + 1) / max(n, 1e-9)), eps=eps)

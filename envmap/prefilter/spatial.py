@@ -54,6 +54,7 @@ from ..envmap import EnvMap, _wrap_owned
 from ..errors import UsageError
 from ..projections.base import Projection
 from .brute import DEFAULT_KERNEL_TOL
+from .lobes import phong_cutoff, phong_hwhm
 
 #: default relative cut-off of the lobe (``K(θ_ε) = ε · K(0)``)
 DEFAULT_EPS = 1e-4
@@ -94,17 +95,13 @@ class SpatialKernel:
 
 
 def cutoff_angle(n: float, eps: float = DEFAULT_EPS) -> float:
-    """``θ_ε = acos(ε^{1/n})`` (§3.4); ``π/2`` for ``n = 0``."""
-    if n <= 0:
-        return math.pi / 2
-    return math.acos(min(1.0, math.exp(math.log(eps) / n)))
+    """``θ_ε = acos(ε^{1/n})`` (§3.4); ``π/2`` for ``n = 0`` (:func:`lobes.phong_cutoff`)."""
+    return float(phong_cutoff(n, eps))
 
 
 def hwhm(n: float) -> float:
-    """Half width at half maximum of the Phong lobe, ``acos(2^{-1/n})`` (rad)."""
-    if n <= 0:
-        return math.pi / 2
-    return math.acos(math.exp(-math.log(2.0) / n))
+    """Half width at half maximum of the Phong lobe (:func:`lobes.phong_hwhm`)."""
+    return float(phong_hwhm(n))
 
 
 def auto_source_size(n: float, texels_per_hwhm: float = 2.0) -> int:
