@@ -25,6 +25,12 @@ COMMANDS.add("sh", "envmap.cli.sh")
 COMMANDS.add("irradiance", "envmap.cli.irradiance")
 COMMANDS.add("synth", "envmap.cli.synth")
 COMMANDS.add("demo", "envmap.cli.demo")
+COMMANDS.add("preview", "envmap.cli.preview")
+COMMANDS.add("merge", "envmap.cli.merge")
+COMMANDS.add("ball", "envmap.cli.ball")
+COMMANDS.add("shade", "envmap.cli.shade")
+COMMANDS.add("bench", "envmap.cli.bench")
+COMMANDS.add("batch", "envmap.cli.batch")
 
 
 class _Parser(argparse.ArgumentParser):
