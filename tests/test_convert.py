@@ -361,3 +361,21 @@ def test_area_filter_is_bilinear_when_no_texel_covers_more_than_one_source_texel
     ll = EnvMap(rng.random((32, 64, 3), dtype=np.float32), "latlong")
     a = envmap.convert(ll, "latlong", size=128, filter="area")
     assert np.array_equal(a.pixels, envmap.convert(ll, "latlong", size=128).pixels)
+
+
+def test_filter_flags_are_opencvs():
+    """filters.py spells OpenCV's interpolation flags as ints so ``import envmap`` does not
+    load cv2; they must equal OpenCV's own values (exact: they are enum constants)."""
+    import subprocess
+    import sys
+
+    import cv2
+
+    from envmap.sampling import filters
+
+    assert filters.INTER_NEAREST == cv2.INTER_NEAREST
+    assert filters.INTER_LINEAR == cv2.INTER_LINEAR
+    assert filters.INTER_CUBIC == cv2.INTER_CUBIC
+    code = "import sys, envmap; print('cv2' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

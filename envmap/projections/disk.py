@@ -188,9 +188,6 @@ class Angular(_Disk):
         return d, r <= 1.0
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
-        return np.sin(theta / 2.0)
-
-    def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
-
 from ..registry import Registry
+
+# OpenCV's interpolation flags (cv2.INTER_NEAREST / INTER_LINEAR / INTER_CUBIC), spelled
+# out so that ``import envmap`` does not import OpenCV (DESIGN §5.8); a test checks them.
+INTER_NEAREST, INTER_LINEAR, INTER_CUBIC = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -38,11 +40,11 @@ class Filter:
 
 
 FILTERS: Registry[Filter] = Registry("filter")
-FILTERS.add("nearest", Filter("nearest", "nearest texel", cv2.INTER_NEAREST, 1, snap=True), "point")
-FILTERS.add("bilinear", Filter("bilinear", "bilinear, seam-aware", cv2.INTER_LINEAR, 2), "linear")
+FILTERS.add("nearest", Filter("nearest", "nearest texel", INTER_NEAREST, 1, snap=True), "point")
+FILTERS.add("bilinear", Filter("bilinear", "bilinear, seam-aware", INTER_LINEAR, 2), "linear")
 FILTERS.add(
     "bicubic",
-    Filter("bicubic", "bicubic (may overshoot near HDR edges)", cv2.INTER_CUBIC, 3),
+    Filter("bicubic", "bicubic (may overshoot near HDR edges)", INTER_CUBIC, 3),
     "cubic",
 )
 FILTERS.add(
@@ -51,7 +53,7 @@ FILTERS.add(
         "area",
         "antialiasing: k×k supersampling of the target texel (k ≤ 4, from the footprint) "
         "over a solid-angle weighted source mip pyramid, trilinear",
-        cv2.INTER_LINEAR,
+        INTER_LINEAR,
         2,
         footprint=True,
     ),
