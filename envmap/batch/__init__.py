@@ -1,0 +1,39 @@
+"""Batch processing: one pipeline step over many files, safely and in parallel.
+
+::
+
+    from envmap.batch import BatchSpec, run_batch
+    spec = BatchSpec.create("convert", ["probes/*.exr"], "out", {"to": "cubemap", "size": 64})
+    report = run_batch(spec)          # also writes out/envmap_batch_report.json
+    report.exit_code                  # 0 all ok (or up to date), 1 some failed
+
+A process pool (``jobs``), a memory budget on predicted footprints (``max_memory``),
+per-file error isolation, a resumable manifest (:mod:`envmap.batch.manifest`) and atomic
+outputs; Dask distributed with ``dask="local"`` or a scheduler address.  See
+``docs/batch.md``.
+"""
+
+from __future__ import annotations
+
+from .footprint import Header, read_header
+from .job import Job, Result, execute
+from .report import Report
+from .runner import MemoryScheduler, plan_jobs, run_batch
+from .spec import BatchSpec, parse_memory
+from .steps import STEPS, Step
+
+__all__ = [
+    "STEPS",
+    "BatchSpec",
+    "Header",
+    "Job",
+    "MemoryScheduler",
+    "Report",
+    "Result",
+    "Step",
+    "execute",
+    "parse_memory",
+    "plan_jobs",
+    "read_header",
+    "run_batch",
+]
