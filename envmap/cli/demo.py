@@ -106,6 +106,49 @@ def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
     write_image(path, srgb_decode(fig).astype(np.float32), force=True)
 
 
+def _shaded_demo(probe, out_dir: str) -> None:
+    """Prefilter the probe (sun split, order-2 SH, Phong chain) and shade three spheres
+    (Phong, Blinn–Phong, normalised Phong) on a floor under it plus a point light;
+    writes ``shaded.exr`` (+ layers) and ``shaded.png``."""
+    from ..shading import (
+        Camera,
+        Material,
+        Plane,
+        PointLight,
+        ShadingScene,
+        Sphere,
+        prepare_environment,
+        render,
+    )
+    from ..shading.output import write_rendering
+
+    t = time.perf_counter()
+    env = prepare_environment(probe, chain_size=32)
+    mats = {
+        "phong": Material("phong", (0.8, 0.25, 0.2), k_D=0.6, k_S=0.4, h=50),
+        "blinn": Material("blinn_phong", (0.2, 0.5, 0.8), k_D=0.6, k_S=0.4, h=200),
+        "norm": Material("phong", (0.9, 0.8, 0.3), k_D=0.4, k_S=0.6, h=200, normalized=True),
+        "floor": Material("phong", (0.5, 0.5, 0.5), k_D=0.8, k_S=0.0),
+    }
+    shapes = (
+        Sphere((1.3, 0.0, 0.0), 0.6, "phong"),
+        Sphere((0.0, 0.0, 0.0), 0.6, "blinn"),
+        Sphere((-1.3, 0.0, 0.0), 0.6, "norm"),
+        Plane((0, -0.6, 0), (0, 1, 0), 1.0, "floor"),
+    )
+    cam = Camera((0.0, 0.8, -4.0), (0.0, -0.1, 0.0), width=320, height=160, fov_deg=40)
+    scene = ShadingScene(cam, shapes, mats, (PointLight((2, 3, -2), (6, 6, 6)),), env)
+    r = render(scene)
+    path = os.path.join(out_dir, "shaded.exr")
+    write_rendering(r.image, path, layers=dict(r.layers),
+                    preview=os.path.join(out_dir, "shaded.png"), force=True)  # fmt: skip
+    sun = "a sun split out" if env.sun is not None else "no sun"
+    print(
+        f"  shaded 3 spheres under the probe (SH + {env.chain.num_levels}-level chain, "
+        f"{sun}) → {path} ({time.perf_counter() - t:.2f} s)"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -146,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
         save(em, path, force=True, layout="hcross" if em.projection.image_ndim == 3 else None)
     if args.scene != "patches":
         _envmap_vs_raytrace_figure(load_any_scene(args.scene), args.out, write_image)
+    _shaded_demo(probe, args.out)
     sheet = contact_sheet(maps)
     sheet_path = os.path.join(args.out, "contact_sheet.png")
     write_image(sheet_path, srgb_decode(sheet).astype(np.float32), force=True)

@@ -1,0 +1,226 @@
+"""Image-based lighting (CONVENTIONS §5.3): diffuse from SH or an irradiance map,
+specular from a prefiltered :class:`~envmap.prefilter.MipChain`, and an extracted sun
+added back as a directional light.
+
+* Diffuse: ``I_D^IBL = k_D C_D Ē(N)``, ``Ē = E/π`` — :func:`envmap.prefilter.sh_to_diffuse`
+  of the SH coefficients, or a lookup in an irradiance map that stores Ē (§4.2).
+* Specular: ``I_S^IBL = f · k_S C_S P_{n(h)}(R_E)`` with ``R_E = 2(N·E)N − E``, the
+  Phong exponent ``n(h)`` of the material (``h`` or ``h/4``) and ``f = 1`` (normalised,
+  the envmap default) or ``1/S`` (the course's literal sum, :mod:`materials`).  The
+  chain is read at the fractional level of the material exponent whose lobe exponent
+  is ``n``: for a chain built with lobe ``conv(h) = a·h + b`` that is ``(n − b)/a``, so a
+  ``phong`` chain serves Blinn–Phong materials too (read at ``h/4``).
+* Sun: :func:`envmap.prefilter.extract_sun` splits a compact bright source from the map;
+  the SH and the chain are then made from the residual and the sun returns as a
+  :class:`~envmap.shading.lights.DirectionalLight` with ``C_L = E⊥/π`` (shadowed, with
+  the course's diffuse and specular terms).
+
+Directions are world-frame; lookups rotate them into the map's frame with
+``meta['world_from_probe']`` (SH coefficients are already world-frame).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..envmap import EnvMap
+from ..errors import UsageError
+from .lights import DirectionalLight
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Environment:
+    """A distant environment prepared for shading.
+
+    Attributes
+    ----------
+    radiance : EnvMap or None
+        The map itself (background; ``None``: black background).
+    sh : SH or None
+        Diffuse lighting (SH of the radiance, or of its residual when a sun is split).
+    irradiance : EnvMap or None
+        Alternative diffuse lighting: a map storing Ē (used when ``sh`` is None).
+    chain : MipChain or None
+        Specular lighting (prefiltered radiance).
+    sun : DirectionalLight or None
+        The extracted sun as a local light (``C_L = E⊥/π``).
+    scale : float
+        Multiplies every environment term and the background.
+    """
+
+    radiance: EnvMap | None = None
+    sh: Any = None
+    irradiance: EnvMap | None = None
+    chain: Any = None
+    sun: DirectionalLight | None = None
+    scale: float = 1.0
+
+    def _to_map(self, em: EnvMap, dirs: F64) -> F64:
+        from ..geometry import rotation_is_identity
+
+        if rotation_is_identity(em.world_from_probe):
+            return dirs
+        return dirs @ em.world_from_probe  # R⁻¹ d for rows (R orthonormal)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_quadratic", None if self.sh is None else _quadratic(self.sh))
+
+    def diffuse(self, normals: F64) -> F64 | None:
+        """``Ē(N) (m, 3)`` or None when the environment has no diffuse part."""
+        if self._quadratic is not None:
+            a, b, c = self._quadratic  # Ē = Nᵀ A N + b·N + c per channel
+            n = np.asarray(normals, dtype=np.float64)
+            out = n @ b + c
+            for j in range(3):
+                out += n[:, j : j + 1] * (n @ a[j])
+            return self.scale * out[:, :3]
+        if self.sh is not None:
+            from ..prefilter import sh_to_diffuse
+
+            return self.scale * sh_to_diffuse(self.sh, normals)[:, :3]
+        if self.irradiance is not None:
+            from ..sampling import sample
+
+            em = self.irradiance
+            return self.scale * sample(em, self._to_map(em, normals)).astype(float)[:, :3]
+        return None
+
+    def specular(self, r_e: F64, n_phong: F64) -> F64 | None:
+        """``P_n(R_E) (m, 3)`` for Phong exponents ``n (m,)``, or None without a chain."""
+        if self.chain is None:
+            return None
+        h = chain_exponent_for(self.chain, n_phong)
+        d = self._to_map(self.chain.levels[0], r_e)
+        return self.scale * self.chain.lookup(d, h).astype(np.float64)[:, :3]
+
+    def background(self, dirs: F64) -> F64:
+        """Radiance ``(m, 3)`` seen along ``dirs`` (0 without a map)."""
+        if self.radiance is None:
+            return np.zeros((len(dirs), 3))
+        from ..sampling import sample
+
+        em = self.radiance
+        return self.scale * sample(em, self._to_map(em, dirs)).astype(float)[:, :3]
+
+    def sun_light(self) -> DirectionalLight | None:
+        return (
+            None
+            if self.sun is None
+            else replace(self.sun, color=tuple(self.scale * c for c in self.sun.color))
+        )
+
+
+def _monomials(d: F64) -> F64:
+    """``(1, x, y, z, x², y², z², xy, yz, zx)`` of directions ``(m, 3)`` → ``(m, 10)``."""
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    one = np.ones_like(x)
+    return np.stack([one, x, y, z, x * x, y * y, z * z, x * y, y * z, z * x], axis=1)
+
+
+def _quadratic(sh: Any) -> F64 | None:
+    """For SH of order ≤ 2, ``Ē(N)`` is a polynomial of degree ≤ 2 in N (Ramamoorthi &
+    Hanrahan 2001, eq. 12): fit its 10 monomial coefficients exactly from
+    :func:`envmap.prefilter.sh_to_diffuse` at 64 directions (checked to 1e-10 of the
+    largest value) and return them as ``Ē = Nᵀ A N + b·N + c``: the columns ``A[:, j]``
+    ``(3, C)`` each, ``b (3, C)``, ``c (C,)`` — a few (m, 3) @ (3, C) products per
+    shading call.  None for higher orders."""
+    from ..prefilter import sh_to_diffuse
+
+    if sh.order > 2:
+        return None
+    k = np.arange(64) + 0.5
+    cz = 1.0 - 2.0 * k / 64
+    ph = np.pi * (3.0 - np.sqrt(5.0)) * k
+    rz = np.sqrt(1.0 - cz * cz)
+    d = np.stack([rz * np.cos(ph), rz * np.sin(ph), cz], axis=1)
+    vals = sh_to_diffuse(sh, d)
+    a = _monomials(d)
+    coef = np.linalg.lstsq(a, vals, rcond=None)[0]
+    if np.max(np.abs(a @ coef - vals)) > 1e-10 * max(np.max(np.abs(vals)), 1e-300):
+        return None
+    # monomials (1, x, y, z, x², y², z², xy, yz, zx) → symmetric A (3, 3, C), b, c
+    ch = coef.shape[1]
+    qa = np.zeros((3, 3, ch))
+    for (i, j), k in {(0, 0): 4, (1, 1): 5, (2, 2): 6}.items():
+        qa[i, j] = coef[k]
+    for (i, j), k in {(0, 1): 7, (1, 2): 8, (2, 0): 9}.items():
+        qa[i, j] = qa[j, i] = coef[k] / 2.0
+    cols = tuple(np.ascontiguousarray(qa[:, j]) for j in range(3))  # contiguous: fast @
+    return cols, np.ascontiguousarray(coef[1:4]), coef[0]
+
+
+def chain_exponent_for(chain: Any, n_phong: F64) -> F64:
+    """Material exponent of ``chain``'s lobe whose Phong exponent is ``n`` (module doc)."""
+    from ..prefilter import get_lobe
+
+    lob = get_lobe(chain.lobe)
+    b = float(lob.conv(np.float64(0.0)))
+    a = float(lob.conv(np.float64(1.0))) - b
+    if not a > 0:
+        raise UsageError(f"a chain with lobe {chain.lobe!r} cannot give specular lighting")
+    return (np.asarray(n_phong, dtype=np.float64) - b) / a
+
+
+def sun_to_light(sun: Any) -> DirectionalLight:
+    """:class:`envmap.prefilter.DirectionalLight` (radiance, Ω) → a shading light with
+    ``C_L = radiance · Ω / π`` (§5.3)."""
+    e = np.asarray(sun.irradiance(), dtype=np.float64)[:3] / math.pi
+    return DirectionalLight(tuple(sun.direction), tuple(float(x) for x in e))
+
+
+def prepare_environment(
+    em: EnvMap,
+    *,
+    sh_order: int = 2,
+    chain: Any = None,
+    chain_size: int = 64,
+    chain_method: str = "auto",
+    split_sun: bool = True,
+    scale: float = 1.0,
+    irradiance: EnvMap | None = None,
+) -> Environment:
+    """An :class:`Environment` from a radiance map.
+
+    Parameters
+    ----------
+    em : EnvMap
+        Distant radiance (any projection).
+    sh_order : int
+        Order of the SH used for diffuse lighting (2: Ramamoorthi–Hanrahan).
+    chain : MipChain, optional
+        A prebuilt specular chain; otherwise one is built from the (residual) map with
+        :func:`envmap.prefilter.build_mipchain` (``phong`` lobe, cube faces of
+        ``chain_size``, ``chain_method``).
+    split_sun : bool
+        Split a compact bright source out as a directional light first
+        (:func:`envmap.prefilter.extract_sun`; nothing happens when there is none).
+    scale : float
+        Multiplier of all environment lighting.
+    irradiance : EnvMap, optional
+        A map storing Ē (§4.2, e.g. ``envmap irradiance`` output) used for diffuse
+        lighting instead of SH; it must hold the whole map's light, so no sun is split.
+    """
+    from ..prefilter import build_mipchain, extract_sun, sh_project
+
+    if irradiance is not None:
+        if not isinstance(irradiance, EnvMap):
+            raise UsageError("irradiance must be an EnvMap storing Ē = E/π")
+        if chain is None:
+            chain = build_mipchain(em, "phong", size=chain_size, method=chain_method)
+        return Environment(em, None, irradiance, chain, None, float(scale))
+
+    if not isinstance(em, EnvMap):
+        raise UsageError(f"prepare_environment needs an EnvMap, got {type(em).__name__}")
+    light, residual = extract_sun(em) if split_sun else (None, em)
+    sh = sh_project(residual, sh_order)
+    if chain is None:
+        chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method)
+    sun = None if light is None else sun_to_light(light)
+    return Environment(em, sh, None, chain, sun, float(scale))

@@ -1,0 +1,137 @@
+"""The vectorised ray caster of a shading scene: nearest hits and shadow rays.
+
+Analytic shapes go through :func:`probes_synth.intersect.intersect` (packed once as a
+probes_synth scene), meshes through :func:`probes_synth.mesh.intersect_mesh`; the
+nearest of all wins.  Rays are chunked over a thread pool like
+:func:`probes_synth.intersect.primary_hits`.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .shapes import Mesh
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+CHUNK = 1 << 15
+
+
+class SceneHit(NamedTuple):
+    """Nearest hits: ``t (n,)`` (inf = miss), ``shape (n,)`` index into the scene's
+    shapes (−1 = miss), ``tri (n,)`` and barycentrics ``bary (n, 2)`` for meshes, and
+    the geometric normal ``ng (n, 3)`` facing the ray."""
+
+    t: F64
+    shape: I64
+    tri: I64
+    bary: F64
+    ng: F64
+
+
+def _workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Ray casting over ``shapes`` (analytic ones packed for probes_synth)."""
+
+    shapes: tuple[Any, ...]
+
+    def __post_init__(self) -> None:
+        from probes_synth.intersect import pack
+        from probes_synth.scene import Scene
+
+        analytic = [i for i, s in enumerate(self.shapes) if not isinstance(s, Mesh)]
+        meshes = [i for i, s in enumerate(self.shapes) if isinstance(s, Mesh)]
+        scene = Scene(objects=tuple(self.shapes[i].synth() for i in analytic))
+        object.__setattr__(self, "_analytic", np.array(analytic, dtype=np.int64))
+        object.__setattr__(self, "_meshes", meshes)
+        object.__setattr__(self, "_packed", pack(scene) if analytic else None)
+
+    def _analytic_hits(self, o: F64, d: F64) -> tuple[F64, I64, F64]:
+        from probes_synth.intersect import intersect
+
+        n = len(o)
+        if self._packed is None:
+            return np.full(n, np.inf), np.full(n, -1, np.int64), np.zeros((n, 3))
+        t = np.empty(n)
+        k = np.empty(n, dtype=np.int64)
+        ng = np.empty((n, 3))
+
+        def work(s: int) -> None:
+            h = intersect(self._packed, o[s : s + CHUNK], d[s : s + CHUNK])
+            t[s : s + CHUNK], ng[s : s + CHUNK] = h.t, h.normal
+            k[s : s + CHUNK] = np.where(h.obj >= 0, self._analytic[np.maximum(h.obj, 0)], -1)
+
+        with ThreadPoolExecutor(_workers()) as ex:
+            list(ex.map(work, range(0, n, CHUNK)))
+        return t, k, ng
+
+    def _analytic_blocked(self, o: F64, d: F64, tmax: F64) -> NDArray[np.bool_]:
+        """Any analytic shape closer than ``tmax``: the distance kernels of
+        :mod:`probes_synth.intersect` only (no normals), chunked over threads."""
+        from probes_synth.intersect import _T_FUN
+
+        out = np.zeros(len(o), dtype=bool)
+        if self._packed is None:
+            return out
+
+        def work(s: int) -> None:
+            sl = slice(s, s + CHUNK)
+            for cls, (_, arrs) in self._packed.kinds.items():
+                t = _T_FUN[cls](o[sl], d[sl], *arrs)
+                out[sl] |= np.min(t, axis=1) < tmax[sl]
+
+        with ThreadPoolExecutor(_workers()) as ex:
+            list(ex.map(work, range(0, len(o), CHUNK)))
+        return out
+
+    def hit(self, origins: F64, dirs: F64) -> SceneHit:
+        """Nearest hits of rays ``origins, dirs (n, 3)`` (``dirs`` unit)."""
+        from probes_synth.mesh import intersect_mesh
+
+        o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+        d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
+        t, shape, ng = self._analytic_hits(o, d)
+        tri = np.full(len(o), -1, dtype=np.int64)
+        bary = np.zeros((len(o), 2))
+        for i in self._meshes:
+            m = self.shapes[i]
+            h = intersect_mesh(m.bvh, o, d, t)  # only hits nearer than the current best
+            better = h.tri >= 0
+            if not np.any(better):
+                continue
+            t = np.where(better, h.t, t)
+            shape = np.where(better, i, shape)
+            tri = np.where(better, h.tri, tri)
+            bary[better] = np.stack([h.b1[better], h.b2[better]], axis=-1)
+            f = m.faces[h.tri[better]]
+            v = m.vertices
+            fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+            ng[better] = np.where(np.sum(fn * d[better], axis=1, keepdims=True) > 0, -fn, fn)
+        return SceneHit(t, shape, tri, bary, ng)
+
+    def occluded(self, origins: F64, dirs: F64, tmax: F64) -> NDArray[np.bool_]:
+        """Whether anything lies on the rays strictly before ``tmax (n,)``."""
+        from probes_synth.mesh import intersect_mesh
+
+        o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+        d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
+        tmax = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(o),))
+        blocked = self._analytic_blocked(o, d, tmax)
+        for i in self._meshes:
+            free = ~blocked
+            if not np.any(free):
+                break
+            h = intersect_mesh(self.shapes[i].bvh, o[free], d[free], tmax[free], any_hit=True)
+            blocked[np.flatnonzero(free)[h.tri >= 0]] = True
+        return blocked
