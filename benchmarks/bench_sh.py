@@ -8,7 +8,15 @@ Run::
 Rows: ``sh_project`` (lat-long separable fast path, CONVENTIONS §4.3) for orders 2, 4, 8,
 and the baseline measured in the same run: ``np.einsum`` of the full basis table
 ``(H, W, (L+1)²)`` with ``Ω · L`` over all texels (basis evaluation included).  Both use
-float64.  Target (issue): order 2 ≲ 30 ms.  Output: a table and ``<out>/bench_sh.json``.
+float64.  Target (issue): order 2 ≲ 30 ms.
+
+Second table: the irradiance cube 6×32² (Ē = E/π, order-2 SH, CONVENTIONS §4.4) from the
+same lat-long, ``sh_irradiance_map(em, "cubemap", 32)`` (projection + evaluation), target
+≤ 200 ms; baseline in the same run: the brute-force cosine convolution
+(``prefilter_brute(n = 1)``, the exact discrete Ē) from the lat-long reduced to 256×128
+by the area filter, with its time and the SH map's relative RMSE
+against it (the order-2 truncation error of this environment plus the reduction).
+Output: tables and ``<out>/bench_sh.json``.
 """
 
 from __future__ import annotations
@@ -25,9 +33,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import machine_info, machine_summary, median_time, now_iso, write_json  # noqa: E402
 
 import envmap  # noqa: E402
-from envmap.prefilter import sh_basis, sh_project  # noqa: E402
+from envmap import metrics  # noqa: E402
+from envmap.prefilter import prefilter_brute, sh_basis, sh_irradiance_map, sh_project  # noqa: E402
 
 TARGET_MS = 30.0
+TARGET_IRR_MS = 200.0
 
 
 def brute(em: envmap.EnvMap, order: int) -> np.ndarray:
@@ -64,9 +74,24 @@ def main(argv: list[str] | None = None) -> int:
         )
         rows.append({"order": order, "fast": fast.as_dict(), "brute_einsum": base.as_dict(),
                      "speedup": base.median / fast.median, "max_rel_diff": diff})  # fmt: skip
+    irr = median_time(lambda: sh_irradiance_map(em, "cubemap", 32, order=2), repeats=reps)
+    small = em.to("latlong", size=128, filter="area")  # 256×128: the brute stays ~5 s
+    base = median_time(lambda: prefilter_brute(small, 1.0, "cubemap", 32), repeats=1)
+    err = metrics.rel_rmse_luminance(
+        sh_irradiance_map(em, "cubemap", 32, order=2), prefilter_brute(small, 1.0, "cubemap", 32)
+    )
+    mark = "PASS" if irr.median_ms <= TARGET_IRR_MS else "MISS"
+    print(f"\nirradiance cube 6×32² (order 2) from {2 * h}×{h}: {irr.median_ms:.2f} ms {mark}")
+    print(
+        f"  baseline brute Ē from {small.shape[1]}×{small.shape[0]}: {base.median_ms:.0f} ms"
+        f" ({base.median / irr.median:.0f}× slower); SH vs brute e_rel {err:.2e}"
+    )
+    irr_row = {"sh_order2": irr.as_dict(), "brute_reduced": base.as_dict(),
+               "brute_source_shape": list(small.shape), "e_rel_vs_brute": err,
+               "target_ms": TARGET_IRR_MS, "pass": irr.median_ms <= TARGET_IRR_MS}  # fmt: skip
     out = write_json(Path(a.out) / "bench_sh.json", {
         "date": now_iso(), "machine": info, "shape": [h, 2 * h], "repeats": reps,
-        "target_order2_ms": TARGET_MS, "results": rows})  # fmt: skip
+        "target_order2_ms": TARGET_MS, "results": rows, "irradiance_cube32": irr_row})  # fmt: skip
     print(f"wrote {out}")
     return 0
 

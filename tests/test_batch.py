@@ -124,8 +124,7 @@ def test_prefilter_irradiance_preview_steps_match_the_library(tmp_path):
     assert rep.exit_code == 0
     ref = tmp_path / "ref_mip.exr"
     save_mipchain_exr(build_mipchain(em, size=8, levels=3, method="sh"), ref)
-    # the same file but for OIIO's DateTime stamp (see test_mip_exr_has_no_timestamp)
-    assert _exr_without_time(out / "probe0_mip.exr") == _exr_without_time(ref)
+    assert (out / "probe0_mip.exr").read_bytes() == ref.read_bytes()
 
     rep = run_batch(
         BatchSpec.create("prefilter", [src], str(out), {**opts, "container": "folder"}, jobs=0)
@@ -153,30 +152,6 @@ def test_prefilter_irradiance_preview_steps_match_the_library(tmp_path):
     assert (out / "probe0_preview.png").read_bytes() == prev.read_bytes()
 
 
-def _exr_without_time(path: Path) -> tuple:
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    try:
-        levels, attrs = [], []
-        m = 0
-        while inp.seek_subimage(0, m):
-            levels.append(inp.read_image("float").tobytes())
-            attrs.append(
-                {a.name: a.value for a in inp.spec().extra_attribs if a.name != "DateTime"}
-            )
-            m += 1
-    finally:
-        inp.close()
-    return levels, attrs
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="envmap/prefilter/mipchain_exr.py lets OIIO stamp "
-    "DateTime into mip-mapped EXRs, so prefilter outputs differ between runs; "
-    "fix: spec.attribute('DateTime', '') for level 0 (then drop this xfail)",
-)
 def test_mip_exr_has_no_timestamp(tmp_path):
     import OpenImageIO as oiio
 

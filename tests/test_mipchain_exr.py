@@ -84,7 +84,7 @@ def test_cube_roundtrip_bit_exact(tmp_path):
     info = json.loads(attr)
     assert info["layout"] == "hstrip" and len(info["levels"]) == 5
     # level 0 is also an ordinary envmap file
-    lv0 = envmap.load(path)
+    lv0 = envmap.load(path, nonfinite="keep")  # level 0 holds an inf on purpose
     assert lv0.projection.name == "cubemap"
     assert np.array_equal(lv0.pixels, chain.levels[0].pixels)
 

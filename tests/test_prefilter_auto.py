@@ -3,7 +3,10 @@ tolerance; the planned chain is checked against brute on the same sources."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 import envmap
 import probes_synth as ps
@@ -36,3 +39,72 @@ def test_auto_chain_meets_the_tolerance_against_brute():
     )
     assert max(errs) <= 1.2e-3
     assert all(np.isfinite(lv.pixels).all() for lv in chain.levels)
+
+
+PROBES = Path(__file__).parents[2] / "shared" / "probes"
+REAL = ("apartment", "dawn", "esplanade")
+
+
+def _levels_vs_brute(src, chain, proj):
+    return [
+        metrics.rel_rmse_luminance(lv, prefilter_brute(src, n, proj, lv.size))
+        for lv, n in zip(chain.levels, chain.exponents, strict=True)
+    ]
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_auto_cube_chain_on_real_probes(name):
+    """The shared CC0 probes (512×256, area-reduced to a 6×16² cube), 5 levels: every
+    level within the 1e-3 tolerance of brute on the same source (measured ≤ 5.3e-6 on
+    the cube levels at 6×32² — the symmetric filter's ε = 1e-5 cut-off — and 0 on the
+    1×1 level, which the planner gives to brute)."""
+    path = PROBES / f"{name}.exr"
+    if not path.exists():
+        pytest.skip("shared probes not available")
+    src = envmap.load(path, "latlong").to("cubemap", size=16, filter="area")
+    chain = envmap.prefilter(src, levels=5, size=16, method="auto")
+    assert max(_levels_vs_brute(src, chain, "cubemap")) <= 1e-3
+    plans = [next(p for p in lv.meta["provenance"] if p.startswith("auto:")) for lv in chain.levels]
+    assert all(p.startswith("auto: cube") for p in plans[:4]) and plans[4].startswith("auto: brute")
+
+
+@pytest.mark.parametrize("name", ["apartment", "esplanade"])
+def test_auto_latlong_chain_on_real_probes(name):
+    """A lat-long chain from a 128×64 lat-long (no cube resampling: the planner filters
+    the input itself), s = 4 so that every lobe spans ≥ 4 texels: within 1e-3 of brute
+    (measured ≤ 6.7e-4, the sh method's band criterion, on the esplanade's sun)."""
+    path = PROBES / f"{name}.exr"
+    if not path.exists():
+        pytest.skip("shared probes not available")
+    src = envmap.load(path, "latlong").to("latlong", size=64, filter="area")
+    chain = envmap.prefilter(src, levels=4, size=16, to="latlong", method="auto", gloss_scale=4.0)
+    assert max(_levels_vs_brute(src, chain, "latlong")) <= 1e-3
+
+
+def test_auto_chain_sky_sun_scene():
+    """The synthetic sky_sun scene (a bright sun disk) on a 6×16² cube, 5 levels: within
+    1e-3 of brute (measured ≤ 2.2e-6 at 6×32²)."""
+    src = ps.render_probe(ps.get_scene("sky_sun"), "cubemap", 16, spp=2)
+    chain = envmap.prefilter(src, levels=5, size=16, method="auto")
+    assert max(_levels_vs_brute(src, chain, "cubemap")) <= 1e-3
+
+
+def test_cube_method_matches_brute_and_symmetry():
+    """prefilter_cube vs prefilter_brute on sky + sun + patches, 6×32² → 6×16² and
+    6×16² → 6×2², n = 0.5 … 2048: the ε = 1e-5 cut-off bounds the difference (measured
+    ≤ 2.3e-6; n = 0 is left out: its hard 90° edge meets texel pairs at exactly c = 0
+    that round either way in the two methods, 1e-3 at 16²); the rotation map is a
+    permutation of the texels."""
+    from envmap.prefilter.cubesym import prefilter_cube, rotated_index
+
+    for nt in (2, 4, 16):
+        half = nt // 2
+        jj, ii = np.mgrid[:half, :half]
+        img = rotated_index((4 * nt + jj.ravel()) * nt + ii.ravel(), nt).ravel()
+        assert np.array_equal(np.sort(img), np.arange(6 * nt * nt))
+    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, spp=4)
+    for n, size, tol in ((0.5, 16, 1e-5), (1.0, 16, 1e-5), (16.0, 16, 1e-5), (200.0, 16, 1e-5),
+                         (2048.0, 16, 1e-5), (64.0, 2, 1e-4)):  # fmt: skip
+        a = prefilter_cube(src, n, size)
+        b = prefilter_brute(src, n, "cubemap", size)
+        assert metrics.rel_rmse(a, b).max() <= tol, (n, size)

@@ -133,7 +133,7 @@ def test_lobe_registry():
     assert get_lobe("phongbrdf").conv(100.0) == 101.0
     assert get_lobe("blinn").conv(100.0) == 25.0
     assert get_lobe("blinnbrdf").conv(100.0) == 26.0
-    with pytest.raises(UsageError, match="not implemented"):
+    with pytest.raises(UsageError, match="roughness"):  # ggx levels use roughness
         get_lobe("ggx").conv(10.0)
     with pytest.raises(UsageError):
         get_lobe("phongg")

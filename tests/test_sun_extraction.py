@@ -171,3 +171,29 @@ def test_seams(projection, size, direction):
     assert np.all(np.abs(light.irradiance() / truth - 1.0) < 0.01)
     phi0 = flux(em)
     assert np.all(np.abs(light.irradiance() + flux(residual) - phi0) / phi0 < 1e-6)
+
+
+@pytest.mark.parametrize(
+    ("order", "gain"),
+    [(2, 10.0), (4, 5.0), (8, 3.0)],
+)
+def test_ringing_by_order(sky_sun, order, gain):
+    """Ringing of SH irradiance with and without the extracted sun, orders 2 / 4 / 8
+    (sky_sun, 256×128, 600 normals vs the exact Ē).  Measured rel RMSE full → split:
+    0.049 → 0.0034, 0.024 → 0.0029, 0.011 → 0.0029; most negative error on the far
+    side: −0.036 → −0.0026, −0.026 → −0.0012, −0.011 → −0.0011.  Bound: the split is
+    better by ``gain`` (half the measured ratio or less) in both."""
+    scene, em, light, residual = sky_sun
+    normals = _fibonacci(600)
+    ref = probes_synth.reference_shading(
+        scene, normals, normals, probes_synth.Material("lambert")
+    ).diffuse
+    full = sh_to_diffuse(sh_project(em, order), normals)
+    split = irradiance_with_sun(sh_project(residual, order), light, normals)
+    away = normals @ np.asarray(scene.sun.direction) < 0.0
+    e_full, e_split = _rel_rmse(full, ref), _rel_rmse(split, ref)
+    u_full, u_split = float((full - ref)[away].min()), float((split - ref)[away].min())
+    print(f"\norder {order}: rel RMSE {e_full:.4f} → {e_split:.4f}, far side ", end="")
+    print(f"{u_full:.4f} → {u_split:.4f}")
+    assert e_split * gain <= e_full
+    assert abs(u_split) * gain <= abs(u_full)

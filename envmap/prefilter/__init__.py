@@ -1,12 +1,22 @@
-"""Prefiltering: lobes, brute-force Phong prefiltering and mip chains (CONVENTIONS §3,
-§4.1), spherical harmonics (§4.3–4.6)."""
+"""Prefiltering: lobes, Phong / Blinn–Phong / GGX prefiltering and mip chains
+(CONVENTIONS §3, §4.1), spherical harmonics (§4.3–4.6)."""
 
 from __future__ import annotations
 
-from .brute import prefilter_brute
+from .blinn import BlinnTable, blinn_exact_at, build_blinn_table
+from .brute import prefilter_brute, prefilter_brute_at
+from .cubesym import prefilter_cube
 from .fis import prefilter_fis
+from .ggx import (
+    level_roughness,
+    prefilter_ggx_brute,
+    prefilter_ggx_cube,
+    prefilter_ggx_fis,
+    roughness_level,
+)
 from .lobes import LOBES, Lobe, get_lobe
 from .mipchain import (
+    GGX_METHODS,
     METHODS,
     MipChain,
     build_mipchain,
@@ -39,6 +49,17 @@ from .spatial import prefilter_spatial
 from .sun import DirectionalLight, extract_sun, irradiance_with_sun
 
 __all__ = [
+    "BlinnTable",
+    "GGX_METHODS",
+    "blinn_exact_at",
+    "build_blinn_table",
+    "level_roughness",
+    "prefilter_brute_at",
+    "prefilter_cube",
+    "prefilter_ggx_brute",
+    "prefilter_ggx_cube",
+    "prefilter_ggx_fis",
+    "roughness_level",
     "DirectionalLight",
     "LOBES",
     "plan_level",

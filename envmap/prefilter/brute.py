@@ -42,6 +42,66 @@ def _block_rows(n_src: int, chunk_bytes: int) -> int:
     return max(1, int(chunk_bytes) // (8 * _MATRICES_PER_BLOCK * max(n_src, 1)))
 
 
+def _sums(
+    ds: NDArray, omega: NDArray, src_px: NDArray, dt: NDArray, n: float, chunk: int
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Per target direction: ``Σ Ω K̃ L`` ``(T, C)``, ``Σ Ω K̃`` and ``log max K``, with
+    ``K̃ = K / max_row K`` (so nothing over- or underflows)."""
+    n_t, ch = dt.shape[0], src_px.shape[1]
+    num = np.zeros((n_t, ch))
+    wsum = np.zeros(n_t)
+    logmax = np.zeros(n_t)
+    rows = _block_rows(ds.shape[0], chunk)
+    for lo in range(0, n_t, rows):
+        hi = min(lo + rows, n_t)
+        c = dt[lo:hi] @ ds.T  # (B, S) cosines
+        np.clip(c, -1.0, 1.0, out=c)
+        pos = c > 0.0
+        if n == 0.0:
+            k = pos.astype(np.float64)
+            lm = np.zeros(hi - lo)
+        else:
+            np.maximum(c, 1e-300, out=c)
+            np.log(c, out=c)  # ≤ 0
+            lm = c.max(axis=1)  # every row has some c > 0 (the sphere is covered)
+            c -= lm[:, None]
+            c *= n
+            k = np.exp(c, out=c)  # relative weights in (0, 1], max 1 per row
+            k *= pos
+            lm = n * lm
+        k *= omega
+        num[lo:hi] = k @ src_px
+        wsum[lo:hi] = k.sum(axis=1)
+        logmax[lo:hi] = lm
+        del c, k, pos
+    return num, wsum, logmax
+
+
+def prefilter_brute_at(
+    em: EnvMap,
+    n: float,
+    dirs: NDArray,
+    *,
+    normalization: str = "analytic",
+    chunk: int = DEFAULT_CHUNK_BYTES,
+) -> NDArray[np.float64]:
+    """The brute-force ``P_n`` (§4.1) at arbitrary unit directions ``dirs (T, 3)`` →
+    ``(T, C)`` float64 — the reference for spot checks of large maps, where the full
+    ``O(T·S)`` integral is too slow.  ``normalization`` is ``analytic`` or
+    ``discrete`` (no ``auto``: that rule needs the whole target map)."""
+    if normalization not in ("analytic", "discrete"):
+        raise UsageError(f"normalization must be analytic or discrete, got {normalization!r}")
+    n = float(n)
+    if not math.isfinite(n) or n < 0:
+        raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
+    d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+    ds, omega, src_px = _source(em)
+    num, wsum, logmax = _sums(ds, omega, src_px, d, n, chunk)
+    if normalization == "analytic":
+        return num * ((n + 1.0) / (2.0 * math.pi) * np.exp(logmax))[:, None]
+    return num / np.where(wsum > 0, wsum, 1.0)[:, None]
+
+
 def prefilter_brute(
     em: EnvMap,
     n: float,
@@ -110,32 +170,7 @@ def prefilter_brute(
     tvalid = dst.valid_mask(dst_shape).reshape(-1)
     dt = dt_all[tvalid]
     n_t, ch = dt.shape[0], em.channels
-    num = np.zeros((n_t, ch))  # Σ Ω K̃ L   (K̃ = K / max_row K)
-    wsum = np.zeros(n_t)  # Σ Ω K̃
-    logmax = np.zeros(n_t)  # log max_row K  (= n · log max_row c)
-    rows = _block_rows(ds.shape[0], chunk)
-    for lo in range(0, n_t, rows):
-        hi = min(lo + rows, n_t)
-        c = dt[lo:hi] @ ds.T  # (B, S) cosines
-        np.clip(c, -1.0, 1.0, out=c)
-        pos = c > 0.0
-        if n == 0.0:
-            k = pos.astype(np.float64)
-            lm = np.zeros(hi - lo)
-        else:
-            np.maximum(c, 1e-300, out=c)
-            np.log(c, out=c)  # ≤ 0
-            lm = c.max(axis=1)  # every row has some c > 0 (the sphere is covered)
-            c -= lm[:, None]
-            c *= n
-            k = np.exp(c, out=c)  # relative weights in (0, 1], max 1 per row
-            k *= pos
-            lm = n * lm
-        k *= omega
-        num[lo:hi] = k @ src_px
-        wsum[lo:hi] = k.sum(axis=1)
-        logmax[lo:hi] = lm
-        del c, k, pos
+    num, wsum, logmax = _sums(ds, omega, src_px, dt, n, chunk)
 
     norm = (n + 1.0) / (2.0 * math.pi)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):

@@ -63,6 +63,19 @@ def _radical_inverse2(i: NDArray[np.int64]) -> NDArray[np.float64]:
     return b.astype(np.float64) / 2.0**32
 
 
+def hammersley(samples: int, seed: int | None = 0) -> tuple[NDArray, NDArray]:
+    """Hammersley points ``u₁ = (i + ½)/N_s``, ``u₂ = radical_inverse₂(i)``, optionally
+    Cranley–Patterson shifted by ``default_rng(seed)`` (mod 1); ``u₁`` kept ≥ 1e-12."""
+    i = np.arange(samples, dtype=np.int64)
+    u1 = (i + 0.5) / samples
+    u2 = _radical_inverse2(i)
+    if seed is not None:
+        shift = np.random.default_rng(seed).random(2)
+        u1 = np.mod(u1 + shift[0], 1.0)
+        u2 = np.mod(u2 + shift[1], 1.0)
+    return np.clip(u1, 1e-12, 1.0), u2
+
+
 def phong_sample_set(
     n: float, samples: int, seed: int | None = 0
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -72,14 +85,7 @@ def phong_sample_set(
     not ``None`` both are Cranley–Patterson shifted by ``default_rng(seed)`` (mod 1).
     ``cos θ = u₁^{1/(n+1)}``, ``φ = 2π u₂``; pdf ``(n+1)/(2π) cos^n θ`` per steradian.
     """
-    i = np.arange(samples, dtype=np.int64)
-    u1 = (i + 0.5) / samples
-    u2 = _radical_inverse2(i)
-    if seed is not None:
-        shift = np.random.default_rng(seed).random(2)
-        u1 = np.mod(u1 + shift[0], 1.0)
-        u2 = np.mod(u2 + shift[1], 1.0)
-    u1 = np.clip(u1, 1e-12, 1.0)  # u₁ = 0 would be the horizon (pdf 0 for n > 0)
+    u1, u2 = hammersley(samples, seed)  # u₁ = 0 would be the horizon (pdf 0 for n > 0)
     # cos θ = u₁^{1/(n+1)} via exp/log so huge n stays finite
     ct = np.exp(np.log(u1) / (n + 1.0))
     st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
@@ -108,6 +114,82 @@ def _texel_solid_angle_at(proj: Projection, shape: tuple[int, ...], d: NDArray) 
     with np.errstate(invalid="ignore"):
         om = proj.uv_density(proj.dir_to_uv(d)).astype(np.float64) / (gh * gw)
     return np.where(np.isfinite(om) & (om > 0), om, np.inf)
+
+
+def fis_filter(
+    em: EnvMap,
+    dst: Projection,
+    size: int,
+    local: NDArray,
+    pdf: NDArray,
+    weights: NDArray | None = None,
+    chunk: int = DEFAULT_CHUNK_DIRS,
+) -> tuple[NDArray[np.float32], tuple[int, ...], float, int]:
+    """The filtered-importance-sampling core: at every target texel centre R, the
+    sample set ``local (N_s, 3)`` (about +z, rotated into R's frame) is read from the
+    source's mip pyramid at the Colbert–Křivánek lod of its ``pdf`` and averaged with
+    ``weights`` (``Σ w_k L_k / Σ w_k``; ``None``: the plain mean).
+
+    Returns ``(pixels dst_shape + (C,) float32, dst_shape, mean lod, top mip level)``.
+    """
+    samples = local.shape[0]
+    dst_shape = dst.check_shape(dst.shape(size))
+    src = em.projection
+    px = em.pixels
+    if not np.all(np.isfinite(px)):
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+    px = px * em.valid[..., None]
+    pyr = mip_pyramid(np.asarray(px, np.float32), src, 64)
+    levels = [EnvMap(p, src) for p in pyr]
+    top = len(levels) - 1
+    with np.errstate(divide="ignore"):
+        omega_s = 1.0 / (samples * pdf)  # (N_s,)
+    wn = (
+        np.full(samples, 1.0 / samples)
+        if weights is None
+        else np.asarray(weights, np.float64) / np.sum(weights)
+    )
+
+    dt_all, tvalid = dst.texel_dirs(dst_shape, np.float64)
+    dt_all = dt_all.reshape(-1, 3)
+    tvalid = tvalid.reshape(-1)
+    dt = dt_all[tvalid]
+    n_t, ch = dt.shape[0], em.channels
+    out_v = np.zeros((n_t, ch), np.float64)
+    rows = max(1, int(chunk) // samples)
+    lod_sum = 0.0
+    for lo in range(0, n_t, rows):
+        hi = min(lo + rows, n_t)
+        r = dt[lo:hi]
+        t, b = _frames(r)
+        w = (
+            local[None, :, 0:1] * t[:, None, :]
+            + local[None, :, 1:2] * b[:, None, :]
+            + local[None, :, 2:3] * r[:, None, :]
+        ).reshape(-1, 3)  # (B·N_s, 3)
+        om_p = _texel_solid_angle_at(src, em.shape, w)
+        os_ = np.broadcast_to(omega_s[None, :], (hi - lo, samples)).reshape(-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lod = 0.5 * np.log2(os_ / om_p) + 1.0
+        lod = np.clip(np.nan_to_num(lod, nan=0.0, posinf=top, neginf=0.0), 0.0, top)
+        lod_sum += float(lod.sum())
+        l0 = np.minimum(np.floor(lod).astype(np.int64), top)
+        f = lod - l0
+        val = np.zeros((w.shape[0], ch), np.float64)
+        for k in range(top + 1):
+            # hat weight of level k: (1 − f) from below, f from above
+            wk = np.where(l0 == k, 1.0 - f, 0.0) + np.where(l0 + 1 == k, f, 0.0)
+            sel = np.nonzero(wk > 0.0)[0]
+            if sel.size == 0:
+                continue
+            v = _sample(levels[k], w[sel]).astype(np.float64)
+            val[sel] += wk[sel, None] * v
+        out_v[lo:hi] = np.einsum("bsc,s->bc", val.reshape(hi - lo, samples, ch), wn)
+
+    out = np.zeros((dt_all.shape[0], ch), np.float32)
+    out[tvalid] = out_v
+    mean_lod = lod_sum / max(n_t * samples, 1)
+    return out.reshape(tuple(dst_shape) + (ch,)), tuple(dst_shape), mean_lod, top
 
 
 def prefilter_fis(
@@ -161,60 +243,9 @@ def prefilter_fis(
         raise UsageError(f"samples must be ≥ 1, got {samples}")
     dst = em.projection if projection is None else projections.get(projection)
     size = em.size if size is None else int(size)
-    dst_shape = dst.check_shape(dst.shape(size))
-    src = em.projection
-
-    px = em.pixels
-    if not np.all(np.isfinite(px)):
-        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
-    px = px * em.valid[..., None]
-    pyr = mip_pyramid(np.asarray(px, np.float32), src, 64)
-    levels = [EnvMap(p, src) for p in pyr]
-    top = len(levels) - 1
-
     local, pdf = phong_sample_set(n, samples, seed)
-    with np.errstate(divide="ignore"):
-        omega_s = 1.0 / (samples * pdf)  # (N_s,)
-
-    dt_all, tvalid = dst.texel_dirs(dst_shape, np.float64)
-    dt_all = dt_all.reshape(-1, 3)
-    tvalid = tvalid.reshape(-1)
-    dt = dt_all[tvalid]
-    n_t, ch = dt.shape[0], em.channels
-    out_v = np.zeros((n_t, ch), np.float64)
-    rows = max(1, int(chunk) // samples)
-    lod_sum = 0.0
-    for lo in range(0, n_t, rows):
-        hi = min(lo + rows, n_t)
-        r = dt[lo:hi]
-        t, b = _frames(r)
-        w = (
-            local[None, :, 0:1] * t[:, None, :]
-            + local[None, :, 1:2] * b[:, None, :]
-            + local[None, :, 2:3] * r[:, None, :]
-        ).reshape(-1, 3)  # (B·N_s, 3)
-        om_p = _texel_solid_angle_at(src, em.shape, w)
-        os_ = np.broadcast_to(omega_s[None, :], (hi - lo, samples)).reshape(-1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lod = 0.5 * np.log2(os_ / om_p) + 1.0
-        lod = np.clip(np.nan_to_num(lod, nan=0.0, posinf=top, neginf=0.0), 0.0, top)
-        lod_sum += float(lod.sum())
-        l0 = np.minimum(np.floor(lod).astype(np.int64), top)
-        f = lod - l0
-        val = np.zeros((w.shape[0], ch), np.float64)
-        for k in range(top + 1):
-            # hat weight of level k: (1 − f) from below, f from above
-            wk = np.where(l0 == k, 1.0 - f, 0.0) + np.where(l0 + 1 == k, f, 0.0)
-            sel = np.nonzero(wk > 0.0)[0]
-            if sel.size == 0:
-                continue
-            v = _sample(levels[k], w[sel]).astype(np.float64)
-            val[sel] += wk[sel, None] * v
-        out_v[lo:hi] = val.reshape(hi - lo, samples, ch).mean(axis=1)
-
-    out = np.zeros((dt_all.shape[0], ch), np.float32)
-    out[tvalid] = out_v
-    mean_lod = lod_sum / max(n_t * samples, 1)
+    out, dst_shape, mean_lod, top = fis_filter(em, dst, size, local, pdf, None, chunk)
+    src = em.projection
     step = (
         f"prefilter fis phong n={n:g} samples={samples} seed={seed} "
         f"{src.name}{list(em.shape)} → {dst.name}{list(dst_shape)} "
@@ -222,4 +253,4 @@ def prefilter_fis(
     )
     md = dict(em.meta)
     md["provenance"] = tuple(md.get("provenance", ())) + (step,)
-    return _wrap_owned(out.reshape(dst_shape + (ch,)), dst, md)
+    return _wrap_owned(out, dst, md)

@@ -12,8 +12,12 @@ phongbrdf     ``h + 1``       Phong lobe times the cosine (cmft ``phongbrdf``)
 blinn_phong   ``h / 4``       Blinn–Phong exponent → Phong (§3.3; cmft ``blinn``)
 blinnbrdf     ``h / 4 + 1``   Blinn–Phong times the cosine (cmft ``blinnbrdf``)
 cosine        ``1``           irradiance: ``P_1 = Ē = E/π`` (§4.2), ``h`` ignored
-ggx           —               declared only (see :data:`GGX_NOTE`); raises
+ggx           —               GGX, parametrised by roughness (:mod:`.ggx`)
 ============  ==============  ======================================================
+
+The ``ggx`` lobe (``kind = "ggx"``) is not a Phong lobe: its levels are parametrised
+by perceptual roughness ``r`` (Filament's level ↔ roughness map) and filtered with the
+split-sum GGX kernel of :mod:`envmap.prefilter.ggx`; ``conv`` raises for it.
 
 Names are resolved through :data:`LOBES` (a :class:`~envmap.registry.Registry`).
 """
@@ -33,15 +37,14 @@ from ..registry import Registry
 #: default relative threshold ε of the support cut-off (cmft's value, §3.4)
 DEFAULT_EPS = 1e-5
 
-GGX_NOTE = """GGX (Trowbridge–Reitz) lobes are declared but not implemented.
+GGX_NOTE = """GGX (Trowbridge–Reitz) lobes: see :mod:`envmap.prefilter.ggx`.
 
 Roughness ↔ level mappings of the common runtimes (for a chain of M levels):
 
-* glTF Sample Viewer / Khronos IBL sampler: ``lod = roughness · (M − 1)`` (linear in the
-  perceptual roughness ``r``; the GGX α = r²).
-* Filament: ``lod = L₁ · r · (2 − r)`` with ``L₁ = iblRoughnessOneLevel`` (a quadratic
-  fit of ``log2(r) + L₁``; ``L₁ = 4`` by default), i.e. level ``m`` holds
-  ``r = 1 − sqrt(1 − m / L₁)``.
+* Filament (used by envmap): ``lod = L₁ · r · (2 − r)`` with ``L₁ = iblRoughnessOneLevel``
+  = ``M − 1`` (``perceptualRoughnessToLod``, a quadratic fit of ``log2(r) + L₁``), i.e.
+  level ``m`` holds ``r = 1 − sqrt(1 − m/(M − 1))``; GGX ``α = r²``.
+* glTF Sample Viewer / Khronos IBL sampler: ``lod = r · (M − 1)`` (linear).
 
 Equivalent Phong exponent (Walter et al. 2007): Blinn–Phong ``n_B ≈ 2/α² − 2``, i.e.
 Phong ``n ≈ (2/α² − 2) / 4`` near normal incidence (§3.3).  The GGX lobe has much longer
@@ -100,6 +103,7 @@ class Lobe:
     name: str
     conv_fn: Callable[[NDArray[np.float64]], NDArray[np.float64]]
     description: str
+    kind: str = "phong"  #: ``phong`` (a Phong lobe of exponent conv(h)) or ``ggx``
 
     def conv(self, h: ArrayLike) -> NDArray[np.float64] | float:
         """Phong exponent ``n`` used to filter for material exponent ``h`` (§3.5).
@@ -121,7 +125,10 @@ class Lobe:
 
 
 def _ggx(h: NDArray[np.float64]) -> NDArray[np.float64]:
-    raise UsageError("ggx prefiltering is not implemented yet")
+    raise UsageError(
+        "the ggx lobe is parametrised by roughness, not by a material exponent "
+        "(envmap.prefilter.ggx.level_roughness)"
+    )
 
 
 #: lobe registry (``phong``, ``phongbrdf``, ``blinn_phong``, ``blinnbrdf``, ``cosine``,
@@ -142,7 +149,10 @@ LOBES.add(
     Lobe("cosine", lambda h: np.ones_like(h), "irradiance Ē = E/π (n = 1, h ignored)"),
     "irradiance",
 )
-LOBES.add("ggx", Lobe("ggx", _ggx, "GGX (declared, not implemented; see GGX_NOTE)"))
+LOBES.add(
+    "ggx",
+    Lobe("ggx", _ggx, "GGX split-sum (N = V = R), Filament roughness ↔ level", kind="ggx"),
+)
 
 
 def get_lobe(lobe: str | Lobe) -> Lobe:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,9 +26,8 @@ from numpy.typing import ArrayLike, NDArray
 from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, OutputFileError, UsageError
-from ..registry import Registry
-from .brute import prefilter_brute
 from .lobes import get_lobe, phong_hwhm
+from .methods import GGX_METHODS, METHODS
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
@@ -68,6 +66,12 @@ class MipChain:
         Material exponent ``h_m`` of each level.
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5.
+    roughness : tuple of float, optional
+        Perceptual roughness of each level (``ggx`` chains, Filament's mapping
+        ``r_m = 1 − sqrt(1 − m/(M − 1))``); ``None`` for Phong-type chains.  For a
+        ``ggx`` chain ``exponents`` hold the Phong exponent of equal width,
+        ``(2/α² − 2)/4`` (Walter et al. 2007, α = r² floored at 1e-3), and
+        ``material_exponents`` the Blinn–Phong one, ``2/α² − 2`` — informational.
     """
 
     levels: tuple[EnvMap, ...]
@@ -76,6 +80,7 @@ class MipChain:
     material_exponents: tuple[float, ...]
     gloss_scale: float = 10.0
     gloss_bias: float = 1.0
+    roughness: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         k = len(self.levels)
@@ -88,6 +93,10 @@ class MipChain:
         object.__setattr__(
             self, "material_exponents", tuple(float(x) for x in self.material_exponents)
         )
+        if self.roughness is not None:
+            if len(self.roughness) != k:
+                raise UsageError("a MipChain needs one roughness per level")
+            object.__setattr__(self, "roughness", tuple(float(x) for x in self.roughness))
 
     @property
     def num_levels(self) -> int:
@@ -105,19 +114,44 @@ class MipChain:
         """Fractional level ``m(h)`` for material exponent ``h``, clamped (§3.5)."""
         return material_exponent_level(h, self.num_levels, self.gloss_scale, self.gloss_bias)
 
-    def lookup(self, dirs: ArrayLike, h: ArrayLike, filter: str = "bilinear") -> NDArray:  # noqa: A002
+    def roughness_to_level(self, r: ArrayLike):
+        """Fractional level of perceptual roughness ``r`` (Filament:
+        ``(M − 1) · r (2 − r)``, r clamped to [0, 1])."""
+        from .ggx import roughness_level
+
+        return roughness_level(r, self.num_levels)
+
+    def lookup(
+        self,
+        dirs: ArrayLike,
+        h: ArrayLike | None = None,
+        filter: str = "bilinear",  # noqa: A002
+        *,
+        roughness: ArrayLike | None = None,
+    ) -> NDArray:
         """Prefiltered radiance for reflected directions ``dirs (..., 3)`` and material
-        exponent(s) ``h`` (scalar or broadcastable to ``dirs.shape[:-1]``) → ``(..., C)``
-        float32: ``filter`` lookups (:func:`envmap.sample`) in the two levels bracketing
-        ``m(h)``, blended linearly in ``m`` (float64).  At integer ``m`` this is exactly
-        that level's lookup."""
+        exponent(s) ``h`` — or, for a ``ggx`` chain, perceptual ``roughness`` — (scalar
+        or broadcastable to ``dirs.shape[:-1]``) → ``(..., C)`` float32: ``filter``
+        lookups (:func:`envmap.sample`) in the two levels bracketing ``m(h)`` (or
+        ``m(r)``), blended linearly in ``m`` (float64).  At integer ``m`` this is
+        exactly that level's lookup."""
         from ..sampling import sample
 
         d = np.asarray(dirs, dtype=np.float64)
         if d.shape[-1:] != (3,):
             raise UsageError(f"directions must have shape (..., 3), got {d.shape}")
         lead = d.shape[:-1]
-        m = np.broadcast_to(np.asarray(self.exponent_to_level(h)), lead).reshape(-1)
+        if (h is None) == (roughness is None):
+            raise UsageError("lookup needs exactly one of h (exponent) and roughness")
+        if roughness is not None:
+            if self.roughness is None:
+                raise UsageError(f"a {self.lobe} chain is looked up by exponent h")
+            lv = self.roughness_to_level(roughness)
+        else:
+            if self.roughness is not None:
+                raise UsageError("a ggx chain is looked up by roughness=")
+            lv = self.exponent_to_level(h)
+        m = np.broadcast_to(np.asarray(lv), lead).reshape(-1)
         d = d.reshape(-1, 3)
         m0 = np.floor(m).astype(np.int64)
         m1 = np.minimum(m0 + 1, self.num_levels - 1)
@@ -133,69 +167,48 @@ class MipChain:
 
 
 # ---- building -------------------------------------------------------------------------
-#: ``method(source EnvMap, phong n, projection, size) → EnvMap`` (one level)
-METHODS: Registry[Callable[..., EnvMap]] = Registry("prefilter method")
-METHODS.add("brute", lambda src, n, proj, size: prefilter_brute(src, n, proj, size))
-
-
-def _sh_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
-    from .shfilter import prefilter_sh
-
-    return prefilter_sh(src, n, proj, size)
-
-
-METHODS.add("sh", _sh_method)
-
-
-def _fis_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
-    from .fis import prefilter_fis
-
-    return prefilter_fis(src, n, proj, size)
-
-
-METHODS.add("fis", _fis_method)
-
-
-def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
-    from .spatial import prefilter_spatial
-
-    return prefilter_spatial(src, n, proj, size, source_size=src.size)
-
-
-METHODS.add("spatial", _spatial_method)
-
-
-def _auto_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
-    from .planner import prefilter_auto
-
-    return prefilter_auto(src, n, proj, size)
-
-
-METHODS.add("auto", _auto_method)
-
-
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
 
 
-def source_size_for(n: float, max_size: int) -> int:
+def source_size_for(n: float, max_size: int, texels_per_hwhm: float = 4.0) -> int:
     """Cube face size of the source a level with Phong exponent ``n`` is filtered from.
 
-    Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most a quarter
-    of the lobe HWHM θ½ (§3.2), ``N ≥ 4 / tan(θ½ / 2)``, so the HWHM covers ≥ 4 source
-    texels; and ``N`` is the input's size halved a whole number of times (``max_size >>
-    k``), so the antialiased downsampling is an exact solid-angle-weighted box average
-    rather than a resampling at a fractional ratio (which measurably biased the blurry
-    levels next to a bright sun: 1e-2 vs brute at HWHM ≥ 2 texels, fractional sizes).
-    Never above ``max_size`` (the input's resolution).
+    Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most
+    ``1/texels_per_hwhm`` of the lobe HWHM θ½ (§3.2), ``N ≥ k / tan(θ½ / 2)`` with
+    ``k = texels_per_hwhm`` (default 4); and ``N`` is the input's size halved a whole
+    number of times (``max_size >> j``), so the antialiased downsampling is an exact
+    solid-angle-weighted box average rather than a resampling at a fractional ratio
+    (which measurably biased the blurry levels next to a bright sun: 1e-2 vs brute at
+    HWHM ≥ 2 texels, fractional sizes).  Never above ``max_size`` (the input's
+    resolution).
     """
+    if not math.isfinite(texels_per_hwhm):
+        return int(max_size)
     half = float(phong_hwhm(n)) / 2.0
-    need = math.ceil(4.0 / math.tan(half)) if half > 0 else max_size
+    need = math.ceil(texels_per_hwhm / math.tan(half)) if half > 0 else max_size
     size = int(max_size)
     while size % 2 == 0 and size // 2 >= max(1, need):
         size //= 2
     return size
+
+
+#: source texels per lobe HWHM (:func:`source_size_for`) by method; others use 4.
+#: ``cube`` and ``auto`` filter every level from the full-resolution input (``inf``):
+#: the symmetric cut-off filter is cheap enough, and downsampling moves a compact sun
+#: by up to half a coarse texel — on the real esplanade probe (6×256²) the blurry levels
+#: were 2e-3 … 1.8e-2 off the full-resolution brute even at 8 texels per HWHM
+SOURCE_TEXELS_PER_HWHM = {"cube": math.inf, "auto": math.inf}
+
+
+def _ggx_levels(m_count: int) -> tuple[list[float], list[float], list[float]]:
+    """Per level: perceptual roughness, equal-width Phong and Blinn exponents."""
+    from .ggx import level_roughness
+
+    r = [float(level_roughness(m, m_count)) for m in range(m_count)]
+    blinn = [2.0 / max(x * x, 1e-3) ** 2 - 2.0 for x in r]
+    return r, [b / 4.0 for b in blinn], blinn
 
 
 def build_mipchain(
@@ -207,6 +220,8 @@ def build_mipchain(
     gloss_scale: float = 10.0,
     gloss_bias: float = 1.0,
     method: str = "brute",
+    *,
+    show_progress: bool | None = False,
 ) -> MipChain:
     """Prefilter ``em`` into a §3.5 mip chain.
 
@@ -215,7 +230,8 @@ def build_mipchain(
     em : EnvMap
         Source radiance.
     lobe : str
-        Lobe name (``phong``, ``phongbrdf``, ``blinn_phong``, ``blinnbrdf``, ``cosine``).
+        Lobe name (``phong``, ``phongbrdf``, ``blinn_phong``, ``blinnbrdf``, ``cosine``,
+        ``ggx``).
     levels : int, optional
         ``M``; default ``floor(log2 N_0) + 1`` (down to one texel).
     size : int, optional
@@ -223,24 +239,37 @@ def build_mipchain(
     to : str
         Projection of the levels.
     gloss_scale, gloss_bias : float
-        ``s`` and ``b`` of §3.5.
+        ``s`` and ``b`` of §3.5 (Phong-type lobes).
     method : str
         Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
         (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
         (filtered importance sampling, 64 samples) or ``spatial`` (sparse lobe-truncated
-        kernel over the texels inside the cut-off cone, ε = 1e-4) or ``auto`` (per level
-        the cheaper of ``sh`` and ``spatial`` predicted to meet 1e-3,
-        :mod:`envmap.prefilter.planner`).
+        kernel over the texels inside the cut-off cone, ε = 1e-4) or ``cube`` (cube →
+        cube, the cut-off integral with the cube's 24-fold symmetry, ε = 1e-5,
+        :mod:`envmap.prefilter.cubesym`) or ``auto`` (per level the cheapest of those
+        predicted to meet 1e-3, :mod:`envmap.prefilter.planner`).  ``ggx`` supports
+        ``brute``, ``fis``, ``cube`` and ``auto`` (:data:`GGX_METHODS`).
+    show_progress : bool or None
+        A progress bar over the levels (``None``: only on a terminal,
+        :func:`envmap.progress.progress`).
 
     Notes
     -----
-    Each level is filtered from a cube map made with ``envmap.convert(..., filter='area')``
-    at :func:`source_size_for` ``(n_m, N_in)`` (``N_in`` = the input's equivalent cube face
-    size); levels whose lobe is narrower than the input allows fall back to the discrete
-    kernel normalisation (:func:`~envmap.prefilter.brute.prefilter_brute`, ``auto``).
+    Each level is filtered from a cube map made with ``envmap.convert(...,
+    filter='area')`` at :func:`source_size_for` ``(n_m, N_in, k)`` (``N_in`` = the
+    input's equivalent cube face size; ``k`` texels per HWHM: 4, 8 for ``ggx`` levels
+    (of the equal-width Phong lobe), and ∞ — the full-resolution input — for ``cube``
+    and ``auto``, :data:`SOURCE_TEXELS_PER_HWHM`; with a non-cube target these use the
+    input itself, not resampled).  Levels whose lobe is narrower than
+    the input allows fall back to the discrete kernel normalisation (``auto`` rule of
+    :func:`~envmap.prefilter.brute.prefilter_brute`).  A ``ggx`` chain's level 0
+    (roughness 0) is the input resampled, as in Filament's cmgen.
     """
+    from ..progress import progress
+
     lob = get_lobe(lobe)
-    run = METHODS.get(method)
+    ggx = lob.kind == "ggx"
+    run = (GGX_METHODS if ggx else METHODS).get(method)
     proj = projections.get(to)
     n0 = int(em.size if size is None else size)
     if n0 < 1:
@@ -248,19 +277,36 @@ def build_mipchain(
     m_count = int(levels) if levels is not None else int(math.floor(math.log2(n0))) + 1
     if m_count < 1:
         raise UsageError(f"levels must be ≥ 1, got {m_count}")
-    h = [level_material_exponent(m, m_count, gloss_scale, gloss_bias) for m in range(m_count)]
-    ns = [float(lob.conv(x)) for x in h]
+    rough = None
+    if ggx:
+        rough, ns, h = _ggx_levels(m_count)
+    else:
+        h = [level_material_exponent(m, m_count, gloss_scale, gloss_bias) for m in range(m_count)]
+        ns = [float(lob.conv(x)) for x in h]
     n_in = _equivalent_cube_size(em)
+    # GGX: 8 texels per HWHM of the equal-width Phong lobe (its tails are long)
+    per_hwhm = 8.0 if ggx else SOURCE_TEXELS_PER_HWHM.get(method, 4.0)
     out, cache = [], {}
-    for m, n in enumerate(ns):
-        s = source_size_for(n, n_in)
+    bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
+    for m in bar:
+        n = ns[m]
+        s = source_size_for(n, n_in, per_hwhm)
         if s not in cache:
             same = em.projection.name == "cubemap" and em.size == s
-            cache[s] = em if same else em.to("cubemap", size=s, filter="area")
-        lv = run(cache[s], n, proj, max(1, n0 >> m))
-        out.append(lv.add_provenance(f"mip level {m}/{m_count} lobe={lob.name} h={h[m]:g}"))
+            # full resolution for a non-cube target: the input itself, not resampled
+            keep = same or (math.isinf(per_hwhm) and proj.name != "cubemap")
+            cache[s] = em if keep else em.to("cubemap", size=s, filter="area")
+        tsize = max(1, n0 >> m)
+        if ggx and rough[m] ** 2 < 1e-6:
+            lv = em.to(proj, size=tsize, filter="area").add_provenance(
+                "ggx roughness 0: the input resampled (mirror)"
+            )
+        else:
+            lv = run(cache[s], rough[m] ** 2 if ggx else n, proj, tsize)
+        par = f"r={rough[m]:.4g}" if ggx else f"h={h[m]:g}"
+        out.append(lv.add_provenance(f"mip level {m}/{m_count} lobe={lob.name} {par}"))
     return MipChain(tuple(out), lob.name, tuple(ns), tuple(h), float(gloss_scale),
-                    float(gloss_bias))  # fmt: skip
+                    float(gloss_bias), None if rough is None else tuple(rough))  # fmt: skip
 
 
 # ---- files ----------------------------------------------------------------------------
@@ -287,6 +333,8 @@ def save_mipchain(
         written += save(lv, folder / name, layout=lay, force=force, dtype="float")
         entries.append({"file": name, "size": lv.size, "exponent": chain.exponents[m],
                         "material_exponent": chain.material_exponents[m]})  # fmt: skip
+        if chain.roughness is not None:
+            entries[-1]["roughness"] = chain.roughness[m]
     manifest: dict[str, Any] = {
         "format": "envmap-mipchain",
         "version": MANIFEST_VERSION,
@@ -320,6 +368,7 @@ def load_mipchain(folder: str | os.PathLike) -> MipChain:
             tuple(float(e.get("material_exponent", math.nan)) for e in entries),
             float(man["gloss_scale"]),
             float(man["gloss_bias"]),
+            tuple(float(e["roughness"]) for e in entries) if "roughness" in entries[0] else None,
         )
     except (OSError, KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, UsageError | InputFileError):

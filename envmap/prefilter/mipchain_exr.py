@@ -161,6 +161,9 @@ def save_mipchain_exr(
             for m, lv in enumerate(chain.levels)
         ],
     }  # fmt: skip
+    if chain.roughness is not None:
+        for e, r in zip(info["levels"], chain.roughness, strict=True):
+            e["roughness"] = r
     attrs = AttributeCarrier().embed({}, _meta_to_store(lv0, lay, "envmap"))
     attrs.update({ATTR: json.dumps(info, ensure_ascii=False), "envmap:lobe": chain.lobe})
     attrs.update({"envmap:gloss_scale": chain.gloss_scale, "envmap:gloss_bias": chain.gloss_bias})
@@ -182,6 +185,9 @@ def save_mipchain_exr(
                     spec.attribute("openexr:levelmode", 1)  # MIPMAP_LEVELS
                     spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN
                     spec.attribute("textureformat", "Plain Texture")  # needed for MIP levels
+                    # no clock in the header: identical chains give identical bytes
+                    # (resumable batches compare outputs byte for byte)
+                    spec.attribute("DateTime", "")
                     for name, v in attrs.items():
                         _set_attr(spec, name, v)
                 mode = "Create" if k == 0 else "AppendMIPLevel"
@@ -258,6 +264,9 @@ def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
                 tuple(float(e["material_exponent"]) for e in entries),
                 float(info["gloss_scale"]),
                 float(info["gloss_bias"]),
+                tuple(float(e["roughness"]) for e in entries)
+                if "roughness" in entries[0]
+                else None,
             )
         except (KeyError, TypeError, ValueError, UsageError) as exc:
             raise _bad(p, _one_line(exc)) from None

@@ -1,0 +1,374 @@
+"""Cube → cube Phong prefiltering that exploits the cube's 24 rotations (CONVENTIONS
+§2.2, §3.4, §4.1).
+
+The texel grid of a cube map (texel centres at ``(i + ½)/N``) and its exact texel solid
+angles are invariant under the 24 proper rotations of the cube (signed permutation
+matrices with determinant +1), and the Phong kernel ``K(R·ω)`` depends only on the
+angle.  So the weight matrix ``Ω_i K(R_t·d_i)`` of a target texel ``t`` is, up to a
+permutation of source texels, the same for all 24 images ``g(t)``.  The rotations act
+simply transitively on the 24 face quadrants (a face with one of its corners), so the
+weights are computed only for the targets in one quadrant of the +Z face — 1/24 of the
+targets — and applied to the 24 rotated source patches with one matrix product each:
+
+``P_n(R_{g(t)}) = (n+1)/(2π) Σ_i Ω_i K(R_t·d_i) L(g(d_i))``
+
+This is :func:`~envmap.prefilter.prefilter_brute`'s discrete integral (same point
+samples, same ``auto`` normalisation rule), restricted to the source texels inside the
+support cut-off ``θ_ε = acos(ε^{1/n})`` (§3.4; the normalised lobe's mass outside is
+``ε^{(n+1)/n}``, which bounds the difference from brute).  Targets are processed in
+tiles of ``tile × tile`` texels; a tile's sources are the texels within
+``θ_ε + (tile radius)`` of its centre (a :class:`scipy.spatial.cKDTree` ball query),
+so nothing within θ_ε of any of its targets is missed.
+
+Cost: weights ``(T/24)·K`` (``K`` source texels per tile cone; one ``log`` and one
+``exp`` each) plus the application ``T·K·C`` multiply-adds in BLAS — against brute's
+``T·S`` weights and ``T·S·C`` multiply-adds.  Needs an even target face size (the
+quadrant split); an odd one (``N = 1``) falls back to brute.  Any kernel of ``R·ω``
+alone works the same way (:class:`RadialKernel`: Phong here, GGX in
+:mod:`envmap.prefilter.ggx`, the averaged Blinn lobe in :mod:`envmap.prefilter.blinn`).
+
+Memory: the 24 rotated copies of the source, ``(6N², 24·C)`` float32 (113 MB for
+6×256² RGB, 453 MB for 6×512²), are built once per source map and cached on it
+(:meth:`EnvMap.derived`), so the levels of a chain share them.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .. import projections
+from ..envmap import EnvMap, _wrap_owned
+from ..errors import UsageError
+from .brute import DEFAULT_KERNEL_TOL, NORMALIZATIONS, prefilter_brute
+from .lobes import phong_cutoff
+
+#: default relative cut-off of the lobe (cmft's ε, §3.4)
+DEFAULT_EPS = 1e-5
+#: bound on the weight-matrix elements handled at once (tile targets × sources)
+_BLOCK_ELEMS = 1 << 21
+#: the fundamental face (+Z) of the quadrant split
+_FACE = 4
+
+
+@functools.lru_cache(maxsize=1)
+def rotations() -> NDArray[np.float64]:
+    """The 24 proper rotations of the cube, ``(24, 3, 3)`` signed permutation matrices."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[np.arange(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    return np.array(out)
+
+
+def _texel_index(d: NDArray, n: int) -> NDArray[np.int64]:
+    """Flat cube texel index ``(f·N + j)·N + i`` of directions (texel centres only)."""
+    from ..projections.cubemap import dir_to_face_st
+
+    f, s, t = dir_to_face_st(d)
+    i = np.clip(np.floor(s * n), 0, n - 1).astype(np.int64)
+    j = np.clip(np.floor(t * n), 0, n - 1).astype(np.int64)
+    return (f * n + j) * n + i
+
+
+@functools.lru_cache(maxsize=1)
+def _face_maps() -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """For each rotation g and face f: the image face ``(24, 6)`` and the in-face map
+    ``(24, 6, 3)`` = (swap, flip_i, flip_j) with ``(u, v) = (j, i) if swap else (i, j)``,
+    ``i' = N−1−u if flip_i else u``, ``j' = N−1−v if flip_j else v``.  Derived once
+    from a 4×4 grid by mapping texel-centre directions."""
+    n = 4
+    cube = projections.get("cubemap")
+    d = cube.texel_dirs((6, n, n), np.float64)[0].reshape(-1, 3)
+    ff, jj, ii = np.unravel_index(np.arange(6 * n * n), (6, n, n))
+    fmap = np.zeros((24, 6), np.int64)
+    code = np.zeros((24, 6, 3), np.int64)
+    for g, rot in enumerate(rotations()):
+        img = _texel_index(d @ rot.T, n)
+        f2, j2, i2 = np.unravel_index(img, (6, n, n))
+        for f in range(6):
+            sel = ff == f
+            (fs,) = np.unique(f2[sel])  # a rotation maps whole faces to faces
+            fmap[g, f] = fs
+            for sw, fi, fj in itertools.product((0, 1), repeat=3):
+                u, v = (jj[sel], ii[sel]) if sw else (ii[sel], jj[sel])
+                iu = n - 1 - u if fi else u
+                jv = n - 1 - v if fj else v
+                if np.array_equal(iu, i2[sel]) and np.array_equal(jv, j2[sel]):
+                    code[g, f] = (sw, fi, fj)
+                    break
+            else:  # pragma: no cover - a rotation always maps the grid onto itself
+                raise AssertionError("cube rotation does not map texels to texels")
+    return fmap, code
+
+
+def rotated_pixels(em: EnvMap) -> NDArray[np.float32]:
+    """``(6N², 24·C)`` float32: row k = the radiance at the 24 rotated images of texel k
+    (non-finite values as 0); exact copies of the pixels, assembled face by face (a
+    rotation maps a face onto a face with a flip and/or transpose, :func:`_face_maps`)."""
+    n, ch = em.size, em.channels
+    px = em.pixels
+    if not np.all(np.isfinite(px)):
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+    fmap, code = _face_maps()
+    out = np.empty((6, n, n, 24, ch), np.float32)
+    for g in range(24):
+        for f in range(6):
+            sw, fi, fj = (int(x) for x in code[g, f])
+            face = px[fmap[g, f]]
+            if sw:  # A[j, i] = F[j'(i), i'(j)]
+                a = face.transpose(1, 0, 2)[:: -1 if fi else 1, :: -1 if fj else 1]
+            else:  # A[j, i] = F[j'(j), i'(i)]
+                a = face[:: -1 if fj else 1, :: -1 if fi else 1]
+            out[f, :, :, g, :] = a
+    return out.reshape(6 * n * n, 24 * ch)
+
+
+def rotated_index(flat: NDArray[np.int64], n: int) -> NDArray[np.int64]:
+    """Flat indices ``(K,)`` of cube texels (face size ``n``) → their images under the
+    24 rotations, ``(24, K)``."""
+    fmap, code = _face_maps()
+    f, rem = np.divmod(np.asarray(flat, np.int64), n * n)
+    j, i = np.divmod(rem, n)
+    c = code[:, f]  # (24, K, 3)
+    u = np.where(c[..., 0] == 1, j, i)
+    v = np.where(c[..., 0] == 1, i, j)
+    i2 = np.where(c[..., 1] == 1, n - 1 - u, u)
+    j2 = np.where(c[..., 2] == 1, n - 1 - v, v)
+    return (fmap[:, f] * n + j2) * n + i2
+
+
+def auto_tile(n: float, size: int, eps: float = DEFAULT_EPS) -> int:
+    """Tile side for the Phong lobe ``n`` (:func:`auto_tile_theta` of its cut-off)."""
+    return auto_tile_theta(float(phong_cutoff(n, eps)) if n > 0 else math.pi / 2, size)
+
+
+def auto_tile_theta(theta: float, size: int, src_texels: int | None = None) -> int:
+    """Tile side (target texels, a power of two ≤ min(32, N/2)) minimising the modelled
+    cost ``tiles · (K · (288 + 20 B) + 2·10⁴)``: ``K`` source texels in a tile's cone
+    (cut-off ``theta`` plus the tile radius ≈ 0.75 · side · 2·atan(1/N)), ``B`` targets
+    per tile; 288 units per source row gathered (24 rotations × C = 3, float32 → float64,
+    small matrix products), 20 per weight (log, exp, multiply-add), 2·10⁴ per tile
+    (Python).  Calibrated on measured CPU times (6×256² → 256²: tile 4 / 8 / 16 took
+    1.37 / 0.85 / 0.91 s; 6×512² → 128²: 4.6 / 3.4 / 4.2 s)."""
+    texel = 2.0 * math.atan(1.0 / size)
+    s = float(src_texels if src_texels is not None else 6 * size * size)
+    half = max(1, size // 2)
+    best, best_cost = 1, math.inf
+    b = 1
+    while b <= min(32, half):
+        rho = min(math.pi, theta + 0.75 * b * texel)
+        k = max(1.0, s * (1.0 - math.cos(rho)) / 2.0)
+        cost = math.ceil(half / b) ** 2 * (k * (288.0 + 20.0 * b * b) + 2e4)
+        if cost < best_cost:
+            best, best_cost = b, cost
+        b *= 2
+    return best
+
+
+@dataclass(frozen=True)
+class RadialKernel:
+    """A filter kernel that depends only on ``c = R·ω``, for :func:`cube_filter`.
+
+    ``weight(c, cmax)`` turns cosines ``c (B, K)`` (may be overwritten) into relative
+    weights (``cmax (B,)``: each target's largest cosine to any source texel); the true
+    kernel is ``exp(log_scale(cmax))[:, None] · weight``.  ``integral`` is
+    ``∫_{S²} K dω`` (the analytic normaliser), ``theta`` the cut-off angle (rad).
+    """
+
+    name: str
+    weight: Callable[[NDArray, NDArray], NDArray]
+    log_scale: Callable[[NDArray], NDArray]
+    integral: float
+    theta: float
+
+
+def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
+    """``max(c, 0)^n`` as weights ``exp(n (log c − log c_max))`` (no over/underflow),
+    cut off at ``θ_ε`` (§3.4)."""
+    n = float(n)
+
+    def weight(c: NDArray, cmax: NDArray) -> NDArray:
+        pos = c > 0.0
+        if n == 0.0:
+            return pos.astype(np.float64)
+        np.maximum(c, 1e-300, out=c)
+        w = np.log(c, out=c)
+        w -= np.log(cmax)[:, None]
+        w *= n
+        np.exp(w, out=w)
+        w *= pos
+        return w
+
+    theta = float(phong_cutoff(n, eps)) if n > 0 else math.pi / 2
+    return RadialKernel(
+        f"phong n={n:g}", weight, lambda cmax: n * np.log(cmax), 2 * math.pi / (n + 1), theta
+    )
+
+
+def cube_filter(
+    em: EnvMap,
+    nt: int,
+    spec: RadialKernel,
+    normalization: str = "auto",
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+    tile: int | None = None,
+) -> tuple[NDArray[np.float32], str, float, float]:
+    """The symmetric cut-off discrete integral of ``spec`` from cube ``em`` to a cube of
+    even face size ``nt`` (module notes) → ``(pixels (6, nt, nt, C) float32, mode,
+    max |ΣΩK/∫K − 1|, mean source texels per target)``."""
+    cube = em.projection
+    ch = em.channels
+    ds = em.directions(np.float64).reshape(-1, 3)
+    omega = em.solid_angle.reshape(-1)
+    # the radiance as seen through each rotation: row k holds L(g(d_k)) for g = 0..23,
+    # so a tile gathers contiguous rows (K, 24·C); cached on the (immutable) map, so a
+    # chain's levels share it
+    prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
+
+    # fundamental targets: the quadrant j, i < N/2 of face +Z
+    half = nt // 2
+    dt_all = cube.texel_dirs((6, nt, nt), np.float64)[0]
+    flat_dirs = dt_all.reshape(-1, 3)
+    quad = dt_all[_FACE, :half, :half].reshape(-1, 3)
+    qc = quad.mean(axis=0)
+    qc /= np.linalg.norm(qc)
+    q_rad = float(np.arccos(np.clip(quad @ qc, -1.0, 1.0)).max())
+    reach = min(math.pi, spec.theta + q_rad + 1e-9)
+    cand = np.flatnonzero(ds @ qc >= math.cos(reach) - 1e-12)
+    dcand = np.ascontiguousarray(ds[cand])
+    ocand = omega[cand]
+    tree = cKDTree(dcand)
+    # the row maximum of a decreasing kernel is at the nearest source texel (as in brute)
+    chord, _ = tree.query(quad, k=1)
+    cmax = np.clip(1.0 - 0.5 * chord * chord, 1e-300, 1.0).reshape(half, half)
+
+    b = (
+        auto_tile_theta(spec.theta, nt, ds.shape[0])
+        if tile is None
+        else max(1, min(int(tile), half))
+    )
+    t_total = 6 * nt * nt
+    num = np.zeros((t_total, ch))
+    wsum = np.zeros(t_total)
+    logmax = np.zeros(t_total)
+    pairs = 0
+    for j0 in range(0, half, b):
+        for i0 in range(0, half, b):
+            jj, ii = np.mgrid[j0 : min(j0 + b, half), i0 : min(i0 + b, half)]
+            tflat = (_FACE * nt + jj.reshape(-1)) * nt + ii.reshape(-1)
+            td = flat_dirs[tflat]
+            tc = td.mean(axis=0)
+            tc /= np.linalg.norm(tc)
+            t_rad = float(np.arccos(np.clip(td @ tc, -1.0, 1.0)).max())
+            rho = min(math.pi, spec.theta + t_rad + 1e-9)
+            r = 2.0 * math.sin(rho / 2.0) * (1.0 + 1e-12) + 1e-15
+            sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
+            cm = cmax[jj, ii].reshape(-1)
+            acc = np.zeros((td.shape[0], 24 * ch))
+            ws = np.zeros(td.shape[0])
+            step = max(1, _BLOCK_ELEMS // td.shape[0])
+            for lo in range(0, sel_all.size, step):
+                sel = sel_all[lo : lo + step]
+                w = spec.weight(td @ dcand[sel].T, cm)
+                w *= ocand[sel]
+                ws += w.sum(axis=1)
+                acc += w @ prot[cand[sel]]
+                pairs += w.size
+            timg = rotated_index(tflat, nt)  # (24, B)
+            num[timg] = acc.reshape(-1, 24, ch).transpose(1, 0, 2)
+            wsum[timg] = ws
+            logmax[timg] = spec.log_scale(cm)
+
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale_an = np.exp(logmax) / spec.integral
+        dev = float(np.max(np.abs(scale_an * wsum - 1.0)))
+        mode = normalization
+        if mode == "auto":
+            mode = "analytic" if dev <= kernel_tol else "discrete"
+        scale = scale_an if mode == "analytic" else 1.0 / np.where(wsum > 0, wsum, 1.0)
+    out = (num * scale[:, None]).astype(np.float32).reshape(6, nt, nt, ch)
+    return out, mode, dev, pairs / max(half * half, 1)
+
+
+def check_args(em: EnvMap, size: int | None, eps: float, normalization: str) -> int:
+    """Validate the common arguments of the cube filters; the target face size."""
+    if not isinstance(em, EnvMap) or em.projection.name != "cubemap":
+        raise UsageError("the cube filter needs a cubemap EnvMap")
+    if not 0.0 < eps < 1.0:
+        raise UsageError(f"eps must be in (0, 1), got {eps}")
+    if normalization not in NORMALIZATIONS:
+        raise UsageError(f"normalization must be one of {NORMALIZATIONS}, got {normalization!r}")
+    nt = em.size if size is None else int(size)
+    if nt < 1:
+        raise UsageError(f"size must be ≥ 1, got {nt}")
+    return nt
+
+
+def prefilter_cube(
+    em: EnvMap,
+    n: float,
+    size: int | None = None,
+    *,
+    eps: float = DEFAULT_EPS,
+    normalization: str = "auto",
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+    tile: int | None = None,
+) -> EnvMap:
+    """``P_n`` of a cube map on a cube map of face size ``size`` (§4.1), by the
+    rotation-symmetric, cut-off discrete integral of the module notes.
+
+    Parameters
+    ----------
+    em : EnvMap
+        Source radiance, a ``cubemap`` (non-finite values read as 0).
+    n : float
+        Phong exponent ``n ≥ 0``.
+    size : int, optional
+        Target face size (default the source's).
+    eps : float
+        Relative cut-off: source texels with ``K < ε K(0)`` for every target of a tile
+        are skipped (difference from brute ≤ ``ε^{(n+1)/n}``, relative, in L2).
+    normalization : {'auto', 'analytic', 'discrete'}
+        As :func:`~envmap.prefilter.prefilter_brute` (the same rule and threshold).
+    kernel_tol : float
+        Threshold of ``auto``.
+    tile : int, optional
+        Target tile side in texels (a speed knob; results do not depend on it beyond
+        the cut-off); default :func:`auto_tile`.
+
+    Returns
+    -------
+    EnvMap
+        ``(6, N, N, C)`` float32, accumulated in float64.
+    """
+    nt = check_args(em, size, eps, normalization)
+    n = float(n)
+    if not math.isfinite(n) or n < 0:
+        raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
+    if nt % 2:
+        return prefilter_brute(
+            em, n, em.projection, nt, normalization=normalization, kernel_tol=kernel_tol
+        )
+    out, mode, dev, per_cone = cube_filter(
+        em, nt, phong_kernel(n, eps), normalization, kernel_tol, tile
+    )
+    step = (
+        f"prefilter cube phong n={n:g} eps={eps:g} cubemap{list(em.shape)} → "
+        f"cubemap{[6, nt, nt]} normalization={mode} (max |ΣΩK−1| = {dev:.3g}, "
+        f"{per_cone:.0f} texels/cone, 24-fold symmetry)"
+    )
+    md: dict[str, Any] = dict(em.meta)
+    md["provenance"] = tuple(md.get("provenance", ())) + (step,)
+    return _wrap_owned(out, em.projection, md)

@@ -1,0 +1,294 @@
+"""GGX (Trowbridge–Reitz) prefiltering, split-sum style (Karis 2013; Filament ``cmgen``).
+
+With the split-sum approximation and ``N = V = R`` (the lobe is centred on the
+reflected direction and the view is the normal), the prefiltered radiance is
+Karis' importance-sampled estimator ``Σ_k L(l_k)(n·l_k) / Σ_k (n·l_k)`` with half
+vectors drawn from ``D(h)(n·h)`` and ``l = 2(n·h)h − n``; the pdf of ``l`` is
+``D(h)(n·h)/(4 v·h) = D(h)/4``.  Its limit is a normalised radial kernel about R:
+
+``P_α(R) = ∫ L(ω) K_α(R·ω) dω / ∫ K_α dω``,
+``K_α(c) = D(h)·max(c, 0)/4``, ``(n·h)² = (1 + c)/2``,
+``D = α² / (π ((n·h)²(α² − 1) + 1)²)``
+
+(``α`` = GGX roughness = perceptual roughness², Burley/Filament).  The kernel's
+integral over the hemisphere ``c ≥ c₀`` has a closed form (substitute
+``x = (n·h)²``, ``dω_l = 4 (n·h) dω_h``, ``a = α² − 1``):
+
+``∫_{c ≥ c₀} K_α dω = α² ∫_{x₀}^{1} (2x − 1)/(1 + a x)² dx
+ = (α²/a²) [2 ln(1 + a x) + (2 + a)/(1 + a x)]_{x₀}^{1}``, ``x₀ = (1 + c₀)/2``
+
+(``a = 0``, i.e. α = 1: ``x² − x``).  The whole lobe (``c₀ = 0``) gives
+``I(α) → 1`` as α → 0 and ``I(1) = 1/4``.  The cut-off angle keeps all but a
+fraction ``ε`` of that mass (GGX has long tails: the dropped mass decays only as
+``≈ 4α²/θ²``).
+
+Level ↔ roughness (Filament, ``shaders/src/surface_light_indirect.fs``,
+``perceptualRoughnessToLod``): ``lod = L₁ · r (2 − r)`` with ``L₁`` =
+``iblRoughnessOneLevel`` = the last level ``M − 1``; so level ``m`` holds perceptual
+roughness ``r_m = 1 − sqrt(1 − m/(M − 1))`` (cmgen's ``lodToPerceptualRoughness``;
+level 0 is r = 0, the unfiltered mirror image).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import projections
+from ..envmap import EnvMap, _wrap_owned
+from ..errors import UsageError
+from .brute import DEFAULT_KERNEL_TOL, _source
+from .cubesym import RadialKernel, check_args, cube_filter
+
+#: default fraction of the lobe's mass dropped by the cut-off
+DEFAULT_MASS_EPS = 1e-4
+#: α below this is treated as a mirror (the level is the source resampled)
+ALPHA_MIRROR = 1e-6
+
+
+def _check_alpha(alpha: float) -> float:
+    a = float(alpha)
+    if not math.isfinite(a) or not 0.0 < a <= 1.0:
+        raise UsageError(f"GGX α must be in (0, 1], got {alpha}")
+    return a
+
+
+def roughness_to_alpha(r: ArrayLike) -> NDArray[np.float64] | float:
+    """GGX ``α = r²`` of the perceptual roughness ``r`` (Burley 2012; Filament)."""
+    a = np.square(np.asarray(r, dtype=np.float64))
+    return float(a) if a.ndim == 0 else a
+
+
+def level_roughness(m: ArrayLike, levels: int) -> NDArray[np.float64] | float:
+    """Perceptual roughness of (fractional) level ``m`` of ``levels``:
+    ``r = 1 − sqrt(1 − m/(M − 1))`` (Filament cmgen); a one-level chain is r = 0."""
+    m = np.asarray(m, dtype=np.float64)
+    lod = np.clip(m / (levels - 1), 0.0, 1.0) if levels > 1 else np.zeros_like(m)
+    r = 1.0 - np.sqrt(1.0 - lod)
+    return float(r) if r.ndim == 0 else r
+
+
+def roughness_level(r: ArrayLike, levels: int) -> NDArray[np.float64] | float:
+    """Fractional level of perceptual roughness ``r``: ``(M − 1) · r (2 − r)``
+    (Filament ``perceptualRoughnessToLod``), ``r`` clamped to [0, 1]."""
+    r = np.clip(np.asarray(r, dtype=np.float64), 0.0, 1.0)
+    m = (levels - 1) * r * (2.0 - r)
+    return float(m) if m.ndim == 0 else m
+
+
+def ggx_kernel(c: ArrayLike, alpha: float) -> NDArray[np.float64]:
+    """``K_α(c) = D(h) max(c, 0)/4`` with ``(n·h)² = (1 + c)/2`` (module notes)."""
+    a2 = _check_alpha(alpha) ** 2
+    c = np.asarray(c, dtype=np.float64)
+    x = 0.5 * (1.0 + c)
+    d = a2 / (math.pi * (x * (a2 - 1.0) + 1.0) ** 2)
+    return d * np.maximum(c, 0.0) / 4.0
+
+
+def _primitive(x: NDArray | float, alpha: float) -> NDArray | float:
+    a2 = alpha * alpha
+    a = a2 - 1.0
+    if abs(a) < 1e-6:  # α = 1: the integrand is 2x − 1
+        return x * x - x
+    u = (1.0 - x) + a2 * x  # = 1 + a x, without cancellation near x = 1 for small α
+    return a2 / (a * a) * (2.0 * np.log(u) + (1.0 + a2) / u)
+
+
+def ggx_kernel_integral(alpha: float, c0: ArrayLike = 0.0) -> NDArray[np.float64] | float:
+    """Closed form of ``∫_{R·ω ≥ c₀} K_α dω`` (module notes; ``c₀ ≥ 0``)."""
+    a = _check_alpha(alpha)
+    x0 = 0.5 * (1.0 + np.clip(np.asarray(c0, dtype=np.float64), 0.0, 1.0))
+    v = _primitive(1.0, a) - _primitive(x0, a)
+    return float(v) if np.ndim(v) == 0 else np.asarray(v)
+
+
+def ggx_cutoff(alpha: float, eps: float = DEFAULT_MASS_EPS) -> float:
+    """Angle θ (rad) about R outside which the GGX kernel holds a fraction ``ε`` of its
+    mass (closed form + bisection); ≤ π/2."""
+    a = _check_alpha(alpha)
+    if not 0.0 < eps < 1.0:
+        raise UsageError(f"eps must be in (0, 1), got {eps}")
+    total = float(ggx_kernel_integral(a))
+    lo, hi = 0.0, 1.0  # the mass outside the cone c' ≥ c grows with c: bisect on c
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if 1.0 - float(ggx_kernel_integral(a, mid)) / total > eps:
+            hi = mid
+        else:
+            lo = mid
+    return math.acos(lo)
+
+
+def ggx_hwhm(alpha: float) -> float:
+    """Half width at half maximum (rad) of ``K_α`` about R (bisection)."""
+    a = _check_alpha(alpha)
+    peak = float(ggx_kernel(1.0, a))
+    lo, hi = 0.0, 1.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if float(ggx_kernel(mid, a)) < 0.5 * peak:
+            lo = mid
+        else:
+            hi = mid
+    return math.acos(hi)
+
+
+def ggx_radial(alpha: float, eps: float = DEFAULT_MASS_EPS) -> RadialKernel:
+    """The GGX kernel as a :class:`~envmap.prefilter.cubesym.RadialKernel`."""
+    a = _check_alpha(alpha)
+
+    def weight(c: NDArray, cmax: NDArray) -> NDArray:
+        return ggx_kernel(c, a)
+
+    return RadialKernel(
+        f"ggx α={a:g}",
+        weight,
+        lambda cmax: np.zeros_like(cmax),
+        float(ggx_kernel_integral(a)),
+        ggx_cutoff(a, eps),
+    )
+
+
+def _finish(em: EnvMap, out: NDArray, dst, step: str) -> EnvMap:
+    md: dict[str, Any] = dict(em.meta)
+    md["provenance"] = tuple(md.get("provenance", ())) + (step,)
+    return _wrap_owned(out, dst, md)
+
+
+def _mode(num, wsum, integral, normalization, kernel_tol):
+    """Normalise the sums like brute's ``auto`` rule → ``(values, mode, deviation)``."""
+    dev = float(np.max(np.abs(wsum / integral - 1.0))) if wsum.size else 0.0
+    mode = normalization
+    if mode == "auto":
+        mode = "analytic" if dev <= kernel_tol else "discrete"
+    if mode == "analytic":
+        return num / integral, mode, dev
+    return num / np.where(wsum > 0, wsum, 1.0)[:, None], mode, dev
+
+
+def prefilter_ggx_brute_at(
+    em: EnvMap, alpha: float, dirs: ArrayLike, *, normalization: str = "analytic"
+) -> NDArray[np.float64]:
+    """Brute-force GGX prefiltered radiance at directions ``(T, 3)`` → ``(T, C)``
+    (``analytic``: divided by the closed-form ``I(α)``; ``discrete``: by ``Σ Ω K``)."""
+    if normalization not in ("analytic", "discrete"):
+        raise UsageError(f"normalization must be analytic or discrete, got {normalization!r}")
+    a = _check_alpha(alpha)
+    d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
+    num, wsum = _ggx_sums(em, a, d)
+    return _mode(num, wsum, float(ggx_kernel_integral(a)), normalization, 0.0)[0]
+
+
+def _ggx_sums(em: EnvMap, a: float, dt: NDArray) -> tuple[NDArray, NDArray]:
+    ds, omega, px = _source(em)
+    num = np.zeros((dt.shape[0], px.shape[1]))
+    wsum = np.zeros(dt.shape[0])
+    rows = max(1, (32 * 2**20) // (8 * max(ds.shape[0], 1)))
+    for lo in range(0, dt.shape[0], rows):
+        k = ggx_kernel(dt[lo : lo + rows] @ ds.T, a) * omega
+        num[lo : lo + rows] = k @ px
+        wsum[lo : lo + rows] = k.sum(axis=1)
+    return num, wsum
+
+
+def prefilter_ggx_brute(
+    em: EnvMap,
+    alpha: float,
+    projection=None,
+    size: int | None = None,
+    *,
+    normalization: str = "auto",
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+) -> EnvMap:
+    """GGX prefiltered radiance (module notes) by the direct discrete integral over
+    every valid source texel, at the target texel centres; ``normalization`` as
+    :func:`~envmap.prefilter.prefilter_brute` (analytic: the closed-form ``I(α)``)."""
+    a = _check_alpha(alpha)
+    dst = em.projection if projection is None else projections.get(projection)
+    shape = dst.check_shape(dst.shape(em.size if size is None else int(size)))
+    dt_all, valid = dst.texel_dirs(shape, np.float64)
+    dt_all = dt_all.reshape(-1, 3)
+    valid = valid.reshape(-1)
+    num, wsum = _ggx_sums(em, a, dt_all[valid])
+    val, mode, dev = _mode(num, wsum, float(ggx_kernel_integral(a)), normalization, kernel_tol)
+    out = np.zeros((dt_all.shape[0], em.channels), np.float32)
+    out[valid] = val
+    step = (
+        f"prefilter brute ggx α={a:g} {em.projection.name}{list(em.shape)} → "
+        f"{dst.name}{list(shape)} normalization={mode} (max |ΣΩK/I−1| = {dev:.3g})"
+    )
+    return _finish(em, out.reshape(shape + (em.channels,)), dst, step)
+
+
+def prefilter_ggx_cube(
+    em: EnvMap,
+    alpha: float,
+    size: int | None = None,
+    *,
+    eps: float = DEFAULT_MASS_EPS,
+    normalization: str = "auto",
+    kernel_tol: float = DEFAULT_KERNEL_TOL,
+) -> EnvMap:
+    """GGX prefiltering cube → cube with the 24-fold symmetric cut-off integral of
+    :mod:`envmap.prefilter.cubesym`; ``eps`` is the dropped fraction of the lobe's mass."""
+    nt = check_args(em, size, eps, normalization)
+    a = _check_alpha(alpha)
+    if nt % 2:
+        return prefilter_ggx_brute(em, a, em.projection, nt, normalization=normalization)
+    out, mode, dev, per_cone = cube_filter(em, nt, ggx_radial(a, eps), normalization, kernel_tol)
+    step = (
+        f"prefilter cube ggx α={a:g} eps={eps:g} cubemap{list(em.shape)} → cubemap"
+        f"{[6, nt, nt]} normalization={mode} (max |ΣΩK/I−1| = {dev:.3g}, {per_cone:.0f}"
+        " texels/cone, 24-fold symmetry)"
+    )
+    return _finish(em, out, em.projection, step)
+
+
+def ggx_sample_set(alpha: float, samples: int, seed: int | None = 0):
+    """Karis' GGX samples about +z with ``N = V``: light directions ``(N_s, 3)``, their
+    pdf ``D(h)/4`` per steradian and the weights ``max(n·l, 0)``.  Half vectors from
+    ``cos²θ_h = (1 − u₁)/(1 + (α² − 1)u₁)``, ``φ = 2π u₂`` on the Hammersley set of
+    :func:`envmap.prefilter.fis.phong_sample_set`."""
+    from .fis import hammersley
+
+    a = _check_alpha(alpha)
+    u1, u2 = hammersley(samples, seed)
+    a2 = a * a
+    ct2 = (1.0 - u1) / (1.0 + (a2 - 1.0) * u1)
+    ct = np.sqrt(np.clip(ct2, 0.0, 1.0))
+    st = np.sqrt(np.clip(1.0 - ct2, 0.0, 1.0))
+    phi = 2.0 * math.pi * u2
+    h = np.stack([st * np.cos(phi), st * np.sin(phi), ct], axis=-1)
+    light = 2.0 * ct[:, None] * h - np.array([0.0, 0.0, 1.0])
+    d = a2 / (math.pi * (ct2 * (a2 - 1.0) + 1.0) ** 2)
+    return light, d / 4.0, np.maximum(light[:, 2], 0.0)
+
+
+def prefilter_ggx_fis(
+    em: EnvMap,
+    alpha: float,
+    projection=None,
+    size: int | None = None,
+    *,
+    samples: int = 64,
+    seed: int | None = 0,
+) -> EnvMap:
+    """GGX prefiltering by Karis' filtered importance sampling (``n·l`` weighted,
+    normalised by ``Σ n·l``; mip-filtered reads at Colbert–Křivánek lods), as Filament's
+    cmgen does; see :func:`envmap.prefilter.fis.fis_filter`."""
+    from .fis import fis_filter
+
+    a = _check_alpha(alpha)
+    local, pdf, w = ggx_sample_set(a, int(samples), seed)
+    keep = w > 0
+    dst = em.projection if projection is None else projections.get(projection)
+    size = em.size if size is None else int(size)
+    out, shape, lod, _ = fis_filter(em, dst, size, local[keep], pdf[keep], w[keep])
+    step = (
+        f"prefilter fis ggx α={a:g} samples={samples} seed={seed} {em.projection.name}"
+        f"{list(em.shape)} → {dst.name}{list(shape)} (mean lod {lod:.3g})"
+    )
+    return _finish(em, out, dst, step)

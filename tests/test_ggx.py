@@ -1,0 +1,154 @@
+"""GGX split-sum prefiltering (envmap.prefilter.ggx): closed-form lobe integral,
+Filament's roughness ↔ level map, constant environments, fis / cube vs brute."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+import envmap
+import envmap.cli
+import probes_synth as ps
+from envmap import metrics
+from envmap.errors import UsageError
+from envmap.prefilter import get_lobe
+from envmap.prefilter.ggx import (
+    ggx_cutoff,
+    ggx_hwhm,
+    ggx_kernel,
+    ggx_kernel_integral,
+    level_roughness,
+    prefilter_ggx_brute,
+    prefilter_ggx_brute_at,
+    prefilter_ggx_cube,
+    prefilter_ggx_fis,
+    roughness_level,
+)
+from envmap.prefilter.mipchain import build_mipchain, load_mipchain, save_mipchain
+
+
+@pytest.fixture(scope="module")
+def probe():
+    return ps.render(ps.DEFAULT_PROBE, "cubemap", 32, spp=4)
+
+
+@pytest.mark.parametrize("alpha", [0.02, 0.1, 0.3, 0.7, 1.0])
+def test_lobe_integral_closed_form(alpha):
+    """∫ K_α dω over the hemisphere (and over a cap c ≥ 0.5) by adaptive quadrature of
+    the kernel in θ vs the closed form: agree to quadrature precision (1e-9)."""
+    for c0 in (0.0, 0.5):
+        num = quad(
+            lambda t: ggx_kernel(math.cos(t), alpha) * 2 * math.pi * math.sin(t),
+            0.0,
+            math.acos(c0),
+            points=[min(alpha, math.acos(c0) / 2)],
+            limit=200,
+            epsabs=1e-13,
+        )[0]
+        assert ggx_kernel_integral(alpha, c0) == pytest.approx(num, rel=1e-9, abs=1e-12)
+    # anchors: I(1) = 1/4 exactly (D = 1/π: ∫_{1/2}^{1} (2x − 1) dx); small α:
+    # I = 1 + α²(1 + 2 ln 2α²) + O(α⁴ ln α) (expanding the closed form)
+    assert ggx_kernel_integral(1.0) == pytest.approx(0.25, abs=1e-15)
+    a2 = 1e-8
+    assert ggx_kernel_integral(1e-4) == pytest.approx(
+        1 + a2 * (1 + 2 * math.log(2 * a2)), abs=1e-13
+    )
+
+
+def test_cutoff_and_hwhm():
+    """The cut-off leaves exactly the requested mass outside (closed form), and the
+    HWHM is where the kernel is half its peak; α = 1: K ∝ cos θ, HWHM = 60°."""
+    for a in (0.01, 0.1, 0.5):
+        th = ggx_cutoff(a, 1e-3)
+        inside = ggx_kernel_integral(a, math.cos(th)) / ggx_kernel_integral(a)
+        assert 1.0 - inside == pytest.approx(1e-3, rel=1e-6) or th >= math.pi / 2 - 1e-9
+        w = ggx_hwhm(a)
+        assert ggx_kernel(math.cos(w), a) == pytest.approx(0.5 * ggx_kernel(1.0, a), rel=1e-9)
+    assert math.degrees(ggx_hwhm(1.0)) == pytest.approx(60.0, abs=1e-9)
+
+
+def test_filament_roughness_level_map():
+    """Filament: lod = (M − 1) r (2 − r); cmgen's inverse r = 1 − sqrt(1 − m/(M − 1))."""
+    m = np.linspace(0.0, 8.0, 17)
+    r = level_roughness(m, 9)
+    assert np.allclose(roughness_level(r, 9), m, atol=1e-12)
+    assert level_roughness(0, 9) == 0.0 and level_roughness(8, 9) == 1.0
+    assert roughness_level(0.5, 5) == pytest.approx(4 * 0.5 * 1.5)
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.4, 1.0])
+def test_constant_environment_stays_constant(probe, alpha):
+    """L ≡ 2: the discrete normalisation is exact (1e-6, float32 storage); the analytic
+    one differs from 2 by the kernel's own quadrature error, which the provenance reports
+    (max |ΣΩK/I − 1|) — checked to be that number."""
+    one = probe.with_pixels(np.full(probe.pixels.shape, 2.0, np.float32))
+    for fn in (
+        lambda e, **k: prefilter_ggx_brute(e, alpha, "cubemap", 8, **k),
+        lambda e, **k: prefilter_ggx_cube(e, alpha, 8, **k),
+    ):
+        p = fn(one, normalization="discrete")
+        assert np.abs(p.pixels - 2.0).max() <= 2e-6
+        p = fn(one, normalization="analytic")
+        dev = float(p.meta["provenance"][-1].split("ΣΩK/I−1| = ")[1].split(",")[0].rstrip(")"))
+        assert np.abs(p.pixels / 2.0 - 1.0).max() == pytest.approx(dev, rel=1e-2, abs=1e-6)
+    f = prefilter_ggx_fis(one, alpha, "cubemap", 8)  # a weighted mean of exact 2s
+    assert np.abs(f.pixels - 2.0).max() <= 2e-6
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.3, 0.6])
+def test_cube_and_fis_against_brute(probe, alpha):
+    """Sky + sun + patches, 6×32² → 6×16².  The symmetric cut-off filter drops 1e-4 of
+    the lobe mass: within 1e-4 of brute (measured ≤ 6e-6).  Karis-style FIS with 256
+    samples is biased by its box-filtered mip reads: measured 2.2 %, 3.1 %, 4.7 %
+    (α = 0.1, 0.3, 0.6); bound 6 %."""
+    ref = prefilter_ggx_brute(probe, alpha, "cubemap", 16)
+    cube = prefilter_ggx_cube(probe, alpha, 16)
+    assert metrics.rel_rmse_luminance(cube, ref) <= 1e-4
+    fis = prefilter_ggx_fis(probe, alpha, "cubemap", 16, samples=256)
+    assert metrics.rel_rmse_luminance(fis, ref) <= 0.06
+    # spot reference at arbitrary directions agrees with the map
+    d = ref.directions().reshape(-1, 3)[::97]
+    mode = "analytic" if "normalization=analytic" in ref.meta["provenance"][-1] else "discrete"
+    at = prefilter_ggx_brute_at(probe, alpha, d, normalization=mode)
+    assert np.allclose(at, ref.pixels.reshape(-1, 3)[::97], rtol=1e-5, atol=1e-6)
+
+
+def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
+    """A ggx chain: level 0 is the input resampled (r = 0), level m has Filament's
+    roughness, the manifest stores it, and lookup by roughness at a level's r is that
+    level's lookup; looking a ggx chain up by exponent is a usage error."""
+    chain = build_mipchain(probe, "ggx", levels=4, size=16, method="auto")
+    assert chain.roughness == pytest.approx(tuple(level_roughness(m, 4) for m in range(4)))
+    lv0 = probe.to("cubemap", size=16, filter="area")
+    assert np.array_equal(chain.levels[0].pixels, lv0.pixels)
+    ref = prefilter_ggx_brute(probe, chain.roughness[2] ** 2, "cubemap", 4)
+    assert metrics.rel_rmse_luminance(chain.levels[2], ref) <= 1e-3  # own 8-texel source
+    save_mipchain(chain, tmp_path / "c")
+    back = load_mipchain(tmp_path / "c")
+    assert back.roughness == chain.roughness and back.lobe == "ggx"
+    d = envmap.EnvMap(chain.levels[2].pixels, "cubemap").directions().reshape(-1, 3)[:50]
+    assert np.allclose(
+        back.lookup(d, roughness=chain.roughness[2]), chain.lookup(d, roughness=chain.roughness[2])
+    )
+    assert np.allclose(
+        chain.lookup(d, roughness=chain.roughness[2]), envmap.sample(chain.levels[2], d)
+    )
+    with pytest.raises(UsageError):
+        chain.lookup(d, 64.0)
+    assert get_lobe("ggx").kind == "ggx"
+
+
+def test_cli_ggx(tmp_path):
+    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, spp=1)
+    envmap.save(src, tmp_path / "in.exr", layout="hstrip")
+    rc = envmap.cli.main(
+        ["prefilter", str(tmp_path / "in.exr"), str(tmp_path / "out"), "--lobe", "ggx",
+         "--levels", "3", "--method", "auto"]
+    )  # fmt: skip
+    assert rc == 0
+    assert load_mipchain(tmp_path / "out").roughness == pytest.approx(
+        (0.0, 1 - math.sqrt(0.5), 1.0)
+    )
