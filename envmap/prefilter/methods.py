@@ -45,8 +45,10 @@ METHODS.add("spatial", _spatial_method)
 
 
 def _cube_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
+    from .. import projections
     from .cubesym import prefilter_cube
 
+    proj = projections.get(proj) if isinstance(proj, str) else proj
     if proj.name != "cubemap" or src.projection.name != "cubemap":
         raise UsageError("method 'cube' filters cube maps to cube maps (use --to cubemap)")
     return prefilter_cube(src, n, size)
