@@ -17,12 +17,15 @@ Rows:
 Baseline measured in the same run: ``probes_synth.reference_shading`` (the
 importance-sampled reflectance integral, 256 samples × 2 batches) on a subset of the
 sphere's pixels, reported per pixel; ``speedup`` = reference time per pixel / renderer
-time per pixel.  Output: a table and ``<out>/bench_shade.json``.
+time per pixel.  Wall time is the target's measure; CPU time (all threads) is reported
+beside it, and the load average before and after (the machine may be shared).  Output:
+a table and ``<out>/bench_shade.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -93,22 +96,34 @@ def main(argv: list[str] | None = None) -> int:
         f"{prep:.2f} s; torus {len(tor.faces)} triangles, BVH build {build:.2f} s"
     )
     print(f"baseline reference_shading: {1e6 * ref_px:.1f} µs/pixel")
-    print(f"{'job':>11s} {'median s':>9s} {'µs/pixel':>9s} {'speed-up':>9s} {'target':>7s}")
+    print(
+        f"{'job':>11s} {'median s':>9s} {'CPU s':>6s} {'µs/pixel':>9s} {'speed-up':>9s} "
+        f"{'target':>7s}"
+    )
     rows = []
     for name, obj in jobs.items():
         sc = scene_for(obj, env, size)
-        tm = median_time(lambda s=sc: render(s), repeats=reps, warmup=1 if not a.quick else 0)
+        cpu: list[float] = []
+
+        def run(s=sc, cpu=cpu) -> None:
+            c0 = time.process_time()  # all threads of the process
+            render(s)
+            cpu.append(time.process_time() - c0)
+
+        tm = median_time(run, repeats=reps, warmup=1 if not a.quick else 0)
+        cpu_s = float(np.median(cpu[len(cpu) - tm.n :]))  # the timed runs only
         px = tm.median / (size * size)
         scaled = tm.median * (512 * 512) / (size * size)
         mark = "PASS" if scaled <= TARGETS_S[name] else "MISS"
         print(
-            f"{name:>11s} {tm.median:9.3f} {1e6 * px:9.2f} {ref_px / px:9.0f} "
+            f"{name:>11s} {tm.median:9.3f} {cpu_s:6.2f} {1e6 * px:9.2f} {ref_px / px:9.0f} "
             f"{TARGETS_S[name]:6.1f}s {mark if not a.quick else ''}"
         )
         rows.append(
             {
                 "job": name,
                 "time": tm.as_dict(),
+                "cpu_s_median": cpu_s,
                 "us_per_pixel": 1e6 * px,
                 "speedup_vs_reference": ref_px / px,
                 "target_s_at_512": TARGETS_S[name],
@@ -118,7 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     out = write_json(Path(a.out) / "bench_shade.json", {
         "date": now_iso(), "machine": info, "size": size, "repeats": reps,
         "env_prep_s": prep, "bvh_build_s": build, "triangles": len(tor.faces),
-        "reference_us_per_pixel": 1e6 * ref_px, "results": rows})  # fmt: skip
+        "reference_us_per_pixel": 1e6 * ref_px, "results": rows,
+        "load_avg_end": list(os.getloadavg())})  # fmt: skip
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"wrote {out}")
     return 0
 

@@ -49,6 +49,29 @@ def test_bvh_matches_brute_force(leaf):
     np.testing.assert_array_equal(anyh.tri >= 0, hit & (ref.t < tmax))
 
 
+def test_bvh_shadow_rays_from_the_surface_match_brute_force():
+    """Shadow rays as the renderer casts them: from hit points pushed 1e-6 off the
+    surface, in random directions (half into the torus), any-hit before a random
+    ``tmax``; blocked iff brute force's nearest hit is closer (exact: the same
+    Möller–Trumbore arithmetic decides both)."""
+    m = trimesh.creation.torus(1.0, 0.35)
+    bvh = build_bvh(m.vertices, m.faces, 4)
+    o, d = _rays_at(np.zeros(3), 1500, 1)
+    first = intersect_brute(m.vertices, m.faces, o, d)
+    hit = np.isfinite(first.t)
+    rng = np.random.default_rng(2)
+    lv = rng.normal(size=(int(hit.sum()), 3))
+    lv /= np.linalg.norm(lv, axis=1, keepdims=True)
+    p = o[hit] + first.t[hit, None] * d[hit] + 1e-6 * lv
+    tmax = rng.uniform(0.05, 3.0, len(p))
+    ref = intersect_brute(m.vertices, m.faces, p, lv)
+    assert 0.2 < np.mean(ref.t < tmax) < 0.8  # both outcomes are well represented
+    got = intersect_mesh(bvh, p, lv, tmax, any_hit=True, chunk=256)  # several chunks
+    np.testing.assert_array_equal(got.tri >= 0, ref.t < tmax)
+    near = intersect_mesh(bvh, p, lv, chunk=256)
+    np.testing.assert_array_equal(near.tri, ref.tri)
+
+
 def test_smooth_icosphere_shades_like_the_sphere():
     """A subdivided icosphere with interpolated vertex normals vs the exact sphere
     under a directional light: the normal error of 4-subdivision shading is ~1e-3."""

@@ -110,7 +110,8 @@ class Camera:
 def _perspective(cam: Camera, xx: F64, yy: F64, basis) -> tuple[F64, F64]:
     f, r, u = basis
     t = math.tan(math.radians(cam.fov_deg) / 2.0)
-    d = normalize(f + (t * xx)[..., None] * r + (t * yy)[..., None] * u)
+    d = f + (t * xx)[..., None] * r + (t * yy)[..., None] * u
+    d /= np.sqrt(np.einsum("...i,...i->...", d, d))[..., None]  # |d| ≥ 1: no over/underflow
     o = np.broadcast_to(np.asarray(cam.eye, dtype=np.float64), d.shape)
     return o, d
 

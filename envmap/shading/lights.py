@@ -115,7 +115,7 @@ class PointLight:
 
     def sample(self, p: F64) -> list[LightSample]:
         v = np.asarray(self.position) - p
-        d = np.linalg.norm(v, axis=1)
+        d = np.sqrt(np.einsum("ij,ij->i", v, v))
         att = 1.0 / (self.k_c + self.k_l * d + self.k_q * d * d)
         return [LightSample(v / d[:, None], att[:, None] * np.asarray(self.color), d)]
 

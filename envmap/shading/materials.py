@@ -36,7 +36,9 @@ Vec3 = tuple[float, float, float]
 
 
 def _rowdot(a: F64, b: F64) -> F64:
-    return np.sum(a * b, axis=-1)
+    """Row-wise dot products ``(...,)`` of ``(..., 3)`` arrays (einsum: ~3× faster than
+    ``sum(a * b, axis=-1)``, no temporary)."""
+    return np.einsum("...i,...i->...", a, b)
 
 
 @dataclass(frozen=True)
@@ -169,17 +171,22 @@ MATERIALS.add(
 )
 
 
-def course_terms(n: F64, lt: F64, e: F64, c_l: F64, mat: MaterialArrays) -> tuple[F64, F64]:
+def course_terms(
+    n: F64, lt: F64, e: F64, c_l: F64, mat: MaterialArrays, cos_a: F64 | None = None
+) -> tuple[F64, F64]:
     """Diffuse and specular course terms ``(m, 3)`` each for one light sample per point.
 
     ``n, lt, e (m, 3)`` unit; ``c_l (m, 3)`` the light colour at the point (after falloff
-    and shadowing).  ``I_D = I_S = 0`` where ``N·L ≤ 0``.
+    and shadowing); ``cos_a (m,)`` = N·L when the caller has it.  ``I_D = I_S = 0``
+    where ``N·L ≤ 0``.
     """
-    cos_a = _rowdot(n, lt)
+    if cos_a is None:
+        cos_a = _rowdot(n, lt)
     lit = cos_a > 0
-    diff = np.where(lit[:, None], c_l * mat.kd_cd * np.maximum(cos_a, 0.0)[:, None], 0.0)
+    # max(N·L, 0) is already 0 where unlit: a product, no select
+    diff = c_l * mat.kd_cd * np.maximum(cos_a, 0.0)[:, None]
     spec = np.zeros_like(diff)
-    glossy = lit & np.any(mat.ks_cs > 0, axis=1)  # the specular term only where it can be
+    glossy = lit & mat.glossy  # the specular term only where it can be
     for name, sel in mat.by_model(glossy):
         base = MODELS.get(name).cosine(n[sel], lt[sel], e[sel])
         hs = mat.h[sel]
@@ -195,7 +202,7 @@ class MaterialArrays:
     """Per-point material values ``(m, …)`` gathered from the hit objects' materials
     (textures applied): ``kd_cd``, ``ks_cs``, ``ka_cd`` ``(m, 3)``; ``h``,
     ``spec_scale``, ``ibl_factor``, ``ibl_n`` ``(m,)``; ``model`` ``(m,)`` int index
-    into ``models``."""
+    into ``models``; ``glossy (m,)``: any ``ks_cs > 0``."""
 
     kd_cd: F64
     ks_cs: F64
@@ -206,6 +213,7 @@ class MaterialArrays:
     ibl_n: F64
     model: NDArray[np.int64]
     models: tuple[str, ...]
+    glossy: NDArray[np.bool_]  # any(ks_cs > 0) per point
 
     def by_model(self, where: NDArray[np.bool_] | None = None) -> list[tuple[str, NDArray]]:
         """``(model name, indices)`` of the points (among ``where``) of each model."""
@@ -222,7 +230,7 @@ class MaterialArrays:
         return MaterialArrays(
             self.kd_cd[sel], self.ks_cs[sel], self.ka_cd[sel], self.h[sel],
             self.spec_scale[sel], self.ibl_factor[sel], self.ibl_n[sel], self.model[sel],
-            self.models,
+            self.models, self.glossy[sel],
         )  # fmt: skip
 
 
@@ -249,4 +257,5 @@ def gather(mats: list[Material], index: NDArray[np.int64], c_d: F64) -> Material
         ibl_n=t[:, 9],
         model=t[:, 10].astype(np.int64),
         models=models,
+        glossy=((tab[:, 5] * np.max(tab[:, 0:3], axis=1)) > 0)[index],  # k_S·max C_S > 0
     )

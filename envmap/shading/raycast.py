@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .materials import _rowdot
 from .shapes import Mesh
 
 F64 = NDArray[np.float64]
@@ -75,7 +76,9 @@ class Geometry:
             list(ex.map(work, range(0, n, CHUNK)))
         return t, k, ng
 
-    def _analytic_blocked(self, o: F64, d: F64, tmax: F64) -> NDArray[np.bool_]:
+    def _analytic_blocked(
+        self, o: F64, d: F64, tmax: F64, threads: int | None = None
+    ) -> NDArray[np.bool_]:
         """Any analytic shape closer than ``tmax``: the distance kernels of
         :mod:`probes_synth.intersect` only (no normals), chunked over threads."""
         from probes_synth.intersect import _T_FUN
@@ -90,7 +93,7 @@ class Geometry:
                 t = _T_FUN[cls](o[sl], d[sl], *arrs)
                 out[sl] |= np.min(t, axis=1) < tmax[sl]
 
-        with ThreadPoolExecutor(_workers()) as ex:
+        with ThreadPoolExecutor(threads or _workers()) as ex:
             list(ex.map(work, range(0, len(o), CHUNK)))
         return out
 
@@ -117,21 +120,26 @@ class Geometry:
             v = m.vertices
             fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
             fn /= np.linalg.norm(fn, axis=1, keepdims=True)
-            ng[better] = np.where(np.sum(fn * d[better], axis=1, keepdims=True) > 0, -fn, fn)
+            ng[better] = np.where((_rowdot(fn, d[better]) > 0)[:, None], -fn, fn)
         return SceneHit(t, shape, tri, bary, ng)
 
-    def occluded(self, origins: F64, dirs: F64, tmax: F64) -> NDArray[np.bool_]:
-        """Whether anything lies on the rays strictly before ``tmax (n,)``."""
+    def occluded(
+        self, origins: F64, dirs: F64, tmax: F64, threads: int | None = None
+    ) -> NDArray[np.bool_]:
+        """Whether anything lies on the rays strictly before ``tmax (n,)``; ``threads``
+        (None: one per usable core) — 1 when the caller already runs on every core."""
         from probes_synth.mesh import intersect_mesh
 
         o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
         d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
         tmax = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(o),))
-        blocked = self._analytic_blocked(o, d, tmax)
+        blocked = self._analytic_blocked(o, d, tmax, threads)
         for i in self._meshes:
             free = ~blocked
             if not np.any(free):
                 break
-            h = intersect_mesh(self.shapes[i].bvh, o[free], d[free], tmax[free], any_hit=True)
+            h = intersect_mesh(
+                self.shapes[i].bvh, o[free], d[free], tmax[free], any_hit=True, threads=threads
+            )
             blocked[np.flatnonzero(free)[h.tri >= 0]] = True
         return blocked

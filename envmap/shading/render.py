@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from ..errors import UsageError
 from .camera import Camera, downsample
 from .lights import AmbientLight
-from .materials import Material, course_terms, gather
+from .materials import Material, _rowdot, course_terms, gather
 from .raycast import Geometry
 from .textures import SurfacePoints
 
@@ -109,6 +109,12 @@ def _footprint(uv: F64, shape_id: NDArray, grid: tuple[int, int]) -> F64:
     return out.reshape(-1)
 
 
+def _present(ids: NDArray) -> NDArray:
+    """The distinct values of ``ids (m,)`` (ints ≥ 0), ascending, like ``np.unique``
+    but by counting (no sort)."""
+    return np.flatnonzero(np.bincount(ids)) if ids.size else ids
+
+
 def _bump(mat: Material, uv: F64, n: F64, dpdu: F64, dpdv: F64) -> F64:
     fu, fv = mat.bump.gradient(uv)
     nb = np.cross(dpdu + fu[:, None] * n, dpdv + fv[:, None] * n)
@@ -124,7 +130,7 @@ def _surfaces(scene: ShadingScene, hit, p: F64, d: F64, grid) -> tuple[F64, F64,
     uv = np.zeros((m, 2))
     tu = np.zeros((m, 3))
     tv = np.zeros((m, 3))
-    for i in np.unique(hit.shape):
+    for i in _present(hit.shape):
         sel = hit.shape == i
         shape = scene.shapes[int(i)]
         mat = scene.materials[shape.material]
@@ -133,13 +139,13 @@ def _surfaces(scene: ShadingScene, hit, p: F64, d: F64, grid) -> tuple[F64, F64,
             continue
         s = shape.surface(p[sel], hit.tri[sel], hit.bary[sel])
         n[sel], uv[sel], tu[sel], tv[sel] = s
-    n *= np.where(np.sum(n * d, axis=1, keepdims=True) > 0, -1.0, 1.0)
+    n *= np.where(_rowdot(n, d) > 0, -1.0, 1.0)[:, None]
     names = list(scene.materials)
     mat_of_shape = np.array([names.index(s.material) for s in scene.shapes], dtype=np.int64)
     mi = mat_of_shape[hit.shape]
     c_d = np.zeros((m, 3))
     fp = None
-    for k in np.unique(mi):
+    for k in _present(mi):
         mat = scene.materials[names[int(k)]]
         sel = mi == k
         if mat.texture is not None:
@@ -153,35 +159,49 @@ def _surfaces(scene: ShadingScene, hit, p: F64, d: F64, grid) -> tuple[F64, F64,
     return n, c_d, mi
 
 
-def _light_terms(geo: Geometry, lights, p, ng, n, e, mat, shadows: bool):
+def _light_terms(geo: Geometry, lights, p, ng, n, e, mat, shadows: bool, threads=None):
     diff = np.zeros((len(p), 3))
     spec = np.zeros((len(p), 3))
     for light in lights:
         for smp in light.sample(p):
             c_l = smp.c_l
+            cos_a = _rowdot(n, smp.L)
             if shadows and getattr(light, "shadows", True):
                 # only samples that can light the point (N·L > 0, C_L > 0) need a ray
-                need = np.flatnonzero((np.sum(n * smp.L, axis=1) > 0) & np.any(c_l > 0, axis=1))
+                need = np.flatnonzero((cos_a > 0) & _any_positive(c_l))
                 pn, ngn, ln = p[need], ng[need], smp.L[need]
-                side = np.where(np.sum(ngn * ln, axis=1, keepdims=True) >= 0, 1.0, -1.0)
-                scale = SHADOW_EPS * (1.0 + np.abs(pn).max(axis=1, keepdims=True))
-                o = pn + side * ngn * scale
+                side = np.where(_rowdot(ngn, ln) >= 0, SHADOW_EPS, -SHADOW_EPS)
+                scale = 1.0 + _abs_max(pn)  # relative offset: |p|∞ + 1
+                o = pn + (side * scale)[:, None] * ngn
                 blocked = np.zeros(len(p), dtype=bool)
-                blocked[need] = geo.occluded(o, ln, smp.dist[need] * (1.0 - 1e-7) - scale[:, 0])
-                c_l = np.where(blocked[:, None], 0.0, c_l)
-            dd, ss = course_terms(n, smp.L, e, c_l, mat)
+                tmax = smp.dist[need] * (1.0 - 1e-7) - SHADOW_EPS * scale
+                blocked[need] = geo.occluded(o, ln, tmax, threads)
+                if np.any(blocked):
+                    c_l = np.where(blocked[:, None], 0.0, c_l)
+            dd, ss = course_terms(n, smp.L, e, c_l, mat, cos_a)
             diff += dd
             spec += ss
     return diff, spec
+
+
+def _any_positive(c: F64) -> NDArray[np.bool_]:
+    """``any(c > 0, axis=1)`` for ``(m, 3)`` (component-wise: ~3× faster)."""
+    return (c[:, 0] > 0) | (c[:, 1] > 0) | (c[:, 2] > 0)
+
+
+def _abs_max(p: F64) -> F64:
+    """``max |p_i|`` over the 3 components of ``p (m, 3)``."""
+    return np.maximum(np.maximum(np.abs(p[:, 0]), np.abs(p[:, 1])), np.abs(p[:, 2]))
 
 
 def _workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
 
 
-def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers) -> None:
+def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers, threads=None) -> None:
     """Shade the hit rays ``idx`` (points ``p``, normals ``n``, eye vectors ``e``,
-    geometric normals ``ng``, materials ``mat``) into ``layers`` (disjoint rows)."""
+    geometric normals ``ng``, materials ``mat``) into ``layers`` (disjoint rows);
+    ``threads`` for the shadow rays (None: one per core)."""
     env = scene.environment
     locals_ = [lt for lt in scene.lights if not isinstance(lt, AmbientLight)]
     if "ambient" in on:
@@ -189,23 +209,23 @@ def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers) -> None:
                   np.zeros(3))  # fmt: skip
         layers["ambient"][idx] = mat.ka_cd * c_a
     if on & {"diffuse", "specular"} and locals_:
-        dd, ss = _light_terms(geo, locals_, p, ng, n, e, mat, shadows)
+        dd, ss = _light_terms(geo, locals_, p, ng, n, e, mat, shadows, threads)
         layers["diffuse"][idx], layers["specular"][idx] = dd, ss
     if env is not None and on & {"ibl_diffuse", "ibl_specular"}:
         ed = env.diffuse(n)
         if ed is not None:
             layers["ibl_diffuse"][idx] = mat.kd_cd * ed
-        gl = np.flatnonzero(np.any(mat.ks_cs > 0, axis=1))  # only glossy points look up
+        gl = np.flatnonzero(mat.glossy)  # only glossy points look up
         if gl.size:
             ng_, e_ = n[gl], e[gl]
-            r_e = 2.0 * np.sum(ng_ * e_, axis=1, keepdims=True) * ng_ - e_
+            r_e = (2.0 * _rowdot(ng_, e_))[:, None] * ng_ - e_
             es = env.specular(r_e, mat.ibl_n[gl])
             if es is not None:
                 spec_w = mat.ks_cs[gl] * mat.ibl_factor[gl, None]
                 layers["ibl_specular"][idx[gl]] = spec_w * es
         sun = env.sun_light()
         if sun is not None:
-            dd, ss = _light_terms(geo, [sun], p, ng, n, e, mat, shadows)
+            dd, ss = _light_terms(geo, [sun], p, ng, n, e, mat, shadows, threads)
             layers["ibl_diffuse"][idx] += dd
             layers["ibl_specular"][idx] += ss
 
@@ -248,7 +268,8 @@ def render(
         layers["background"][~got] = env.background(d[~got])
     if np.any(got):
         idx = np.flatnonzero(got)
-        p = o[idx] + hit.t[idx, None] * d[idx]
+        dh = d[idx]  # the hit rays' directions, gathered once
+        p = o[idx] + hit.t[idx, None] * dh
         sub = hit._replace(**{k: getattr(hit, k)[idx] for k in hit._fields})
 
         def footprint(uv_hit: F64) -> F64:
@@ -257,13 +278,16 @@ def render(
             sid = np.where(got, hit.shape, -1)
             return _footprint(full, sid, grid)[idx]
 
-        n, c_d, mi = _surfaces(scene, sub, p, d[idx], footprint)
+        n, c_d, mi = _surfaces(scene, sub, p, dh, footprint)
         mat = gather(list(scene.materials.values()), mi, c_d)
-        parts = np.array_split(np.arange(len(idx)), max(1, min(_workers(), len(idx) // 4096)))
+        n_parts = max(1, min(_workers(), len(idx) // 4096))
+        cuts = [len(idx) * i // n_parts for i in range(n_parts + 1)]
+        parts = [slice(cuts[i], cuts[i + 1]) for i in range(n_parts)]  # views, not copies
 
-        def work(part: NDArray) -> None:
-            _shade(scene, geo, on, shadows, idx[part], p[part], n[part], -d[idx[part]],
-                   sub.ng[part], mat.subset(part), layers)  # fmt: skip
+        def work(part: slice) -> None:
+            # the parts already run on every core: their shadow rays use one thread each
+            _shade(scene, geo, on, shadows, idx[part], p[part], n[part], -dh[part],
+                   sub.ng[part], mat.subset(part), layers, 1 if n_parts > 1 else None)  # fmt: skip
 
         with ThreadPoolExecutor(len(parts)) as ex:
             list(ex.map(work, parts))
