@@ -36,12 +36,37 @@ def save(em: EnvMap, path: Any, **options: Any) -> None:
     return _save(em, path, **options)
 
 
+#: subpackages loaded on first attribute access (``import envmap`` stays fast)
+_SUBPACKAGES = (
+    "prefilter",
+    "metrics",
+    "hdr",
+    "layouts",
+    "conventions",
+    "shading",
+    "capture",
+    "batch",
+    "bench",
+    "progress",
+)
+#: curated functions of those subpackages: name → (module, attribute)
+_FUNCTIONS = {
+    "sh": (".prefilter.sh", "sh_project"),
+    "shade": (".shading.render", "render"),
+    "statistics": (".hdr.stats", "statistics"),
+    "tonemap": (".hdr.tonemap", "tonemap"),
+}
+
+
 def __getattr__(name: str) -> Any:
     # heavy subpackages load on first use: ``envmap.prefilter(em, ...)`` builds a MipChain
-    if name in ("prefilter", "metrics", "hdr", "layouts", "conventions"):
-        import importlib
+    import importlib
 
+    if name in _SUBPACKAGES:
         return importlib.import_module(f".{name}", __name__)
+    if name in _FUNCTIONS:
+        module, attr = _FUNCTIONS[name]
+        return getattr(importlib.import_module(module, __name__), attr)
     raise AttributeError(f"module 'envmap' has no attribute {name!r}")
 
 
@@ -60,4 +85,9 @@ __all__ = [
     "projections",
     "sample",
     "save",
+    "sh",
+    "shade",
+    "shading",
+    "statistics",
+    "tonemap",
 ]
