@@ -290,3 +290,55 @@ def test_interp_axis_is_exact_on_cubics_and_at_nodes():
     assert out[0] == 0 and out[2] == 16
     assert out[1] == pytest.approx(6.25, abs=1e-5)  # Keys cubic reproduces quadratics
     assert out[3] == pytest.approx(7.25**2, abs=1e-4)
+
+
+# -------------------------------------------------------------------------------------
+# the renderers' own lookups, emulated from their source (docs/io.md)
+# -------------------------------------------------------------------------------------
+def mitsuba_eval(img: np.ndarray, d: np.ndarray, to_world: np.ndarray) -> np.ndarray:
+    """Mitsuba 3 ``envmap`` emitter radiance for world directions ``d`` (n, 3): from
+    ``src/emitters/envmap.cpp`` — ``v = to_world⁻¹ d``, ``u = atan2(v_x, −v_z)/2π``,
+    ``v = acos(v_y)/π``; the bitmap gets one extra column (a copy of the first); then
+    ``uv.x −= 0.5/W``, wrap, ``uv *= res − 1``, bilinear."""
+    h, w = img.shape[:2]
+    data = np.concatenate([img, img[:, :1]], axis=1).astype(np.float64)
+    v = d @ np.linalg.inv(to_world).T
+    uv = np.stack(
+        [np.arctan2(v[:, 0], -v[:, 2]) / (2 * np.pi), np.arccos(np.clip(v[:, 1], -1, 1)) / np.pi],
+        -1,
+    )
+    uv[:, 0] -= 0.5 / w
+    uv -= np.floor(uv)
+    uv *= np.array([w, h - 1], dtype=np.float64)  # res − 1 = (W + 1 − 1, H − 1)
+    pos = np.minimum(np.floor(uv).astype(int), np.array([w - 1, h - 2]))
+    w1 = uv - pos
+    w0 = 1 - w1
+    x, y = pos[:, 0], pos[:, 1]
+    v0 = w0[:, :1] * data[y, x] + w1[:, :1] * data[y, x + 1]
+    v1 = w0[:, :1] * data[y + 1, x] + w1[:, :1] * data[y + 1, x + 1]
+    return w0[:, 1:] * v0 + w1[:, 1:] * v1
+
+
+def test_mitsuba_emitter_sees_the_map_written_with_the_mitsuba_preset():
+    """A smooth map written with the ``mitsuba`` preset and looked up as Mitsuba's
+    emitter does (to_world = the map's world_from_probe Q) gives the analytic radiance
+    ``L_world(d) = L(Q⁻¹ d)``; the default (texel-centre) file is off by half a row."""
+    h = 64
+    q = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # R_y(90°)
+    em = smooth_map("latlong", (h, 2 * h))
+
+    def truth(d: np.ndarray) -> np.ndarray:
+        x, y, z = (d @ q).T  # Q⁻¹ d = Qᵀ d, row vectors
+        return np.stack(
+            [1 + 0.5 * x + 0.2 * y * z, 1 + 0.4 * y - 0.3 * x * x, 1 - 0.6 * z + 0.1 * x], -1
+        )
+
+    d = unit(np.random.default_rng(3).standard_normal((3000, 3)))
+    file_px = conventions.get("mitsuba").from_internal(em).pixels
+    err = np.abs(mitsuba_eval(file_px, d, q) - truth(d)).max()
+    # bilinear on a quadratic field, h = π/63: ≤ h²/8 · |L''| ≈ 1e-3 (measured 5.9e-4)
+    assert err <= 2e-3
+    wrong = np.abs(mitsuba_eval(em.pixels, d, q) - truth(d)).max()
+    assert wrong > 10 * err  # texel-centre rows read as j/(H−1): measured 1.4e-2
+    unrotated = np.abs(mitsuba_eval(file_px, d, np.eye(3)) - truth(d)).max()
+    assert unrotated > 0.5  # to_world must be Q itself (measured 0.86 without it)

@@ -40,12 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import convert, load, save
+    from .. import convert, save
     from ..errors import UsageError
+    from . import load_input
 
     if args.size is not None and args.size < 1:
         raise UsageError(f"--size must be ≥ 1, got {args.size}")
-    em = load(args.input, args.source, convention=args.input_convention)
+    em = load_input(args)
     out = convert(em, args.to, size=args.size, filter=args.filter, rotation=args.rotate)
     save(
         out,

@@ -43,7 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=registry_choice(METHODS),
         default="brute",
         metavar="METHOD",
-        help="filter method (default brute): " + ", ".join(METHODS.names()),
+        help="filter method (default brute; auto is the fast one): "
+        + ", ".join(METHODS.names())
+        + " (ggx: brute, fis, cube, auto)",
     )
     p.add_argument("--gloss-scale", type=float, default=10.0, help="s of §3.5 (default 10)")
     p.add_argument("--gloss-bias", type=float, default=1.0, help="b of §3.5 (default 1)")
@@ -58,15 +60,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .. import load
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
+    from . import load_input
 
     for name in ("levels", "size"):
         v = getattr(args, name)
         if v is not None and v < 1:
             raise UsageError(f"--{name} must be ≥ 1, got {v}")
-    em = load(args.input, args.source, convention=args.input_convention)
+    em = load_input(args)
     t0 = time.perf_counter()
     chain = build_mipchain(
         em,
@@ -77,14 +79,17 @@ def run(args: argparse.Namespace) -> int:
         gloss_scale=args.gloss_scale,
         gloss_bias=args.gloss_bias,
         method=args.method,
+        show_progress=None,  # a bar per level on a terminal only
     )
     save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
     files = save(chain, args.output, layout=args.layout, force=args.force)
     for m, lv in enumerate(chain.levels):
-        print(
-            f"  level {m}: {lv.projection.name}{list(lv.shape)}  h = "
-            f"{chain.material_exponents[m]:.4g}  n = {chain.exponents[m]:.4g}"
+        par = (
+            f"roughness = {chain.roughness[m]:.4g}"
+            if chain.roughness is not None
+            else f"h = {chain.material_exponents[m]:.4g}  n = {chain.exponents[m]:.4g}"
         )
+        print(f"  level {m}: {lv.projection.name}{list(lv.shape)}  {par}")
     print(
         f"{args.output}: {len(chain.levels)} levels ({args.lobe}, {args.method}) in "
         f"{time.perf_counter() - t0:.2f} s, {len(files)} files",

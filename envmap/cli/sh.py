@@ -42,13 +42,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def project(args: argparse.Namespace):
-    from .. import load
     from ..errors import UsageError
     from ..prefilter import sh_project, sh_window
+    from . import load_input
 
     if args.order < 0:
         raise UsageError(f"--order must be ≥ 0, got {args.order}")
-    em = load(args.input, args.source, convention=args.input_convention)
+    em = load_input(args)
     return em, sh_window(sh_project(em, order=args.order), args.window)
 
 

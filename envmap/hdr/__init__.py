@@ -1,5 +1,24 @@
 """HDR image I/O (and, later, colour, tone mapping, statistics and merging)."""
 
+from .colour import COLOUR_SPACES, convert_colour_space, expose, white_balance
 from .io import load, read_image, save, write_image
+from .policy import check_values
+from .stats import statistics
+from .tonemap import TONEMAPS, to_srgb8, tonemap, write_preview
 
-__all__ = ["load", "read_image", "save", "write_image"]
+__all__ = [
+    "COLOUR_SPACES",
+    "TONEMAPS",
+    "check_values",
+    "convert_colour_space",
+    "expose",
+    "load",
+    "read_image",
+    "save",
+    "statistics",
+    "to_srgb8",
+    "tonemap",
+    "white_balance",
+    "write_image",
+    "write_preview",
+]

@@ -2,7 +2,8 @@
 
 * OpenImageIO reads every format but PFM, and writes TIFF, Radiance HDR, PNG and JPEG.
 * EXR is written with the OpenEXR package so that every attribute, ``oiio:updirection``
-  included, reaches the file.
+  included, reaches the file; EXR specifics (channel selection, parts, UINT channels,
+  compressions, the writer) are in :mod:`envmap.hdr.exr`.
 * PFM has a small exact codec of its own because OIIO 3.2's PFM reader does not flip
   rows.
 * 8/16-bit formats are sRGB: decoded to linear on read, encoded, clipped and quantised on
@@ -24,6 +25,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputFileError
 from .atomic import _one_line
+from .exr import _WRITTEN_NAMES, _find_part, _read_channels, select_channels
 
 if TYPE_CHECKING:
     from .formats import SampleType
@@ -73,7 +75,11 @@ def _check_size(path: str, w: int, h: int, max_pixels: int) -> None:
         )
 
 
-def _read_oiio(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[str, Any]]:
+def _read_oiio(
+    path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    """Any format OIIO reads: part (EXR multi-part / subimage) ``part``, MIP level 0,
+    the channels :func:`select_channels` picks."""
     oiio = _oiio()
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)  # channels as stored, no premultiplying
@@ -81,35 +87,49 @@ def _read_oiio(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[st
     if inp is None:
         raise InputFileError(f"{path}: cannot read: {_one_line(oiio.geterror())}")
     try:
+        k = _find_part(inp, path, part)
+        if not inp.seek_subimage(k, 0):
+            raise InputFileError(f"{path}: cannot read part {k}: {_one_line(inp.geterror())}")
         spec = inp.spec()
-        w, h, c = spec.width, spec.height, spec.nchannels
+        w, h = spec.width, spec.height
         _check_size(path, w, h * max(spec.depth, 1), max_pixels)
         if spec.depth > 1:
             raise InputFileError(f"{path}: volume images (depth {spec.depth}) are not supported")
-        data = inp.read_image("float")
+        if spec.deep:
+            raise InputFileError(f"{path}: deep images are not supported")
+        names = list(spec.channelnames)
+        idx = select_channels(names, channels, path)
+        if channels is None and inp.format_name() == "jpeg" and len(idx) == 4:
+            idx = idx[:3]  # OIIO decodes an Ultra HDR JPEG to RGBA with a constant alpha
+        data = _read_channels(inp, k, spec, idx)
         err = inp.geterror()
         if data is None or err:
             raise InputFileError(f"{path}: cannot read pixels: {_one_line(err)}")
         attrs = {a.name: a.value for a in spec.extra_attribs}
         attrs["_envmap_file_dtype"] = str(spec.format)  # as stored: half, float, uint8 …
+        attrs["_envmap_channels"] = tuple(names[i] for i in idx)
         integer = spec.format.basetype not in (
             oiio.BASETYPE.FLOAT,
             oiio.BASETYPE.HALF,
             oiio.BASETYPE.DOUBLE,
         )
-        alpha = spec.alpha_channel if spec.alpha_channel >= 0 else None
+        srgb = integer and inp.format_name() != "openexr"  # EXR integers are plain numbers
+        alpha = idx.index(spec.alpha_channel) if spec.alpha_channel in idx else None
     finally:
         inp.close()
-    px = np.asarray(data, dtype=np.float32).reshape(h, w, c)
     cs = str(attrs.get("oiio:ColorSpace", "")).lower()
-    if integer and not (cs.startswith("lin") or "linear" in cs):
-        px = _decode_ldr(px, alpha)
-    return px, attrs
+    if srgb and not (cs.startswith("lin") or "linear" in cs):
+        data = _decode_ldr(data, alpha)
+    return data, attrs
 
 
-def _read_pfm(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[str, Any]]:
+def _read_pfm(
+    path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
     """Portable float map: ``PF`` (3 channels) / ``Pf`` (1), rows bottom → top, the sign
     of the scale gives the byte order (negative: little-endian)."""
+    if part not in (None, 0, "0"):
+        raise InputFileError(f"{path}: a PFM file has one part, no part {part!r}")
     with open(path, "rb") as f:
         head = f.read(512)
         tokens, pos = [], 0
@@ -141,7 +161,10 @@ def _read_pfm(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict[str
             f"{path}: truncated PFM: {len(raw)} of {need} bytes of pixel data present"
         )
     px = np.frombuffer(raw, dtype="<f4" if scale < 0 else ">f4").reshape(h, w, c)
-    return np.ascontiguousarray(px[::-1], dtype=np.float32), {}
+    names = _WRITTEN_NAMES[c]
+    idx = select_channels(names, channels, path)
+    px = np.ascontiguousarray(px[::-1][..., idx], dtype=np.float32)
+    return px, {"_envmap_channels": tuple(names[i] for i in idx)}
 
 
 # -------------------------------------------------------------------------------------
@@ -181,56 +204,16 @@ def _write_oiio(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -
         del out  # OIIO flushes some files only when the output object is destroyed
 
 
-def _exr_channels(px: NDArray) -> dict[str, NDArray]:
-    c = px.shape[-1]
-    named = {1: "Y", 2: "YA", 3: "RGB", 4: "RGBA"}.get(c)
-    if named is not None:
-        return {name: np.ascontiguousarray(px[..., i]) for i, name in enumerate(named)}
-    names = ["R", "G", "B", "A"] + [f"c{i:02d}" for i in range(4, c)]
-    return {name: np.ascontiguousarray(px[..., i]) for i, name in enumerate(names)}
-
-
-#: OpenEXR header keys the writer owns (never taken from attributes)
-_EXR_OWN = {
-    "channels",
-    "compression",
-    "dataWindow",
-    "displayWindow",
-    "lineOrder",
-    "type",
-    "pixelAspectRatio",
-    "screenWindowCenter",
-    "screenWindowWidth",
-    "tiles",
-}
-
-
-def _write_exr(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
-    """OpenEXR through the OpenEXR package (ZIP, scanlines); ``textureformat`` becomes
-    OpenEXR's typed ``envmap`` attribute, like OIIO's own EXR writer does."""
-    import OpenEXR
-
-    envmaps = {
-        "LatLong Environment": OpenEXR.ENVMAP_LATLONG,
-        "CubeFace Environment": OpenEXR.ENVMAP_CUBE,
-    }
-    header: dict[str, Any] = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    for k, v in attrs.items():
-        if k in _EXR_OWN:
-            continue
-        if k == "textureformat":
-            if v in envmaps:
-                header["envmap"] = envmaps[v]
-        elif isinstance(v, (tuple, list, np.ndarray)):
-            header[k] = np.asarray(v, dtype=np.float32).ravel()
-        elif isinstance(v, (bool, np.bool_, int, np.integer)):
-            header[k] = int(v)
-        elif isinstance(v, (float, np.floating)):
-            header[k] = float(v)
-        else:
-            header[k] = str(v)
-    with OpenEXR.File(header, _exr_channels(px)) as f:
-        f.write(path)
+def _write_jpeg(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
+    """JPEG: 8-bit sRGB, or for ``half`` samples an Ultra HDR (gain-map) JPEG, which
+    OIIO writes with libultrahdr from linear Rec.709 RGB."""
+    if st.name == "half":
+        if px.shape[-1] != 3:
+            raise ValueError(f"an Ultra HDR JPEG holds 3 channels, the image has {px.shape[-1]}")
+        attrs = {**attrs, "jpeg:ultrahdr": 1, "oiio:ColorSpace": "lin_rec709_scene"}
+        attrs.pop("compression", None)  # libultrahdr picks its own quality
+        attrs.pop("jpeg:subsampling", None)
+    _write_oiio(path, px, attrs, st)
 
 
 def _write_pfm(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:

@@ -13,12 +13,13 @@ Formats (by extension):
 ========  ==================  ========================  ==========================
 format    extensions          sample types (default)    envmap metadata stored in
 ========  ==================  ========================  ==========================
-exr       .exr                float, half (float)       ``envmap:*`` attributes
+exr       .exr                float, half, uint32       ``envmap:*`` attributes
 tiff      .tif .tiff          float, half (float)       ``ImageDescription`` (JSON)
 hdr       .hdr .rgbe          RGBE (3 channels)         sidecar ``OUT.envmap.json``
 pfm       .pfm                float (1 or 3 channels)   sidecar
 png       .png                uint8, uint16 (uint8)     sidecar
-jpeg      .jpg .jpeg          uint8 (1 or 3 channels)   sidecar
+jpeg      .jpg .jpeg          uint8 (1 or 3 channels),  sidecar
+                              half: Ultra HDR (3)
 ========  ==================  ========================  ==========================
 
 The envmap metadata and its carriers are described in :mod:`envmap.hdr.metadata`;
@@ -41,7 +42,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import EnvmapError, InputFileError, UsageError
 from ..registry import Registry
 from .atomic import _check_target, _one_line, _write_atomically
-from .codecs import _encode_ldr, _read_oiio, _read_pfm, _write_exr, _write_oiio, _write_pfm
+from .codecs import _encode_ldr, _read_oiio, _read_pfm, _write_jpeg, _write_oiio, _write_pfm
+from .exr import EXR_COMPRESSIONS, _write_exr
 from .metadata import AttributeCarrier, DescriptionCarrier, MetaCarrier, SidecarCarrier
 
 #: images whose header declares more pixels are refused before any pixel is read
@@ -70,9 +72,12 @@ SAMPLE_TYPES.add("float", SampleType("float", "float32", "float", False), "float
 SAMPLE_TYPES.add("half", SampleType("half", "float16", "half", False), "float16", "f16")
 SAMPLE_TYPES.add("uint8", SampleType("uint8", "uint8", "uint8", True), "8", "u8", "byte")
 SAMPLE_TYPES.add("uint16", SampleType("uint16", "uint16", "uint16", True), "16", "u16")
+#: EXR UINT channels: plain unsigned integers (rounded, clipped at 0), not sRGB codes
+SAMPLE_TYPES.add("uint32", SampleType("uint32", "uint32", "uint", False), "uint", "u32")
 
 
-Reader = Callable[[str, int], tuple[NDArray[np.float32], dict[str, Any]]]
+#: ``reader(path, max_pixels, part, channels) -> (pixels, attrs)``
+Reader = Callable[[str, int, Any, Any], tuple[NDArray[np.float32], dict[str, Any]]]
 Writer = Callable[[str, NDArray, dict[str, Any], SampleType], None]
 
 
@@ -90,6 +95,25 @@ class ImageFormat:
     writer: Writer
     channels: tuple[int, ...] | None = None  # None: any count
     write_attributes: tuple[tuple[str, Any], ...] = ()  # format settings (compression …)
+    compressions: tuple[str, ...] = ()  # names the compression= option accepts
+    native_meta: tuple[str, ...] = ()  # meta keys also written as the format's own attribute
+    magic: tuple[bytes, ...] = ()  # file starts checked before reading (where OIIO is lenient)
+
+    def compression(self, name: str | None) -> dict[str, Any]:
+        """Write attributes for a ``compression`` option (``None``: the format's default).
+
+        Raises
+        ------
+        UsageError
+            A compression this format does not have.
+        """
+        if name is None:
+            return {}
+        n = str(name).lower()
+        if n not in self.compressions:
+            have = ", ".join(self.compressions) or "none (fixed by the format)"
+            raise UsageError(f"{self.name} files have no {name!r} compression (valid: {have})")
+        return {"compression": n}
 
     def sample_type(self, dtype: str | None) -> SampleType:
         """The sample type for a ``dtype`` option (``None``: the format's default)."""
@@ -110,7 +134,15 @@ FORMATS: Registry[ImageFormat] = Registry("image format")
 FORMATS.add(
     "exr",
     ImageFormat(
-        "exr", "OpenEXR", (".exr",), ("float", "half"), AttributeCarrier(), _read_oiio, _write_exr
+        "exr",
+        "OpenEXR",
+        (".exr",),
+        ("float", "half", "uint32"),
+        AttributeCarrier(),
+        _read_oiio,
+        _write_exr,
+        compressions=EXR_COMPRESSIONS,
+        native_meta=("chromaticities",),
     ),
     "openexr",
 )
@@ -126,6 +158,7 @@ FORMATS.add(
         _write_oiio,
         None,
         (("compression", "zip"),),
+        ("zip", "none", "lzw", "packbits"),
     ),
     "tif",
 )
@@ -140,6 +173,7 @@ FORMATS.add(
         _read_oiio,
         _write_oiio,
         (3,),
+        magic=(b"#?",),  # "#?RADIANCE" / "#?RGBE"; OIIO 3.2 reads a file without it
     ),
     "radiance",
 )
@@ -173,12 +207,12 @@ FORMATS.add(
     "jpeg",
     ImageFormat(
         "jpeg",
-        "JPEG, sRGB",
+        "JPEG, sRGB; half: Ultra HDR gain-map JPEG",
         (".jpg", ".jpeg"),
-        ("uint8",),
+        ("uint8", "half"),
         SidecarCarrier(),
         _read_oiio,
-        _write_oiio,
+        _write_jpeg,
         (1, 3),
         (("compression", "jpeg:98"), ("jpeg:subsampling", "4:4:4")),
     ),
@@ -206,6 +240,13 @@ def _reader_for(path: str) -> Reader:
     ext = os.path.splitext(path)[1].lower()
     for _, fmt in FORMATS.items():
         if ext in fmt.extensions:
+            if fmt.magic:
+                with open(path, "rb") as f:
+                    head = f.read(max(len(m) for m in fmt.magic))
+                if not any(head.startswith(m) for m in fmt.magic):
+                    raise InputFileError(
+                        f"{path}: not a {fmt.description} file (starts with {head!r})"
+                    )
             return fmt.reader
     with open(path, "rb") as f:  # unknown extension: PFM by its magic, else let OIIO sniff
         magic = f.read(2)
@@ -225,7 +266,11 @@ def _check_readable(path: str) -> None:
 
 
 def read_image(
-    path: str | os.PathLike, *, max_pixels: int = DEFAULT_MAX_PIXELS
+    path: str | os.PathLike,
+    *,
+    max_pixels: int = DEFAULT_MAX_PIXELS,
+    part: int | str | None = None,
+    channels: str | Iterable[str] | None = None,
 ) -> tuple[NDArray[np.float32], dict[str, Any]]:
     """Read an image as linear float32 pixels and its file attributes.
 
@@ -234,13 +279,21 @@ def read_image(
     path : str or path-like
     max_pixels : int
         Refuse (before reading pixels) an image whose header declares more pixels.
+    part : int or str, optional
+        Part of a multi-part EXR (OIIO subimage): index or name; default the first.
+        Of a MIP-mapped file level 0 is read.
+    channels : str or sequence of str, optional
+        Channels to read: a layer name (``"diffuse"`` → ``diffuse.R/G/B/A``) or channel
+        names (``"R,G,B"``); default chosen by :func:`~envmap.hdr.codecs.select_channels`
+        (RGB(A), a single RGB layer, Y(A), …).  UINT channels keep integer values.
 
     Returns
     -------
     pixels : ndarray, shape (H, W, C), float32
         Linear values; 8/16-bit files are sRGB-decoded (alpha is kept linear).
     attrs : dict
-        File attributes as OIIO names them (empty for PFM).
+        File attributes as OIIO names them; ``_envmap_channels`` names the channels
+        read.
 
     Raises
     ------
@@ -253,10 +306,10 @@ def read_image(
         raise UsageError(f"max_pixels must be ≥ 1, got {max_pixels}")
     _check_readable(p)
     try:
-        return _reader_for(p)(p, int(max_pixels))
+        return _reader_for(p)(p, int(max_pixels), part, channels)
     except EnvmapError:
         raise
-    except (OSError, ValueError, RuntimeError) as e:
+    except (OSError, ValueError, RuntimeError, TypeError, IndexError, KeyError, OverflowError) as e:
         raise InputFileError(f"{p}: cannot read: {_one_line(e)}") from e
 
 
@@ -275,6 +328,10 @@ def _stored(px: NDArray, fmt: ImageFormat, st: SampleType, path: str) -> NDArray
     fmt.check_channels(px.shape[-1], path)
     if st.integer:
         return _encode_ldr(px, st)
+    if np.dtype(st.numpy).kind == "u":  # plain unsigned integers
+        top = float(np.iinfo(st.numpy).max)
+        x = np.nan_to_num(np.asarray(px, dtype=np.float64), nan=0.0, posinf=top, neginf=0.0)
+        return np.round(np.clip(x, 0.0, top)).astype(st.numpy)
     return np.ascontiguousarray(px, dtype=st.numpy)
 
 
@@ -284,6 +341,7 @@ def write_image(
     attrs: Mapping[str, Any] | None = None,
     *,
     dtype: str | None = None,
+    compression: str | None = None,
     force: bool = False,
     input_paths: Iterable[str | os.PathLike] = (),
 ) -> None:
@@ -297,8 +355,11 @@ def write_image(
         Linear values (8/16-bit formats: sRGB-encoded, clipped to [0, 1], quantised).
     attrs : mapping, optional
         File attributes (OIIO names; strings, ints, floats, float sequences).
-    dtype : {'float', 'half', 'uint8', 'uint16'}, optional
+    dtype : {'float', 'half', 'uint32', 'uint8', 'uint16'}, optional
         Stored sample type; default the format's first (EXR/TIFF float, PNG uint8).
+    compression : str, optional
+        EXR: zip (default), none, rle, zips, piz, pxr24, b44, b44a, dwaa, dwab, zstd,
+        htj2k256, htj2k32, lj2k; TIFF: zip (default), none, lzw, packbits.
     force : bool
         Overwrite an existing file.
     input_paths : iterable of paths
@@ -314,9 +375,10 @@ def write_image(
     p = os.fspath(path)
     fmt = format_for_path(p)
     st = fmt.sample_type(dtype)
+    comp = fmt.compression(compression)
     px = _stored(_as_image(pixels), fmt, st, p)
     _check_target(p, force, [os.fspath(x) for x in input_paths])
-    _write_atomically([(p, _writer_job(fmt, px, dict(attrs or {}), st))])
+    _write_atomically([(p, _writer_job(fmt, px, {**dict(attrs or {}), **comp}, st))])
 
 
 def _writer_job(fmt: ImageFormat, px: NDArray, attrs: dict[str, Any], st: SampleType):

@@ -40,6 +40,7 @@ from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
 from .atomic import _check_target, _text_job, _write_atomically
+from .exr import mipmapped_job
 from .formats import (
     DEFAULT_MAX_PIXELS,
     FORMATS,
@@ -57,11 +58,13 @@ from .metadata import (
     META_PREFIX,
     PERSISTED_META,
     SIDECAR_SUFFIX,
+    _decode_meta,
     _file_meta,
     _meta_to_store,
     _sidecar_meta,
     _sidecar_path,
 )
+from .policy import NEGATIVE, NONFINITE, check_values
 
 _TEXTURE_FORMATS = {"LatLong Environment": "latlong", "CubeFace Environment": "cubemap"}
 
@@ -100,11 +103,11 @@ def _infer_from_shape(path: str, shape: tuple[int, int]) -> tuple[str, str | Non
     )
 
 
-def _read_faces(pattern: str, max_pixels: int) -> tuple[NDArray, dict[str, Any], str]:
+def _read_faces(pattern: str, **read: Any) -> tuple[NDArray, dict[str, Any], str]:
     faces, attrs0 = [], {}
     for k, name in enumerate(_layouts.FACE_FILE_NAMES):
         p = pattern.replace(FACE_TOKEN, name)
-        px, attrs = read_image(p, max_pixels=max_pixels)
+        px, attrs = read_image(p, **read)
         if px.shape[0] != px.shape[1]:
             raise InputFileError(
                 f"{p}: a cube face must be square, got {px.shape[1]}x{px.shape[0]}"
@@ -120,7 +123,16 @@ def _read_faces(pattern: str, max_pixels: int) -> tuple[NDArray, dict[str, Any],
     return np.stack(faces), attrs0, pattern.replace(FACE_TOKEN, _layouts.FACE_FILE_NAMES[0])
 
 
-_LOAD_OPTIONS = ("projection", "layout", "convention", "max_pixels")
+_LOAD_OPTIONS = (
+    "projection",
+    "layout",
+    "convention",
+    "max_pixels",
+    "part",
+    "channels",
+    "nonfinite",
+    "negative",
+)
 
 
 def load(
@@ -130,6 +142,10 @@ def load(
     layout: str | None = None,
     convention: str | None = None,
     max_pixels: int = DEFAULT_MAX_PIXELS,
+    part: int | str | None = None,
+    channels: str | Iterable[str] | None = None,
+    nonfinite: str = "error",
+    negative: str = "keep",
     **unknown: Any,
 ) -> EnvMap:
     """Read an environment map.
@@ -153,6 +169,16 @@ def load(
         ``oiio`` (sample-border) for ``oiio:sampleborder = 1``; else ``envmap``.
     max_pixels : int
         Refuse an image (each face file) whose header declares more pixels.
+    part : int or str, optional
+        Part of a multi-part EXR (index or name); default the first.
+    channels : str or sequence of str, optional
+        A layer name or channel names (``"R,G,B"``); default RGB(A), else the one RGB
+        layer, else Y(A) (:func:`envmap.hdr.codecs.select_channels`).
+    nonfinite : {'error', 'repair', 'keep'}
+        NaN/Inf: raise (default), fill from neighbours or keep them
+        (:mod:`envmap.hdr.policy`).
+    negative : {'keep', 'clamp'}
+        Negative values: keep (default) or clamp to 0 with a warning.
 
     Returns
     -------
@@ -165,7 +191,8 @@ def load(
     UsageError
         Unknown option or name; a projection that cannot be inferred.
     InputFileError
-        The file cannot be read, or its shape does not fit the stated projection.
+        The file cannot be read, or its shape does not fit the stated projection;
+        non-finite values under ``nonfinite='error'``.
     """
     if unknown:
         raise UsageError(
@@ -176,6 +203,8 @@ def load(
     proj_arg = projections.get(projection).name if projection is not None else None
     lay_arg = _layouts.get(layout).name if layout is not None else None
     conv_arg = _conventions.get(convention).name if convention is not None else None
+    nf_policy, neg_policy = NONFINITE.canonical(nonfinite), NEGATIVE.canonical(negative)
+    read = {"max_pixels": max_pixels, "part": part, "channels": channels}
     faces_mode = FACE_TOKEN in p or lay_arg == "faces"
     if faces_mode:
         if FACE_TOKEN not in p:
@@ -186,10 +215,10 @@ def load(
             )
         if proj_arg not in (None, "cubemap"):
             raise UsageError(f"{p}: a {FACE_TOKEN} pattern holds a cube map, not {proj_arg}")
-        pixels, attrs, first = _read_faces(p, max_pixels)
+        pixels, attrs, first = _read_faces(p, **read)
         where = first
     else:
-        pixels, attrs = read_image(p, max_pixels=max_pixels)
+        pixels, attrs = read_image(p, **read)
         where = p
     fmeta = _file_meta(attrs, where) or _sidecar_meta(p) or {}
 
@@ -254,16 +283,26 @@ def load(
             raise InputFileError(f"{p}: not a {proj.name} image: {e}") from None
 
     meta: dict[str, Any] = {"colorspace": fmeta.get("colorspace", "lin_rec709")}
-    for k in ("world_from_probe", "scale", "provenance"):
+    for k in ("chromaticities", "world_from_probe", "scale", "provenance"):
         if k in fmeta:
             meta[k] = fmeta[k]
-    em = conv.to_internal(EnvMap(data, proj, meta))
+    if "chromaticities" not in meta and "chromaticities" in attrs:  # OpenEXR's attribute
+        meta["chromaticities"] = _decode_meta({"chromaticities": attrs["chromaticities"]}, where)[
+            "chromaticities"
+        ]
+    raw = EnvMap(data, proj, meta)
+    # NaN/Inf are reported at the file's positions, and repaired before a resampling
+    # convention could spread them (after an exact one, where the wrap rule applies)
+    if nf_policy == "error" or not conv.exact(proj.name, raw.shape):
+        raw = check_values(raw, nonfinite=nf_policy, where=where)
+    em = conv.to_internal(raw)
     extra = {"source": p, "convention": conv.name}
     if "_envmap_file_dtype" in attrs:
         extra["file_dtype"] = str(attrs["_envmap_file_dtype"])
     if lay is not None:
         extra["layout"] = lay
-    return em.with_meta(**extra)
+    em = em.with_meta(**extra)
+    return check_values(em, nonfinite=nf_policy, negative=neg_policy, where=where)
 
 
 def save(
@@ -274,6 +313,8 @@ def save(
     convention: str | None = None,
     force: bool = False,
     dtype: str | None = None,
+    compression: str | None = None,
+    mipmap: bool = False,
     input_paths: Iterable[str | os.PathLike] = (),
 ) -> list[str]:
     """Write an environment map, atomically.
@@ -291,8 +332,13 @@ def save(
         Convention of the written file (default ``envmap``).
     force : bool
         Overwrite existing outputs.
-    dtype : {'float', 'half', 'uint8', 'uint16'}, optional
+    dtype : {'float', 'half', 'uint32', 'uint8', 'uint16'}, optional
         Stored sample type (default per format: EXR/TIFF float, PNG uint8).
+    compression : str, optional
+        EXR or TIFF compression (:func:`envmap.hdr.formats.write_image` lists them).
+    mipmap : bool
+        EXR only: write a tiled, MIP-mapped file (OIIO ``make_texture``, box filter), as
+        texture systems prefer; level 0 is the map itself.
     input_paths : iterable of paths
         Inputs that must never be overwritten.
 
@@ -314,6 +360,9 @@ def save(
     p = os.fspath(path)
     fmt = format_for_path(p)
     st = fmt.sample_type(dtype)
+    comp = fmt.compression(compression)
+    if mipmap and fmt.name != "exr":
+        raise UsageError(f"{p}: mipmap=True writes tiled, MIP-mapped EXR files, not {fmt.name}")
     conv = _conventions.get(convention if convention is not None else "envmap")
     lay = _layouts.get(layout).name if layout is not None else None
     proj = em.projection.name
@@ -333,9 +382,12 @@ def save(
         raise UsageError(f"{p}: {FACE_TOKEN} patterns are for cube maps, not {proj}")
 
     file_em = conv.from_internal(em)
-    attrs = conv.attributes(proj)
+    attrs = {**conv.attributes(proj), **comp}
     if proj == "latlong":
         attrs["oiio:updirection"] = "y"
+    for k in fmt.native_meta:  # e.g. OpenEXR's own chromaticities attribute
+        if em.meta.get(k) is not None:
+            attrs[k] = em.meta[k]
     meta = _meta_to_store(em, lay, conv.name)
     if lay == "faces":
         images = [
@@ -353,7 +405,11 @@ def save(
         stored = _stored(px, fmt, st, out_path)
         file_attrs = fmt.carrier.embed(attrs, md)
         _check_target(out_path, force, inputs)
-        jobs.append((out_path, _writer_job(fmt, stored, file_attrs, st)))
+        job = _writer_job(fmt, stored, file_attrs, st)
+        if mipmap:
+            env = file_attrs.get("textureformat") == "LatLong Environment"
+            job = mipmapped_job(job, env, comp.get("compression"))
+        jobs.append((out_path, job))
     text = fmt.carrier.sidecar(meta)
     if text is not None:
         side = _sidecar_path(p)

@@ -1,8 +1,10 @@
 """envmap's metadata in files: where each format carries it, and how it is decoded.
 
 Metadata written: ``envmap:projection``, ``envmap:layout`` (cube maps),
-``envmap:convention``, ``envmap:colorspace``, ``envmap:world_from_probe`` (9 floats, row
-major), ``envmap:scale``, ``envmap:provenance`` (JSON list).  A format keeps it in one of
+``envmap:convention``, ``envmap:colorspace``, ``envmap:chromaticities`` (8 floats: red,
+green, blue, white CIE xy, OpenEXR's order; EXR files also get OpenEXR's standard
+``chromaticities`` attribute), ``envmap:world_from_probe`` (9 floats, row major),
+``envmap:scale``, ``envmap:provenance`` (JSON list).  A format keeps it in one of
 three carriers: ``envmap:*`` file attributes (EXR), a JSON object ``{"envmap": {...}}``
 in the ``ImageDescription`` tag (TIFF), or a JSON sidecar ``OUT.envmap.json`` beside the
 file (hdr, pfm, png, jpeg).  The sidecar of a six-file cube map set (a path pattern
@@ -35,6 +37,7 @@ PERSISTED_META = (
     "layout",
     "convention",
     "colorspace",
+    "chromaticities",
     "world_from_probe",
     "scale",
     "provenance",
@@ -65,7 +68,7 @@ class AttributeCarrier(MetaCarrier):
         for k, v in meta.items():
             if k == "provenance":
                 v = json.dumps(list(v))
-            elif k == "world_from_probe":
+            elif k in ("world_from_probe", "chromaticities"):
                 v = tuple(float(x) for x in np.asarray(v, dtype=np.float64).ravel())
             out[META_PREFIX + k] = v
         return out
@@ -96,7 +99,7 @@ def _meta_json(meta: Mapping[str, Any], indent: int | None = None) -> str:
     m = {
         k: (
             np.asarray(v, dtype=np.float64).ravel().tolist()
-            if k == "world_from_probe"
+            if k in ("world_from_probe", "chromaticities")
             else list(v)
             if k == "provenance"
             else v
@@ -125,6 +128,11 @@ def _decode_meta(raw: Mapping[str, Any], where: str) -> dict[str, Any]:
                 if not isinstance(items, list):
                     raise ValueError("provenance must be a list of strings")
                 out[k] = tuple(str(x) for x in items)
+            elif k == "chromaticities":
+                c = np.asarray(v, dtype=np.float64).ravel()
+                if c.size != 8 or not np.all(np.isfinite(c)):
+                    raise ValueError(f"chromaticities need 8 finite numbers, got {v!r}")
+                out[k] = tuple(float(x) for x in c)
             elif k == "scale":
                 out[k] = float(v)
             else:
@@ -171,6 +179,8 @@ def _meta_to_store(em: EnvMap, layout: str | None, convention: str) -> dict[str,
         "layout": layout,
         "convention": convention,
         "colorspace": em.colorspace,
-        **{k: em.meta.get(k) for k in ("world_from_probe", "scale", "provenance")},
+        **{
+            k: em.meta.get(k) for k in ("chromaticities", "world_from_probe", "scale", "provenance")
+        },
     }
     return {k: values[k] for k in PERSISTED_META if values.get(k) is not None}
