@@ -12,9 +12,13 @@ import logging
 import os
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from ..errors import EnvmapError, InputFileError, OutputFileError, UsageError
 from ..registry import Registry
+
+if TYPE_CHECKING:
+    from ..envmap import EnvMap
 
 #: subcommand name → module (each has HELP, add_arguments(parser), run(args) -> int)
 COMMANDS: Registry[str] = Registry("command")
@@ -54,10 +58,14 @@ def registry_choice(registry: Registry) -> object:
     return parse
 
 
-def add_input_options(p: argparse.ArgumentParser) -> None:
-    """``IN``, ``--from`` and ``--input-convention``: how every command reads a map."""
+def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "error") -> None:
+    """``IN``, ``--from``, ``--input-convention``, ``--part``, ``--channels``,
+    ``--nonfinite`` and ``--negative``: how every command reads a map (see
+    :func:`load_input`).  ``nonfinite_default`` is ``error`` for every command that
+    computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them."""
     from .. import projections
     from ..conventions import REGISTRY as CONVENTIONS
+    from ..hdr.policy import NEGATIVE, NONFINITE
 
     p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
     p.add_argument(
@@ -74,6 +82,50 @@ def add_input_options(p: argparse.ArgumentParser) -> None:
         metavar="CONVENTION",
         help="convention of the input (default: from its metadata): "
         + ", ".join(CONVENTIONS.names()),
+    )
+    p.add_argument(
+        "--part",
+        metavar="PART",
+        help="part of a multi-part EXR to read: index or name (default the first)",
+    )
+    p.add_argument(
+        "--channels",
+        metavar="NAMES",
+        help="channels to read: a layer name or comma-separated channel names "
+        "(default R,G,B(,A), else the one RGB layer, else Y)",
+    )
+    p.add_argument(
+        "--nonfinite",
+        default=nonfinite_default,
+        type=registry_choice(NONFINITE),
+        metavar="POLICY",
+        help=f"NaN/Inf in the input (default {nonfinite_default}): error (with the count "
+        "and first positions), repair (fill with the solid-angle weighted mean of the "
+        "neighbours) or keep",
+    )
+    p.add_argument(
+        "--negative",
+        default="keep",
+        type=registry_choice(NEGATIVE),
+        metavar="POLICY",
+        help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
+    )
+
+
+def load_input(args: argparse.Namespace) -> EnvMap:
+    """Read the map named by :func:`add_input_options`: ``IN``, ``--from``,
+    ``--input-convention``, ``--part``, ``--channels``, ``--nonfinite`` and
+    ``--negative``."""
+    from .. import load
+
+    return load(
+        args.input,
+        args.source,
+        convention=args.input_convention,
+        part=getattr(args, "part", None),
+        channels=getattr(args, "channels", None),
+        nonfinite=getattr(args, "nonfinite", "error"),
+        negative=getattr(args, "negative", "keep"),
     )
 
 

@@ -11,78 +11,100 @@ HELP = "print projection, shape, statistics and flux of an environment map"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from . import add_input_options
 
-    add_input_options(p)
+    add_input_options(p, nonfinite_default="keep")  # describe NaN/Inf, don't refuse
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--no-sun", action="store_true", help="skip the sun (brightest compact region) search"
+    )
 
 
-def describe(em) -> dict:
-    """Statistics of an EnvMap as a JSON-ready dict (keys documented in docs/cli.md)."""
+def describe(em, *, sun: bool = True) -> dict:
+    """Statistics of an EnvMap as a JSON-ready dict (keys documented in docs/cli.md and,
+    for the statistics of :func:`envmap.hdr.stats.statistics`, docs/colour.md)."""
     import numpy as np
 
-    from ..metrics import flux, luminance
+    from ..hdr.stats import statistics
 
-    px = em.pixels
-    valid = em.valid
-    finite = np.isfinite(px)
-    nonfinite = int(np.sum(~finite[valid]))
-    y = (
-        luminance(np.where(finite, px, 0.0))
-        if em.channels >= 3
-        else np.where(finite[..., 0], px[..., 0], 0.0)
-    )
-    yv = y[valid]
-    om = em.solid_angle
-    pos = yv[yv > 0]
-    dr = float(np.log2(pos.max() / pos.min())) if pos.size else 0.0
-    mean = float(np.sum(om * valid * y) / np.sum(om * valid))
+    st = statistics(em, sun=sun)
+    om = em.solid_angle * em.valid
+    lum = st["luminance"]
+    raw = st["dynamic_range"]["stops_raw"]
     return {
         "path": em.meta.get("source"),
         "projection": em.projection.name,
         "shape": list(em.shape),
         "size": em.size,
         "channels": em.channels,
-        "dtype": em.meta.get("file_dtype", str(px.dtype)),
+        "dtype": em.meta.get("file_dtype", str(em.pixels.dtype)),
         "layout": em.meta.get("layout"),
         "convention": em.meta.get("convention", "envmap"),
         "colorspace": em.colorspace,
         "luminance": {
-            "min": float(yv.min()) if yv.size else 0.0,
-            "max": float(yv.max()) if yv.size else 0.0,
-            "mean_solid_angle_weighted": mean,
+            "min": lum["min"] if lum["min"] is not None else 0.0,
+            "max": lum["max"] if lum["max"] is not None else 0.0,
+            "mean_solid_angle_weighted": lum["mean"] if lum["mean"] is not None else 0.0,
+            "percentiles": lum["percentiles"],
+            "weights": lum["weights"],
         },
-        "dynamic_range_stops": dr,
-        "solid_angle_sum_sr": float(np.sum(om * valid)),
-        "solid_angle_sum_over_4pi": float(np.sum(om * valid) / (4 * np.pi)),
-        "flux": [float(f) for f in flux(em)],
-        "nonfinite_count": nonfinite,
-        "negative_count": int(np.sum(np.where(finite, px, 0.0)[valid] < 0)),
+        "dynamic_range_stops": raw if raw is not None else 0.0,
+        "dynamic_range": st["dynamic_range"],
+        "channel_mean": st["mean"],
+        "channel_min": st["min"],
+        "channel_max": st["max"],
+        "solid_angle_sum_sr": float(np.sum(om)),
+        "solid_angle_sum_over_4pi": float(np.sum(om) / (4 * np.pi)),
+        "flux": st["flux"],
+        "flux_luminance": st["flux_luminance"],
+        "nonfinite_count": st["nonfinite_count"],
+        "negative_count": st["negative_count"],
+        "sun": st["sun"],
         "world_from_probe": [list(r) for r in em.world_from_probe.tolist()],
     }
 
 
-def run(args: argparse.Namespace) -> int:
-    from .. import load
-
-    em = load(args.input, args.source, convention=args.input_convention)
-    info = describe(em)
-    info["path"] = args.input
-    if args.json:
-        print(json.dumps(info, indent=2))
-        return 0
+def _text(info: dict, path: str, searched: bool) -> str:
     lum = info["luminance"]
+    pct = "  ".join(
+        f"{k} {v:.4g}" if v is not None else f"{k} -" for k, v in lum["percentiles"].items()
+    )
+    dr = info["dynamic_range"]
+    robust = f"{dr['stops']:.2f} stops (p0.1…p99.9)" if dr["stops"] is not None else "-"
+    sun = info["sun"]
+    if sun is None:
+        sun_line = "none found (no compact region with ≥ 10 % of the flux)" if searched else "-"
+    else:
+        d = ", ".join(f"{x:.4f}" for x in sun["direction"])
+        sun_line = (
+            f"direction ({d})  elevation {sun['elevation_deg']:.2f}°  radius "
+            f"{sun['angular_radius_deg']:.3g}°  flux share {sun['flux_share']:.1%}"
+        )
     lines = [
-        f"{args.input}",
+        f"{path}",
         f"  projection   {info['projection']}  shape {info['shape']}  "
         f"channels {info['channels']}  dtype {info['dtype']}",
         f"  convention   {info['convention']}  layout {info['layout'] or '-'}  "
         f"colorspace {info['colorspace']}",
         f"  luminance    min {lum['min']:.4g}  max {lum['max']:.4g}  "
         f"mean (Ω-weighted) {lum['mean_solid_angle_weighted']:.4g}",
-        f"  dyn. range   {info['dynamic_range_stops']:.2f} stops",
+        f"  percentiles  {pct}  (by solid angle)",
+        f"  dyn. range   {robust}, raw {info['dynamic_range_stops']:.2f} stops",
         f"  ΣΩ           {info['solid_angle_sum_sr']:.9g} sr "
         f"({info['solid_angle_sum_over_4pi']:.9f} × 4π)",
         f"  flux         {', '.join(f'{f:.6g}' for f in info['flux'])}",
         f"  non-finite   {info['nonfinite_count']}   negative {info['negative_count']}",
+        f"  sun          {sun_line}",
     ]
-    print("\n".join(lines))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import load_input
+
+    em = load_input(args)
+    info = describe(em, sun=not args.no_sun)
+    info["path"] = args.input
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(_text(info, args.input, not args.no_sun))
     return 0
