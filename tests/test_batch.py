@@ -136,14 +136,17 @@ def test_prefilter_irradiance_preview_steps_match_the_library(tmp_path):
     assert not [p for p in out.iterdir() if ".tmp-" in p.name]
 
     irr = tmp_path / "ref_irr.exr"
-    assert main(["irradiance", src, str(irr), "--size", "4"]) == 0
+    ref_json = tmp_path / "ref_sh.json"
+    assert main(["irradiance", src, str(irr), "--size", "4", "--sh-json", str(ref_json)]) == 0
     rep = run_batch(
         BatchSpec.create("irradiance", [src], str(out), {"size": 4, "sh_json": True}, jobs=0)
     )
     assert rep.exit_code == 0
     assert (out / "probe0_irradiance.exr").read_bytes() == irr.read_bytes()
     sh = json.loads((out / "probe0_irradiance_sh.json").read_text())
-    assert sh  # the coefficients as `envmap irradiance --sh-json` writes them
+    # the coefficients exactly as `envmap irradiance --sh-json` writes them
+    assert sh == json.loads(ref_json.read_text())
+    assert sh["order"] == 2 and len(sh["coefficients"]) == 9
 
     prev = tmp_path / "ref.png"
     write_preview(em, prev, exposure=1.0)
@@ -334,6 +337,10 @@ def test_a_dying_worker_does_not_lose_jobs(tmp_path):
     t.join(timeout=120)
     assert killed is not None, "the batch ended before a worker could be killed"
     rep = box["rep"]
-    assert [r.status for r in rep.results] == ["ok"] * 10
+    statuses = [r.status for r in rep.results]
+    # a job the killed worker had finished (outputs and record written) but not yet
+    # reported is found complete on retry and reported up to date ("skipped"); at most
+    # the 2 jobs in flight can be in that state, every other one is "ok"
+    assert set(statuses) <= {"ok", "skipped"} and statuses.count("skipped") <= 2, statuses
     for r, r0 in zip(rep.results, ref.results, strict=True):
         assert Path(r.outputs[0]).read_bytes() == Path(r0.outputs[0]).read_bytes()
