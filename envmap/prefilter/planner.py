@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 from ..envmap import EnvMap
+from ..registry import Registry
 from .lobes import phong_cutoff
 from .shfilter import prefilter_sh, sh_order_for
 from .spatial import prefilter_spatial
@@ -109,6 +110,34 @@ def plan_level(
     return min(plans, key=lambda p: p.cost)
 
 
+def _run_cube(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float) -> EnvMap:
+    from .cubesym import prefilter_cube
+
+    return prefilter_cube(src, n, size, eps=plan.eps)
+
+
+def _run_brute(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float) -> EnvMap:
+    from .brute import prefilter_brute
+
+    return prefilter_brute(src, n, proj, size)
+
+
+def _run_sh(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float) -> EnvMap:
+    return prefilter_sh(src, n, proj, size, eps=tolerance, max_order=MAX_SH_ORDER)
+
+
+def _run_spatial(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float) -> EnvMap:
+    return prefilter_spatial(src, n, proj, size, eps=plan.eps, source_size=src.size)
+
+
+#: how a :class:`Plan` is carried out: method name → ``run(src, n, proj, size, plan, tol)``
+PLAN_RUNNERS: Registry = Registry("planned method")
+PLAN_RUNNERS.add("cube", _run_cube)
+PLAN_RUNNERS.add("brute", _run_brute)
+PLAN_RUNNERS.add("sh", _run_sh)
+PLAN_RUNNERS.add("spatial", _run_spatial)
+
+
 def prefilter_auto(
     src: EnvMap, n: float, projection, size: int, tolerance: float = DEFAULT_TOLERANCE
 ) -> EnvMap:
@@ -127,18 +156,7 @@ def prefilter_auto(
         channels=src.channels,
         sh_unit=1.0 if src.projection.name == "latlong" else SH_UNIT_OTHER,
     )
-    if plan.method == "cube":
-        from .cubesym import prefilter_cube
-
-        out = prefilter_cube(src, n, size, eps=plan.eps)
-    elif plan.method == "brute":
-        from .brute import prefilter_brute
-
-        out = prefilter_brute(src, n, proj, size)
-    elif plan.method == "sh":
-        out = prefilter_sh(src, n, proj, size, eps=tolerance, max_order=MAX_SH_ORDER)
-    else:
-        out = prefilter_spatial(src, n, proj, size, eps=plan.eps, source_size=src.size)
+    out = PLAN_RUNNERS.get(plan.method)(src, n, proj, size, plan, tolerance)
     return out.add_provenance(
         f"auto: {plan.method} (cost ~{plan.cost:.3g}, predicted error {plan.predicted_error:.2g}"
         f", tolerance {tolerance:g})"
