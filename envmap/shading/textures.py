@@ -92,6 +92,29 @@ def nearest(img: NDArray, uv: F64, wrap: str = "repeat") -> F64:
     return img[j, i].astype(np.float64)
 
 
+def _trilinear(pyramid: tuple, uv: F64, lam: F64, wrap: str) -> F64:
+    """Bilinear in the two mip levels around ``λ``, blended linearly (Williams 1983)."""
+    lo = np.floor(lam).astype(np.int64)
+    t = (lam - lo)[:, None]
+    out = np.zeros((len(uv), pyramid[0].shape[-1]))
+    for k in np.unique(lo):
+        sel = lo == k
+        a = bilinear(pyramid[k], uv[sel], wrap)
+        if k + 1 < len(pyramid):
+            b = bilinear(pyramid[k + 1], uv[sel], wrap)
+            a = a * (1 - t[sel]) + b * t[sel]
+        out[sel] = a
+    return out
+
+
+#: image-texture filters: name → ``lookup(pyramid, uv (n, 2), λ (n,), wrap) → (n, C)``
+#: (``nearest`` and ``bilinear`` read level 0 only)
+TEXTURE_FILTERS: Registry = Registry("texture filter")
+TEXTURE_FILTERS.add("trilinear", _trilinear)
+TEXTURE_FILTERS.add("bilinear", lambda pyr, uv, lam, wrap: bilinear(pyr[0], uv, wrap))
+TEXTURE_FILTERS.add("nearest", lambda pyr, uv, lam, wrap: nearest(pyr[0], uv, wrap))
+
+
 @TEXTURES.register("image")
 @dataclass(frozen=True)
 class ImageTexture:
@@ -123,9 +146,10 @@ class ImageTexture:
             raise UsageError(f"image texture pixels must be (H, W, C), got {px.shape}")
         if self.wrap not in ("repeat", "clamp"):
             raise UsageError(f"texture wrap must be 'repeat' or 'clamp', got {self.wrap!r}")
-        if self.filter not in ("trilinear", "bilinear", "nearest"):
+        if self.filter not in TEXTURE_FILTERS:
             raise UsageError(
-                f"texture filter must be trilinear, bilinear or nearest, got {self.filter!r}"
+                f"texture filter must be {', '.join(TEXTURE_FILTERS.names())}, "
+                f"got {self.filter!r}"
             )
         px = px[..., :3] if px.shape[-1] >= 3 else np.repeat(px[..., :1], 3, axis=-1)
         object.__setattr__(self, "pixels", px)
@@ -142,21 +166,7 @@ class ImageTexture:
     def lookup(self, uv: F64, lam: F64) -> F64:
         """Trilinear lookup at ``uv (n, 2)`` and level ``λ (n,)`` → ``(n, 3)``."""
         uv = uv * np.asarray(self.repeat)
-        if self.filter == "nearest":
-            return nearest(self.pyramid[0], uv, self.wrap)
-        if self.filter == "bilinear":
-            return bilinear(self.pyramid[0], uv, self.wrap)
-        lo = np.floor(lam).astype(np.int64)
-        t = (lam - lo)[:, None]
-        out = np.zeros((len(uv), self.pixels.shape[-1]))
-        for k in np.unique(lo):
-            sel = lo == k
-            a = bilinear(self.pyramid[k], uv[sel], self.wrap)
-            if k + 1 < len(self.pyramid):
-                b = bilinear(self.pyramid[k + 1], uv[sel], self.wrap)
-                a = a * (1 - t[sel]) + b * t[sel]
-            out[sel] = a
-        return out
+        return TEXTURE_FILTERS.get(self.filter)(self.pyramid, uv, lam, self.wrap)
 
     def __call__(self, hits: SurfacePoints) -> F64:
         """Colour ``(n, 3)`` at the hits (level from their footprint)."""
