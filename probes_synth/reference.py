@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from envmap.errors import UsageError
 from envmap.geometry import normalize, reflect
+from envmap.registry import Registry
 
 Radiance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
@@ -135,6 +136,65 @@ def _sun_term(sun: SunDisk, weight: Callable[[NDArray], NDArray], n_cap: int = 4
     return (w.mean(axis=-1) * omega)[..., None] * np.asarray(sun.radiance, dtype=np.float64)
 
 
+def _phong_estimate(radiance, n, e, r_e, u, v, h: float) -> NDArray:
+    # ω ~ cos^h about R_E: (1/π) L (ω·R_E)^h [N·ω>0] / pdf = (2/(h+1)) L [N·ω>0]
+    d, _ = _lobe_dirs(r_e, u, v, h)
+    gate = (np.einsum("mki,mi->mk", d, n) > 0)[..., None]
+    return (radiance(d) * gate).mean(axis=1) * (2.0 / (h + 1.0))
+
+
+def _blinn_estimate(radiance, n, e, r_e, u, v, h: float) -> NDArray:
+    # H ~ cos^h about N, ω = reflect(E) about H: pdf_ω = pdf_H / (4 ω·H)
+    hv, pdf_h = _lobe_dirs(n, u, v, h)
+    d = 2.0 * np.einsum("mki,mi->mk", hv, e)[..., None] * hv - e[:, None, :]
+    oh = np.einsum("mki,mki->mk", d, hv)
+    ok = (np.einsum("mki,mi->mk", d, n) > 0) & (oh > 0)
+    nh = np.einsum("mki,mi->mk", hv, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(ok, nh**h * 4.0 * oh / (np.pi * pdf_h), 0.0)
+    return (radiance(d) * w[..., None]).mean(axis=1)
+
+
+def _phong_weight(d, n, e, r_e, h: float) -> NDArray:
+    return np.maximum(d @ r_e.T, 0.0).T ** h
+
+
+def _blinn_weight(d, n, e, r_e, h: float) -> NDArray:
+    hv = normalize(d[None, :, :] + e[:, None, :])
+    return np.maximum(np.einsum("mki,mi->mk", hv, n), 0.0) ** h
+
+
+@dataclass(frozen=True)
+class _SpecularLobe:
+    """A course specular lobe for the reference (CONVENTIONS §5.1).
+
+    ``normalization(h)``: factor that makes the literal lobe integrate to 1 at V = N;
+    ``estimate(L, n, e, r_e, u, v, h)``: one batch's importance-sampled
+    ``(1/π) ∫ L lobe cos⁰ dω`` per point ``(m, 3)``; ``weight(d, n, e, r_e, h)``: the
+    literal lobe at cap directions ``d (k, 3)`` for points ``(m, k)`` (sun term).
+    """
+
+    normalization: Callable[[float], float]
+    estimate: Callable[..., NDArray]
+    weight: Callable[..., NDArray]
+
+
+#: material kind → specular lobe (``lambert`` has none)
+SPECULAR_LOBES: Registry[_SpecularLobe] = Registry("material kind")
+SPECULAR_LOBES.add(
+    "phong", _SpecularLobe(lambda h: (h + 1.0) / 2.0, _phong_estimate, _phong_weight)
+)
+SPECULAR_LOBES.add(
+    "blinn_phong",
+    # the literal Blinn lobe integrates to 8(1 − 2^−(h+2)/2)/(h+2) at V = N
+    _SpecularLobe(
+        lambda h: (h + 2.0) / (8.0 * (1.0 - 2.0 ** (-(h + 2.0) / 2.0))),
+        _blinn_estimate,
+        _blinn_weight,
+    ),
+)
+
+
 def reference_shading(
     radiance: Radiance,
     normals: ArrayLike,
@@ -181,8 +241,9 @@ def reference_shading(
                 float(np.radians(scene.sun.radius_deg)),
                 tuple(float(x) for x in scene.sun.radiance),
             )
-    if material.kind not in ("lambert", "phong", "blinn_phong"):
-        raise UsageError(f"unknown material kind {material.kind!r} (lambert, phong, blinn_phong)")
+    if material.kind != "lambert" and material.kind not in SPECULAR_LOBES:
+        kinds = ", ".join(["lambert", *SPECULAR_LOBES.names()])
+        raise UsageError(f"unknown material kind {material.kind!r} ({kinds})")
     n, e = np.broadcast_arrays(
         normalize(np.asarray(normals, float)), normalize(np.asarray(views, float))
     )
@@ -192,16 +253,13 @@ def reference_shading(
     m = n.shape[0]
     rng = np.random.default_rng(seed)
     h = float(material.h)
-    if not material.normalized:
-        spec_scale = 1.0
-    elif material.kind == "phong":
-        spec_scale = (h + 1.0) / 2.0
-    else:  # Blinn: the literal lobe integrates to 8(1 − 2^−(h+2)/2)/(h+2) at V = N
-        spec_scale = (h + 2.0) / (8.0 * (1.0 - 2.0 ** (-(h + 2.0) / 2.0)))
     if material.kind == "lambert":
+        lobe = None
         kd = np.asarray(material.albedo, float)
         ks = np.zeros(3)
     else:
+        lobe = SPECULAR_LOBES.get(material.kind)
+        spec_scale = lobe.normalization(h) if material.normalized else 1.0
         kd = material.k_d * np.asarray(material.c_d, float)
         ks = material.k_s * np.asarray(material.c_s, float) * spec_scale
     r_e = reflect(e, n)
@@ -216,21 +274,7 @@ def reference_shading(
             spec_b.append(np.zeros((m, 3)))
             continue
         u, v = _stratified(m, samples, rng)
-        if material.kind == "phong":
-            # ω ~ cos^h about R_E: (1/π) L (ω·R_E)^h [N·ω>0] / pdf = (2/(h+1)) L [N·ω>0]
-            d, _ = _lobe_dirs(r_e, u, v, h)
-            gate = (np.einsum("mki,mi->mk", d, n) > 0)[..., None]
-            spec_b.append((radiance(d) * gate).mean(axis=1) * (2.0 / (h + 1.0)))
-        else:
-            # H ~ cos^h about N, ω = reflect(E) about H: pdf_ω = pdf_H / (4 ω·H)
-            hv, pdf_h = _lobe_dirs(n, u, v, h)
-            d = 2.0 * np.einsum("mki,mi->mk", hv, e)[..., None] * hv - e[:, None, :]
-            oh = np.einsum("mki,mki->mk", d, hv)
-            ok = (np.einsum("mki,mi->mk", d, n) > 0) & (oh > 0)
-            nh = np.einsum("mki,mi->mk", hv, n)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                w = np.where(ok, nh**h * 4.0 * oh / (np.pi * pdf_h), 0.0)
-            spec_b.append((radiance(d) * w[..., None]).mean(axis=1))
+        spec_b.append(lobe.estimate(radiance, n, e, r_e, u, v, h))
     diff_b = np.stack(diff_b)
     spec_b = np.stack(spec_b)
     diffuse = diff_b.mean(0) * kd
@@ -248,12 +292,7 @@ def reference_shading(
 
             def w_spec(d: NDArray) -> NDArray:
                 up = (d @ n.T).T > 0
-                if material.kind == "phong":
-                    lobe = np.maximum(d @ r_e.T, 0.0).T ** h
-                else:
-                    hv = normalize(d[None, :, :] + e[:, None, :])
-                    lobe = np.maximum(np.einsum("mki,mi->mk", hv, n), 0.0) ** h
-                return np.where(up, lobe, 0.0) / np.pi
+                return np.where(up, lobe.weight(d, n, e, r_e, h), 0.0) / np.pi
 
             specular = specular + _sun_term(sun, w_spec) * ks
     value = diffuse + specular
