@@ -20,11 +20,13 @@ mitsuba    Mitsuba 3 ``envmap``: lat-long columns at texel centres, rows at ``j/
 blender    Blender/Cycles equirectangular: ``img_env(u) = img_B(u + 0.25)``
            (Blender's environment is envmap's rotated by ``R_y(+90°)``)
 lh         left-handed cube producers (cmft, CubeMapGen, DirectX) with ``z → −z``;
-           cmft lat-long: ``M·d_cmft(u, v) = d_env(u + 0.25, v)``, ``M = diag(1, 1, −1)``
+           cmft lat-long: ``M·d_cmft(u, v) = d_env(u + 0.5, v)``, ``M = diag(1, 1, −1)``
+           (a half turn: ``img_env(u) = img_cmft(u + 0.5)``)
 =========  =====================================================================
 
-Flips, face reorders and quarter-turn ``u`` shifts of a lat-long whose width is a
-multiple of 4 are exact permutations (no resampling).  Sample-border grids are
+Flips, face reorders and ``u`` shifts by a whole number of columns (a quarter turn of
+a lat-long whose width is a multiple of 4, a half turn of one whose width is even) are
+exact permutations (no resampling).  Sample-border grids are
 resampled: reading interpolates the file grid separably in image space (texel centres
 always lie inside the sample-border grid); writing looks the internal map up at the
 directions of the file's texels with :func:`envmap.sampling.sample`, so seams and poles
@@ -494,8 +496,8 @@ REGISTRY.add(
     Convention(
         "lh",
         "left-handed producers (cmft, CubeMapGen, DirectX) with z → −z: cube faces "
-        "flipped, ±Z swapped; cmft lat-long img_env(u) = img_cmft(u − 0.25)",
-        (("latlong", LatLongRule(u_shift=-0.25)), ("cubemap", CubeRule(LH_FACES))),
+        "flipped, ±Z swapped; cmft lat-long a half turn, img_env(u) = img_cmft(u + 0.5)",
+        (("latlong", LatLongRule(u_shift=0.5)), ("cubemap", CubeRule(LH_FACES))),
     ),
     "left_handed",
     "cmft",

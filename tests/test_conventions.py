@@ -104,11 +104,12 @@ def mitsuba_dirs(h: int, w: int) -> np.ndarray:
 
 
 def cmft_dirs(h: int, w: int) -> np.ndarray:
-    """cmft vecFromLatLong (φ = 2πu, θ = πv → (sinθ cosφ, cosθ, −sinθ sinφ)) at texel
-    centres, taken to envmap's frame with M = diag(1, 1, −1)."""
+    """cmft vecFromLatLong (src/cmft/cubemaputils.h: φ = 2πu, θ = πv →
+    (−sinθ sinφ, cosθ, −sinθ cosφ)) at texel centres, taken to envmap's frame with
+    M = diag(1, 1, −1) (see also tests/test_cmft_convention.py)."""
     uu, vv = np.meshgrid((np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h)
     ph, th = 2 * np.pi * uu, np.pi * vv
-    d = np.stack([np.sin(th) * np.cos(ph), np.cos(th), -np.sin(th) * np.sin(ph)], -1)
+    d = np.stack([-np.sin(th) * np.sin(ph), np.cos(th), -np.sin(th) * np.cos(ph)], -1)
     return d * np.array([1.0, 1.0, -1.0])
 
 
@@ -226,6 +227,8 @@ def test_round_trip(name, proj):
 def test_exactness_table():
     assert conventions.get("envmap").exact("mirror_ball", (8, 8))
     assert conventions.get("lh").exact("cubemap", CUBE_SHAPE)
+    assert conventions.get("lh").exact("latlong", (9, 18))  # half turn: 9 columns
+    assert not conventions.get("lh").exact("latlong", (9, 17))
     assert conventions.get("blender").exact("latlong", (8, 16))
     assert not conventions.get("blender").exact("latlong", (9, 18))  # 18/4 columns
     assert not conventions.get("openexr").exact("cubemap", CUBE_SHAPE)
@@ -233,9 +236,9 @@ def test_exactness_table():
 
 
 def test_non_integer_shift_uses_a_lookup():
-    """A lat-long width that is not a multiple of 4: the quarter-turn is a lookup (not
-    a roll) and still matches cmft's formula within a fraction of a texel."""
-    h, w = 9, 18
+    """An odd lat-long width: the half turn is a lookup (not a roll) and still matches
+    cmft's formula within a fraction of a texel."""
+    h, w = 9, 17
     out = conventions.get("lh").from_internal(direction_map("latlong", (h, w)))
     assert max_angle(out.pixels, cmft_dirs(h, w)) <= 0.35 * np.pi / h
     back = conventions.get("lh").to_internal(EnvMap(cmft_dirs(h, w), "latlong"))
