@@ -11,8 +11,8 @@ averages (:func:`probes_synth.render_probe`, ``--spp``² samples per texel):
 
 * ``smooth`` — the ``sky_sun`` scene's daylight sky without its sun;
 * ``sun`` — the ``sky_sun`` scene: the same sky and a 0.27° sun (smaller than a source
-  texel at 256 rows) at 1e5 × the zenith radiance, ≈ 45 % of the flux; the sun disk is
-  added exactly by the renderer (its flux in the source is exact);
+  texel at 256 rows) at 1e5 × the zenith radiance, ≈ 43 % of the luminance flux; the
+  disk is added exactly by the renderer (its flux in the source is exact);
 * with ``--probe PATH``, a real lat-long probe read from ``PATH`` (its own size).
 
 Each source is converted with ``envmap.convert`` to every registered projection, with
