@@ -322,10 +322,9 @@ def test_batch_dask_local_equals_single_convert(tmp_path, capsys):
     pytest.importorskip("distributed")
     src = tmp_path / "in"
     src.mkdir()
-    for k in range(3):
-        em = ps.render(ps.DEFAULT_PROBE, "latlong", 16, spp=2, rotation=None)
-        px = em.pixels * np.float32(1 + k)  # three different inputs
-        envmap.save(envmap.EnvMap(px, "latlong"), str(src / f"p{k}.exr"))
+    base = ps.render(ps.DEFAULT_PROBE, "latlong", 16, spp=2).pixels
+    for k in range(3):  # three different inputs
+        envmap.save(envmap.EnvMap(base * np.float32(1 + k), "latlong"), str(src / f"p{k}.exr"))
     opts = ["--to", "cubemap", "--size", 8, "--filter", "bilinear", "--layout", "hcross"]
     code, _, err = run(["batch", "convert", str(src / "*.exr"), "--out", tmp_path / "dask",
                         "--dask", "local", "--jobs", 2, *opts], capsys)  # fmt: skip
@@ -389,3 +388,13 @@ def test_bench_quick_irradiance(tmp_path):
     sun = [r for r in irr if r["scene"] == "synthetic sun 6000" and r["window"] == "none"
            and r["order"] == 2 and not r["sun_extracted"]]  # fmt: skip
     assert sun and all(r["neg"] < -0.01 for r in sun)
+    # documented (docs/benchmarks.md §3): sun extraction is what fixes the sunny scene
+    # (order 2: 0.083 → 0.0036 measured here; bound: at least 5× better) …
+    err = {(r["scene"], r["order"], r["window"], r["sun_extracted"]): r["error"] for r in irr}
+    key = ("synthetic sun 6000", 2, "none")
+    assert err[(*key, True)] < 0.2 * err[(*key, False)]
+    # … and windows trade ringing for blur: without sun extraction Hann is worse in
+    # RMSE than no window at every scene and order (measured 3.7–15× worse; bound 1.5×)
+    for (scene, order, window, sun_x), e in err.items():
+        if window == "hann" and not sun_x:
+            assert e > 1.5 * err[(scene, order, "none", False)], (scene, order)
