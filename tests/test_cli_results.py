@@ -136,8 +136,8 @@ def test_sh_json_matches_closed_form_coefficients(poly_latlong, capsys):
     exact = poly_sh_exact()
     assert got.shape == (9, 3)
     # texel-centre quadrature of texel averages on 64×128: measured max |error| 2.9e-3
-    # (on L20 and L22, whose (x² − y², 3z² − 1) shapes the pole rows resolve worst;
-    # ≤ 6e-4 elsewhere), 2e-4 of the largest coefficient 14.2.  Bound 6e-3 (2×), 30×
+    # (on L20 and L22; ≤ 6e-4 on the others), 2e-4 of the largest coefficient 14.2.
+    # Bound 6e-3 (2×), 30×
     # below the smallest non-zero coefficient (0.18), so a wrong sign, basis constant
     # or index fails.
     np.testing.assert_allclose(got, exact, rtol=0, atol=6e-3)
