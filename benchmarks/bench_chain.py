@@ -53,7 +53,7 @@ from common import machine_info, machine_summary, now_iso, write_json  # noqa: E
 import envmap  # noqa: E402
 import probes_synth as ps  # noqa: E402
 from envmap.metrics import luminance  # noqa: E402
-from envmap.prefilter import METHODS, build_mipchain  # noqa: E402
+from envmap.prefilter import PREFILTER_METHODS, build_mipchain  # noqa: E402
 from envmap.prefilter.brute import prefilter_brute_at  # noqa: E402
 from envmap.prefilter.mipchain import SOURCE_TEXELS_PER_HWHM, source_size_for  # noqa: E402
 
@@ -63,7 +63,7 @@ PROBES = Path(__file__).resolve().parents[2] / "shared" / "probes"
 
 
 def scenes(size: int, real: bool) -> dict[str, envmap.EnvMap]:
-    out = {"sky_sun_patches": ps.render(ps.DEFAULT_PROBE, "cubemap", size, spp=1)}
+    out = {"sky_sun_patches": ps.render(ps.DEFAULT_PROBE, "cubemap", size, samples_per_axis=1)}
     path = PROBES / "esplanade.exr"
     if real and path.exists():
         em = envmap.load(path, "latlong")
@@ -101,11 +101,11 @@ def run_chain(name: str, src: envmap.EnvMap, size: int, method: str, k: int) -> 
     head = ("m", "face", "n", "src", "method", "wall s", "cpu s", "brute est s", "speed-up",
             "e_rel", "texels")  # fmt: skip
     print("  " + " ".join(f"{h:>11s}" for h in head))
-    for m, (lv, n) in enumerate(zip(chain.levels, chain.exponents, strict=True)):
+    for m, (lv, n) in enumerate(zip(chain.levels, chain.lobe_exponents, strict=True)):
         s = source_size_for(n, size, SOURCE_TEXELS_PER_HWHM.get(method, 4.0))
         lsrc = src if s == size else src.to("cubemap", size=s, filter="area")
         t1, c1 = time.perf_counter(), time.process_time()
-        METHODS.get(method)(lsrc, n, lv.projection, lv.size)  # the level alone, timed
+        PREFILTER_METHODS.get(method)(lsrc, n, lv.projection, lv.size)  # the level alone, timed
         lw, lc = time.perf_counter() - t1, time.process_time() - c1
         err, tb, used = level_error(src, lv, n, k, rng)
         est = tb * (6 * lv.size**2) / used
@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
 
         sky = SkySunPatches(sun_rgb=(0.0, 0.0, 0.0), sun_radius_deg=0.0, patches=())
         for name, fn in (("sky_sun_patches", ps.DEFAULT_PROBE), ("sky_only", sky)):
-            blinn += blinn_errors(name, ps.render(fn, "cubemap", 64, spp=4))
+            blinn += blinn_errors(name, ps.render(fn, "cubemap", 64, samples_per_axis=4))
     out = write_json(Path(a.out) / "bench_chain.json", {
         "date": now_iso(), "machine": info,
         "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),

@@ -27,10 +27,10 @@ Jobs (RGB float32): lat-long 2048×1024 → cube 6×512², cube 6×512² → lat
 * accuracy — ``e_rel`` (CONVENTIONS §6 solid-angle weighted relative RMSE of
   luminance) and the largest per-channel flux error of the result against the
   analytic probe rendered directly into the target grid as texel averages
-  (``--ref-spp``² samples per texel; the source is rendered the same way at
-  ``--src-spp``).  Each reference is rendered once and reused.  Note that the sun is a
+  (``--ref-samples-per-axis``² samples per texel; the source is rendered the same way at
+  ``--src-samples-per-axis``).  Each reference is rendered once and reused.  Note that the sun is a
   hard-edged 3° disk of radiance 60: texel averages with few samples per texel are
-  themselves a few per cent off in ``e_rel`` (spp 2 vs spp 6 ≈ 2.5–3 % at full size),
+  themselves a few per cent off in ``e_rel`` (2² vs 6² samples per texel ≈ 2.5–3 % at full size),
   so ``e_rel`` here contains the references' own sampling error.
 
 Very slow first calls (``area``) stop after ``--first-budget`` seconds of timed runs
@@ -151,18 +151,20 @@ def clear_caches() -> None:
 # measurements
 # ------------------------------------------------------------------------------------
 class References:
-    """Analytic probe renders, each (projection, size, spp) rendered once."""
+    """Analytic probe renders, each (projection, size, samples per axis) rendered once."""
 
     def __init__(self) -> None:
         self._d: dict[tuple[str, int, int], envmap.EnvMap] = {}
         self.seconds: dict[str, float] = {}
 
-    def get(self, proj: str, size: int, spp: int) -> envmap.EnvMap:
-        key = (proj, size, spp)
+    def get(self, proj: str, size: int, samples_per_axis: int) -> envmap.EnvMap:
+        key = (proj, size, samples_per_axis)
         if key not in self._d:
             t0 = time.perf_counter()
-            self._d[key] = probes_synth.render(probes_synth.DEFAULT_PROBE, proj, size, spp=spp)
-            self.seconds[f"{proj}/{size}/spp{spp}"] = time.perf_counter() - t0
+            self._d[key] = probes_synth.render(
+                probes_synth.DEFAULT_PROBE, proj, size, samples_per_axis=samples_per_axis
+            )
+            self.seconds[f"{proj}/{size}/k{samples_per_axis}"] = time.perf_counter() - t0
         return self._d[key]
 
     def prefetch(self, keys: list[tuple[str, int, int]]) -> float:
@@ -176,8 +178,8 @@ class References:
 
 
 def measure(job: Job, filt_name: str, refs: References, args: argparse.Namespace) -> dict:
-    src = refs.get(job.src, job.src_size, args.src_spp)
-    ref = refs.get(job.dst, job.dst_size, args.ref_spp)
+    src = refs.get(job.src, job.src_size, args.src_samples_per_axis)
+    ref = refs.get(job.dst, job.dst_size, args.ref_samples_per_axis)
     filt = filters_mod.get(filt_name)
     dst_proj = envmap.projections.get(job.dst)
     dst_shape = dst_proj.shape(job.dst_size)
@@ -274,7 +276,7 @@ def py360_baseline(job: Job, refs: References, args: argparse.Namespace) -> dict
             "note": "py360convert not importable — external baseline skipped "
             "(try: uv run --with py360convert python benchmarks/bench_convert.py)",
         }
-    src = refs.get(job.src, job.src_size, args.src_spp)
+    src = refs.get(job.src, job.src_size, args.src_samples_per_axis)
     img = np.ascontiguousarray(src.pixels)
     caches = lru_caches("py360convert")
     res: dict[str, Any] = {
@@ -374,13 +376,13 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated filters (default: all)",
     )
     ap.add_argument(
-        "--src-spp",
+        "--src-samples-per-axis",
         type=int,
         default=2,
         help="samples per texel axis of the rendered sources (default 2)",
     )
     ap.add_argument(
-        "--ref-spp",
+        "--ref-samples-per-axis",
         type=int,
         default=3,
         help="samples per texel axis of the ground-truth targets (default 3)",
@@ -418,13 +420,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"e_rel / flux err vs the analytic probe rendered into the target "
-        f"(spp {args.ref_spp}; sources rendered at spp {args.src_spp})."
+        f"({args.ref_samples_per_axis}² samples per texel; sources rendered at "
+        f"{args.src_samples_per_axis}²)."
     )
 
     refs = References()
     all_jobs = jobs(4 if args.quick else 1)
-    keys = [(j.src, j.src_size, args.src_spp) for j in all_jobs]
-    keys += [(j.dst, j.dst_size, args.ref_spp) for j in all_jobs]
+    keys = [(j.src, j.src_size, args.src_samples_per_axis) for j in all_jobs]
+    keys += [(j.dst, j.dst_size, args.ref_samples_per_axis) for j in all_jobs]
     t_refs = refs.prefetch(keys)
     print(f"(ground-truth renders: {t_refs:.1f} s)\n")
     rows = []

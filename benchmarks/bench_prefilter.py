@@ -7,7 +7,7 @@ Run::
     uv run python benchmarks/bench_prefilter.py --size 128 --levels 7 --repeats 7
 
 For every level of a §3.5 Phong chain and every method of
-``envmap.prefilter.METHODS`` (brute, spatial, sh, fis, auto, …): the median time of the
+``envmap.prefilter.PREFILTER_METHODS`` (brute, spatial, sh, fis, auto, …): the median time of the
 level (each filtered from the source ``build_mipchain`` uses) and the relative RMSE of
 luminance against ``prefilter_brute`` of the full input; the planner's choice is marked
 (``**chosen**`` in the table, a ring on the chart).  Source: the analytic probe

@@ -55,7 +55,8 @@ TARGETS_S = {"sphere_ibl": 0.5, "mesh_torus": 5.0}
 
 def scene_for(obj, env, size: int) -> ShadingScene:
     cam = Camera((0.0, 0.8, -4.0), (0.0, 0.0, 0.0), width=size, height=size, fov_deg=35)
-    mats = {"m": Material("phong", (0.8, 0.3, 0.2), k_D=0.6, k_S=0.4, h=100, normalized=True),
+    mats = {"m": Material("phong", (0.8, 0.3, 0.2), k_D=0.6, k_S=0.4, exponent=100,
+                          normalized=True),
             "floor": Material("phong", (0.5, 0.5, 0.5), k_D=0.8, k_S=0.0)}  # fmt: skip
     lights = (PointLight((2.0, 3.0, -2.0), (8, 8, 8)), PointLight((-2.0, 2.0, -1.0), (4, 4, 6)))
     return ShadingScene(cam, (obj, Plane((0, -1, 0), (0, 1, 0), 1.0, "floor")), mats,
@@ -74,7 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     print(machine_summary(info))
     sky = ps.get_scene("sky_sun")
     t0 = time.perf_counter()
-    env = prepare_environment(ps.render_probe(sky, "cubemap", 64, spp=2), chain_size=64)
+    env = prepare_environment(
+        ps.render_probe(sky, "cubemap", 64, samples_per_axis=2), chain_size=64
+    )
     prep = time.perf_counter() - t0
     import trimesh
 
@@ -87,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(0)
     nrm = rng.normal(size=(2000 if not a.quick else 500, 3))
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    mat = ps.Material("phong", c_d=(0.8, 0.3, 0.2), k_d=0.6, k_s=0.4, h=100, normalized=True)
+    mat = ps.Material("phong", c_d=(0.8, 0.3, 0.2), k_d=0.6, k_s=0.4, exponent=100, normalized=True)
     base = median_time(lambda: ps.reference_shading(sky, nrm, -nrm, mat, samples=256,
                                                     batches=2), repeats=1, warmup=0)  # fmt: skip
     ref_px = base.median / len(nrm)

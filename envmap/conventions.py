@@ -57,48 +57,48 @@ LOOKUP_FILTER = "bilinear"
 # -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class PixelGrid(ABC):
-    """Positions of the ``n`` texels of one image axis in texture coordinates."""
+    """Positions of the ``count`` texels of one image axis in texture coordinates."""
 
     name: str
     description: str
 
     @abstractmethod
-    def positions(self, n: int) -> NDArray[np.float64]:
-        """Coordinates ``(n,)`` in ``[0, 1]`` of texels ``0 … n−1``."""
+    def positions(self, count: int) -> NDArray[np.float64]:
+        """Coordinates ``(count,)`` in ``[0, 1]`` of texels ``0 … count−1``."""
 
     @abstractmethod
-    def index_of(self, c: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    def index_of(self, c: NDArray[np.float64], count: int) -> NDArray[np.float64]:
         """Continuous texel index of coordinates ``c`` (inverse of :meth:`positions`)."""
 
     @abstractmethod
-    def period(self, n: int) -> int:
+    def period(self, count: int) -> int:
         """Number of distinct texels around a periodic axis (lat-long ``u``)."""
 
 
 @dataclass(frozen=True)
 class TexelCentres(PixelGrid):
-    def positions(self, n: int) -> NDArray[np.float64]:
-        return (np.arange(n, dtype=np.float64) + 0.5) / n
+    def positions(self, count: int) -> NDArray[np.float64]:
+        return (np.arange(count, dtype=np.float64) + 0.5) / count
 
-    def index_of(self, c: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-        return np.asarray(c, dtype=np.float64) * n - 0.5
+    def index_of(self, c: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+        return np.asarray(c, dtype=np.float64) * count - 0.5
 
-    def period(self, n: int) -> int:
-        return n
+    def period(self, count: int) -> int:
+        return count
 
 
 @dataclass(frozen=True)
 class SampleBorder(PixelGrid):
-    def positions(self, n: int) -> NDArray[np.float64]:
-        if n == 1:
+    def positions(self, count: int) -> NDArray[np.float64]:
+        if count == 1:
             return np.array([0.5])
-        return np.arange(n, dtype=np.float64) / (n - 1)
+        return np.arange(count, dtype=np.float64) / (count - 1)
 
-    def index_of(self, c: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-        return np.asarray(c, dtype=np.float64) * max(n - 1, 0)
+    def index_of(self, c: NDArray[np.float64], count: int) -> NDArray[np.float64]:
+        return np.asarray(c, dtype=np.float64) * max(count - 1, 0)
 
-    def period(self, n: int) -> int:
-        return max(n - 1, 1)  # first and last texel are the same longitude
+    def period(self, count: int) -> int:
+        return max(count - 1, 1)  # first and last texel are the same longitude
 
 
 GRIDS: Registry[PixelGrid] = Registry("pixel grid")
@@ -439,8 +439,8 @@ LH_FACES: FaceTable = (
     (4, True, False),
 )
 
-REGISTRY: Registry[Convention] = Registry("convention")
-REGISTRY.add(
+CONVENTIONS: Registry[Convention] = Registry("convention")
+CONVENTIONS.add(
     "envmap",
     Convention(
         "envmap", "envmap's own convention (texel centres, CONVENTIONS §1–2)", (("*", Identity()),)
@@ -448,7 +448,7 @@ REGISTRY.add(
     "default",
     "internal",
 )
-REGISTRY.add(
+CONVENTIONS.add(
     "openexr",
     Convention(
         "openexr",
@@ -461,7 +461,7 @@ REGISTRY.add(
     ),
     "exr",
 )
-REGISTRY.add(
+CONVENTIONS.add(
     "oiio",
     Convention(
         "oiio",
@@ -471,7 +471,7 @@ REGISTRY.add(
     ),
     "openimageio",
 )
-REGISTRY.add(
+CONVENTIONS.add(
     "mitsuba",
     Convention(
         "mitsuba",
@@ -480,7 +480,7 @@ REGISTRY.add(
     ),
     "mitsuba3",
 )
-REGISTRY.add(
+CONVENTIONS.add(
     "blender",
     Convention(
         "blender",
@@ -489,7 +489,7 @@ REGISTRY.add(
     ),
     "cycles",
 )
-REGISTRY.add(
+CONVENTIONS.add(
     "lh",
     Convention(
         "lh",
@@ -508,12 +508,12 @@ def get(name: str | Convention) -> Convention:
     """The convention registered as ``name`` (a :class:`Convention` passes through)."""
     if isinstance(name, Convention):
         return name
-    return REGISTRY.get(name)
+    return CONVENTIONS.get(name)
 
 
 def names() -> list[str]:
     """Canonical convention names, in registry order."""
-    return REGISTRY.names()
+    return CONVENTIONS.names()
 
 
 def detect(attrs: Mapping[str, Any]) -> str:
@@ -536,7 +536,7 @@ def detect(attrs: Mapping[str, Any]) -> str:
 
 __all__ = [
     "GRIDS",
-    "REGISTRY",
+    "CONVENTIONS",
     "Convention",
     "CubeRule",
     "Identity",

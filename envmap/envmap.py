@@ -167,11 +167,12 @@ class EnvMap:
     def add_provenance(self, step: str) -> EnvMap:
         return self.with_meta(provenance=tuple(self._meta.get("provenance", ())) + (step,))
 
-    def to(self, projection: str | Projection, **kwargs: Any) -> EnvMap:
-        """Shorthand for :func:`envmap.convert` ``(self, projection, **kwargs)``."""
+    def to(self, to: str | Projection, **kwargs: Any) -> EnvMap:
+        """Shorthand for :func:`envmap.convert` ``(self, to, **kwargs)`` (``to``: the
+        target projection)."""
         from .sampling import convert
 
-        return convert(self, projection, **kwargs)
+        return convert(self, to, **kwargs)
 
     def flux(self) -> NDArray[np.float64]:
         """``Σ Ω_i L_i`` per channel over valid texels (≈ ∫ L dω), float64."""

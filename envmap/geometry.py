@@ -48,10 +48,11 @@ def angle_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.floating]:
     return np.arctan2(np.sqrt(np.sum(c * c, axis=-1)), np.sum(a * b, axis=-1))
 
 
-def reflect(d: ArrayLike, n: ArrayLike) -> NDArray[np.floating]:
-    """Mirror ``d`` about the normal ``n``: ``2 (d·n) n − d`` (both pointing away)."""
-    d = np.asarray(d)
-    n = np.asarray(n)
+def reflect(dirs: ArrayLike, normals: ArrayLike) -> NDArray[np.floating]:
+    """Mirror ``d = dirs (..., 3)`` about the normals ``n = normals (..., 3)``:
+    ``2 (d·n) n − d`` (both pointing away)."""
+    d = np.asarray(dirs)
+    n = np.asarray(normals)
     return 2.0 * np.sum(d * n, axis=-1, keepdims=True) * n - d
 
 

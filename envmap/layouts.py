@@ -55,9 +55,9 @@ class CubeLayout:
     cells: tuple[Cell, ...]
     separate: bool = False
 
-    def image_shape(self, n: int) -> tuple[int, int]:
-        """``(H, W)`` of the single image for face size ``n``."""
-        return self.rows * n, self.cols * n
+    def image_shape(self, size: int) -> tuple[int, int]:
+        """``(H, W)`` of the single image for face size ``size``."""
+        return self.rows * size, self.cols * size
 
     def face_size(self, shape: tuple[int, ...]) -> int | None:
         """Face size ``N`` of an image of shape ``(H, W, ...)``, or ``None`` if it
@@ -76,8 +76,8 @@ def _strip(horizontal: bool) -> tuple[Cell, ...]:
 
 
 # face indices: 0 +X, 1 −X, 2 +Y, 3 −Y, 4 +Z, 5 −Z
-REGISTRY: Registry[CubeLayout] = Registry("cube layout")
-REGISTRY.add(
+LAYOUTS: Registry[CubeLayout] = Registry("cube layout")
+LAYOUTS.add(
     "hcross",
     CubeLayout(
         "hcross",
@@ -89,7 +89,7 @@ REGISTRY.add(
     "horizontal_cross",
     "cross",
 )
-REGISTRY.add(
+LAYOUTS.add(
     "vcross",
     CubeLayout(
         "vcross",
@@ -107,19 +107,19 @@ REGISTRY.add(
     ),
     "vertical_cross",
 )
-REGISTRY.add(
+LAYOUTS.add(
     "hstrip",
     CubeLayout("hstrip", "horizontal strip 6N×N: +X −X +Y −Y +Z −Z", 6, 1, _strip(True)),
     "strip",
     "horizontal_strip",
 )
-REGISTRY.add(
+LAYOUTS.add(
     "vstrip",
     CubeLayout("vstrip", "vertical strip N×6N: +X −X +Y −Y +Z −Z", 1, 6, _strip(False)),
     "vertical_strip",
     "column",
 )
-REGISTRY.add(
+LAYOUTS.add(
     "faces",
     CubeLayout(
         "faces",
@@ -140,12 +140,12 @@ def get(layout: str | CubeLayout) -> CubeLayout:
     """The layout registered as ``layout`` (a :class:`CubeLayout` passes through)."""
     if isinstance(layout, CubeLayout):
         return layout
-    return REGISTRY.get(layout)
+    return LAYOUTS.get(layout)
 
 
 def names() -> list[str]:
     """Canonical layout names in registry order."""
-    return REGISTRY.names()
+    return LAYOUTS.names()
 
 
 def _rot(face: NDArray, rot180: bool) -> NDArray:
@@ -234,7 +234,7 @@ def detect_layout(shape: tuple[int, ...]) -> str | None:
     4:3 → ``hcross``, 3:4 → ``vcross``, 6:1 → ``hstrip``, 1:6 → ``vstrip``; ``None`` for
     any other shape (the ``faces`` layout is never detected from one image).
     """
-    for name, lay in REGISTRY.items():
+    for name, lay in LAYOUTS.items():
         if lay.face_size(tuple(shape)) is not None:
             return name
     return None
@@ -242,7 +242,7 @@ def detect_layout(shape: tuple[int, ...]) -> str | None:
 
 __all__ = [
     "FACE_FILE_NAMES",
-    "REGISTRY",
+    "LAYOUTS",
     "Cell",
     "CubeLayout",
     "detect_layout",

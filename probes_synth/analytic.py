@@ -84,9 +84,10 @@ class SkySunPatches:
         return integrate_sphere(self)
 
 
-def integrate_sphere(fn: Radiance, n: int = 2048) -> NDArray[np.float64]:
-    """∫ fn dω over the sphere with a ``n × 2n`` midpoint rule in (cos θ, φ)
+def integrate_sphere(fn: Radiance, size: int = 2048) -> NDArray[np.float64]:
+    """∫ fn dω over the sphere with a ``n × 2n`` midpoint rule in (cos θ, φ), ``n = size``
     (equal-area cells; error O(1/n) at hard edges)."""
+    n = int(size)
     mu = 1.0 - (np.arange(n) + 0.5) * (2.0 / n)
     phi = (np.arange(2 * n) + 0.5) * (np.pi / n)
     acc = 0.0
@@ -100,34 +101,37 @@ def integrate_sphere(fn: Radiance, n: int = 2048) -> NDArray[np.float64]:
 
 def render(
     fn: Radiance,
-    projection: str | Projection,
+    to: str | Projection,
     size: int,
-    spp: int = 8,
+    samples_per_axis: int = 8,
     rotation: ArrayLike | None = None,
     chunk: int = 1 << 18,
 ) -> EnvMap:
-    """Render ``fn`` into ``projection`` at ``size`` as texel averages.
+    """Render ``fn`` into projection ``to`` at ``size`` as texel averages.
 
     Parameters
     ----------
     fn : callable
         Radiance of unit directions ``(..., 3)`` → ``(..., C)``.
-    projection : str or Projection
+    to : str or Projection
+        Target projection.
     size : int
         Target height in texels (as :func:`envmap.convert`).
-    spp : int
-        Samples per texel axis (``spp²`` stratified samples, regular grid), each
+    samples_per_axis : int
+        ``K``: samples per texel axis, ``K²`` stratified samples per texel in total
+        (regular grid), each
         weighted by the solid-angle density ``dω/(du dv)`` at its position, so the
         texel gets its solid-angle average; samples outside the valid domain get
         weight 0 (a disk rim texel averages its part inside the disk).
     rotation : (3, 3) array, optional
         Content rotation: the map holds ``fn(Q⁻¹ d)``.
     """
-    proj = projections.get(projection)
+    proj = projections.get(to)
     shape = proj.check_shape(proj.shape(size))
     uv0 = proj.texel_uv(shape).reshape(-1, 2)
     gh, gw = proj.uv_grid_shape(shape)
-    offs = (np.arange(spp) + 0.5) / spp - 0.5
+    k = samples_per_axis
+    offs = (np.arange(k) + 0.5) / k - 0.5
     q = None if rotation is None else np.asarray(rotation, dtype=np.float64)
     acc = None
     wsum = np.zeros(uv0.shape[0])

@@ -68,25 +68,26 @@ def envmap_vs_raytrace(
     probe_projection: str = "cubemap",
     probe_size: int = 64,
     image_size: int = 64,
-    pixel_spp: int = 3,
-    spp: int = 2,
+    pixel_samples_per_axis: int = 3,
+    samples_per_axis: int = 2,
     seed: int = 0,
 ) -> list[Comparison]:
     """Mirror sphere at ``probe + offset · axis`` for each offset; see the module doc.
 
     Returns one :class:`Comparison` per offset.  The probe is rendered once (at
-    ``probe``, ``probe_projection``/``probe_size``, ``spp²`` samples per texel); both
-    images average ``pixel_spp²`` sub-pixel rays, so hard edges are filtered alike and
-    the difference measures the distant-environment assumption, not aliasing.
+    ``probe``, ``probe_projection``/``probe_size``, ``samples_per_axis²`` samples per texel);
+    both images average ``pixel_samples_per_axis²`` sub-pixel rays, so hard edges are
+    filtered alike and the difference measures the distant-environment assumption, not aliasing.
     """
     p0 = np.asarray(probe, dtype=np.float64)
     ax = np.asarray(axis, dtype=np.float64)
     ax /= np.linalg.norm(ax)
-    env = render_probe(scene, probe_projection, probe_size, position=p0, spp=spp, seed=seed)
+    env = render_probe(scene, probe_projection, probe_size, position=p0,
+                      samples_per_axis=samples_per_axis, seed=seed)  # fmt: skip
     out = []
     for off in offsets:
         c = p0 + off * ax
-        o4, d4 = _camera_rays(c, radius, image_size, pixel_spp)
+        o4, d4 = _camera_rays(c, radius, image_size, pixel_samples_per_axis)
         o, d = o4.reshape(-1, 3), d4.reshape(-1, 3)
         # ray–sphere (closed form), nearest root in front of the camera
         oc = o - c
@@ -108,7 +109,7 @@ def envmap_vs_raytrace(
             # compare where the sphere faces the camera (normal within 60° of the view);
             # near the silhouette a pixel spans a huge solid angle of reflections
             facing[hit] = -np.sum(d[hit] * n, axis=-1) > 0.5
-        shape = (image_size, image_size, pixel_spp * pixel_spp)
+        shape = (image_size, image_size, pixel_samples_per_axis**2)
         traced = traced.reshape(shape + (3,)).mean(axis=2)
         mapped = mapped.reshape(shape + (3,)).mean(axis=2)
         whole = facing.reshape(shape).all(axis=2)  # pixels entirely on the facing part

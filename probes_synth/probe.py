@@ -1,18 +1,19 @@
 """Probes rendered from a point of a scene directly into any envmap projection.
 
 Every texel holds the **texel average** of the radiance arriving at ``position``:
-``spp × spp`` jittered-stratified samples over the texel's footprint in (u, v) (one
-uniform sample per stratum, from a seeded generator: same seed, same image), each traced
-through the scene (:func:`probes_synth.tracer.trace`) and weighted by the projection's
-solid-angle density, so the value is ``(1/Ω) ∫_texel L dω`` up to the sampling error.
+``K × K`` (``samples_per_axis = K``) jittered-stratified samples over the texel's
+footprint in (u, v) (one uniform sample per stratum, from a seeded generator: same
+seed, same image), each traced through the scene (:func:`probes_synth.tracer.trace`)
+and weighted by the projection's solid-angle density, so the value is
+``(1/Ω) ∫_texel L dω`` up to the sampling error.
 
 Small bright emitters are not left to chance.  The **sun disk** seen directly is not
 sampled at all: the cap is covered by 65,536 equal-area points, each unoccluded point
 carries ``L_sun Ω_sun / n`` into the texel it falls in, so the sun's flux in the map is
 exact (the split between the texels it straddles is good to ~1e-5).  **Spherical and
 other emitters** take the "enough samples" route: texels whose samples disagree strongly
-or that sit next to a strong step (silhouettes) are re-rendered with ``(refine · spp)²``
-samples; with the defaults (spp 4, refine 4: 256 samples) a spherical emitter's flux is
+or that sit next to a strong step (silhouettes) are re-rendered with ``(refine · K)²``
+samples; with the defaults (K = 4, refine 4: 256 samples) a spherical emitter's flux is
 right to ≤ 1e-3 (measured ≤ 6e-4 in ``tests/test_render_probe.py``).
 """
 
@@ -120,10 +121,10 @@ def _splat_sun(scene: Scene, proj: Projection, shape, origin: NDArray, n_cap: in
 
 def render_probe(
     scene: Scene,
-    projection: str | Projection,
+    to: str | Projection,
     size: int,
     position: ArrayLike = (0.0, 0.0, 0.0),
-    spp: int = 4,
+    samples_per_axis: int = 4,
     *,
     refine: int = 4,
     seed: int = 0,
@@ -131,22 +132,23 @@ def render_probe(
     refine_fraction: float = 0.1,
     sun_points: int = 1 << 16,
 ) -> EnvMap:
-    """Render the radiance arriving at ``position`` into ``projection`` at ``size``.
+    """Render the radiance arriving at ``position`` into projection ``to`` at ``size``.
 
     Parameters
     ----------
     scene : Scene
-    projection : str or Projection
+    to : str or Projection
+        Target projection.
     size : int
         Height in texels, as :func:`envmap.convert`.
     position : (3,) array_like
         Probe point in world units (the scene's frame: +Y up, F = +Z).
-    spp : int
-        Samples per texel axis (``spp²`` per texel).
+    samples_per_axis : int
+        ``K``: jittered-stratified samples per texel axis, ``K²`` per texel in total.
     refine : int
         Texels overlapping the sun disk, and the ``refine_fraction`` of texels whose
         samples disagree most (relative luminance range > 0.5), are redone with
-        ``(refine · spp)²`` samples.
+        ``(refine · K)²`` samples.
     seed : int
         Seed of the area-light sampling inside the tracer: same seed, same image.
     area_samples : int
@@ -161,13 +163,14 @@ def render_probe(
         Texel averages, float32; invalid texels 0; ``meta`` records the scene
         position and sampling in ``provenance``.
     """
-    proj = projections.get(projection)
+    proj = projections.get(to)
+    k = int(samples_per_axis)  # K per axis, K² per texel
     shape = proj.check_shape(proj.shape(int(size)))
     gh, gw = proj.uv_grid_shape(shape)
     uv0 = proj.texel_uv(shape).reshape(-1, 2)
     valid = proj.valid_mask(shape).ravel()
     origin = np.asarray(position, dtype=np.float64).reshape(3)
-    px, lo, hi = _average(scene, proj, uv0, gh, gw, int(spp), origin, seed, area_samples)
+    px, lo, hi = _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples)
 
     if refine > 1:
         dirs = proj.texel_dirs(shape)[0].reshape(-1, 3)
@@ -195,13 +198,13 @@ def render_probe(
         redo &= valid
         if np.any(redo):
             px[redo] = _average(
-                scene, proj, uv0[redo], gh, gw, int(spp * refine), origin, seed + 1, area_samples
+                scene, proj, uv0[redo], gh, gw, k * int(refine), origin, seed + 1, area_samples
             )[0]
     if scene.sun is not None:
         px = px + _splat_sun(scene, proj, shape, origin, sun_points)
     px = np.where(valid[:, None], px, 0.0)
     step = (
-        f"render_probe at {tuple(float(x) for x in origin)} spp={spp}x{spp} "
+        f"render_probe at {tuple(float(x) for x in origin)} samples={k}x{k} "
         f"refine={refine} seed={seed}"
     )
     return EnvMap(px.reshape(shape + (3,)), proj, {"provenance": (step,)})

@@ -51,7 +51,8 @@ class Material:
     """Course material (CONVENTIONS §5.1) or Lambert.
 
     ``kind`` is ``lambert`` (uses ``albedo``), ``phong`` or ``blinn_phong`` (use
-    ``c_d, c_s, k_d, k_s, h``; ``k_a`` is not part of the reflectance integral).
+    ``c_d, c_s, k_d, k_s`` and the material exponent ``exponent`` = h; ``k_a`` is not
+    part of the reflectance integral).
     """
 
     kind: str = "lambert"
@@ -60,7 +61,7 @@ class Material:
     c_s: tuple[float, float, float] = (1.0, 1.0, 1.0)
     k_d: float = 1.0
     k_s: float = 1.0
-    h: float = 50.0
+    exponent: float = 50.0
     normalized: bool = True
 
 
@@ -180,7 +181,7 @@ class _SpecularLobe:
 
 
 #: material kind → specular lobe (``lambert`` has none)
-SPECULAR_LOBES: Registry[_SpecularLobe] = Registry("material kind")
+SPECULAR_LOBES: Registry[_SpecularLobe] = Registry("specular lobe")
 SPECULAR_LOBES.add(
     "phong", _SpecularLobe(lambda h: (h + 1.0) / 2.0, _phong_estimate, _phong_weight)
 )
@@ -252,7 +253,7 @@ def reference_shading(
     e = e.reshape(-1, 3)
     m = n.shape[0]
     rng = np.random.default_rng(seed)
-    h = float(material.h)
+    h = float(material.exponent)
     if material.kind == "lambert":
         lobe = None
         kd = np.asarray(material.albedo, float)

@@ -16,9 +16,9 @@ SMOOTH = SkySunPatches(sun_rgb=(0.0, 0.0, 0.0), sun_radius_deg=0.0, patches=())
 
 
 @functools.lru_cache(maxsize=64)
-def rendered(which: str, projection: str, size: int, spp: int = 8):
+def rendered(which: str, projection: str, size: int, samples_per_axis: int = 8):
     fn = {"probe": ps.DEFAULT_PROBE, "smooth": SMOOTH}[which]
-    return ps.render(fn, projection, size, spp=spp)
+    return ps.render(fn, projection, size, samples_per_axis=samples_per_axis)
 
 
 @pytest.fixture(scope="session")

@@ -45,12 +45,12 @@ SUN = np.array(ps.DEFAULT_PROBE.sun_dir) / np.linalg.norm(ps.DEFAULT_PROBE.sun_d
 
 @functools.lru_cache(maxsize=1)
 def truth_hi():
-    return ps.render(ps.DEFAULT_PROBE, "latlong", 256, spp=2)
+    return ps.render(ps.DEFAULT_PROBE, "latlong", 256, samples_per_axis=2)
 
 
 @functools.lru_cache(maxsize=1)
 def truth():
-    return ps.render(ps.DEFAULT_PROBE, "latlong", SIZE, spp=4)
+    return ps.render(ps.DEFAULT_PROBE, "latlong", SIZE, samples_per_axis=4)
 
 
 def disk_r(n):

@@ -249,7 +249,8 @@ def test_info_reports_the_stored_sample_type(tmp_path, capsys):
 def test_synth_writes_a_probe_with_metadata(tmp_path, capsys):
     out = tmp_path / "furnace.exr"
     code, stdout, err = run(
-        ["synth", "furnace", out, "--to", "octahedral", "--size", 16, "--spp", 1], capsys
+        ["synth", "furnace", out, "--to", "octahedral", "--size", 16, "--samples-per-axis", 1],
+        capsys,
     )
     assert code == 0, err
     em = envmap.load(str(out))

@@ -188,7 +188,7 @@ def test_rotation_matches_rotated_render(render_cached):
     q = yaw_pitch_roll(30.0, 20.0, 10.0)
     src = render_cached("smooth", "latlong", 128, 8)
     out = envmap.convert(src, "cubemap", size=32, rotation=q)
-    ref = ps.render(SMOOTH, "cubemap", 32, spp=16, rotation=q)
+    ref = ps.render(SMOOTH, "cubemap", 32, samples_per_axis=16, rotation=q)
     e = metrics.rel_rmse_luminance(out, ref)
     unrotated = metrics.rel_rmse_luminance(envmap.convert(src, "cubemap", size=32), ref)
     print(f"\nrotated: {e:.5f} (unrotated vs rotated ref: {unrotated:.3f})")

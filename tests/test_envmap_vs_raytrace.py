@@ -11,7 +11,7 @@ import numpy as np
 from probes_synth import get_scene
 from probes_synth.compare import envmap_vs_raytrace
 
-KW = {"probe_size": 32, "image_size": 32, "pixel_spp": 2}
+KW = {"probe_size": 32, "image_size": 32, "pixel_samples_per_axis": 2}
 
 
 def test_error_grows_with_the_offset_and_the_sphere_size():

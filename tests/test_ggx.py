@@ -32,7 +32,7 @@ from envmap.prefilter.mipchain import build_mipchain, load_mipchain, save_mipcha
 
 @pytest.fixture(scope="module")
 def probe():
-    return ps.render(ps.DEFAULT_PROBE, "cubemap", 32, spp=4)
+    return ps.render(ps.DEFAULT_PROBE, "cubemap", 32, samples_per_axis=4)
 
 
 @pytest.mark.parametrize("alpha", [0.02, 0.1, 0.3, 0.7, 1.0])
@@ -85,16 +85,17 @@ def test_constant_environment_stays_constant(probe, alpha):
     one differs from 2 by the kernel's own quadrature error, which the provenance reports
     (max |ΣΩK/I − 1|) — checked to be that number."""
     one = probe.with_pixels(np.full(probe.pixels.shape, 2.0, np.float32))
+    r = math.sqrt(alpha)  # the filters take perceptual roughness, α = r²
     for fn in (
-        lambda e, **k: prefilter_ggx_brute(e, alpha, "cubemap", 8, **k),
-        lambda e, **k: prefilter_ggx_cube(e, alpha, 8, **k),
+        lambda e, **k: prefilter_ggx_brute(e, r, "cubemap", 8, **k),
+        lambda e, **k: prefilter_ggx_cube(e, r, 8, **k),
     ):
         p = fn(one, normalization="discrete")
         assert np.abs(p.pixels - 2.0).max() <= 2e-6
         p = fn(one, normalization="analytic")
         dev = float(p.meta["provenance"][-1].split("ΣΩK/I−1| = ")[1].split(",")[0].rstrip(")"))
         assert np.abs(p.pixels / 2.0 - 1.0).max() == pytest.approx(dev, rel=1e-2, abs=1e-6)
-    f = prefilter_ggx_fis(one, alpha, "cubemap", 8)  # a weighted mean of exact 2s
+    f = prefilter_ggx_fis(one, r, "cubemap", 8)  # a weighted mean of exact 2s
     assert np.abs(f.pixels - 2.0).max() <= 2e-6
 
 
@@ -104,15 +105,16 @@ def test_cube_and_fis_against_brute(probe, alpha):
     the lobe mass: within 1e-4 of brute (measured ≤ 6e-6).  Karis-style FIS with 256
     samples is biased by its box-filtered mip reads: measured 2.2 %, 3.1 %, 4.7 %
     (α = 0.1, 0.3, 0.6); bound 6 %."""
-    ref = prefilter_ggx_brute(probe, alpha, "cubemap", 16)
-    cube = prefilter_ggx_cube(probe, alpha, 16)
+    r = math.sqrt(alpha)  # the filters take perceptual roughness, α = r²
+    ref = prefilter_ggx_brute(probe, r, "cubemap", 16)
+    cube = prefilter_ggx_cube(probe, r, 16)
     assert metrics.rel_rmse_luminance(cube, ref) <= 1e-4
-    fis = prefilter_ggx_fis(probe, alpha, "cubemap", 16, samples=256)
+    fis = prefilter_ggx_fis(probe, r, "cubemap", 16, samples=256)
     assert metrics.rel_rmse_luminance(fis, ref) <= 0.06
     # spot reference at arbitrary directions agrees with the map
     d = ref.directions().reshape(-1, 3)[::97]
     mode = "analytic" if "normalization=analytic" in ref.meta["provenance"][-1] else "discrete"
-    at = prefilter_ggx_brute_at(probe, alpha, d, normalization=mode)
+    at = prefilter_ggx_brute_at(probe, r, d, normalization=mode)
     assert np.allclose(at, ref.pixels.reshape(-1, 3)[::97], rtol=1e-5, atol=1e-6)
 
 
@@ -124,7 +126,7 @@ def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
     assert chain.roughness == pytest.approx(tuple(level_roughness(m, 4) for m in range(4)))
     lv0 = probe.to("cubemap", size=16, filter="area")
     assert np.array_equal(chain.levels[0].pixels, lv0.pixels)
-    ref = prefilter_ggx_brute(probe, chain.roughness[2] ** 2, "cubemap", 4)
+    ref = prefilter_ggx_brute(probe, chain.roughness[2], "cubemap", 4)
     assert metrics.rel_rmse_luminance(chain.levels[2], ref) <= 1e-3  # own 8-texel source
     save_mipchain(chain, tmp_path / "c")
     back = load_mipchain(tmp_path / "c")
@@ -142,7 +144,7 @@ def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
 
 
 def test_cli_ggx(tmp_path):
-    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, spp=1)
+    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, samples_per_axis=1)
     envmap.save(src, tmp_path / "in.exr", layout="hstrip")
     rc = envmap.cli.main(
         ["prefilter", str(tmp_path / "in.exr"), str(tmp_path / "out"), "--lobe", "ggx",

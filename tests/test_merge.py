@@ -42,7 +42,7 @@ def known_inverse_crf(codes):
 @functools.lru_cache(maxsize=2)
 def scene(size: int = 64):
     """(radiance (H, W, 3) float64, texel solid angles (H, W)) of the test scene."""
-    em = ps.render(ps.DEFAULT_PROBE, "latlong", size, spp=4)
+    em = ps.render(ps.DEFAULT_PROBE, "latlong", size, samples_per_axis=4)
     n = ndimage.gaussian_filter(np.random.default_rng(1).standard_normal(em.shape), 2, mode="wrap")
     tex = np.exp(0.5 * n / n.std())
     return em.pixels.astype(np.float64) * tex[..., None], em.solid_angle

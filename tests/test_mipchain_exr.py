@@ -58,7 +58,7 @@ def _mip_info(path):
 def _assert_same(a: MipChain, b: MipChain) -> None:
     assert b.num_levels == a.num_levels
     assert b.lobe == a.lobe
-    assert b.exponents == a.exponents
+    assert b.lobe_exponents == a.lobe_exponents
     assert b.material_exponents == a.material_exponents
     assert (b.gloss_scale, b.gloss_bias) == (a.gloss_scale, a.gloss_bias)
     assert b.projection == a.projection

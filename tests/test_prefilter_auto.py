@@ -26,10 +26,10 @@ def test_auto_chain_meets_the_tolerance_against_brute():
     on the full-resolution source: every level within the 1e-3 tolerance (measured
     ≤ 8.6e-4: the chain's own source downsampling included); 20 % headroom for
     OpenCV's fixed-point interpolation weights on other platforms."""
-    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 32, spp=4)
+    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 32, samples_per_axis=4)
     chain = envmap.prefilter(src, levels=5, size=16, method="auto")
     errs = []
-    for lv, n in zip(chain.levels, chain.exponents, strict=True):
+    for lv, n in zip(chain.levels, chain.lobe_exponents, strict=True):
         ref = prefilter_brute(src, n, "cubemap", lv.size)
         errs.append(metrics.rel_rmse_luminance(lv, ref))
     print(
@@ -48,7 +48,7 @@ REAL = ("apartment", "dawn", "esplanade")
 def _levels_vs_brute(src, chain, proj):
     return [
         metrics.rel_rmse_luminance(lv, prefilter_brute(src, n, proj, lv.size))
-        for lv, n in zip(chain.levels, chain.exponents, strict=True)
+        for lv, n in zip(chain.levels, chain.lobe_exponents, strict=True)
     ]
 
 
@@ -84,7 +84,7 @@ def test_auto_latlong_chain_on_real_probes(name):
 def test_auto_chain_sky_sun_scene():
     """The synthetic sky_sun scene (a bright sun disk) on a 6×16² cube, 5 levels: within
     1e-3 of brute (measured ≤ 2.2e-6 at 6×32²)."""
-    src = ps.render_probe(ps.get_scene("sky_sun"), "cubemap", 16, spp=2)
+    src = ps.render_probe(ps.get_scene("sky_sun"), "cubemap", 16, samples_per_axis=2)
     chain = envmap.prefilter(src, levels=5, size=16, method="auto")
     assert max(_levels_vs_brute(src, chain, "cubemap")) <= 1e-3
 
@@ -102,7 +102,7 @@ def test_cube_method_matches_brute_and_symmetry():
         jj, ii = np.mgrid[:half, :half]
         img = rotated_index((4 * nt + jj.ravel()) * nt + ii.ravel(), nt).ravel()
         assert np.array_equal(np.sort(img), np.arange(6 * nt * nt))
-    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, spp=4)
+    src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, samples_per_axis=4)
     for n, size, tol in ((0.5, 16, 1e-5), (1.0, 16, 1e-5), (16.0, 16, 1e-5), (200.0, 16, 1e-5),
                          (2048.0, 16, 1e-5), (64.0, 2, 1e-4)):  # fmt: skip
         a = prefilter_cube(src, n, size)

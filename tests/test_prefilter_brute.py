@@ -75,7 +75,7 @@ def test_p1_is_irradiance_of_linear_sky():
     # L = 1 + y → Ē(N) = 1 + (2/3) N_y (§4.2, exact).  Measured error with a 16² source
     # (texel averages, spp 4) → 8² target: 6.9e-4 (the midpoint quadrature of the
     # clipped cosine on the source grid); bound 3e-3
-    em = ps.render(lambda d: 1.0 + d[..., 1:2], "cubemap", 16, spp=4)
+    em = ps.render(lambda d: 1.0 + d[..., 1:2], "cubemap", 16, samples_per_axis=4)
     p = prefilter_brute(em, 1.0, "cubemap", 8)
     ref = 1.0 + (2.0 / 3.0) * p.directions()[..., 1]
     err = np.abs(p.pixels[..., 0] - ref).max()
@@ -104,7 +104,7 @@ def test_small_disk_blur_peak_and_hwhm():
     s = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     cos_r = math.cos(math.radians(1.0))
     em = ps.render(lambda d: np.where((d @ s)[..., None] >= cos_r, 1000.0, 0.0), "cubemap",
-                   32, spp=8)  # fmt: skip
+                   32, samples_per_axis=8)  # fmt: skip
     n = 64.0
     p = prefilter_brute(em, n)
     v = p.pixels[..., 0].astype(np.float64)
@@ -172,7 +172,9 @@ def test_gloss_mip_sanity_table():
 # ---- mip chain -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def chain():
-    em = ps.render(lambda d: 1.0 + d[..., 1:2] + 0.5 * d[..., 0:1] ** 2, "cubemap", 16, spp=4)
+    em = ps.render(
+        lambda d: 1.0 + d[..., 1:2] + 0.5 * d[..., 0:1] ** 2, "cubemap", 16, samples_per_axis=4
+    )
     return build_mipchain(em, size=16)
 
 
@@ -180,7 +182,7 @@ def test_build_mipchain(chain):
     assert chain.num_levels == 5 and [lv.size for lv in chain.levels] == [16, 8, 4, 2, 1]
     np.testing.assert_allclose(chain.material_exponents, [2048, 362.0387, 64, 11.3137, 2],
                                rtol=1e-5)  # fmt: skip
-    assert chain.exponents == chain.material_exponents  # phong: n = h
+    assert chain.lobe_exponents == chain.material_exponents  # phong: n = h
     assert chain.level_to_exponent(2) == 64.0 and chain.exponent_to_level(64.0) == 2.0
     with pytest.raises(dataclasses.FrozenInstanceError):
         chain.lobe = "blinn"  # type: ignore[misc]
@@ -209,10 +211,10 @@ def test_save_load_round_trip(chain, tmp_path):
     assert {"lobe", "projection", "layout", "gloss_scale", "gloss_bias", "levels"} <= set(man)
     assert man["layout"] == "hstrip" and man["projection"] == "cubemap"
     assert [e["file"] for e in man["levels"]][:2] == ["level_00.exr", "level_01.exr"]
-    assert [e["exponent"] for e in man["levels"]] == list(chain.exponents)
+    assert [e["exponent"] for e in man["levels"]] == list(chain.lobe_exponents)
     back = load_mipchain(tmp_path / "mips")
     assert isinstance(back, MipChain)
-    assert back.lobe == chain.lobe and back.exponents == chain.exponents
+    assert back.lobe == chain.lobe and back.lobe_exponents == chain.lobe_exponents
     assert back.material_exponents == chain.material_exponents
     assert (back.gloss_scale, back.gloss_bias) == (chain.gloss_scale, chain.gloss_bias)
     for a, b in zip(chain.levels, back.levels, strict=True):

@@ -17,7 +17,7 @@ from envmap.prefilter import MipChain, load_mipchain, prefilter_brute, prefilter
 
 @pytest.fixture(scope="module")
 def probe():
-    return ps.render(ps.DEFAULT_PROBE, "cubemap", 32, spp=4)
+    return ps.render(ps.DEFAULT_PROBE, "cubemap", 32, samples_per_axis=4)
 
 
 @pytest.mark.parametrize("n", [1, 4, 16])

@@ -35,7 +35,7 @@ TARGET = 24
 
 @pytest.fixture(scope="module")
 def probe():
-    return ps.render(ps.DEFAULT_PROBE, "cubemap", 64, spp=4)
+    return ps.render(ps.DEFAULT_PROBE, "cubemap", 64, samples_per_axis=4)
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_auto_source_size(probe):
 
 def test_constant_map_stays_constant():
     for proj, size in (("cubemap", 32), ("latlong", 32)):
-        shape = ps.render(ps.DEFAULT_PROBE, proj, size, spp=1)
+        shape = ps.render(ps.DEFAULT_PROBE, proj, size, samples_per_axis=1)
         one = shape.with_pixels(np.full(shape.shape + (3,), 2.5, np.float32))
         for n in (0, 4, 64, 1000):
             # discrete normalisation: exact up to float32

@@ -32,7 +32,7 @@ def _codes(path) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def latlong_exr(tmp_path_factory):
-    em = ps.render(ps.DEFAULT_PROBE, "latlong", 32, spp=2)
+    em = ps.render(ps.DEFAULT_PROBE, "latlong", 32, samples_per_axis=2)
     path = tmp_path_factory.mktemp("preview") / "probe.exr"
     envmap.save(em, path)
     return path, envmap.load(path)
@@ -73,7 +73,7 @@ def test_preview_cube_is_a_cross(tmp_path, capsys):
 
 
 def test_write_preview_jpeg_and_layout(tmp_path):
-    em = ps.render(ps.DEFAULT_PROBE, "cubemap", 8, spp=1)
+    em = ps.render(ps.DEFAULT_PROBE, "cubemap", 8, samples_per_axis=1)
     out = write_preview(em, tmp_path / "c.jpg", layout="vstrip")
     with Image.open(out) as im:
         assert im.size == (8, 48) and im.format == "JPEG"
@@ -81,7 +81,9 @@ def test_write_preview_jpeg_and_layout(tmp_path):
         write_preview(em, tmp_path / "c.exr")
     with pytest.raises(UsageError, match="layout applies to cube maps"):
         write_preview(
-            ps.render(ps.DEFAULT_PROBE, "latlong", 8, spp=1), tmp_path / "l.png", layout="hcross"
+            ps.render(ps.DEFAULT_PROBE, "latlong", 8, samples_per_axis=1),
+            tmp_path / "l.png",
+            layout="hcross",
         )
 
 
@@ -129,7 +131,7 @@ def test_preview_refuses_to_overwrite(latlong_exr, tmp_path, capsys):
 
 def test_info_reports_statistics_and_sun(tmp_path, capsys):
     scene = ps.get_scene("sky_sun")
-    em = ps.render_probe(scene, "latlong", 64, spp=1)
+    em = ps.render_probe(scene, "latlong", 64, samples_per_axis=1)
     path = tmp_path / "sky.exr"
     envmap.save(em, path)
     code, out, _ = run(["info", path, "--json"], capsys)

@@ -61,14 +61,14 @@ def test_normalised_lobes_reflect_a_constant_environment_exactly(h):
     factor (h+2)/(8(1 − 2^−(h+2)/2)); the literal course forms give 2/(h+1) and
     8(1 − 2^−(h+2)/2)/(h+2)."""
     n = [[0.0, 1.0, 0.0]]
-    p = reference_shading(const, n, n, Material("phong", k_d=0.0, h=h))
+    p = reference_shading(const, n, n, Material("phong", k_d=0.0, exponent=h))
     assert np.allclose(p.value, 1.0, atol=1e-12)
-    lit = reference_shading(const, n, n, Material("phong", k_d=0.0, h=h, normalized=False))
+    lit = reference_shading(const, n, n, Material("phong", k_d=0.0, exponent=h, normalized=False))
     assert np.allclose(lit.value, 2 / (h + 1), atol=1e-12)
-    b = reference_shading(const, n, n, Material("blinn_phong", k_d=0.0, h=h), samples=4096)
+    b = reference_shading(const, n, n, Material("blinn_phong", k_d=0.0, exponent=h), samples=4096)
     assert close(b, 1.0)
     bl = reference_shading(
-        const, n, n, Material("blinn_phong", k_d=0.0, h=h, normalized=False), samples=4096
+        const, n, n, Material("blinn_phong", k_d=0.0, exponent=h, normalized=False), samples=4096
     )
     assert close(bl, 8 * (1 - 2 ** (-(h + 2) / 2)) / (h + 2))
 
@@ -93,21 +93,21 @@ def test_sun_in_the_mirror_direction_phong_h1():
     view = s_dir * np.array([-1, 1, -1])  # so that reflect(view, N) = s
     sun = SunDisk(tuple(s_dir), np.radians(1.0), (1.0, 1.0, 1.0))
     zero = lambda d: np.zeros(d.shape[:-1] + (3,))  # noqa: E731
-    s = reference_shading(zero, nrm, view[None], Material("phong", k_d=0.0, h=1), sun=sun)
+    s = reference_shading(zero, nrm, view[None], Material("phong", k_d=0.0, exponent=1), sun=sun)
     assert np.allclose(s.specular, np.sin(np.radians(1.0)) ** 2, rtol=1e-5)
 
 
 def test_error_estimate_shrinks_and_shapes_broadcast():
     n = np.broadcast_to(unit([0.2, 0.9, 0.1]), (4, 5, 3))
-    a = reference_shading(lin_y, n, [0, 1, 0], Material("phong", h=20), samples=256)
-    b = reference_shading(lin_y, n, [0, 1, 0], Material("phong", h=20), samples=4096)
+    a = reference_shading(lin_y, n, [0, 1, 0], Material("phong", exponent=20), samples=256)
+    b = reference_shading(lin_y, n, [0, 1, 0], Material("phong", exponent=20), samples=4096)
     assert a.value.shape == (4, 5, 3) and a.error.shape == (4, 5, 3)
     assert b.error.mean() < 0.5 * a.error.mean()  # ∝ 1/√samples or faster (stratified)
     assert np.allclose(a.value, a.diffuse + a.specular)
 
 
 def test_same_seed_same_result_and_bad_material():
-    m = Material("blinn_phong", h=30)
+    m = Material("blinn_phong", exponent=30)
     a = reference_shading(lin_y, NORMALS, NORMALS, m, seed=3)
     b = reference_shading(lin_y, NORMALS, NORMALS, m, seed=3)
     assert np.array_equal(a.value, b.value)

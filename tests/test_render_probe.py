@@ -42,7 +42,7 @@ def test_spherical_emitter_flux_is_its_solid_angle(proj):
 
 @pytest.mark.parametrize("proj", envmap.projections.names())
 def test_furnace_integrates_to_4pi(proj):
-    em = render_probe(get_scene("furnace"), proj, SIZES[proj] // 2, spp=2)
+    em = render_probe(get_scene("furnace"), proj, SIZES[proj] // 2, samples_per_axis=2)
     valid = em.valid
     assert np.allclose(em.pixels[valid], 1.0, atol=1e-6)
     # Σ Ω over valid texels: 4π for full-sphere maps; disks lose their partial rim texels
@@ -59,7 +59,7 @@ AXES = {tuple(p.centre): np.array(p.rgb, float) for p in SkySunPatches().patches
 
 @pytest.mark.parametrize("proj", envmap.projections.names())
 def test_axes_scene_lands_where_conventions_say(proj):
-    em = render_probe(get_scene("axes"), proj, 32, spp=2)
+    em = render_probe(get_scene("axes"), proj, 32, samples_per_axis=2)
     p = em.projection
     for axis, want in AXES.items():
         d = np.array(axis, float)
@@ -73,9 +73,9 @@ def test_axes_scene_lands_where_conventions_say(proj):
 
 def test_same_seed_same_image_and_seed_matters_for_area_lights():
     scene = get_scene("room")
-    a = render_probe(scene, "latlong", 16, spp=2, seed=5)
-    b = render_probe(scene, "latlong", 16, spp=2, seed=5)
-    c = render_probe(scene, "latlong", 16, spp=2, seed=6)
+    a = render_probe(scene, "latlong", 16, samples_per_axis=2, seed=5)
+    b = render_probe(scene, "latlong", 16, samples_per_axis=2, seed=5)
+    c = render_probe(scene, "latlong", 16, samples_per_axis=2, seed=6)
     assert np.array_equal(a.pixels, b.pixels)
     assert not np.array_equal(a.pixels, c.pixels)
 

@@ -34,12 +34,12 @@ def test_orthographic_rays_are_parallel_and_span_the_view():
 
 
 def test_supersampling_grid_and_box_filter():
-    cam = Camera(width=3, height=2, spp=3)
+    cam = Camera(width=3, height=2, samples_per_axis=3)
     o, d = cam.rays()
     assert d.shape == (6, 9, 3) and cam.sample_shape == (6, 9)
     img = np.arange(6 * 9, dtype=float).reshape(6, 9, 1)
     np.testing.assert_allclose(downsample(img, 3)[0, 0, 0], img[:3, :3].mean())
-    cen = Camera(width=3, height=2, spp=1).rays()[1]
+    cen = Camera(width=3, height=2, samples_per_axis=1).rays()[1]
     # the sub-rays' points on the image plane (z = 1 along the forward +Z) average
     # exactly to the pixel centre's point: a regular grid centred in each pixel
     mean = downsample(d / d[..., 2:], 3)
@@ -54,4 +54,4 @@ def test_camera_validation():
     with pytest.raises(UsageError, match="camera projection"):
         Camera(projection="fisheye")
     with pytest.raises(UsageError):
-        Camera(spp=0)
+        Camera(samples_per_axis=0)

@@ -23,7 +23,9 @@ def probe(tmp_path_factory):
     import probes_synth as ps
 
     path = tmp_path_factory.mktemp("probe") / "probe.exr"
-    envmap.save(ps.render_probe(ps.get_scene("sky_sun"), "latlong", 32, spp=1), str(path))
+    envmap.save(
+        ps.render_probe(ps.get_scene("sky_sun"), "latlong", 32, samples_per_axis=1), str(path)
+    )
     return path
 
 
@@ -53,7 +55,7 @@ def test_documented_example_renders_with_layers(tmp_path, probe, capsys):
          "objects[0].material: unknown material 'gld'"),
         (lambda t: t.replace('kind = "point"', 'kind = "pointy"'), "lights[0].kind"),
         (lambda t: t.replace("radius = 1.0", "radius = 1.0\nradios = 2"), "objects[0]"),
-        (lambda t: t.replace("h = 100", "h = 0.5"), "materials.gold"),
+        (lambda t: t.replace("exponent = 100", "exponent = 0.5"), "materials.gold"),
         (lambda t: t.replace("[camera]", "[camera]\nfov = 3"), "camera"),
         (lambda t: t + "\n[[objects]\n", "not a valid scene file"),
     ],

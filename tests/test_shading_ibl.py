@@ -72,7 +72,7 @@ def test_constant_environment_closed_forms(constant_env, model, h):
 @pytest.fixture(scope="module")
 def sky_sun():
     scene = ps.get_scene("sky_sun")
-    em = ps.render_probe(scene, "cubemap", 64, spp=2)
+    em = ps.render_probe(scene, "cubemap", 64, samples_per_axis=2)
     return scene, prepare_environment(em, chain_size=64, chain_method="auto")
 
 
@@ -85,7 +85,7 @@ def _errors(scene, env, model, h, k_d=0.0, k_s=1.0):
     a = r.image.reshape(-1, 3)[hit].astype(float)
     kind = "lambert" if k_s == 0 else model
     ref = ps.reference_shading(scene, nrm, e, ps.Material(kind, albedo=(0.6,) * 3,
-                               c_d=(0.6,) * 3, k_d=k_d, k_s=k_s, h=h, normalized=True),
+                               c_d=(0.6,) * 3, k_d=k_d, k_s=k_s, exponent=h, normalized=True),
                                samples=256, batches=4)  # fmt: skip
     cosv = nrm @ e
     out = {}

@@ -17,7 +17,7 @@ from envmap.bench.singular import render_smooth
 from envmap.bench.stability import hdr_profile
 from envmap.errors import InputFileError
 from envmap.hdr.policy import check_values
-from envmap.prefilter import METHODS
+from envmap.prefilter import PREFILTER_METHODS
 
 RATIOS = (1e2, 1e4, 1e6)
 
@@ -128,8 +128,8 @@ def test_nonfinite_repair_fills_from_neighbours(bad_file):
         nb = np.delete(nb, 4)
         assert nb.min() <= em.pixels[y, x, c] <= nb.max()
     # every prefilter method is finite on the repaired map
-    for meth in METHODS.names():
-        out = METHODS.get(meth)(
+    for meth in PREFILTER_METHODS.names():
+        out = PREFILTER_METHODS.get(meth)(
             em.to("cubemap", size=8), 10.0, envmap.projections.get("cubemap"), 8
         )
         assert np.isfinite(out.pixels).all(), meth

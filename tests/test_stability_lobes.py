@@ -14,7 +14,7 @@ import pytest
 
 from envmap.bench.singular import render_smooth, smooth_radiance
 from envmap.bench.stability import LOBE_EXPONENTS, blinn_grazing, lobe_profile, phong_closed_form
-from envmap.prefilter import METHODS, build_mipchain, plan_level, prefilter_brute
+from envmap.prefilter import PREFILTER_METHODS, build_mipchain, plan_level, prefilter_brute
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_closed_form_matches_brute_on_a_fine_grid():
 
 @pytest.mark.parametrize("n", LOBE_EXPONENTS)
 def test_every_method_is_finite_and_never_black(profile, n):
-    for meth in METHODS.names():
+    for meth in PREFILTER_METHODS.names():
         r = _row(profile, meth, n)  # lobe_profile raises on overflow / 0-division
         assert r["finite"], (meth, n)
         assert r["black_fraction"] == 0.0, (meth, n)
@@ -52,7 +52,7 @@ def test_every_method_is_finite_and_never_black(profile, n):
 
 @pytest.mark.parametrize("n", [0.0, 1.0, 10.0])
 def test_wide_lobes_match_the_closed_form(profile, n):
-    for meth in METHODS.names():
+    for meth in PREFILTER_METHODS.names():
         # 8² faces: the texel-average quadrature error is ~5e-3 (brute measures 4e-3
         # at n = 10); fis adds its 64-sample noise (measured 1.5e-2)
         tol = 3e-2 if meth == "fis" else 1e-2

@@ -149,7 +149,7 @@ def test_nonfinite_and_negative_are_counted_and_excluded():
 @pytest.fixture(scope="module")
 def sky_sun():
     scene = ps.get_scene("sky_sun")
-    return scene, ps.render_probe(scene, "latlong", 128, spp=2)
+    return scene, ps.render_probe(scene, "latlong", 128, samples_per_axis=2)
 
 
 def _analytic_share(scene: Scene) -> float:
@@ -178,7 +178,7 @@ def test_sun_of_sky_sun(sky_sun):
 def test_sun_radius_of_a_resolved_disk():
     # a 2° sun covers whole 1.4° texels: Ω_eq = Φ / L_sun is exact up to the fill
     scene = Scene(sky=DaylightSky(ps.scenes.SUN_DIR), sun=Sun(ps.scenes.SUN_DIR, 2.0))
-    em = ps.render_probe(scene, "latlong", 128, spp=2)
+    em = ps.render_probe(scene, "latlong", 128, samples_per_axis=2)
     s = statistics(em)["sun"]
     assert s["angular_radius_deg"] == pytest.approx(2.0, rel=0.01)  # measured 0.08 %
     # edge texels below 1 % of the peak stay out of the region: ≤ 0.5 % of the flux

@@ -40,7 +40,7 @@ def _rel_rmse(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def sky_sun():
     scene = probes_synth.get_scene("sky_sun")
-    em = probes_synth.render_probe(scene, "latlong", 128, spp=2)
+    em = probes_synth.render_probe(scene, "latlong", 128, samples_per_axis=2)
     light, residual = extract_sun(em)
     return scene, em, light, residual
 
@@ -161,7 +161,7 @@ def test_seams(projection, size, direction):
     """A sun on the lat-long u-seam / a cube corner is extracted whole (angle rule)."""
     sky = probes_synth.get_scene("sky_sun").sky
     scene = probes_synth.Scene(sky=sky, sun=probes_synth.scene.Sun(direction, 0.27))
-    em = probes_synth.render_probe(scene, projection, size, spp=2)
+    em = probes_synth.render_probe(scene, projection, size, samples_per_axis=2)
     light, residual = extract_sun(em)
     assert light is not None
     truth = np.asarray(scene.sun.radiance) * scene.sun.solid_angle

@@ -229,7 +229,7 @@ def test_axes_orientation() -> None:
 def test_probe_radiance_render() -> None:
     from probes_synth.analytic import render
 
-    em = render(T.probe_radiance(get_scene("axes")), "latlong", 16, spp=2)
+    em = render(T.probe_radiance(get_scene("axes")), "latlong", 16, samples_per_axis=2)
     assert np.all(np.isfinite(em.pixels)) and em.pixels.max() > 0.5
 
 

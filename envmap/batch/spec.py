@@ -195,12 +195,12 @@ class BatchSpec:
         if rd["source"] is not None:
             from .. import projections
 
-            rd["source"] = projections.REGISTRY.canonical(str(rd["source"]))
+            rd["source"] = projections.PROJECTIONS.canonical(str(rd["source"]))
         if rd["convention"] is not None:
-            from ..conventions import REGISTRY
+            from ..conventions import CONVENTIONS
 
-            rd["convention"] = REGISTRY.canonical(str(rd["convention"]))
-        for k, reg in (("nonfinite", "NONFINITE"), ("negative", "NEGATIVE")):
+            rd["convention"] = CONVENTIONS.canonical(str(rd["convention"]))
+        for k, reg in (("nonfinite", "NONFINITE_POLICIES"), ("negative", "NEGATIVE_POLICIES")):
             if rd[k] is not None:
                 from ..hdr import policy
 

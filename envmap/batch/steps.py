@@ -166,7 +166,7 @@ def _preview_run(src: str, out: str, o: Mapping[str, Any], read: Mapping[str, An
     from ..hdr.tonemap import write_preview
 
     em = load_input(src, read)
-    written = write_preview(em, out, exposure=o["exposure"], tonemap=o["tonemap"], force=True)
+    written = write_preview(em, out, exposure=o["exposure"], method=o["tonemap"], force=True)
     if isinstance(written, (list, tuple)):
         return [os.fspath(p) for p in written]
     return [out]
@@ -185,8 +185,8 @@ def _fp(name: str) -> Callable[[Any, Mapping[str, Any]], int]:
     return predict
 
 
-_PROJ = _registry_name("envmap.projections", "REGISTRY")
-_ANY_LAYOUT = _registry_name("envmap.layouts", "REGISTRY")
+_PROJ = _registry_name("envmap.projections", "PROJECTIONS")
+_ANY_LAYOUT = _registry_name("envmap.layouts", "LAYOUTS")
 
 
 def _LAYOUT(v: Any) -> str:  # noqa: N802 - a parser, like the registry ones
@@ -196,7 +196,7 @@ def _LAYOUT(v: Any) -> str:  # noqa: N802 - a parser, like the registry ones
     return name
 
 
-_CONV = _registry_name("envmap.conventions", "REGISTRY")
+_CONV = _registry_name("envmap.conventions", "CONVENTIONS")
 
 STEPS: Registry[Step] = Registry("batch step")
 STEPS.add(
@@ -229,7 +229,9 @@ STEPS.add(
             Option("levels", _int_ge1, None, "number of levels"),
             Option("size", _int_ge1, None, "level-0 size (default the input's)"),
             Option("to", _PROJ, "cubemap", "projection of the levels"),
-            Option("method", _registry_name("envmap.prefilter", "METHODS"), "brute", "method"),
+            Option(
+                "method", _registry_name("envmap.prefilter", "PREFILTER_METHODS"), "brute", "method"
+            ),
             Option("gloss_scale", _float, 10.0, "s of CONVENTIONS §3.5"),
             Option("gloss_bias", _float, 1.0, "b of CONVENTIONS §3.5"),
             Option("layout", _LAYOUT, "hstrip", "cube layout of the levels"),
@@ -249,7 +251,7 @@ STEPS.add(
             Option("to", _PROJ, "cubemap", "projection of the map"),
             Option("size", _int_ge1, 32, "size of the map"),
             Option("order", _int_ge0, 2, "SH order"),
-            Option("window", _registry_name("envmap.prefilter", "WINDOWS"), "none", "window"),
+            Option("window", _registry_name("envmap.prefilter", "SH_WINDOWS"), "none", "window"),
             Option("layout", _LAYOUT, None, "cube layout of the output"),
             Option("ext", _ext, "exr", "output format extension"),
             Option(

@@ -2,8 +2,8 @@
 projections, filter, supersampling (``area``'s ``max_samples``) and output size.
 
 Ground truth: the analytic probe (:data:`probes_synth.DEFAULT_PROBE`) rendered straight
-into the target grid as texel averages (spp 3²); the source is rendered the same way
-(spp 2²).  Error: CONVENTIONS §6 solid-angle weighted relative RMSE of luminance.
+into the target grid as texel averages (3² samples per texel); the source is rendered the same way
+(2²).  Error: CONVENTIONS §6 solid-angle weighted relative RMSE of luminance.
 Times: repeated calls (coordinate maps cached — the steady state of a batch).
 Baseline in the same run: ``cv2.remap`` alone on the same float32 maps and padded
 atlas (bilinear); py360convert ``e2c`` for lat-long → cube when importable.
@@ -49,17 +49,19 @@ def _label(filt: str, ss: int) -> str:
 
 
 class Renders:
-    """Analytic probe renders, each (projection, size, spp) once."""
+    """Analytic probe renders, each (projection, size, samples per axis) once."""
 
     def __init__(self) -> None:
         self._d: dict[tuple[str, int, int], Any] = {}
 
-    def get(self, proj: str, size: int, spp: int):
+    def get(self, proj: str, size: int, samples_per_axis: int):
         import probes_synth
 
-        key = (proj, size, spp)
+        key = (proj, size, samples_per_axis)
         if key not in self._d:
-            self._d[key] = probes_synth.render(probes_synth.DEFAULT_PROBE, proj, size, spp=spp)
+            self._d[key] = probes_synth.render(
+                probes_synth.DEFAULT_PROBE, proj, size, samples_per_axis=samples_per_axis
+            )
         return self._d[key]
 
 

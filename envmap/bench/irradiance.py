@@ -1,5 +1,5 @@
 """Section ``irradiance``: SH irradiance (orders 2/4/8 × every window of
-:data:`envmap.prefilter.WINDOWS`, with and without sun extraction) against the brute
+:data:`envmap.prefilter.SH_WINDOWS`, with and without sun extraction) against the brute
 irradiance map ``prefilter_brute(em, 1)`` (the cosine lobe: ``Ē = E/π``, CONVENTIONS
 §4.1, §4.4), on synthetic scenes and on the real probes.
 
@@ -20,7 +20,7 @@ from ..envmap import EnvMap
 from ..errors import UsageError
 from ..metrics import luminance, rel_rmse_luminance
 from ..prefilter import (
-    WINDOWS,
+    SH_WINDOWS,
     extract_sun,
     irradiance_with_sun,
     prefilter_brute,
@@ -39,8 +39,8 @@ def synthetic_scenes(size: int) -> dict[str, EnvMap]:
     p = probes_synth.DEFAULT_PROBE
     bright = dataclasses.replace(p, sun_rgb=tuple(100 * c for c in p.sun_rgb))
     return {
-        "synthetic sun 60": probes_synth.render(p, "latlong", size, spp=3),
-        "synthetic sun 6000": probes_synth.render(bright, "latlong", size, spp=3),
+        "synthetic sun 60": probes_synth.render(p, "latlong", size, samples_per_axis=3),
+        "synthetic sun 6000": probes_synth.render(bright, "latlong", size, samples_per_axis=3),
     }
 
 
@@ -77,7 +77,7 @@ def measure_scene(name: str, em: EnvMap, out_size: int, cfg: Config) -> list[dic
     t_brute = cfg.time(lambda: prefilter_brute(em, 1.0, "latlong", out_size), budget_s=6)
     mean_y = float(np.mean(luminance(ref.pixels)))
     for order in ORDERS:
-        for window in WINDOWS.names():
+        for window in SH_WINDOWS.names():
             for sun in (False, True):
                 try:
                     out = sh_irradiance(em, order, window, sun, ref)

@@ -1,5 +1,5 @@
 """Section ``prefilter``: every level of a §3.5 Phong mip chain by every method of
-:data:`envmap.prefilter.METHODS` (brute, sh, fis, spatial, auto), time vs error against
+:data:`envmap.prefilter.PREFILTER_METHODS` (brute, sh, fis, spatial, auto), time vs error against
 ``brute`` from the full-resolution source, with the planner's choice marked.
 
 Each level is filtered from the cube map ``build_mipchain`` would use
@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..metrics import rel_rmse_luminance
-from ..prefilter import METHODS, get_lobe, prefilter_auto, prefilter_brute
+from ..prefilter import PREFILTER_METHODS, get_lobe, prefilter_auto, prefilter_brute
 from ..prefilter.mipchain import level_material_exponent, source_size_for
 from ..projections import get as _get_projection
 from .core import SECTIONS, Chart, Config, SectionResult, md_table
@@ -34,10 +34,10 @@ def auto_choice(out) -> tuple[str, float]:
 
 def method_names() -> tuple[str, ...]:
     """Every registered prefilter method (brute, spatial, sh, fis, auto, … as added)."""
-    return tuple(METHODS.names())
+    return tuple(PREFILTER_METHODS.names())
 
 
-#: the cube projection object (METHODS take a Projection)
+#: the cube projection object (PREFILTER_METHODS take a Projection)
 CUBE = _get_projection("cubemap")
 
 
@@ -45,7 +45,7 @@ def source_probe(size: int):
     """The analytic probe (sky, 3° sun of radiance 60, patches) as a cube map."""
     import probes_synth
 
-    return probes_synth.render(probes_synth.DEFAULT_PROBE, "cubemap", size, spp=3)
+    return probes_synth.render(probes_synth.DEFAULT_PROBE, "cubemap", size, samples_per_axis=3)
 
 
 def prefilter_levels(
@@ -67,7 +67,7 @@ def prefilter_levels(
         # the planner's choice, as prefilter_auto makes it (from its provenance)
         choice, cost = auto_choice(prefilter_auto(src, n, CUBE, size))
         for meth in methods or method_names():
-            fn = METHODS.get(meth)
+            fn = PREFILTER_METHODS.get(meth)
             out = fn(src, n, CUBE, size)
 
             def call(fn=fn, src=src, n=n, size=size):

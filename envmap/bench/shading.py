@@ -1,6 +1,6 @@
 """Section ``shading``: prefiltered IBL against the reflectance integral.
 
-A Phong mip chain (every method of :data:`envmap.prefilter.METHODS`) is looked up with
+A Phong mip chain (every method of :data:`envmap.prefilter.PREFILTER_METHODS`) is looked up with
 :meth:`MipChain.lookup` at the reflected directions of a set of surface points and
 compared with :func:`probes_synth.reference_shading` (material ``phong``, normalised,
 ``k_d = 0``; the sky integrated by importance sampling, the sun disk over its cap).
@@ -43,7 +43,7 @@ def reference(normals: np.ndarray, h: float, samples: int) -> tuple[np.ndarray, 
     sky = dataclasses.replace(p, sun_radius_deg=0.0)
     d = np.asarray(p.sun_dir, float)
     sun = SunDisk(tuple(d / np.linalg.norm(d)), float(np.radians(p.sun_radius_deg)), p.sun_rgb)
-    mat = Material("phong", k_d=0.0, k_s=1.0, h=h, normalized=True)
+    mat = Material("phong", k_d=0.0, k_s=1.0, exponent=h, normalized=True)
     s = reference_shading(sky, normals, normals, mat, sun=sun, samples=samples, batches=8)
     y = luminance(s.value)
     sig = float(np.sqrt(np.mean(luminance(s.error) ** 2)) / np.sqrt(np.mean(y**2)))

@@ -121,11 +121,11 @@ SINGULAR_SETS: dict[str, dict[str, Callable[[float], F]]] = {
 }
 
 
-def render_smooth(projection: str, size: int, spp: int = 4):
+def render_smooth(projection: str, size: int, samples_per_axis: int = 4):
     """:func:`smooth_radiance` rendered into ``projection`` at ``size`` (texel averages)."""
     import probes_synth
 
-    return probes_synth.render(smooth_radiance, projection, size, spp=spp)
+    return probes_synth.render(smooth_radiance, projection, size, samples_per_axis=samples_per_axis)
 
 
 def lookup_error(em, dirs: F, filt: str = "bilinear") -> tuple[float, bool]:

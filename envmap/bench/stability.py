@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..metrics import luminance, rel_rmse_luminance
-from ..prefilter import METHODS, build_mipchain, prefilter_brute
+from ..prefilter import PREFILTER_METHODS, build_mipchain, prefilter_brute
 from ..projections import get as _get_projection
 from .core import SECTIONS, Chart, Config, SectionResult, md_table
 from .irradiance import sh_irradiance
@@ -37,7 +37,7 @@ LOBE_EXPONENTS = (0.0, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
 SUN_RATIOS = (1e2, 1e3, 1e4, 1e5, 1e6)
 VIEW_ANGLES_DEG = (0.0, 30.0, 60.0, 75.0, 85.0, 89.0)
 
-#: the cube projection object (METHODS take a Projection)
+#: the cube projection object (PREFILTER_METHODS take a Projection)
 CUBE = _get_projection("cubemap")
 
 
@@ -52,16 +52,16 @@ def phong_closed_form(r: np.ndarray, n: float) -> np.ndarray:
 
 
 def lobe_profile(size: int = 8, exponents=LOBE_EXPONENTS) -> list[dict[str, Any]]:
-    """Every method of METHODS at every exponent on a smooth cube map: finiteness, error
+    """Every method of PREFILTER_METHODS at every exponent on a smooth cube map: finiteness, error
     against the closed form, and against the plain texel values (the limit n → ∞)."""
     em = render_smooth("cubemap", size)
     dirs = em.directions()
     rows = []
     for n in exponents:
         truth = phong_closed_form(dirs, n)
-        for meth in METHODS.names():
+        for meth in PREFILTER_METHODS.names():
             with np.errstate(over="raise", invalid="raise", divide="raise", under="ignore"):
-                out = METHODS.get(meth)(em, float(n), CUBE, size)
+                out = PREFILTER_METHODS.get(meth)(em, float(n), CUBE, size)
             px = out.pixels.astype(np.float64)
             rows.append(
                 {
@@ -88,14 +88,14 @@ def blinn_grazing(
     from probes_synth import Material, reference_shading
 
     sky = dataclasses.replace(probes_synth.DEFAULT_PROBE, sun_radius_deg=0.0, patches=())
-    em = probes_synth.render(sky, "cubemap", size, spp=3)
+    em = probes_synth.render(sky, "cubemap", size, samples_per_axis=3)
     chain = build_mipchain(em, "blinn_phong", levels=6, size=size, method="sh")
     rng = np.random.default_rng(3)
     nrm = rng.normal(size=(points, 3))
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     t = np.cross(nrm, rng.normal(size=(points, 3)))
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    mat = Material("blinn_phong", k_d=0.0, k_s=1.0, h=h, normalized=True)
+    mat = Material("blinn_phong", k_d=0.0, k_s=1.0, exponent=h, normalized=True)
     rows = []
     for deg in angles:
         a = np.radians(deg)
@@ -146,7 +146,7 @@ def hdr_profile(size: int = 32, ratios=SUN_RATIOS, lobe_n=(100.0, 1000.0)) -> li
     rows = []
     for ratio in ratios:
         scene = sun_scene(ratio)
-        em = probes_synth.render(scene, "latlong", size, spp=4)
+        em = probes_synth.render(scene, "latlong", size, samples_per_axis=4)
         ref = prefilter_brute(em, 1.0, "latlong", size // 2)
         my = float(np.mean(luminance(ref.pixels)))
         for order in (2, 8):
@@ -164,11 +164,11 @@ def hdr_profile(size: int = 32, ratios=SUN_RATIOS, lobe_n=(100.0, 1000.0)) -> li
                             "neg": min(0.0, float(luminance(out.pixels).min())) / my,
                         }
                     )
-        cube = probes_synth.render(scene, "cubemap", size, spp=4)
+        cube = probes_synth.render(scene, "cubemap", size, samples_per_axis=4)
         for n in lobe_n:
             rb = prefilter_brute(cube, n, "cubemap", size // 2)
             for meth in ("spatial", "sh", "fis"):
-                out = METHODS.get(meth)(cube, n, CUBE, size // 2)
+                out = PREFILTER_METHODS.get(meth)(cube, n, CUBE, size // 2)
                 rows.append(
                     {
                         "kind": "lobe",
@@ -250,7 +250,7 @@ def run(cfg: Config) -> SectionResult:
                     next(r["error_closed_form"] for r in lobes if r["method"] == m and r["n"] == n)
                     for n in LOBE_EXPONENTS
                 ]
-                for m in METHODS.names()
+                for m in PREFILTER_METHODS.names()
             ],
         )
     )
@@ -346,9 +346,9 @@ def nonfinite_profile(size: int = 16, n: float = 10.0) -> list[dict[str, Any]]:
     px[3, 2, 2, :] = -5.0
     bad = em.with_pixels(px)
     rows = []
-    for meth in METHODS.names():
+    for meth in PREFILTER_METHODS.names():
         with np.errstate(invalid="ignore", over="ignore"):
-            out = METHODS.get(meth)(bad, n, CUBE, size)
+            out = PREFILTER_METHODS.get(meth)(bad, n, CUBE, size)
         rows.append(
             {"method": meth, "n": n, "nonfinite_fraction": float(np.mean(~np.isfinite(out.pixels)))}
         )

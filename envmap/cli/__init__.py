@@ -64,14 +64,14 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
     :func:`load_input`).  ``nonfinite_default`` is ``error`` for every command that
     computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them."""
     from .. import projections
-    from ..conventions import REGISTRY as CONVENTIONS
-    from ..hdr.policy import NEGATIVE, NONFINITE
+    from ..conventions import CONVENTIONS
+    from ..hdr.policy import NEGATIVE_POLICIES, NONFINITE_POLICIES
 
     p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
     p.add_argument(
         "--from",
         dest="source",
-        type=registry_choice(projections.REGISTRY),
+        type=registry_choice(projections.PROJECTIONS),
         metavar="PROJECTION",
         help="source projection (default: file metadata, else the image shape; square "
         "images need it): " + ", ".join(projections.names()),
@@ -97,7 +97,7 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
     p.add_argument(
         "--nonfinite",
         default=nonfinite_default,
-        type=registry_choice(NONFINITE),
+        type=registry_choice(NONFINITE_POLICIES),
         metavar="POLICY",
         help=f"NaN/Inf in the input (default {nonfinite_default}): error (with the count "
         "and first positions), repair (fill with the solid-angle weighted mean of the "
@@ -106,7 +106,7 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
     p.add_argument(
         "--negative",
         default="keep",
-        type=registry_choice(NEGATIVE),
+        type=registry_choice(NEGATIVE_POLICIES),
         metavar="POLICY",
         help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
     )
@@ -135,14 +135,14 @@ def add_output_options(
     """``OUT``, ``--to``, ``--size``, ``--layout`` and ``--force``: how every command that
     writes a map names and shapes it (``--to`` is required unless ``to_default``)."""
     from .. import projections
-    from ..layouts import REGISTRY as LAYOUTS
+    from ..layouts import LAYOUTS
 
     p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
     p.add_argument(
         "--to",
         required=to_default is None,
         default=to_default,
-        type=registry_choice(projections.REGISTRY),
+        type=registry_choice(projections.PROJECTIONS),
         metavar="PROJECTION",
         help="projection of the output"
         + (f" (default {to_default})" if to_default else "")

@@ -18,7 +18,7 @@ def _pair(text: str) -> tuple[float, float]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from .. import projections
-    from ..layouts import REGISTRY as LAYOUTS
+    from ..layouts import LAYOUTS
     from ..sampling import FILTERS
     from . import registry_choice
 
@@ -29,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--to",
         required=True,
-        type=registry_choice(projections.REGISTRY),
+        type=registry_choice(projections.PROJECTIONS),
         metavar="PROJECTION",
         help="projection of the output: " + ", ".join(projections.names()),
     )

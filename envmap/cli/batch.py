@@ -15,7 +15,7 @@ HELP = (
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from .. import projections
     from ..batch.steps import STEPS
-    from ..conventions import REGISTRY as CONVENTIONS
+    from ..conventions import CONVENTIONS
     from . import registry_choice
 
     p.add_argument(
@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--from",
         dest="source",
-        type=registry_choice(projections.REGISTRY),
+        type=registry_choice(projections.PROJECTIONS),
         metavar="PROJECTION",
         help="projection of the inputs (default: inferred)",
     )
@@ -53,20 +53,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="CONVENTION",
         help="convention of the inputs (default: from their metadata)",
     )
-    from ..hdr.policy import NEGATIVE, NONFINITE
+    from ..hdr.policy import NEGATIVE_POLICIES, NONFINITE_POLICIES
 
     p.add_argument(
         "--nonfinite",
-        type=registry_choice(NONFINITE),
+        type=registry_choice(NONFINITE_POLICIES),
         metavar="POLICY",
         help="NaN/Inf texels in an input (default: the reader's, error): "
-        + ", ".join(NONFINITE.names()),
+        + ", ".join(NONFINITE_POLICIES.names()),
     )
     p.add_argument(
         "--negative",
-        type=registry_choice(NEGATIVE),
+        type=registry_choice(NEGATIVE_POLICIES),
         metavar="POLICY",
-        help="negative texels (default: the reader's, keep): " + ", ".join(NEGATIVE.names()),
+        help="negative texels (default: the reader's, keep): "
+        + ", ".join(NEGATIVE_POLICIES.names()),
     )
     p.add_argument("--max-pixels", type=int, help="refuse inputs whose header declares more")
     seen: dict[str, list[tuple[str, object]]] = {}

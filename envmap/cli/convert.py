@@ -9,7 +9,7 @@ HELP = "convert an environment map to another projection, size, layout or conven
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..conventions import REGISTRY as CONVENTIONS
+    from ..conventions import CONVENTIONS
     from ..sampling import FILTERS
     from . import add_input_options, add_output_options, registry_choice
 

@@ -92,7 +92,9 @@ def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
 
     from ..metrics import srgb_decode
 
-    res = envmap_vs_raytrace(scene, (0.0, 0.25, 0.5, 1.0), radius=0.1, image_size=128, pixel_spp=2)
+    res = envmap_vs_raytrace(
+        scene, (0.0, 0.25, 0.5, 1.0), radius=0.1, image_size=128, pixel_samples_per_axis=2
+    )
     print("  mirror sphere r = 0.1, ray traced vs environment mapped (rel. RMSE of Y):")
     print("    offset " + "  ".join(f"{c.offset:6.2f}" for c in res))
     print("    error  " + "  ".join(f"{c.rel_rmse:6.3f}" for c in res))
@@ -125,9 +127,9 @@ def _shaded_demo(probe, out_dir: str) -> None:
     t = time.perf_counter()
     env = prepare_environment(probe, chain_size=32)
     mats = {
-        "phong": Material("phong", (0.8, 0.25, 0.2), k_D=0.6, k_S=0.4, h=50),
-        "blinn": Material("blinn_phong", (0.2, 0.5, 0.8), k_D=0.6, k_S=0.4, h=200),
-        "norm": Material("phong", (0.9, 0.8, 0.3), k_D=0.4, k_S=0.6, h=200, normalized=True),
+        "phong": Material("phong", (0.8, 0.25, 0.2), k_D=0.6, k_S=0.4, exponent=50),
+        "blinn": Material("blinn_phong", (0.2, 0.5, 0.8), k_D=0.6, k_S=0.4, exponent=200),
+        "norm": Material("phong", (0.9, 0.8, 0.3), k_D=0.4, k_S=0.6, exponent=200, normalized=True),
         "floor": Material("phong", (0.5, 0.5, 0.5), k_D=0.8, k_S=0.0),
     }
     shapes = (
@@ -166,9 +168,11 @@ def run(args: argparse.Namespace) -> int:
     from .synth import load_any_scene
 
     if args.scene == "patches":
-        probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, spp=4)
+        probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, samples_per_axis=4)
     else:
-        probe = ps.render_probe(load_any_scene(args.scene), "latlong", args.size, spp=2)
+        probe = ps.render_probe(
+            load_any_scene(args.scene), "latlong", args.size, samples_per_axis=2
+        )
     dt = time.perf_counter() - t0
     print(f"rendered the {args.scene!r} probe, lat-long {probe.shape} ({dt:.2f} s)")
     maps = {"latlong": probe}

@@ -11,8 +11,8 @@ HELP = "write a prefiltered radiance mip chain (a folder + manifest.json, or a m
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from .. import projections
-    from ..layouts import REGISTRY as LAYOUTS
-    from ..prefilter import LOBES, METHODS
+    from ..layouts import LAYOUTS
+    from ..prefilter import LOBES, PREFILTER_METHODS
     from . import add_input_options, registry_choice
 
     add_input_options(p)
@@ -33,18 +33,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=int, help="level-0 size (default the input's)")
     p.add_argument(
         "--to",
-        type=registry_choice(projections.REGISTRY),
+        type=registry_choice(projections.PROJECTIONS),
         default="cubemap",
         metavar="PROJECTION",
         help="projection of the levels (default cubemap)",
     )
     p.add_argument(
         "--method",
-        type=registry_choice(METHODS),
+        type=registry_choice(PREFILTER_METHODS),
         default="brute",
         metavar="METHOD",
         help="filter method (default brute; auto is the fast one): "
-        + ", ".join(METHODS.names())
+        + ", ".join(PREFILTER_METHODS.names())
         + " (ggx: brute, fis, cube, auto)",
     )
     p.add_argument("--gloss-scale", type=float, default=10.0, help="s of §3.5 (default 10)")
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         par = (
             f"roughness = {chain.roughness[m]:.4g}"
             if chain.roughness is not None
-            else f"h = {chain.material_exponents[m]:.4g}  n = {chain.exponents[m]:.4g}"
+            else f"h = {chain.material_exponents[m]:.4g}  n = {chain.lobe_exponents[m]:.4g}"
         )
         print(f"  level {m}: {lv.projection.name}{list(lv.shape)}  {par}")
     print(

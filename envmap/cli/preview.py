@@ -10,7 +10,7 @@ HELP = "write a tone-mapped 8-bit sRGB preview (PNG/JPEG) of an environment map"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..hdr.tonemap import TONEMAPS
-    from ..layouts import REGISTRY as LAYOUTS
+    from ..layouts import LAYOUTS
     from . import add_input_options, registry_choice
 
     add_input_options(p)
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         em,
         args.output,
         exposure=args.exposure,
-        tonemap=args.tonemap,
+        method=args.tonemap,
         force=args.force,
         white=args.white,
         layout=args.layout,

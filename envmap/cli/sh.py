@@ -10,7 +10,7 @@ HELP = "project an environment map onto real spherical harmonics and print the c
 
 def add_sh_options(p: argparse.ArgumentParser, order_flag: str = "--order") -> None:
     """``--order`` and ``--window`` (shared with ``envmap irradiance``)."""
-    from ..prefilter import WINDOWS
+    from ..prefilter import SH_WINDOWS
     from . import registry_choice
 
     p.add_argument(
@@ -22,10 +22,10 @@ def add_sh_options(p: argparse.ArgumentParser, order_flag: str = "--order") -> N
     )
     p.add_argument(
         "--window",
-        type=registry_choice(WINDOWS),
+        type=registry_choice(SH_WINDOWS),
         default="none",
         metavar="WINDOW",
-        help="ringing window (default none): " + ", ".join(WINDOWS.names()),
+        help="ringing window (default none): " + ", ".join(SH_WINDOWS.names()),
     )
 
 

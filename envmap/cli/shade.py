@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     )
     cam = scene.camera
     print(
-        f"shaded {os.path.basename(args.scene)}: {cam.width}×{cam.height}, spp {cam.spp}², "
+        f"shaded {os.path.basename(args.scene)}: {cam.width}×{cam.height}, "
+        f"{cam.samples_per_axis}² samples per pixel, "
         f"{len(scene.shapes)} objects, {len(scene.lights)} lights"
         f"{', environment' if scene.environment is not None else ''} → {len(written)} files "
         f"({time.perf_counter() - t0:.2f} s)"

@@ -31,7 +31,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", metavar="SCENE", help=f"built-in scene ({names}) or a .toml/.json file")
     add_output_options(p, size_help="height in texels (default 256)")
     p.add_argument(
-        "--spp", type=int, default=4, help="samples per texel axis (default %(default)s)"
+        "--samples-per-axis",
+        type=int,
+        default=4,
+        metavar="K",
+        help="K samples per texel axis, K² per texel in total (default %(default)s)",
     )
     p.add_argument(
         "--position",
@@ -69,13 +73,20 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
 
     args.size = 256 if args.size is None else args.size
-    if args.size < 1 or args.spp < 1:
-        raise UsageError(f"--size and --spp must be ≥ 1, got {args.size}, {args.spp}")
+    if args.size < 1 or args.samples_per_axis < 1:
+        raise UsageError(
+            f"--size and --samples-per-axis must be ≥ 1, got {args.size}, {args.samples_per_axis}"
+        )
     from probes_synth import render_probe
 
     scene = load_any_scene(args.scene)
     em = render_probe(
-        scene, args.to, args.size, position=args.position, spp=args.spp, seed=args.seed
+        scene,
+        args.to,
+        args.size,
+        position=args.position,
+        samples_per_axis=args.samples_per_axis,
+        seed=args.seed,
     )
     em = em.with_meta(provenance=(f"envmap synth {args.scene}",) + tuple(em.meta["provenance"]))
     save(em, args.output, layout=args.layout, force=args.force)

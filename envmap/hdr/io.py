@@ -64,7 +64,7 @@ from .metadata import (
     _sidecar_meta,
     _sidecar_path,
 )
-from .policy import NEGATIVE, NONFINITE, check_values
+from .policy import NEGATIVE_POLICIES, NONFINITE_POLICIES, check_values
 
 _TEXTURE_FORMATS = {"LatLong Environment": "latlong", "CubeFace Environment": "cubemap"}
 
@@ -79,7 +79,7 @@ def _named(get: Callable[[str], Any], name: str, where: str) -> str:
 
 def _square_projections() -> list[str]:
     return [
-        n for n, p in projections.REGISTRY.items() if p.image_ndim == 2 and p.shape(4) == (4, 4)
+        n for n, p in projections.PROJECTIONS.items() if p.image_ndim == 2 and p.shape(4) == (4, 4)
     ]
 
 
@@ -203,7 +203,10 @@ def load(
     proj_arg = projections.get(projection).name if projection is not None else None
     lay_arg = _layouts.get(layout).name if layout is not None else None
     conv_arg = _conventions.get(convention).name if convention is not None else None
-    nf_policy, neg_policy = NONFINITE.canonical(nonfinite), NEGATIVE.canonical(negative)
+    nf_policy, neg_policy = (
+        NONFINITE_POLICIES.canonical(nonfinite),
+        NEGATIVE_POLICIES.canonical(negative),
+    )
     read = {"max_pixels": max_pixels, "part": part, "channels": channels}
     faces_mode = FACE_TOKEN in p or lay_arg == "faces"
     if faces_mode:

@@ -1,7 +1,7 @@
 """What to do with non-finite and negative pixel values: :func:`check_values`.
 
-Two independent policies, each a registry of named entries (:data:`NONFINITE`,
-:data:`NEGATIVE`), selectable per call (``envmap.load(..., nonfinite=, negative=)``) and
+Two independent policies, each a registry of named entries (:data:`NONFINITE_POLICIES`,
+:data:`NEGATIVE_POLICIES`), selectable per call (``envmap.load(..., nonfinite=, negative=)``) and
 on the command line (``--nonfinite``, ``--negative``):
 
 ==============  =========================================================================
@@ -59,8 +59,8 @@ class ValuePolicy:
     apply: Callable[[EnvMap, str], EnvMap]
 
 
-NONFINITE: Registry[ValuePolicy] = Registry("non-finite policy")
-NEGATIVE: Registry[ValuePolicy] = Registry("negative policy")
+NONFINITE_POLICIES: Registry[ValuePolicy] = Registry("non-finite policy")
+NEGATIVE_POLICIES: Registry[ValuePolicy] = Registry("negative policy")
 
 
 def _prefix(where: str) -> str:
@@ -232,14 +232,14 @@ def _negative_clamp(em: EnvMap, where: str) -> EnvMap:
     return out.add_provenance(f"negative clamp: {n_val} values set to 0 (flux {flux_s})")
 
 
-NONFINITE.add(
+NONFINITE_POLICIES.add(
     "error",
     ValuePolicy(
         "error", "NaN/Inf raise InputFileError (count, kinds, positions)", _nonfinite_error
     ),
     "raise",
 )
-NONFINITE.add(
+NONFINITE_POLICIES.add(
     "repair",
     ValuePolicy(
         "repair",
@@ -248,12 +248,14 @@ NONFINITE.add(
     ),
     "fill",
 )
-NONFINITE.add(
+NONFINITE_POLICIES.add(
     "keep",
     ValuePolicy("keep", "NaN/Inf are left as they are (bit-exact reads)", _negative_keep),
 )
-NEGATIVE.add("keep", ValuePolicy("keep", "negative values are left as they are", _negative_keep))
-NEGATIVE.add(
+NEGATIVE_POLICIES.add(
+    "keep", ValuePolicy("keep", "negative values are left as they are", _negative_keep)
+)
+NEGATIVE_POLICIES.add(
     "clamp",
     ValuePolicy("clamp", "negative values become 0 (warning: count, flux)", _negative_clamp),
     "zero",
@@ -269,9 +271,9 @@ def check_values(
     ----------
     em : EnvMap
     nonfinite : {'error', 'repair', 'keep'}
-        See the module docstring (:data:`NONFINITE`).
+        See the module docstring (:data:`NONFINITE_POLICIES`).
     negative : {'keep', 'clamp'}
-        See the module docstring (:data:`NEGATIVE`); applied after ``nonfinite``.
+        See the module docstring (:data:`NEGATIVE_POLICIES`); applied after ``nonfinite``.
     where : str
         Prefix of messages (the file name).
 
@@ -288,8 +290,14 @@ def check_values(
     UsageError
         An unknown policy name.
     """
-    nf, ng = NONFINITE.get(nonfinite), NEGATIVE.get(negative)
+    nf, ng = NONFINITE_POLICIES.get(nonfinite), NEGATIVE_POLICIES.get(negative)
     return ng.apply(nf.apply(em, where), where)
 
 
-__all__ = ["NEGATIVE", "NONFINITE", "ValuePolicy", "check_values", "repair_nonfinite"]
+__all__ = [
+    "NEGATIVE_POLICIES",
+    "NONFINITE_POLICIES",
+    "ValuePolicy",
+    "check_values",
+    "repair_nonfinite",
+]

@@ -209,9 +209,6 @@ def tonemap(
     return np.clip(y, 0.0, 1.0).astype(np.float32)
 
 
-_apply_tonemap = tonemap  # for the functions below, whose ``tonemap`` argument is a name
-
-
 def to_srgb8(display_linear: ArrayLike) -> NDArray[np.uint8]:
     """8-bit sRGB codes ``round(255 · sRGB(clip(x, 0, 1)))`` (IEC 61966-2-1)."""
     x = np.clip(np.nan_to_num(np.asarray(display_linear, dtype=np.float64), nan=0.0), 0, 1)
@@ -225,16 +222,17 @@ def preview_image(
     em: EnvMap,
     *,
     exposure: float = 0.0,
-    tonemap: str = "filmic",
+    method: str = "filmic",
     white: float | None = None,
     layout: str | None = None,
 ) -> NDArray[np.float32]:
     """Display-linear preview image ``(H, W, 3 or 1)`` of ``em``: the projection's image
-    as it is, a cube map in ``layout`` (default ``hcross``; unused cells black).
-    Invalid texels are black."""
+    as it is, a cube map in ``layout`` (default ``hcross``; unused cells black), tone
+    mapped by :func:`tonemap` with ``method`` (:data:`TONEMAPS`), ``exposure`` and
+    ``white``.  Invalid texels are black."""
     from .. import layouts
 
-    disp = _apply_tonemap(em, tonemap, exposure=exposure, white=white)
+    disp = tonemap(em, method, exposure=exposure, white=white)
     disp = np.where(em.valid[..., None], disp, np.float32(0.0))
     if em.projection.image_ndim == 3:
         lay = layouts.get(layout if layout is not None else "hcross").name
@@ -251,7 +249,7 @@ def write_preview(
     path: str | os.PathLike,
     *,
     exposure: float = 0.0,
-    tonemap: str = "filmic",
+    method: str = "filmic",
     force: bool = False,
     white: float | None = None,
     layout: str | None = None,
@@ -263,8 +261,8 @@ def write_preview(
     em : EnvMap
     path : str or path-like
         ``.png``, ``.jpg`` or ``.jpeg``.
-    exposure, tonemap, white
-        As :func:`tonemap`.
+    exposure, method, white
+        As :func:`tonemap` (``method``: a name of :data:`TONEMAPS`).
     force : bool
         Overwrite an existing file (never the map's own source file).
     layout : str, optional
@@ -290,8 +288,8 @@ def write_preview(
     fmt = format_for_path(p)
     if fmt.name not in PREVIEW_FORMATS:
         raise UsageError(f"{p}: a preview is PNG or JPEG, not {fmt.name}")
-    TONEMAPS.get(tonemap)  # fail on a bad name before any work
-    img = preview_image(em, exposure=exposure, tonemap=tonemap, white=white, layout=layout)
+    TONEMAPS.get(method)  # fail on a bad name before any work
+    img = preview_image(em, exposure=exposure, method=method, white=white, layout=layout)
     src = em.meta.get("source")
     # write_image sRGB-encodes and quantises exactly as to_srgb8 does
     write_image(p, img, {}, dtype="uint8", force=force, input_paths=[src] if src else [])

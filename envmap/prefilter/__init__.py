@@ -17,7 +17,7 @@ from .ggx import (
 from .lobes import LOBES, Lobe, get_lobe
 from .mipchain import (
     GGX_METHODS,
-    METHODS,
+    PREFILTER_METHODS,
     MipChain,
     build_mipchain,
     load_mipchain,
@@ -27,9 +27,9 @@ from .mipchain import (
 )
 from .planner import plan_level, prefilter_auto
 from .sh import (
-    PROJECT_METHODS,
     SH,
-    WINDOWS,
+    SH_METHODS,
+    SH_WINDOWS,
     band_of,
     cos_power_integrals,
     irradiance_band_factors,
@@ -70,7 +70,7 @@ __all__ = [
     "load_mipchain_exr",
     "prefilter_fis",
     "save_mipchain_exr",
-    "METHODS",
+    "PREFILTER_METHODS",
     "prefilter_sh",
     "sh_order_for",
     "Lobe",
@@ -80,9 +80,9 @@ __all__ = [
     "load_mipchain",
     "prefilter_brute",
     "save_mipchain",
-    "PROJECT_METHODS",
+    "SH_METHODS",
     "SH",
-    "WINDOWS",
+    "SH_WINDOWS",
     "band_of",
     "cos_power_integrals",
     "irradiance_band_factors",

@@ -153,11 +153,11 @@ class BlinnTable:
     maps: tuple[tuple[EnvMap, ...], ...]
     delta: tuple[tuple[float, ...], ...]  #: lobe offset δ (rad) per (slice, exponent)
 
-    def lookup(self, normals: ArrayLike, views: ArrayLike, h: float) -> NDArray[np.float32]:
+    def lookup(self, normals: ArrayLike, views: ArrayLike, exponent: float) -> NDArray[np.float32]:
         """Prefiltered radiance for unit ``normals`` and ``views`` (toward the eye)
-        ``(..., 3)`` and Blinn exponent ``h``: bilinear reads at R = 2(N·E)N − E in
-        the bracketing slices, linear in N·V (clamped to the table's range) and in
-        ``log2 h`` (clamped) → ``(..., C)``."""
+        ``(..., 3)`` and Blinn material exponent ``h = exponent``: bilinear reads at
+        R = 2(N·E)N − E in the bracketing slices, linear in N·V (clamped to the table's
+        range) and in ``log2 h`` (clamped) → ``(..., C)``."""
         from ..sampling import sample
 
         n = np.asarray(normals, np.float64)
@@ -179,7 +179,7 @@ class BlinnTable:
         j1 = np.minimum(j + 1, len(mus_s) - 1)
         t = np.where(j1 > j, (x - mus_s[j]) / np.where(j1 > j, mus_s[j1] - mus_s[j], 1), 0.0)
         lh = np.log2(np.asarray(self.exponents))
-        y = float(np.clip(math.log2(h), lh.min(), lh.max()))
+        y = float(np.clip(math.log2(exponent), lh.min(), lh.max()))
         i0 = int(np.clip(np.searchsorted(lh, y) - 1, 0, max(len(lh) - 2, 0)))
         i1 = min(i0 + 1, len(lh) - 1)
         u = (y - lh[i0]) / (lh[i1] - lh[i0]) if i1 > i0 else 0.0
@@ -237,17 +237,19 @@ def build_blinn_table(
 
 def blinn_exact_at(
     em: EnvMap,
-    h: float,
+    exponent: float,
     normals: ArrayLike,
     views: ArrayLike,
     normalization: str = "analytic",
 ) -> NDArray[np.float64]:
-    """The exact ``B_h(N, E)`` (module notes) by the discrete integral over every source
+    """The exact ``B_h(N, E)`` (module notes; ``h = exponent``, the Blinn–Phong material
+    exponent) by the discrete integral over every source
     texel, normalised by the lobe's own integral (``analytic``: :func:`blinn_profile`,
     accurate to the profile's quadrature) or by its discrete sum ``Σ Ω K``
     (``discrete``) → ``(T, C)`` float64."""
     if normalization not in ("analytic", "discrete"):
         raise UsageError(f"normalization must be analytic or discrete, got {normalization!r}")
+    h = float(exponent)
     ds, omega, px = _source(em)
     n = np.asarray(normals, np.float64).reshape(-1, 3)
     e = np.asarray(views, np.float64).reshape(-1, 3)

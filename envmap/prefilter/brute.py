@@ -79,7 +79,7 @@ def _sums(
 
 def prefilter_brute_at(
     em: EnvMap,
-    n: float,
+    lobe_exponent: float,
     dirs: NDArray,
     *,
     normalization: str = "analytic",
@@ -91,7 +91,7 @@ def prefilter_brute_at(
     ``discrete`` (no ``auto``: that rule needs the whole target map)."""
     if normalization not in ("analytic", "discrete"):
         raise UsageError(f"normalization must be analytic or discrete, got {normalization!r}")
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
@@ -104,8 +104,8 @@ def prefilter_brute_at(
 
 def prefilter_brute(
     em: EnvMap,
-    n: float,
-    projection: str | Projection | None = None,
+    lobe_exponent: float,
+    to: str | Projection | None = None,
     size: int | None = None,
     *,
     chunk: int = DEFAULT_CHUNK_BYTES,
@@ -118,12 +118,12 @@ def prefilter_brute(
     ----------
     em : EnvMap
         Source radiance (any projection; invalid texels and non-finite values ignored).
-    n : float
+    lobe_exponent : float
         Phong exponent, ``n ≥ 0`` (``0``: the hemisphere average ``(1/2π) ∫ L dω``;
         any large value, e.g. ``1e5``, is safe: powers are taken as ``exp(n·log c)``
         relative to each row's largest weight, so nothing overflows or underflows to a
         zero sum).
-    projection : str or Projection, optional
+    to : str or Projection, optional
         Target projection (default: the source's).
     size : int, optional
         Target size as in :func:`envmap.convert` (default: the source's).
@@ -156,12 +156,12 @@ def prefilter_brute(
     """
     if not isinstance(em, EnvMap):
         raise UsageError(f"prefilter_brute needs an EnvMap, got {type(em).__name__}")
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     if normalization not in NORMALIZATIONS:
         raise UsageError(f"normalization must be one of {NORMALIZATIONS}, got {normalization!r}")
-    dst = em.projection if projection is None else projections.get(projection)
+    dst = em.projection if to is None else projections.get(to)
     size = em.size if size is None else int(size)
     dst_shape = dst.check_shape(dst.shape(size))
 
@@ -194,10 +194,10 @@ def prefilter_brute(
     return _wrap_owned(out.reshape(dst_shape + (ch,)), dst, md)
 
 
-def kernel_sum_deviation(em: EnvMap, n: float, projection=None, size=None) -> float:
+def kernel_sum_deviation(em: EnvMap, lobe_exponent: float, to=None, size=None) -> float:
     """``max |(n+1)/(2π) Σ Ω_i K_i − 1|`` over the target texels (a constant-1 map
     prefiltered analytically): the analytic kernel's quadrature error on ``em``'s grid."""
     one = em.with_pixels(np.ones(em.shape + (1,), np.float32) * em.valid[..., None])
-    p = prefilter_brute(one, n, projection, size, normalization="analytic")
+    p = prefilter_brute(one, lobe_exponent, to, size, normalization="analytic")
     v = p.valid
     return float(np.max(np.abs(p.pixels[..., 0][v].astype(np.float64) - 1.0)))

@@ -318,7 +318,7 @@ def check_args(em: EnvMap, size: int | None, eps: float, normalization: str) -> 
 
 def prefilter_cube(
     em: EnvMap,
-    n: float,
+    lobe_exponent: float,
     size: int | None = None,
     *,
     eps: float = DEFAULT_EPS,
@@ -333,8 +333,8 @@ def prefilter_cube(
     ----------
     em : EnvMap
         Source radiance, a ``cubemap`` (non-finite values read as 0).
-    n : float
-        Phong exponent ``n ≥ 0``.
+    lobe_exponent : float
+        Phong exponent ``n ≥ 0`` of the normalised lobe.
     size : int, optional
         Target face size (default the source's).
     eps : float
@@ -354,7 +354,7 @@ def prefilter_cube(
         ``(6, N, N, C)`` float32, accumulated in float64.
     """
     nt = check_args(em, size, eps, normalization)
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     if nt % 2:

@@ -194,8 +194,8 @@ def fis_filter(
 
 def prefilter_fis(
     em: EnvMap,
-    n: float,
-    projection: str | Projection | None = None,
+    lobe_exponent: float,
+    to: str | Projection | None = None,
     size: int | None = None,
     *,
     samples: int = 64,
@@ -209,9 +209,9 @@ def prefilter_fis(
     ----------
     em : EnvMap
         Source radiance (any projection; non-finite values read as 0).
-    n : float
+    lobe_exponent : float
         Phong exponent ``n ≥ 0``.
-    projection : str or Projection, optional
+    to : str or Projection, optional
         Target projection (default: the source's).
     size : int, optional
         Target size (default: the source's).
@@ -235,13 +235,13 @@ def prefilter_fis(
     """
     if not isinstance(em, EnvMap):
         raise UsageError(f"prefilter_fis needs an EnvMap, got {type(em).__name__}")
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     samples = int(samples)
     if samples < 1:
         raise UsageError(f"samples must be ≥ 1, got {samples}")
-    dst = em.projection if projection is None else projections.get(projection)
+    dst = em.projection if to is None else projections.get(to)
     size = em.size if size is None else int(size)
     local, pdf = phong_sample_set(n, samples, seed)
     out, dst_shape, mean_lod, top = fis_filter(em, dst, size, local, pdf, None, chunk)

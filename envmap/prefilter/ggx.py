@@ -56,25 +56,33 @@ def _check_alpha(alpha: float) -> float:
     return a
 
 
-def roughness_to_alpha(r: ArrayLike) -> NDArray[np.float64] | float:
+def roughness_to_alpha(roughness: ArrayLike) -> NDArray[np.float64] | float:
     """GGX ``α = r²`` of the perceptual roughness ``r`` (Burley 2012; Filament)."""
-    a = np.square(np.asarray(r, dtype=np.float64))
+    a = np.square(np.asarray(roughness, dtype=np.float64))
     return float(a) if a.ndim == 0 else a
 
 
-def level_roughness(m: ArrayLike, levels: int) -> NDArray[np.float64] | float:
-    """Perceptual roughness of (fractional) level ``m`` of ``levels``:
+def _alpha_of(roughness: float) -> float:
+    """α = r² of a public ``roughness`` argument, checked: r in (0, 1]."""
+    r = float(roughness)
+    if not math.isfinite(r) or not 0.0 < r <= 1.0:
+        raise UsageError(f"GGX roughness must be in (0, 1], got {roughness}")
+    return _check_alpha(r * r)
+
+
+def level_roughness(level: ArrayLike, levels: int) -> NDArray[np.float64] | float:
+    """Perceptual roughness of (fractional) level ``m = level`` of ``levels``:
     ``r = 1 − sqrt(1 − m/(M − 1))`` (Filament cmgen); a one-level chain is r = 0."""
-    m = np.asarray(m, dtype=np.float64)
+    m = np.asarray(level, dtype=np.float64)
     lod = np.clip(m / (levels - 1), 0.0, 1.0) if levels > 1 else np.zeros_like(m)
     r = 1.0 - np.sqrt(1.0 - lod)
     return float(r) if r.ndim == 0 else r
 
 
-def roughness_level(r: ArrayLike, levels: int) -> NDArray[np.float64] | float:
-    """Fractional level of perceptual roughness ``r``: ``(M − 1) · r (2 − r)``
+def roughness_level(roughness: ArrayLike, levels: int) -> NDArray[np.float64] | float:
+    """Fractional level of perceptual roughness ``r = roughness``: ``(M − 1) · r (2 − r)``
     (Filament ``perceptualRoughnessToLod``), ``r`` clamped to [0, 1]."""
-    r = np.clip(np.asarray(r, dtype=np.float64), 0.0, 1.0)
+    r = np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
     m = (levels - 1) * r * (2.0 - r)
     return float(m) if m.ndim == 0 else m
 
@@ -170,13 +178,14 @@ def _mode(num, wsum, integral, normalization, kernel_tol):
 
 
 def prefilter_ggx_brute_at(
-    em: EnvMap, alpha: float, dirs: ArrayLike, *, normalization: str = "analytic"
+    em: EnvMap, roughness: float, dirs: ArrayLike, *, normalization: str = "analytic"
 ) -> NDArray[np.float64]:
-    """Brute-force GGX prefiltered radiance at directions ``(T, 3)`` → ``(T, C)``
-    (``analytic``: divided by the closed-form ``I(α)``; ``discrete``: by ``Σ Ω K``)."""
+    """Brute-force GGX prefiltered radiance at directions ``(T, 3)`` → ``(T, C)`` for
+    perceptual ``roughness`` r ∈ (0, 1] (α = r²; ``analytic``: divided by the
+    closed-form ``I(α)``; ``discrete``: by ``Σ Ω K``)."""
     if normalization not in ("analytic", "discrete"):
         raise UsageError(f"normalization must be analytic or discrete, got {normalization!r}")
-    a = _check_alpha(alpha)
+    a = _alpha_of(roughness)
     d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
     num, wsum = _ggx_sums(em, a, d)
     return _mode(num, wsum, float(ggx_kernel_integral(a)), normalization, 0.0)[0]
@@ -196,18 +205,19 @@ def _ggx_sums(em: EnvMap, a: float, dt: NDArray) -> tuple[NDArray, NDArray]:
 
 def prefilter_ggx_brute(
     em: EnvMap,
-    alpha: float,
-    projection=None,
+    roughness: float,
+    to=None,
     size: int | None = None,
     *,
     normalization: str = "auto",
     kernel_tol: float = DEFAULT_KERNEL_TOL,
 ) -> EnvMap:
-    """GGX prefiltered radiance (module notes) by the direct discrete integral over
-    every valid source texel, at the target texel centres; ``normalization`` as
+    """GGX prefiltered radiance (module notes) for perceptual ``roughness`` r ∈ (0, 1]
+    (α = r²) by the direct discrete integral over every valid source texel, at the
+    texel centres of ``to``/``size`` (default: the source's); ``normalization`` as
     :func:`~envmap.prefilter.prefilter_brute` (analytic: the closed-form ``I(α)``)."""
-    a = _check_alpha(alpha)
-    dst = em.projection if projection is None else projections.get(projection)
+    a = _alpha_of(roughness)
+    dst = em.projection if to is None else projections.get(to)
     shape = dst.check_shape(dst.shape(em.size if size is None else int(size)))
     dt_all, valid = dst.texel_dirs(shape, np.float64)
     dt_all = dt_all.reshape(-1, 3)
@@ -225,19 +235,20 @@ def prefilter_ggx_brute(
 
 def prefilter_ggx_cube(
     em: EnvMap,
-    alpha: float,
+    roughness: float,
     size: int | None = None,
     *,
     eps: float = DEFAULT_MASS_EPS,
     normalization: str = "auto",
     kernel_tol: float = DEFAULT_KERNEL_TOL,
 ) -> EnvMap:
-    """GGX prefiltering cube → cube with the 24-fold symmetric cut-off integral of
-    :mod:`envmap.prefilter.cubesym`; ``eps`` is the dropped fraction of the lobe's mass."""
+    """GGX prefiltering cube → cube for perceptual ``roughness`` r ∈ (0, 1] (α = r²)
+    with the 24-fold symmetric cut-off integral of :mod:`envmap.prefilter.cubesym`;
+    ``eps`` is the dropped fraction of the lobe's mass."""
     nt = check_args(em, size, eps, normalization)
-    a = _check_alpha(alpha)
+    a = _alpha_of(roughness)
     if nt % 2:
-        return prefilter_ggx_brute(em, a, em.projection, nt, normalization=normalization)
+        return prefilter_ggx_brute(em, roughness, em.projection, nt, normalization=normalization)
     out, mode, dev, per_cone = cube_filter(em, nt, ggx_radial(a, eps), normalization, kernel_tol)
     step = (
         f"prefilter cube ggx α={a:g} eps={eps:g} cubemap{list(em.shape)} → cubemap"
@@ -269,22 +280,23 @@ def ggx_sample_set(alpha: float, samples: int, seed: int | None = 0):
 
 def prefilter_ggx_fis(
     em: EnvMap,
-    alpha: float,
-    projection=None,
+    roughness: float,
+    to=None,
     size: int | None = None,
     *,
     samples: int = 64,
     seed: int | None = 0,
 ) -> EnvMap:
-    """GGX prefiltering by Karis' filtered importance sampling (``n·l`` weighted,
-    normalised by ``Σ n·l``; mip-filtered reads at Colbert–Křivánek lods), as Filament's
-    cmgen does; see :func:`envmap.prefilter.fis.fis_filter`."""
+    """GGX prefiltering for perceptual ``roughness`` r ∈ (0, 1] (α = r²) by Karis'
+    filtered importance sampling (``n·l`` weighted, normalised by ``Σ n·l``;
+    mip-filtered reads at Colbert–Křivánek lods) onto ``to``/``size`` (default: the
+    source's), as Filament's cmgen does; see :func:`envmap.prefilter.fis.fis_filter`."""
     from .fis import fis_filter
 
-    a = _check_alpha(alpha)
+    a = _alpha_of(roughness)
     local, pdf, w = ggx_sample_set(a, int(samples), seed)
     keep = w > 0
-    dst = em.projection if projection is None else projections.get(projection)
+    dst = em.projection if to is None else projections.get(to)
     size = em.size if size is None else int(size)
     out, shape, lod, _ = fis_filter(em, dst, size, local[keep], pdf[keep], w[keep])
     step = (

@@ -59,24 +59,26 @@ def _as_exponent(h: ArrayLike) -> NDArray[np.float64]:
     return a
 
 
-def phong_hwhm(n: ArrayLike) -> NDArray[np.float64]:
-    """Half width at half maximum of ``max(cos θ, 0)^n`` (radians), §3.2.
+def phong_hwhm(lobe_exponent: ArrayLike) -> NDArray[np.float64]:
+    """Half width at half maximum of ``max(cos θ, 0)^n`` (radians), §3.2, for the lobe's
+    own Phong exponent ``n = lobe_exponent``.
 
     ``θ½ = acos(2^{−1/n})``; ``n = 0`` (a flat hemisphere) gives π/2.
     """
-    a = _as_exponent(n)
+    a = _as_exponent(lobe_exponent)
     with np.errstate(divide="ignore"):
         return np.where(a > 0, np.arccos(np.exp2(-1.0 / np.maximum(a, 1e-300))), np.pi / 2)
 
 
-def phong_cutoff(n: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64]:
-    """Support cut-off ``θ_ε = acos(ε^{1/n})`` (radians), §3.4; π/2 for ``n = 0``.
+def phong_cutoff(lobe_exponent: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64]:
+    """Support cut-off ``θ_ε = acos(ε^{1/n})`` (radians), §3.4, ``n = lobe_exponent``;
+    π/2 for ``n = 0``.
 
     The normalised lobe holds mass ``ε^{(n+1)/n}`` beyond ``θ_ε``.
     """
     if not 0.0 < eps < 1.0:
         raise UsageError(f"eps must be in (0, 1), got {eps}")
-    a = _as_exponent(n)
+    a = _as_exponent(lobe_exponent)
     return np.where(a > 0, np.arccos(np.power(eps, 1.0 / np.maximum(a, 1e-300))), np.pi / 2)
 
 
@@ -105,22 +107,25 @@ class Lobe:
     description: str
     kind: str = "phong"  #: ``phong`` (a Phong lobe of exponent conv(h)) or ``ggx``
 
-    def conv(self, h: ArrayLike) -> NDArray[np.float64] | float:
-        """Phong exponent ``n`` used to filter for material exponent ``h`` (§3.5).
+    def conv(self, exponent: ArrayLike) -> NDArray[np.float64] | float:
+        """Phong lobe exponent ``n`` used to filter for material exponent
+        ``h = exponent`` (§3.5).
 
-        Returns a float for a scalar ``h``, else an array of ``h``'s shape.
+        Returns a float for a scalar ``exponent``, else an array of its shape.
         """
-        n = self.conv_fn(_as_exponent(h))
+        n = self.conv_fn(_as_exponent(exponent))
         return float(n) if np.ndim(n) == 0 else n
 
-    def cutoff(self, h: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64] | float:
-        """Angle about R (radians) beyond which the filter lobe is below ``ε`` × peak."""
-        c = phong_cutoff(self.conv(h), eps)
+    def cutoff(self, exponent: ArrayLike, eps: float = DEFAULT_EPS) -> NDArray[np.float64] | float:
+        """Angle about R (radians) beyond which the filter lobe for material exponent
+        ``exponent`` is below ``ε`` × peak."""
+        c = phong_cutoff(self.conv(exponent), eps)
         return float(c) if np.ndim(c) == 0 else c
 
-    def hwhm(self, h: ArrayLike) -> NDArray[np.float64] | float:
-        """Half width at half maximum (radians) of the filter lobe about R."""
-        w = phong_hwhm(self.conv(h))
+    def hwhm(self, exponent: ArrayLike) -> NDArray[np.float64] | float:
+        """Half width at half maximum (radians) of the filter lobe about R for material
+        exponent ``exponent``."""
+        w = phong_hwhm(self.conv(exponent))
         return float(w) if np.ndim(w) == 0 else w
 
 

@@ -1,7 +1,8 @@
 """Prefilter methods of mip chains: registries of per-level filters (one level from a
-source map) for Phong-type lobes (:data:`METHODS`, ``method(source, phong n,
-projection, size)``) and for GGX (:data:`GGX_METHODS`, ``method(source, α, projection,
-size)``); used by :func:`envmap.prefilter.build_mipchain`."""
+source map) for Phong-type lobes (:data:`PREFILTER_METHODS`, ``method(source, phong lobe
+exponent n, target projection, size)``) and for GGX (:data:`GGX_METHODS`,
+``method(source, perceptual roughness, target projection, size)``); used by
+:func:`envmap.prefilter.build_mipchain`."""
 
 from __future__ import annotations
 
@@ -12,9 +13,9 @@ from ..errors import UsageError
 from ..registry import Registry
 from .brute import prefilter_brute
 
-#: ``method(source EnvMap, phong n, projection, size) → EnvMap`` (one level)
-METHODS: Registry[Callable[..., EnvMap]] = Registry("prefilter method")
-METHODS.add("brute", lambda src, n, proj, size: prefilter_brute(src, n, proj, size))
+#: ``method(source EnvMap, phong lobe exponent n, projection, size) → EnvMap`` (one level)
+PREFILTER_METHODS: Registry[Callable[..., EnvMap]] = Registry("prefilter method")
+PREFILTER_METHODS.add("brute", lambda src, n, proj, size: prefilter_brute(src, n, proj, size))
 
 
 def _sh_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
@@ -23,7 +24,7 @@ def _sh_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
     return prefilter_sh(src, n, proj, size)
 
 
-METHODS.add("sh", _sh_method)
+PREFILTER_METHODS.add("sh", _sh_method)
 
 
 def _fis_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
@@ -32,7 +33,7 @@ def _fis_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
     return prefilter_fis(src, n, proj, size)
 
 
-METHODS.add("fis", _fis_method)
+PREFILTER_METHODS.add("fis", _fis_method)
 
 
 def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
@@ -41,7 +42,7 @@ def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
     return prefilter_spatial(src, n, proj, size, source_size=src.size)
 
 
-METHODS.add("spatial", _spatial_method)
+PREFILTER_METHODS.add("spatial", _spatial_method)
 
 
 def _cube_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
@@ -54,7 +55,7 @@ def _cube_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
     return prefilter_cube(src, n, size)
 
 
-METHODS.add("cube", _cube_method)
+PREFILTER_METHODS.add("cube", _cube_method)
 
 
 def _auto_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
@@ -63,37 +64,38 @@ def _auto_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
     return prefilter_auto(src, n, proj, size)
 
 
-METHODS.add("auto", _auto_method)
+PREFILTER_METHODS.add("auto", _auto_method)
 
 
-#: ``method(source EnvMap, GGX α, projection, size) → EnvMap`` (one ggx level)
+#: ``method(source EnvMap, perceptual roughness, projection, size) → EnvMap`` (one ggx
+#: level; GGX α = roughness² inside the filters)
 GGX_METHODS: Registry[Callable[..., EnvMap]] = Registry("ggx prefilter method")
 
 
-def _ggx_brute(src: EnvMap, alpha: float, proj, size: int) -> EnvMap:
+def _ggx_brute(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
     from .ggx import prefilter_ggx_brute
 
-    return prefilter_ggx_brute(src, alpha, proj, size)
+    return prefilter_ggx_brute(src, roughness, proj, size)
 
 
-def _ggx_fis(src: EnvMap, alpha: float, proj, size: int) -> EnvMap:
+def _ggx_fis(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
     from .ggx import prefilter_ggx_fis
 
-    return prefilter_ggx_fis(src, alpha, proj, size)
+    return prefilter_ggx_fis(src, roughness, proj, size)
 
 
-def _ggx_cube(src: EnvMap, alpha: float, proj, size: int) -> EnvMap:
+def _ggx_cube(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
     from .ggx import prefilter_ggx_cube
 
     if proj.name != "cubemap" or src.projection.name != "cubemap":
         raise UsageError("method 'cube' filters cube maps to cube maps (use --to cubemap)")
-    return prefilter_ggx_cube(src, alpha, size)
+    return prefilter_ggx_cube(src, roughness, size)
 
 
-def _ggx_auto(src: EnvMap, alpha: float, proj, size: int) -> EnvMap:
+def _ggx_auto(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
     if proj.name == "cubemap" and src.projection.name == "cubemap":
-        return _ggx_cube(src, alpha, proj, size)
-    return _ggx_brute(src, alpha, proj, size)
+        return _ggx_cube(src, roughness, proj, size)
+    return _ggx_brute(src, roughness, proj, size)
 
 
 GGX_METHODS.add("brute", _ggx_brute)

@@ -27,23 +27,27 @@ from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, OutputFileError, UsageError
 from .lobes import get_lobe, phong_hwhm
-from .methods import GGX_METHODS, METHODS
+from .methods import GGX_METHODS, PREFILTER_METHODS
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
 
 
-def level_material_exponent(m: ArrayLike, levels: int, scale: float = 10.0, bias: float = 1.0):
-    """``h_m = 2^{s·(1 − m/(M−1)) + b}`` (§3.5); a one-level chain is level 0 (g = 1)."""
-    m = np.asarray(m, dtype=np.float64)
+def level_material_exponent(level: ArrayLike, levels: int, scale: float = 10.0, bias: float = 1.0):
+    """``h_m = 2^{s·(1 − m/(M−1)) + b}`` of (fractional) level ``m = level`` (§3.5); a
+    one-level chain is level 0 (g = 1)."""
+    m = np.asarray(level, dtype=np.float64)
     g = 1.0 - m / (levels - 1) if levels > 1 else np.ones_like(m)
     h = np.exp2(scale * g + bias)
     return float(h) if h.ndim == 0 else h
 
 
-def material_exponent_level(h: ArrayLike, levels: int, scale: float = 10.0, bias: float = 1.0):
-    """``m(h) = (M − 1)(1 − (log2 h − b)/s)`` clamped to ``[0, M − 1]`` (fractional)."""
-    h = np.asarray(h, dtype=np.float64)
+def material_exponent_level(
+    exponent: ArrayLike, levels: int, scale: float = 10.0, bias: float = 1.0
+):
+    """``m(h) = (M − 1)(1 − (log2 h − b)/s)`` for the material exponent ``h = exponent``,
+    clamped to ``[0, M − 1]`` (fractional)."""
+    h = np.asarray(exponent, dtype=np.float64)
     with np.errstate(divide="ignore"):
         m = (levels - 1) * (1.0 - (np.log2(np.maximum(h, 0.0)) - bias) / scale)
     m = np.clip(np.nan_to_num(m, nan=levels - 1.0, posinf=levels - 1.0), 0.0, levels - 1.0)
@@ -60,23 +64,24 @@ class MipChain:
         Level ``m`` at size ``max(1, N_0 >> m)``, all in one projection.
     lobe : str
         Lobe registry name (:data:`envmap.prefilter.lobes.LOBES`).
-    exponents : tuple of float
-        Phong exponent ``n_m`` each level was filtered with.
+    lobe_exponents : tuple of float
+        Phong lobe exponent ``n_m = conv(h_m)`` each level was filtered with.
     material_exponents : tuple of float
-        Material exponent ``h_m`` of each level.
+        Material exponent ``h_m`` of each level (what :meth:`lookup` takes as
+        ``exponent``).
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5.
     roughness : tuple of float, optional
         Perceptual roughness of each level (``ggx`` chains, Filament's mapping
         ``r_m = 1 − sqrt(1 − m/(M − 1))``); ``None`` for Phong-type chains.  For a
-        ``ggx`` chain ``exponents`` hold the Phong exponent of equal width,
+        ``ggx`` chain ``lobe_exponents`` hold the Phong exponent of equal width,
         ``(2/α² − 2)/4`` (Walter et al. 2007, α = r² floored at 1e-3), and
         ``material_exponents`` the Blinn–Phong one, ``2/α² − 2`` — informational.
     """
 
     levels: tuple[EnvMap, ...]
     lobe: str
-    exponents: tuple[float, ...]
+    lobe_exponents: tuple[float, ...]
     material_exponents: tuple[float, ...]
     gloss_scale: float = 10.0
     gloss_bias: float = 1.0
@@ -84,12 +89,12 @@ class MipChain:
 
     def __post_init__(self) -> None:
         k = len(self.levels)
-        if k == 0 or len(self.exponents) != k or len(self.material_exponents) != k:
+        if k == 0 or len(self.lobe_exponents) != k or len(self.material_exponents) != k:
             raise UsageError("a MipChain needs ≥ 1 level and one exponent pair per level")
         if len({lv.projection for lv in self.levels}) != 1:
             raise UsageError("all levels of a MipChain must share one projection")
         object.__setattr__(self, "levels", tuple(self.levels))
-        object.__setattr__(self, "exponents", tuple(float(x) for x in self.exponents))
+        object.__setattr__(self, "lobe_exponents", tuple(float(x) for x in self.lobe_exponents))
         object.__setattr__(
             self, "material_exponents", tuple(float(x) for x in self.material_exponents)
         )
@@ -106,31 +111,31 @@ class MipChain:
     def projection(self):
         return self.levels[0].projection
 
-    def level_to_exponent(self, m: ArrayLike):
-        """Material exponent ``h`` of (fractional) level ``m`` (§3.5)."""
-        return level_material_exponent(m, self.num_levels, self.gloss_scale, self.gloss_bias)
+    def level_to_exponent(self, level: ArrayLike):
+        """Material exponent ``h`` of (fractional) level ``m = level`` (§3.5)."""
+        return level_material_exponent(level, self.num_levels, self.gloss_scale, self.gloss_bias)
 
-    def exponent_to_level(self, h: ArrayLike):
-        """Fractional level ``m(h)`` for material exponent ``h``, clamped (§3.5)."""
-        return material_exponent_level(h, self.num_levels, self.gloss_scale, self.gloss_bias)
+    def exponent_to_level(self, exponent: ArrayLike):
+        """Fractional level ``m(h)`` for material exponent ``h = exponent``, clamped (§3.5)."""
+        return material_exponent_level(exponent, self.num_levels, self.gloss_scale, self.gloss_bias)
 
-    def roughness_to_level(self, r: ArrayLike):
-        """Fractional level of perceptual roughness ``r`` (Filament:
+    def roughness_to_level(self, roughness: ArrayLike):
+        """Fractional level of perceptual roughness ``r = roughness`` (Filament:
         ``(M − 1) · r (2 − r)``, r clamped to [0, 1])."""
         from .ggx import roughness_level
 
-        return roughness_level(r, self.num_levels)
+        return roughness_level(roughness, self.num_levels)
 
     def lookup(
         self,
         dirs: ArrayLike,
-        h: ArrayLike | None = None,
+        exponent: ArrayLike | None = None,
         filter: str = "bilinear",  # noqa: A002
         *,
         roughness: ArrayLike | None = None,
     ) -> NDArray:
         """Prefiltered radiance for reflected directions ``dirs (..., 3)`` and material
-        exponent(s) ``h`` — or, for a ``ggx`` chain, perceptual ``roughness`` — (scalar
+        exponent(s) ``h = exponent`` — or, for a ``ggx`` chain, perceptual ``roughness`` — (scalar
         or broadcastable to ``dirs.shape[:-1]``) → ``(..., C)`` float32: ``filter``
         lookups (:func:`envmap.sample`) in the two levels bracketing ``m(h)`` (or
         ``m(r)``), blended linearly in ``m`` (float64).  At integer ``m`` this is
@@ -141,16 +146,16 @@ class MipChain:
         if d.shape[-1:] != (3,):
             raise UsageError(f"directions must have shape (..., 3), got {d.shape}")
         lead = d.shape[:-1]
-        if (h is None) == (roughness is None):
-            raise UsageError("lookup needs exactly one of h (exponent) and roughness")
+        if (exponent is None) == (roughness is None):
+            raise UsageError("lookup needs exactly one of exponent and roughness")
         if roughness is not None:
             if self.roughness is None:
-                raise UsageError(f"a {self.lobe} chain is looked up by exponent h")
+                raise UsageError(f"a {self.lobe} chain is looked up by exponent=")
             lv = self.roughness_to_level(roughness)
         else:
             if self.roughness is not None:
                 raise UsageError("a ggx chain is looked up by roughness=")
-            lv = self.exponent_to_level(h)
+            lv = self.exponent_to_level(exponent)
         m = np.broadcast_to(np.asarray(lv), lead).reshape(-1)
         d = d.reshape(-1, 3)
         m0 = np.floor(m).astype(np.int64)
@@ -172,8 +177,9 @@ def _equivalent_cube_size(em: EnvMap) -> int:
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
 
 
-def source_size_for(n: float, max_size: int, texels_per_hwhm: float = 4.0) -> int:
-    """Cube face size of the source a level with Phong exponent ``n`` is filtered from.
+def source_size_for(lobe_exponent: float, max_size: int, texels_per_hwhm: float = 4.0) -> int:
+    """Cube face size of the source a level with Phong lobe exponent ``n = lobe_exponent``
+    is filtered from.
 
     Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most
     ``1/texels_per_hwhm`` of the lobe HWHM θ½ (§3.2), ``N ≥ k / tan(θ½ / 2)`` with
@@ -186,7 +192,7 @@ def source_size_for(n: float, max_size: int, texels_per_hwhm: float = 4.0) -> in
     """
     if not math.isfinite(texels_per_hwhm):
         return int(max_size)
-    half = float(phong_hwhm(n)) / 2.0
+    half = float(phong_hwhm(lobe_exponent)) / 2.0
     need = math.ceil(texels_per_hwhm / math.tan(half)) if half > 0 else max_size
     size = int(max_size)
     while size % 2 == 0 and size // 2 >= max(1, need):
@@ -241,7 +247,7 @@ def build_mipchain(
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5 (Phong-type lobes).
     method : str
-        Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
+        Filter method (:data:`PREFILTER_METHODS`): ``brute`` (direct discrete integral), ``sh``
         (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
         (filtered importance sampling, 64 samples) or ``spatial`` (sparse lobe-truncated
         kernel over the texels inside the cut-off cone, ε = 1e-4) or ``cube`` (cube →
@@ -269,7 +275,7 @@ def build_mipchain(
 
     lob = get_lobe(lobe)
     ggx = lob.kind == "ggx"
-    run = (GGX_METHODS if ggx else METHODS).get(method)
+    run = (GGX_METHODS if ggx else PREFILTER_METHODS).get(method)
     proj = projections.get(to)
     n0 = int(em.size if size is None else size)
     if n0 < 1:
@@ -302,7 +308,7 @@ def build_mipchain(
                 "ggx roughness 0: the input resampled (mirror)"
             )
         else:
-            lv = run(cache[s], rough[m] ** 2 if ggx else n, proj, tsize)
+            lv = run(cache[s], rough[m] if ggx else n, proj, tsize)
         par = f"r={rough[m]:.4g}" if ggx else f"h={h[m]:g}"
         out.append(lv.add_provenance(f"mip level {m}/{m_count} lobe={lob.name} {par}"))
     return MipChain(tuple(out), lob.name, tuple(ns), tuple(h), float(gloss_scale),
@@ -331,7 +337,7 @@ def save_mipchain(
     for m, lv in enumerate(chain.levels):
         name = f"level_{m:02d}.exr"
         written += save(lv, folder / name, layout=lay, force=force, dtype="float")
-        entries.append({"file": name, "size": lv.size, "exponent": chain.exponents[m],
+        entries.append({"file": name, "size": lv.size, "exponent": chain.lobe_exponents[m],
                         "material_exponent": chain.material_exponents[m]})  # fmt: skip
         if chain.roughness is not None:
             entries[-1]["roughness"] = chain.roughness[m]

@@ -156,7 +156,7 @@ def save_mipchain_exr(
         "gloss_bias": chain.gloss_bias,
         "channels": lv0.channels,
         "levels": [
-            {"size": lv.size, "shape": list(lv.shape), "exponent": chain.exponents[m],
+            {"size": lv.size, "shape": list(lv.shape), "exponent": chain.lobe_exponents[m],
              "material_exponent": chain.material_exponents[m], "meta": _level_meta(lv)}
             for m, lv in enumerate(chain.levels)
         ],

@@ -57,7 +57,7 @@ class Plan:
 
 
 def plan_level(
-    n: float,
+    lobe_exponent: float,
     src_texels: int,
     dst_texels: int,
     tolerance: float,
@@ -66,10 +66,12 @@ def plan_level(
     channels: int = 3,
     sh_unit: float = 1.0,
 ) -> Plan:
-    """Choose the cheapest method predicted to meet ``tolerance`` for exponent ``n``
+    """Choose the cheapest method predicted to meet ``tolerance`` for the Phong lobe
+    exponent ``n = lobe_exponent``
     (``cube``: the level is cube → cube with an even face size, so ``cube`` is a
     candidate; ``sh_unit``: cost of one SH coefficient × texel in these units — 1 for
     a lat-long source, whose projection is separable, :data:`SH_UNIT_OTHER` else)."""
+    n = float(lobe_exponent)
     plans = []
     if cube:
         ceps = min(tolerance / 100.0, 1e-5)
@@ -131,7 +133,7 @@ def _run_spatial(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: 
 
 
 #: how a :class:`Plan` is carried out: method name → ``run(src, n, proj, size, plan, tol)``
-PLAN_RUNNERS: Registry = Registry("planned method")
+PLAN_RUNNERS: Registry = Registry("plan runner")
 PLAN_RUNNERS.add("cube", _run_cube)
 PLAN_RUNNERS.add("brute", _run_brute)
 PLAN_RUNNERS.add("sh", _run_sh)
@@ -139,12 +141,14 @@ PLAN_RUNNERS.add("spatial", _run_spatial)
 
 
 def prefilter_auto(
-    src: EnvMap, n: float, projection, size: int, tolerance: float = DEFAULT_TOLERANCE
+    em: EnvMap, lobe_exponent: float, to, size: int, tolerance: float = DEFAULT_TOLERANCE
 ) -> EnvMap:
-    """``P_n`` by the method :func:`plan_level` picks (see the module doc)."""
+    """``P_n`` (``n = lobe_exponent``) of ``em`` on the ``to``/``size`` grid by the method
+    :func:`plan_level` picks (see the module doc)."""
     from .. import projections
 
-    proj = projections.get(projection)
+    src, n = em, float(lobe_exponent)
+    proj = projections.get(to)
     dst_texels = int(proj.valid_mask(proj.shape(size)).sum())
     cube = src.projection.name == "cubemap" and proj.name == "cubemap" and size % 2 == 0
     plan = plan_level(

@@ -222,11 +222,11 @@ def _latlong_ok(em: EnvMap) -> bool:
 
 
 #: projection methods: name → (applicable(em), kernel(em, order))
-PROJECT_METHODS: Registry[tuple[Callable[[EnvMap], bool], Callable[[EnvMap, int], F64]]] = Registry(
+SH_METHODS: Registry[tuple[Callable[[EnvMap], bool], Callable[[EnvMap, int], F64]]] = Registry(
     "SH projection method"
 )
-PROJECT_METHODS.add("generic", (lambda em: True, _project_generic), "chunked")
-PROJECT_METHODS.add("latlong_separable", (_latlong_ok, _project_latlong), "separable")
+SH_METHODS.add("generic", (lambda em: True, _project_generic), "chunked")
+SH_METHODS.add("latlong_separable", (_latlong_ok, _project_latlong), "separable")
 
 
 def sh_project(em: EnvMap, order: int = 2, method: str = "auto") -> SH:
@@ -241,7 +241,7 @@ def sh_project(em: EnvMap, order: int = 2, method: str = "auto") -> SH:
         Maximum band L.
     method : str
         ``"auto"`` (the separable lat-long path when it applies, else generic),
-        or a name of :data:`PROJECT_METHODS`.
+        or a name of :data:`SH_METHODS`.
 
     Returns
     -------
@@ -252,9 +252,9 @@ def sh_project(em: EnvMap, order: int = 2, method: str = "auto") -> SH:
     if not isinstance(em, EnvMap):
         raise UsageError(f"sh_project needs an EnvMap, got {type(em).__name__}")
     if method == "auto":
-        kernel = next(k for name, (ok, k) in reversed(PROJECT_METHODS.items()) if ok(em))
+        kernel = next(k for name, (ok, k) in reversed(SH_METHODS.items()) if ok(em))
     else:
-        ok, kernel = PROJECT_METHODS.get(method)
+        ok, kernel = SH_METHODS.get(method)
         if not ok(em):
             raise UsageError(f"SH projection method {method!r} does not apply to {em!r}")
     return SH(kernel(em, order), order)
@@ -303,10 +303,11 @@ def sh_to_diffuse(sh: SH, normals: ArrayLike) -> F64:
     return sh_to_irradiance(sh, normals) / math.pi
 
 
-def cos_power_integrals(n: float, order: int) -> F64:
-    """``I_l(n) = ∫₀¹ tⁿ P_l(t) dt``, l = 0 … L, by the exact recurrence of §4.5:
-    ``I_0 = 1/(n+1)``, ``I_1 = 1/(n+2)``, ``I_{l+2} = I_l (n − l)/(n + l + 3)``."""
-    n = float(n)
+def cos_power_integrals(lobe_exponent: float, order: int) -> F64:
+    """``I_l(n) = ∫₀¹ tⁿ P_l(t) dt``, l = 0 … L, ``n = lobe_exponent``, by the exact
+    recurrence of §4.5: ``I_0 = 1/(n+1)``, ``I_1 = 1/(n+2)``,
+    ``I_{l+2} = I_l (n − l)/(n + l + 3)``."""
+    n = float(lobe_exponent)
     if not n > -1.0:
         raise UsageError(f"cos^n lobe needs n > −1, got {n}")
     out = np.zeros(_check_order(order) + 1)
@@ -318,14 +319,16 @@ def cos_power_integrals(n: float, order: int) -> F64:
     return out
 
 
-def sh_convolve_cos_power(sh: SH, n: float, normalized: bool = True) -> SH:
-    """Zonal convolution with a ``max(R·ω, 0)^n`` lobe (Funk–Hecke, §4.5).
+def sh_convolve_cos_power(sh: SH, lobe_exponent: float, normalized: bool = True) -> SH:
+    """Zonal convolution with a ``max(R·ω, 0)^n`` lobe, ``n = lobe_exponent`` (the lobe's
+    own Phong exponent; Funk–Hecke, §4.5).
 
     ``normalized=True``: the Phong lobe ``(n+1)/(2π) max(t,0)^n`` of §4.1, band factors
     ``â_l = (n+1) I_l(n)`` (n = 1 gives Ē); ``False``: ``a_l = 2π I_l(n)`` (n = 1 gives E).
     """
+    n = float(lobe_exponent)
     i_l = cos_power_integrals(n, sh.order)
-    return sh.scaled_bands((float(n) + 1.0) * i_l if normalized else 2.0 * math.pi * i_l)
+    return sh.scaled_bands((n + 1.0) * i_l if normalized else 2.0 * math.pi * i_l)
 
 
 # ------------------------------------------------------------------------------------
@@ -337,35 +340,38 @@ def _nonnegative(order: int) -> F64:
     return np.array([1.0, 0.75, 0.4])
 
 
-WINDOWS: Registry[Callable[[int], F64]] = Registry("SH window")
-WINDOWS.add("none", lambda order: np.ones(order + 1), "off")
-WINDOWS.add("hann", lambda order: 0.5 * (1.0 + np.cos(np.pi * np.arange(order + 1) / (order + 1))))
-WINDOWS.add("lanczos", lambda order: np.sinc(np.arange(order + 1) / (order + 1)), "sinc")
-WINDOWS.add("nonnegative", _nonnegative, "non_negative")
+SH_WINDOWS: Registry[Callable[[int], F64]] = Registry("SH window")
+SH_WINDOWS.add("none", lambda order: np.ones(order + 1), "off")
+SH_WINDOWS.add(
+    "hann", lambda order: 0.5 * (1.0 + np.cos(np.pi * np.arange(order + 1) / (order + 1)))
+)
+SH_WINDOWS.add("lanczos", lambda order: np.sinc(np.arange(order + 1) / (order + 1)), "sinc")
+SH_WINDOWS.add("nonnegative", _nonnegative, "non_negative")
 
 
-def sh_window(sh: SH, name: str = "none") -> SH:
-    """Multiply band l by the window ``w_l`` of :data:`WINDOWS` (CONVENTIONS §4.6).
+def sh_window(sh: SH, window: str = "none") -> SH:
+    """Multiply band l by the window ``w_l`` named ``window`` in :data:`SH_WINDOWS`
+    (CONVENTIONS §4.6).
 
     ``hann``: ``(1 + cos(πl/(L+1)))/2``; ``lanczos``: ``sinc(l/(L+1))``;
     ``nonnegative`` (order 2 only): ``(1, 3/4, 2/5)``, whose order-2 irradiance kernel
     ``(3/16)(1 + t)²`` is ≥ 0.  ``w_0 = 1`` always, so L00 (flux) is unchanged.
     """
-    return sh.scaled_bands(WINDOWS.get(name)(sh.order))
+    return sh.scaled_bands(SH_WINDOWS.get(window)(sh.order))
 
 
 def sh_irradiance_map(
-    em: EnvMap | SH, projection: str, size: int, order: int = 2, window: str = "none"
+    em: EnvMap | SH, to: str, size: int, order: int = 2, window: str = "none"
 ) -> EnvMap:
     """Ē = E/π of ``em`` (order-L SH, optional window) at the texel centres of a new map.
 
     ``em`` may also be an already projected (and windowed) :class:`SH`; ``order`` and
-    ``window`` are then not used.  Returns an :class:`EnvMap` in ``projection`` at
+    ``window`` are then not used.  Returns an :class:`EnvMap` in projection ``to`` at
     ``size`` (float32; invalid texels 0).
     """
     from .. import projections
 
-    proj = projections.get(projection)
+    proj = projections.get(to)
     shape = proj.check_shape(proj.shape(size))
     if isinstance(em, SH):
         sh, meta = em, {}

@@ -17,42 +17,45 @@ from ..envmap import EnvMap
 from .sh import sh_convolve_cos_power, sh_evaluate, sh_project
 
 
-def sh_order_for(n: float, eps: float = 1e-3, limit: int = 256) -> int:
+def sh_order_for(lobe_exponent: float, eps: float = 1e-3, limit: int = 256) -> int:
     """Smallest order ``L`` with ``|â_l(n)| < ε`` for every band ``l > L`` up to ``limit``
-    (exact coefficients, §4.5 recurrence).  The Gaussian estimate ``sqrt(−2 n ln ε)``
+    (exact coefficients, §4.5 recurrence; ``n`` = ``lobe_exponent``, the Phong exponent
+    of the normalised lobe).  The Gaussian estimate ``sqrt(−2 n ln ε)``
     is close for large n but far too small for wide lobes, whose â_l decay only
     polynomially (n = 1: â_l ~ l⁻²)."""
     from .sh import cos_power_integrals
 
-    a = np.abs((n + 1.0) * cos_power_integrals(float(n), limit))
+    n = float(lobe_exponent)
+    a = np.abs((n + 1.0) * cos_power_integrals(n, limit))
     big = np.flatnonzero(a >= eps)
     return max(2, int(big[-1]) if big.size else 0)
 
 
 def prefilter_sh(
     em: EnvMap,
-    n: float,
-    projection=None,
+    lobe_exponent: float,
+    to=None,
     size: int | None = None,
     *,
     eps: float = 1e-3,
     max_order: int = 24,
 ) -> EnvMap:
-    """``P_n`` of ``em`` at the texel centres of ``projection``/``size`` via SH.
+    """``P_n`` of ``em`` at the texel centres of ``to``/``size`` via SH.
 
     Parameters
     ----------
     em : EnvMap
-    n : float
+    lobe_exponent : float
         Phong exponent of the normalised lobe.
-    projection, size
-        Target grid (default: the source's).
+    to, size
+        Target projection and size (default: the source's).
     eps : float
         Band-limit tolerance on â_l (see the module doc).
     max_order : int
         Cap on the SH order (cost grows as order²·texels).
     """
-    proj = projections.get(projection if projection is not None else em.projection)
+    n = float(lobe_exponent)
+    proj = projections.get(to if to is not None else em.projection)
     size = em.size if size is None else int(size)
     shape = proj.check_shape(proj.shape(size))
     want = sh_order_for(n, eps)

@@ -94,20 +94,21 @@ class SpatialKernel:
         return self.matrix.nnz / max(self.matrix.shape[0], 1)
 
 
-def cutoff_angle(n: float, eps: float = DEFAULT_EPS) -> float:
-    """``θ_ε = acos(ε^{1/n})`` (§3.4); ``π/2`` for ``n = 0`` (:func:`lobes.phong_cutoff`)."""
-    return float(phong_cutoff(n, eps))
+def cutoff_angle(lobe_exponent: float, eps: float = DEFAULT_EPS) -> float:
+    """``θ_ε = acos(ε^{1/n})`` (§3.4), ``n = lobe_exponent``; ``π/2`` for ``n = 0``
+    (:func:`lobes.phong_cutoff`)."""
+    return float(phong_cutoff(lobe_exponent, eps))
 
 
-def hwhm(n: float) -> float:
+def hwhm(lobe_exponent: float) -> float:
     """Half width at half maximum of the Phong lobe (:func:`lobes.phong_hwhm`)."""
-    return float(phong_hwhm(n))
+    return float(phong_hwhm(lobe_exponent))
 
 
-def auto_source_size(n: float, texels_per_hwhm: float = 2.0) -> int:
+def auto_source_size(lobe_exponent: float, texels_per_hwhm: float = 2.0) -> int:
     """Coarsest cube face size whose face-centre texel (``2·atan(1/s)``, the largest) is
     at most ``HWHM / texels_per_hwhm`` wide."""
-    h = hwhm(n)
+    h = hwhm(lobe_exponent)
     return max(1, math.ceil(1.0 / math.tan(h / (2.0 * texels_per_hwhm)) - 1e-9))
 
 
@@ -118,13 +119,13 @@ def _equivalent_face_size(em: EnvMap) -> int:
     return max(1, int(math.ceil(math.sqrt(int(em.valid.sum()) / 6.0))))
 
 
-def spatial_source(em: EnvMap, n: float, source_size: int | None = None) -> EnvMap:
+def spatial_source(em: EnvMap, lobe_exponent: float, source_size: int | None = None) -> EnvMap:
     """The source :func:`prefilter_spatial` filters: ``em`` itself, or its ``area``
     reduction to a cube map of face size ``source_size`` (default
     :func:`auto_source_size`), never finer than ``em``."""
     from ..sampling.resample import convert
 
-    s = auto_source_size(n) if source_size is None else int(source_size)
+    s = auto_source_size(lobe_exponent) if source_size is None else int(source_size)
     if s < 1:
         raise UsageError(f"source_size must be ≥ 1, got {s}")
     if source_size is None and s >= _equivalent_face_size(em):
@@ -156,8 +157,8 @@ def _half_diagonal(ds: NDArray, tree: cKDTree) -> float:
 
 def spatial_kernel(
     src: EnvMap,
-    n: float,
-    projection: str | Projection | None = None,
+    lobe_exponent: float,
+    to: str | Projection | None = None,
     size: int | None = None,
     *,
     eps: float = DEFAULT_EPS,
@@ -168,7 +169,7 @@ def spatial_kernel(
     """Build (or fetch from the cache) the sparse operator from ``src``'s grid to the
     target grid for the normalised Phong lobe of exponent ``n`` (see the module notes).
     Only ``src``'s grid matters, not its pixels."""
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     eps = float(eps)
@@ -176,7 +177,7 @@ def spatial_kernel(
         raise UsageError(f"eps must be in (0, 1), got {eps}")
     if normalization not in ("auto", "analytic", "discrete"):
         raise UsageError(f"unknown normalization {normalization!r}")
-    dst = src.projection if projection is None else projections.get(projection)
+    dst = src.projection if to is None else projections.get(to)
     size = src.size if size is None else int(size)
     dst_shape = tuple(dst.check_shape(dst.shape(size)))
     key = (
@@ -292,8 +293,8 @@ def clear_cache() -> None:
 
 def prefilter_spatial(
     em: EnvMap,
-    n: float,
-    projection: str | Projection | None = None,
+    lobe_exponent: float,
+    to: str | Projection | None = None,
     size: int | None = None,
     *,
     eps: float = DEFAULT_EPS,
@@ -308,9 +309,9 @@ def prefilter_spatial(
     ----------
     em : EnvMap
         Source radiance (any projection; invalid texels and non-finite values ignored).
-    n : float
+    lobe_exponent : float
         Phong exponent, ``n ≥ 0``.
-    projection : str or Projection, optional
+    to : str or Projection, optional
         Target projection (default: the source's).
     size : int, optional
         Target size as in :func:`envmap.convert` (default: ``em``'s).
@@ -341,11 +342,11 @@ def prefilter_spatial(
     """
     if not isinstance(em, EnvMap):
         raise UsageError(f"prefilter_spatial needs an EnvMap, got {type(em).__name__}")
-    n = float(n)
+    n = float(lobe_exponent)
     if not math.isfinite(n) or n < 0:
         raise UsageError(f"the Phong exponent must be finite and ≥ 0, got {n}")
     size = em.size if size is None else int(size)
-    dst = em.projection if projection is None else projections.get(projection)
+    dst = em.projection if to is None else projections.get(to)
     src = spatial_source(em, n, source_size)
     ker = spatial_kernel(
         src, n, dst, size, eps=eps, kernel_tol=kernel_tol, normalization=normalization

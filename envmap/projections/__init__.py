@@ -15,29 +15,29 @@ from .latlong import LatLong
 from .octahedral import Octahedral
 from .paraboloid import DualParaboloid
 
-REGISTRY: Registry[Projection] = Registry("projection")
-REGISTRY.add("latlong", LatLong(), "equirectangular", "latlon", "equirect", "spherical")
-REGISTRY.add("cubemap", CubeMap(), "cube")
-REGISTRY.add("mirror_ball", MirrorBall(), "mirrorball", "chrome_ball", "ball", "sphere")
-REGISTRY.add("angular", Angular(), "angmap", "lightprobe", "light_probe")
-REGISTRY.add("dual_paraboloid", DualParaboloid(), "paraboloid", "dualparaboloid")
-REGISTRY.add("octahedral", Octahedral(), "octahedron", "oct")
+PROJECTIONS: Registry[Projection] = Registry("projection")
+PROJECTIONS.add("latlong", LatLong(), "equirectangular", "latlon", "equirect", "spherical")
+PROJECTIONS.add("cubemap", CubeMap(), "cube")
+PROJECTIONS.add("mirror_ball", MirrorBall(), "mirrorball", "chrome_ball", "ball", "sphere")
+PROJECTIONS.add("angular", Angular(), "angmap", "lightprobe", "light_probe")
+PROJECTIONS.add("dual_paraboloid", DualParaboloid(), "paraboloid", "dualparaboloid")
+PROJECTIONS.add("octahedral", Octahedral(), "octahedron", "oct")
 
 
 def get(name: str | Projection) -> Projection:
     """The projection registered as ``name`` (a :class:`Projection` passes through)."""
     if isinstance(name, Projection):
         return name
-    return REGISTRY.get(name)
+    return PROJECTIONS.get(name)
 
 
 def names() -> list[str]:
     """Canonical projection names, in registry order."""
-    return REGISTRY.names()
+    return PROJECTIONS.names()
 
 
 __all__ = [
-    "REGISTRY",
+    "PROJECTIONS",
     "Angular",
     "CubeMap",
     "DualParaboloid",

@@ -9,8 +9,9 @@ from ..errors import UsageError
 from ..projections.base import Projection
 
 
-def downsample2(pixels: NDArray[np.float32], proj: Projection) -> NDArray[np.float32] | None:
-    """Halve the last two image axes with a 2×2 box weighted by ``Ω · valid``.
+def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[np.float32] | None:
+    """Halve the last two image axes of ``pixels`` (in ``projection``) with a 2×2 box
+    weighted by ``Ω · valid``.
 
     Each coarse texel is the solid-angle weighted mean of the four texels it covers
     (all projections' texel grids nest this way).  Returns ``None`` when the shape
@@ -22,10 +23,10 @@ def downsample2(pixels: NDArray[np.float32], proj: Projection) -> NDArray[np.flo
         return None
     half = shape[:-2] + (h // 2, w // 2)
     try:
-        proj.check_shape(half)
+        projection.check_shape(half)
     except UsageError:
         return None
-    wgt = proj.texel_solid_angle(shape) * proj.valid_mask(shape)
+    wgt = projection.texel_solid_angle(shape) * projection.valid_mask(shape)
     lead = shape[:-2]
     c = pixels.shape[-1]
     p = pixels.astype(np.float64).reshape(lead + (h // 2, 2, w // 2, 2, c))
@@ -39,12 +40,12 @@ def downsample2(pixels: NDArray[np.float32], proj: Projection) -> NDArray[np.flo
 
 
 def mip_pyramid(
-    pixels: NDArray[np.float32], proj: Projection, levels: int
+    pixels: NDArray[np.float32], projection: Projection, levels: int
 ) -> list[NDArray[np.float32]]:
     """Level 0 (``pixels``) and up to ``levels − 1`` successive halvings."""
     out = [pixels]
     while len(out) < levels:
-        nxt = downsample2(out[-1], proj)
+        nxt = downsample2(out[-1], projection)
         if nxt is None:
             break
         out.append(nxt)

@@ -17,7 +17,7 @@ from __future__ import annotations
 from .camera import Camera
 from .ibl import Environment, prepare_environment
 from .lights import LIGHTS, AmbientLight, DirectionalLight, PointLight, RectLight, SphereLight
-from .materials import MATERIALS, MODELS, Material
+from .materials import MATERIALS, SPECULAR_MODELS, Material
 from .render import TERMS, Rendering, ShadingScene, render
 from .scene_io import load_shading_scene
 from .shapes import SHAPES, Box, Mesh, Plane, Sphere
@@ -26,7 +26,7 @@ from .textures import TEXTURES, HeightMap, ImageTexture
 __all__ = [
     "LIGHTS",
     "MATERIALS",
-    "MODELS",
+    "SPECULAR_MODELS",
     "SHAPES",
     "TERMS",
     "TEXTURES",

@@ -5,7 +5,7 @@ image right is ``forward × up`` (so a camera looking along +Z with +Y up has �
 right) and image up is ``right × forward``.  Pixel ``(i, j)`` (column, row from the top)
 has its centre at ``((i + 0.5)/W, (j + 0.5)/H)`` (§1.2).
 
-Antialiasing is supersampling on a regular grid: with ``spp = s`` the camera generates
+Antialiasing is supersampling on a regular grid: with ``samples_per_axis = s`` the camera generates
 ``(s·H, s·W)`` rays (the image at ``s`` times the resolution), and the renderer averages
 ``s × s`` blocks (a box filter).  A regular grid keeps screen-space derivatives (for
 texture LOD) well defined: neighbours in the ray grid are neighbours on screen.
@@ -28,7 +28,7 @@ F64 = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 
 #: projection kind → ``rays(camera, x_ndc, y_ndc, basis) → (origins, dirs)``
-PROJECTIONS: Registry[Callable[..., tuple[F64, F64]]] = Registry("camera projection")
+CAMERA_PROJECTIONS: Registry[Callable[..., tuple[F64, F64]]] = Registry("camera projection")
 
 
 @dataclass(frozen=True)
@@ -42,13 +42,14 @@ class Camera:
     width, height : int
         Image size in pixels.
     projection : str
-        ``perspective`` or ``orthographic`` (:data:`PROJECTIONS`).
+        ``perspective`` or ``orthographic`` (:data:`CAMERA_PROJECTIONS`).
     fov_deg : float
         Perspective: full vertical field of view in degrees.
     ortho_height : float
         Orthographic: height of the view in scene units.
-    spp : int
-        Supersampling: ``spp × spp`` regular sub-pixel rays per pixel.
+    samples_per_axis : int
+        Supersampling: ``K × K`` regular sub-pixel rays per pixel for
+        ``samples_per_axis = K`` (K² rays per pixel in total).
     """
 
     eye: Vec3 = (0.0, 0.0, -4.0)
@@ -59,12 +60,12 @@ class Camera:
     projection: str = "perspective"
     fov_deg: float = 40.0
     ortho_height: float = 2.0
-    spp: int = 1
+    samples_per_axis: int = 1
 
     def __post_init__(self) -> None:
-        PROJECTIONS.get(self.projection)  # unknown kind → UnknownNameError
-        object.__setattr__(self, "projection", PROJECTIONS.canonical(self.projection))
-        for k in ("width", "height", "spp"):
+        CAMERA_PROJECTIONS.get(self.projection)  # unknown kind → UnknownNameError
+        object.__setattr__(self, "projection", CAMERA_PROJECTIONS.canonical(self.projection))
+        for k in ("width", "height", "samples_per_axis"):
             v = getattr(self, k)
             if isinstance(v, bool) or int(v) != v or v < 1:
                 raise UsageError(f"camera {k} must be a positive integer, got {v!r}")
@@ -88,23 +89,25 @@ class Camera:
 
     @property
     def sample_shape(self) -> tuple[int, int]:
-        """``(spp·height, spp·width)``: the shape of the ray grid."""
-        return self.spp * self.height, self.spp * self.width
+        """``(K·height, K·width)``, ``K = samples_per_axis``: the shape of the ray grid."""
+        k = self.samples_per_axis
+        return k * self.height, k * self.width
 
     def rays(self) -> tuple[F64, F64]:
-        """Primary rays: ``origins, dirs (spp·H, spp·W, 3)`` float64, ``dirs`` unit."""
+        """Primary rays: ``origins, dirs (K·H, K·W, 3)`` float64 (K = ``samples_per_axis``),
+        ``dirs`` unit."""
         hs, ws = self.sample_shape
         x = (np.arange(ws) + 0.5) / ws * 2.0 - 1.0  # −1 left … +1 right
         y = 1.0 - (np.arange(hs) + 0.5) / hs * 2.0  # +1 top … −1 bottom
         xx, yy = np.meshgrid(x * (self.width / self.height), y)
-        return PROJECTIONS.get(self.projection)(self, xx, yy, self.basis())
+        return CAMERA_PROJECTIONS.get(self.projection)(self, xx, yy, self.basis())
 
     def pixel_rays(self, x: F64, y: F64) -> tuple[F64, F64]:
         """Rays through image points given in pixels (``x`` right, ``y`` down from the
         top-left corner), ``(..., 3)`` each; used by tests to aim at one pixel."""
         xx = (np.asarray(x, float) / self.width * 2.0 - 1.0) * (self.width / self.height)
         yy = 1.0 - np.asarray(y, float) / self.height * 2.0
-        return PROJECTIONS.get(self.projection)(self, xx, yy, self.basis())
+        return CAMERA_PROJECTIONS.get(self.projection)(self, xx, yy, self.basis())
 
 
 def _perspective(cam: Camera, xx: F64, yy: F64, basis) -> tuple[F64, F64]:
@@ -123,15 +126,16 @@ def _orthographic(cam: Camera, xx: F64, yy: F64, basis) -> tuple[F64, F64]:
     return o, np.broadcast_to(f, o.shape)
 
 
-PROJECTIONS.add("perspective", _perspective, "pinhole")
-PROJECTIONS.add("orthographic", _orthographic, "ortho")
+CAMERA_PROJECTIONS.add("perspective", _perspective, "pinhole")
+CAMERA_PROJECTIONS.add("orthographic", _orthographic, "ortho")
 
 
-def downsample(img: NDArray, spp: int) -> NDArray:
-    """Box-average ``spp × spp`` blocks of ``img (spp·H, spp·W, C)`` → ``(H, W, C)``
-    (float64 accumulation)."""
-    if spp == 1:
+def downsample(img: NDArray, samples_per_axis: int) -> NDArray:
+    """Box-average ``K × K`` blocks (``K = samples_per_axis``) of ``img (K·H, K·W, C)``
+    → ``(H, W, C)`` (float64 accumulation)."""
+    k = samples_per_axis
+    if k == 1:
         return img
     hs, ws = img.shape[:2]
-    blocks = img.reshape(hs // spp, spp, ws // spp, spp, *img.shape[2:])
+    blocks = img.reshape(hs // k, k, ws // k, k, *img.shape[2:])
     return blocks.mean(axis=(1, 3), dtype=np.float64)

@@ -58,7 +58,7 @@ def sphere_grid(materials: list[list[Material]], env, size: int, light_dir=LIGHT
             mats[name] = m
             shapes.append(Sphere((x, y, 0.0), 1.0, name))
     cam = Camera((0.0, 0.0, -10.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), cols * size, rows * size,
-                 "orthographic", ortho_height=rows * pitch, spp=2)  # fmt: skip
+                 "orthographic", ortho_height=rows * pitch, samples_per_axis=2)  # fmt: skip
     lights = () if env is not None else (AmbientLight((0.2, 0.2, 0.2)),
                                          DirectionalLight(light_dir, (1.0, 1.0, 1.0)))  # fmt: skip
     scene = ShadingScene(cam, tuple(shapes), mats, lights, env)
@@ -98,7 +98,7 @@ def envmap_vs_raytrace(env=None, size: int = 128) -> F32:
     from probes_synth.compare import envmap_vs_raytrace as compare
 
     res = compare(ps.get_scene("room"), (0.0, 0.25, 0.5, 1.0), radius=0.1,
-                  image_size=size, pixel_spp=2)  # fmt: skip
+                  image_size=size, pixel_samples_per_axis=2)  # fmt: skip
     # the room is dim: shown at +3 EV (× 8), like ``envmap demo``
     rows = [8.0 * np.concatenate([c.traced, c.mapped, 4.0 * np.abs(c.traced - c.mapped)], 1)
             for c in res]  # fmt: skip

@@ -92,12 +92,13 @@ class Environment:
             return self.scale * sample(em, self._to_map(em, normals)).astype(float)[:, :3]
         return None
 
-    def specular(self, r_e: F64, n_phong: F64) -> F64 | None:
-        """``P_n(R_E) (m, 3)`` for Phong exponents ``n (m,)``, or None without a chain."""
+    def specular(self, dirs: F64, lobe_exponent: F64) -> F64 | None:
+        """``P_n(R_E) (m, 3)`` at reflected directions ``dirs = R_E (m, 3)`` for the
+        lobes' own Phong exponents ``n = lobe_exponent (m,)``, or None without a chain."""
         if self.chain is None:
             return None
-        h = chain_exponent_for(self.chain, n_phong)
-        d = self._to_map(self.chain.levels[0], r_e)
+        h = chain_exponent_for(self.chain, lobe_exponent)
+        d = self._to_map(self.chain.levels[0], dirs)
         return self.scale * self.chain.lookup(d, h).astype(np.float64)[:, :3]
 
     def background(self, dirs: F64) -> F64:
@@ -156,8 +157,9 @@ def _quadratic(sh: Any) -> F64 | None:
     return cols, np.ascontiguousarray(coef[1:4]), coef[0]
 
 
-def chain_exponent_for(chain: Any, n_phong: F64) -> F64:
-    """Material exponent of ``chain``'s lobe whose Phong exponent is ``n`` (module doc)."""
+def chain_exponent_for(chain: Any, lobe_exponent: F64) -> F64:
+    """Material exponent of ``chain``'s lobe whose Phong exponent is ``n = lobe_exponent``
+    (module doc)."""
     from ..prefilter import get_lobe
 
     lob = get_lobe(chain.lobe)
@@ -165,7 +167,7 @@ def chain_exponent_for(chain: Any, n_phong: F64) -> F64:
     a = float(lob.conv(np.float64(1.0))) - b
     if not a > 0:
         raise UsageError(f"a chain with lobe {chain.lobe!r} cannot give specular lighting")
-    return (np.asarray(n_phong, dtype=np.float64) - b) / a
+    return (np.asarray(lobe_exponent, dtype=np.float64) - b) / a
 
 
 def sun_to_light(sun: Any) -> DirectionalLight:

@@ -15,7 +15,7 @@ default) and ``S = (h + 2) / (8 (1 − 2^{−(h+2)/2}))`` for Blinn–Phong.
 
 Image-based specular (§5.3) reads the prefiltered map ``P_n`` at the reflected eye vector
 with the Phong exponent ``n(h) = h`` (Phong) or ``h/4`` (Blinn–Phong, §3.3), scaled by
-``1`` (normalised) or ``1/S`` (literal).  The specular models are in :data:`MODELS`,
+``1`` (normalised) or ``1/S`` (literal).  The specular models are in :data:`SPECULAR_MODELS`,
 named materials in :data:`MATERIALS` (scene files pick one with ``kind``).
 """
 
@@ -72,12 +72,12 @@ def blinn_scale(h: F64) -> F64:
 
 
 #: specular models (§5.1): ``phong`` and ``blinn_phong``
-MODELS: Registry[SpecularModel] = Registry("specular model")
-MODELS.add(
+SPECULAR_MODELS: Registry[SpecularModel] = Registry("specular model")
+SPECULAR_MODELS.add(
     "phong",
     SpecularModel("phong", _phong_cos, lambda h: (np.asarray(h, float) + 1.0) / 2.0, lambda h: h),
 )
-MODELS.add(
+SPECULAR_MODELS.add(
     "blinn_phong",
     SpecularModel("blinn_phong", _blinn_cos, blinn_scale, lambda h: np.asarray(h, float) / 4.0),
     "blinn",
@@ -91,13 +91,14 @@ class Material:
     Attributes
     ----------
     model : str
-        Specular model (:data:`MODELS`): ``phong`` or ``blinn_phong``.
+        Specular model (:data:`SPECULAR_MODELS`): ``phong`` or ``blinn_phong``.
     C_D, C_S : (3,) float
         Diffuse and specular colours (linear RGB).
     k_A, k_D, k_S : float
         Ambient, diffuse and specular coefficients in [0, 1].
-    h : float
-        Shininess exponent ≥ 1.
+    exponent : float
+        Material (shininess) exponent ``h ≥ 1``; the prefiltered lobe's own Phong
+        exponent is ``n(h)`` (:meth:`ibl_exponent`).
     normalized : bool
         Energy-normalised specular (module doc); False = the course's literal form.
     texture : texture, optional
@@ -112,20 +113,20 @@ class Material:
     k_A: float = 0.0
     k_D: float = 0.7
     k_S: float = 0.3
-    h: float = 32.0
+    exponent: float = 32.0
     normalized: bool = False
     texture: Any = None
     bump: Any = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "model", MODELS.canonical(self.model))
+        object.__setattr__(self, "model", SPECULAR_MODELS.canonical(self.model))
         for k in ("k_A", "k_D", "k_S"):
             v = float(getattr(self, k))
             if not 0.0 <= v <= 1.0:
                 raise UsageError(f"{k} must be in [0, 1], got {getattr(self, k)}")
             object.__setattr__(self, k, v)
-        if not float(self.h) >= 1.0:
-            raise UsageError(f"h must be ≥ 1, got {self.h}")
+        if not float(self.exponent) >= 1.0:
+            raise UsageError(f"exponent must be ≥ 1, got {self.exponent}")
         for k in ("C_D", "C_S"):
             c = np.asarray(getattr(self, k), dtype=np.float64)
             if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0):
@@ -134,20 +135,20 @@ class Material:
 
     @property
     def specular_model(self) -> SpecularModel:
-        return MODELS.get(self.model)
+        return SPECULAR_MODELS.get(self.model)
 
     def specular_scale(self) -> float:
         """``S`` of the module doc (1 for the literal course form)."""
-        return float(self.specular_model.scale(self.h)) if self.normalized else 1.0
+        return float(self.specular_model.scale(self.exponent)) if self.normalized else 1.0
 
     def ibl_specular_factor(self) -> float:
         """Factor on ``k_S C_S P_{n(h)}(R_E)`` for image-based specular: 1 (normalised)
         or ``1/S`` (literal course sum, §5.3)."""
-        return 1.0 if self.normalized else 1.0 / float(self.specular_model.scale(self.h))
+        return 1.0 if self.normalized else 1.0 / float(self.specular_model.scale(self.exponent))
 
     def ibl_exponent(self) -> float:
         """Phong exponent ``n(h)`` of the prefiltered lobe: ``h`` or ``h/4`` (§3.3)."""
-        return float(self.specular_model.phong_n(self.h))
+        return float(self.specular_model.phong_n(self.exponent))
 
 
 #: material presets; a scene file's ``kind`` picks one and its keys override fields
@@ -188,7 +189,7 @@ def course_terms(
     spec = np.zeros_like(diff)
     glossy = lit & mat.glossy  # the specular term only where it can be
     for name, sel in mat.by_model(glossy):
-        base = MODELS.get(name).cosine(n[sel], lt[sel], e[sel])
+        base = SPECULAR_MODELS.get(name).cosine(n[sel], lt[sel], e[sel])
         hs = mat.h[sel]
         with np.errstate(under="ignore", divide="ignore"):
             # base ** h with one exponent per point; exp(h ln b) is the same and faster
@@ -237,10 +238,10 @@ class MaterialArrays:
 def gather(mats: list[Material], index: NDArray[np.int64], c_d: F64) -> MaterialArrays:
     """:class:`MaterialArrays` for points whose material is ``mats[index]`` and whose
     diffuse colour (after texturing) is ``c_d (m, 3)``."""
-    models = tuple(MODELS.names())
+    models = tuple(SPECULAR_MODELS.names())
     tab = np.array(
         [
-            (*m.C_S, m.k_A, m.k_D, m.k_S, m.h, m.specular_scale(), m.ibl_specular_factor(),
+            (*m.C_S, m.k_A, m.k_D, m.k_S, m.exponent, m.specular_scale(), m.ibl_specular_factor(),
              m.ibl_exponent(), models.index(m.model))
             for m in mats
         ],

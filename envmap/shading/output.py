@@ -39,11 +39,12 @@ def write_rendering(
     layers: dict[str, NDArray] | None = None,
     preview: str | None = None,
     exposure: float = 0.0,
-    tonemap: str = "filmic",
+    method: str = "filmic",
     force: bool = False,
     inputs: Iterable[str] = (),
 ) -> list[str]:
-    """Write ``image`` (and ``layers``, and a ``preview``) atomically; returns the paths."""
+    """Write ``image`` (and ``layers``, and a ``preview`` tone mapped with ``method``)
+    atomically; returns the paths."""
     from ..hdr.atomic import _check_target, _write_atomically
     from ..hdr.formats import _stored, _writer_job, format_for_path
 
@@ -53,7 +54,7 @@ def write_rendering(
         for name, px in (layers or {}).items():
             items.append((layer_path(path, name), np.asarray(px, np.float32)))
     if preview is not None:
-        items.append((preview, display(image, exposure, tonemap)))
+        items.append((preview, display(image, exposure, method)))
     jobs = []
     ins = [os.fspath(x) for x in inputs]
     for p, px in items:

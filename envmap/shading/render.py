@@ -1,10 +1,11 @@
 """The renderer: primary rays → hits → course shading under local lights and IBL.
 
-For every camera ray (``spp × spp`` per pixel, :mod:`camera`) the nearest hit is found
-(:mod:`raycast`); its surface gives the normal, ``(u, v)`` and tangents; the material's
-texture sets ``C_D`` (level of detail from the screen-space ``(u, v)`` differences of
-neighbouring rays), a height map bends the normal (Blinn 1978: the normal of
-``p + F(u, v) N``, ``N' = (p_u + F_u N) × (p_v + F_v N)``), and the terms are
+For every camera ray (``K × K`` per pixel, ``K = samples_per_axis``, :mod:`camera`) the
+nearest hit is found (:mod:`raycast`); its surface gives the normal, ``(u, v)`` and
+tangents; the material's texture sets ``C_D`` (level of detail from the screen-space
+``(u, v)`` differences of neighbouring rays), a height map bends the normal
+(Blinn 1978: the normal of ``p + F(u, v) N``, ``N' = (p_u + F_u N) × (p_v + F_v N)``),
+and the terms are
 
 * ``ambient``: ``Σ C_A · k_A C_D`` over ambient lights;
 * ``diffuse`` / ``specular``: the course terms summed over the samples of every local
@@ -298,7 +299,7 @@ def render(
     hs, ws = grid
 
     def img(a: F64) -> NDArray[np.float32]:
-        return downsample(a.reshape(hs, ws, -1), cam.spp).astype(np.float32)
+        return downsample(a.reshape(hs, ws, -1), cam.samples_per_axis).astype(np.float32)
 
     out = {k: img(v) for k, v in layers.items()}
     out["coverage"] = img(got.astype(np.float64)[:, None])

@@ -2,9 +2,10 @@
 
 Structure (every table optional except ``camera``; see docs/shading.md)::
 
-    [camera]        eye, target, up, width, height, projection, fov_deg, ortho_height, spp
+    [camera]        eye, target, up, width, height, projection, fov_deg, ortho_height,
+                    samples_per_axis
     [materials.NAME] kind = "phong" | "blinn_phong" | "phong_normalized" | … , C_D, C_S,
-                    k_A, k_D, k_S, h, texture = {kind = "image", path = …} | {kind =
+                    k_A, k_D, k_S, exponent, texture = {kind = "image", path = …} | {kind =
                     "checker", …}, bump = {path = "height.png", scale = 0.02}
     [[objects]]     shape = "sphere" | "plane" | "box" | "mesh", its fields, material
     [[lights]]      kind = "ambient" | "directional" | "point" | "rect" | "sphere", fields
