@@ -131,7 +131,7 @@ def _walk() -> dict[str, list[str]]:
 
     def visit(qual: str, obj: object) -> None:
         if isinstance(obj, types.ModuleType):
-            if id(obj) in seen or not _ours(obj) and obj.__name__.split(".")[0] not in PACKAGES:
+            if id(obj) in seen or obj.__name__.split(".")[0] not in PACKAGES:
                 return
             seen.add(id(obj))
             for k in _public_names(obj):
