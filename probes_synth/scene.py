@@ -186,14 +186,15 @@ class Diffuse:
 @MATERIALS.register("phong")
 @dataclass(frozen=True)
 class Phong:
-    """Course Phong model, CONVENTIONS §5.1 (``texture`` replaces ``C_D``)."""
+    """Course Phong model, CONVENTIONS §5.1 (``texture`` replaces ``C_D``); ``exponent``
+    is the material exponent h."""
 
     C_D: Vec3 = (0.8, 0.8, 0.8)
     C_S: Vec3 = (1.0, 1.0, 1.0)
     k_A: float = 0.0
     k_D: float = 0.7
     k_S: float = 0.3
-    h: float = 32.0
+    exponent: float = 32.0
     texture: Any = None
     role = "surface"
     blinn = False
@@ -202,12 +203,12 @@ class Phong:
         for k in ("k_A", "k_D", "k_S"):
             if not 0 <= getattr(self, k) <= 1:
                 raise SceneError(f"{k} must be in [0, 1], got {getattr(self, k)}")
-        if self.h < 1:
-            raise SceneError(f"h must be ≥ 1, got {self.h}")
+        if self.exponent < 1:
+            raise SceneError(f"exponent must be ≥ 1, got {self.exponent}")
 
     def course(self) -> tuple[Vec3, Vec3, float, float, float, float, bool]:
         """(C_D, C_S, k_A, k_D, k_S, h, blinn)."""
-        return self.C_D, self.C_S, self.k_A, self.k_D, self.k_S, self.h, self.blinn
+        return self.C_D, self.C_S, self.k_A, self.k_D, self.k_S, self.exponent, self.blinn
 
 
 @MATERIALS.register("blinn_phong", "blinn")

@@ -19,7 +19,7 @@ SCENE_DICT = {
     "sun": {"direction": [0, 2, 0], "radius_deg": 0.5, "radiance": [1000, 1000, 1000]},
     "objects": [
         {"shape": "sphere", "center": [0, 1, 5], "radius": 1,
-         "material": {"kind": "phong", "C_D": [0.5, 0.5, 0.5], "k_S": 0.2, "h": 10}},
+         "material": {"kind": "phong", "C_D": [0.5, 0.5, 0.5], "k_S": 0.2, "exponent": 10}},
         {"shape": "plane", "point": [0, -1, 0], "normal": [0, 3, 0],
          "material": {"kind": "diffuse", "texture": {"kind": "noise", "scale": 0.5}}},
         {"shape": "box", "min": [-1, -1, -1], "max": [1, 1, 1], "inside": True},
