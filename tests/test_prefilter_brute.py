@@ -73,7 +73,7 @@ def test_chunking_does_not_change_the_result(render_cached):
 # ---- irradiance, flux ----------------------------------------------------------------
 def test_p1_is_irradiance_of_linear_sky():
     # L = 1 + y → Ē(N) = 1 + (2/3) N_y (§4.2, exact).  Measured error with a 16² source
-    # (texel averages, spp 4) → 8² target: 6.9e-4 (the midpoint quadrature of the
+    # (texel averages, 4² samples each) → 8² target: 6.9e-4 (the midpoint quadrature of the
     # clipped cosine on the source grid); bound 3e-3
     em = ps.render(lambda d: 1.0 + d[..., 1:2], "cubemap", 16, samples_per_axis=4)
     p = prefilter_brute(em, 1.0, "cubemap", 8)

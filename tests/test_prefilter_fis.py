@@ -18,7 +18,7 @@ TOL_CONST = 1e-5
 #: Measured (seed 0): n=4: 0.0333, n=16: 0.0261, n=64: 0.0262; bounds ≈ 1.5× measured.
 #: The error is mostly the bias of the mip box footprint standing in for the lobe.
 BOUND_SMOOTH = {4: 0.05, 16: 0.04, 64: 0.04}
-#: flux of FIS vs brute on the sun + patches probe (measured ≤ 1.0 % at n = 4, 64 spp)
+#: flux of FIS vs brute on the sun + patches probe (measured ≤ 1.0 % at n = 4, 64 samples per texel)
 TOL_FLUX = 0.02
 
 

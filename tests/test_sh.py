@@ -211,7 +211,7 @@ def _smooth_env(d):
 
 @pytest.mark.parametrize("proj", ["cubemap", "octahedral"])
 def test_projections_agree(proj):
-    # same analytic environment rendered (texel averages, spp 4) into each projection;
+    # same analytic environment rendered (texel averages, 4² samples each) into each projection;
     # order-4 coefficients differ only by texel-averaging / quadrature error, measured
     # 1.5e-4 (cube 64) and 1.1e-4 (octahedral 128) relative to |L00|; bound 1e-3.
     ref = sh_project(ps.render(_smooth_env, "latlong", 128, samples_per_axis=4), 4).coeffs
