@@ -19,7 +19,7 @@ SCENE_DICT = {
     "sun": {"direction": [0, 2, 0], "radius_deg": 0.5, "radiance": [1000, 1000, 1000]},
     "objects": [
         {"shape": "sphere", "center": [0, 1, 5], "radius": 1,
-         "material": {"kind": "phong", "C_D": [0.5, 0.5, 0.5], "k_S": 0.2, "h": 10}},
+         "material": {"kind": "phong", "C_D": [0.5, 0.5, 0.5], "k_S": 0.2, "exponent": 10}},
         {"shape": "plane", "point": [0, -1, 0], "normal": [0, 3, 0],
          "material": {"kind": "diffuse", "texture": {"kind": "noise", "scale": 0.5}}},
         {"shape": "box", "min": [-1, -1, -1], "max": [1, 1, 1], "inside": True},
@@ -229,7 +229,7 @@ def test_axes_orientation() -> None:
 def test_probe_radiance_render() -> None:
     from probes_synth.analytic import render
 
-    em = render(T.probe_radiance(get_scene("axes")), "latlong", 16, spp=2)
+    em = render(T.probe_radiance(get_scene("axes")), "latlong", 16, samples_per_axis=2)
     assert np.all(np.isfinite(em.pixels)) and em.pixels.max() > 0.5
 
 
