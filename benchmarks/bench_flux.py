@@ -7,7 +7,7 @@ Run::
     uv run python benchmarks/bench_flux.py --probe /path/to/esplanade.exr   # + a real probe
 
 Sources (lat-long, ``--size`` rows, RGB float32), rendered by ``probes_synth`` as texel
-averages (:func:`probes_synth.render_probe`, ``--spp``² samples per texel):
+averages (:func:`probes_synth.render_probe`, ``--samples-per-axis``² samples per texel):
 
 * ``smooth`` — the ``sky_sun`` scene's daylight sky without its sun;
 * ``sun`` — the ``sky_sun`` scene: the same sky and a 0.27° sun (smaller than a source
@@ -56,12 +56,12 @@ Y709 = np.array([0.2126, 0.7152, 0.0722])
 SCALES = {"same": 1, "4x down": 4}
 
 
-def sources(size: int, spp: int, probe: str | None) -> dict[str, envmap.EnvMap]:
+def sources(size: int, samples_per_axis: int, probe: str | None) -> dict[str, envmap.EnvMap]:
     """The source lat-longs by name."""
     scene = probes_synth.get_scene("sky_sun")
     out = {
-        "smooth": probes_synth.render_probe(Scene(sky=scene.sky), "latlong", size, spp=spp),
-        "sun": probes_synth.render_probe(scene, "latlong", size, spp=spp),
+        "smooth": probes_synth.render_probe(Scene(sky=scene.sky), "latlong", size, samples_per_axis=samples_per_axis),
+        "sun": probes_synth.render_probe(scene, "latlong", size, samples_per_axis=samples_per_axis),
     }
     if probe:
         em = envmap.load(probe)
@@ -127,9 +127,11 @@ def print_table(name: str, src: envmap.EnvMap, rows: list[dict], filters: list[s
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="128×64 sources, spp 2")
+    ap.add_argument("--quick", action="store_true", help="128×64 sources, 2×2 samples per texel")
     ap.add_argument("--size", type=int, default=None, help="source rows (default 256)")
-    ap.add_argument("--spp", type=int, default=2, help="samples per texel axis (default 2)")
+    ap.add_argument(
+        "--samples-per-axis", type=int, default=2, help="samples per texel axis (default 2)"
+    )
     ap.add_argument("--probe", default=None, help="also measure this real lat-long probe")
     ap.add_argument("--out", default="bench_out", help="output folder (default bench_out)")
     a = ap.parse_args(argv)
@@ -138,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     print(machine_summary(info))
     t0 = time.perf_counter()
-    srcs = sources(size, a.spp, a.probe)
+    srcs = sources(size, a.samples_per_axis, a.probe)
     t_render = time.perf_counter() - t0
     results = {}
     for name, src in srcs.items():
@@ -161,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             "machine": info,
             "command_line": command_line(),
             "source_rows": size,
-            "spp": a.spp,
+            "samples_per_axis": a.samples_per_axis,
             "filters": filters,
             "results": results,
             "seconds": total,

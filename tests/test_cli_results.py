@@ -322,7 +322,7 @@ def test_batch_dask_local_equals_single_convert(tmp_path, capsys):
     pytest.importorskip("distributed")
     src = tmp_path / "in"
     src.mkdir()
-    base = ps.render(ps.DEFAULT_PROBE, "latlong", 16, spp=2).pixels
+    base = ps.render(ps.DEFAULT_PROBE, "latlong", 16, samples_per_axis=2).pixels
     for k in range(3):  # three different inputs
         envmap.save(envmap.EnvMap(base * np.float32(1 + k), "latlong"), str(src / f"p{k}.exr"))
     opts = ["--to", "cubemap", "--size", 8, "--filter", "bilinear", "--layout", "hcross"]
