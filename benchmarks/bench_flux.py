@@ -60,7 +60,9 @@ def sources(size: int, samples_per_axis: int, probe: str | None) -> dict[str, en
     """The source lat-longs by name."""
     scene = probes_synth.get_scene("sky_sun")
     out = {
-        "smooth": probes_synth.render_probe(Scene(sky=scene.sky), "latlong", size, samples_per_axis=samples_per_axis),
+        "smooth": probes_synth.render_probe(
+            Scene(sky=scene.sky), "latlong", size, samples_per_axis=samples_per_axis
+        ),
         "sun": probes_synth.render_probe(scene, "latlong", size, samples_per_axis=samples_per_axis),
     }
     if probe:
