@@ -20,7 +20,7 @@ and extrapolated linearly to the level's full texel count (``brute_est_s``; the
 reference is O(T·S), so linear in T is exact up to cache effects): the speed-up.
 
 Scenes: the analytic sky + 3° sun (60× the sky) + patches (``probes_synth``), and the
-real ``esplanade`` probe (``/work/shared/probes``, resampled to the cube) when present.
+real ``esplanade`` probe (``tests/data/probes``, resampled to the cube) unless ``--no-real``.
 ``--blinn`` adds the view-dependent Blinn–Phong table's error against the exact
 half-vector integral, next to the h/4 Phong approximation (``envmap.prefilter.blinn``):
 sky + sun + patches and the sunless sky on a 6×64² cube, tables of face 32 at N·V ∈
@@ -59,13 +59,13 @@ from envmap.prefilter.mipchain import SOURCE_TEXELS_PER_HWHM, source_size_for  #
 
 TARGET_S = {256: 10.0, 512: 40.0}
 TOLERANCE = 1e-3
-PROBES = Path(__file__).resolve().parents[2] / "shared" / "probes"
+PROBES = Path(__file__).resolve().parents[1] / "tests" / "data" / "probes"
 
 
 def scenes(size: int, real: bool) -> dict[str, envmap.EnvMap]:
     out = {"sky_sun_patches": ps.render(ps.DEFAULT_PROBE, "cubemap", size, spp=1)}
     path = PROBES / "esplanade.exr"
-    if real and path.exists():
+    if real:  # shipped with the repository: a missing file is an error
         em = envmap.load(path, "latlong")
         out["esplanade"] = em.to("cubemap", size=size, filter="bilinear")
     return out

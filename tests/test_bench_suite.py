@@ -94,6 +94,19 @@ def test_errors_are_against_ground_truth(tiny):
         assert sum(r["chosen"] for r in s["prefilter"]["rows"] if r["level"] == lv) == 1
 
 
+def test_irradiance_section_runs_on_the_checkouts_real_probes(tiny):
+    """From a checkout the irradiance section's default real probes are the shipped
+    tests/data/probes (quick and tiny modes keep the first one)."""
+    from envmap.bench.irradiance import default_probe_paths
+
+    names = [Path(p).name for p in default_probe_paths()]
+    assert names == ["apartment.exr", "dawn.exr", "esplanade.exr"]
+    assert all(Path(p).parent == ROOT / "tests" / "data" / "probes" for p in default_probe_paths())
+    _, rec = tiny
+    scenes = {r["scene"] for r in rec["sections"]["irradiance"]["rows"]}
+    assert "apartment" in scenes and "dawn" not in scenes, scenes
+
+
 def test_pareto_front_against_brute_force():
     rng = np.random.default_rng(0)
     pts = [tuple(p) for p in rng.uniform(0.01, 1.0, (40, 2))]

@@ -17,9 +17,9 @@ from envmap.errors import InputFileError, OutputFileError, UsageError
 from envmap.hdr import io
 from envmap.metrics import srgb_encode
 
-# the real CC0 probes live in ../shared/probes beside the checkout (CI lays shared/ there)
-SHARED_PROBES = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "probes")
-PROBES = sorted(glob.glob(os.path.join(SHARED_PROBES, "*.exr")))
+# the real CC0 probes ship with the tests (tests/data/probes, see its README)
+PROBES_DIR = os.path.join(os.path.dirname(__file__), "data", "probes")
+PROBES = sorted(glob.glob(os.path.join(PROBES_DIR, "*.exr")))
 
 
 def test_real_probes_are_there():

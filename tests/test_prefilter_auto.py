@@ -41,7 +41,7 @@ def test_auto_chain_meets_the_tolerance_against_brute():
     assert all(np.isfinite(lv.pixels).all() for lv in chain.levels)
 
 
-PROBES = Path(__file__).parents[2] / "shared" / "probes"
+PROBES = Path(__file__).parent / "data" / "probes"  # shipped with the tests (CC0)
 REAL = ("apartment", "dawn", "esplanade")
 
 
@@ -54,13 +54,11 @@ def _levels_vs_brute(src, chain, proj):
 
 @pytest.mark.parametrize("name", REAL)
 def test_auto_cube_chain_on_real_probes(name):
-    """The shared CC0 probes (512×256, area-reduced to a 6×16² cube), 5 levels: every
+    """The CC0 probes of tests/data/probes (512×256, area-reduced to a 6×16² cube), 5 levels: every
     level within the 1e-3 tolerance of brute on the same source (measured ≤ 5.3e-6 on
     the cube levels at 6×32² — the symmetric filter's ε = 1e-5 cut-off — and 0 on the
     1×1 level, which the planner gives to brute)."""
     path = PROBES / f"{name}.exr"
-    if not path.exists():
-        pytest.skip("shared probes not available")
     src = envmap.load(path, "latlong").to("cubemap", size=16, filter="area")
     chain = envmap.prefilter(src, levels=5, size=16, method="auto")
     assert max(_levels_vs_brute(src, chain, "cubemap")) <= 1e-3
@@ -74,8 +72,6 @@ def test_auto_latlong_chain_on_real_probes(name):
     the input itself), s = 4 so that every lobe spans ≥ 4 texels: within 1e-3 of brute
     (measured ≤ 6.7e-4, the sh method's band criterion, on the esplanade's sun)."""
     path = PROBES / f"{name}.exr"
-    if not path.exists():
-        pytest.skip("shared probes not available")
     src = envmap.load(path, "latlong").to("latlong", size=64, filter="area")
     chain = envmap.prefilter(src, levels=4, size=16, to="latlong", method="auto", gloss_scale=4.0)
     assert max(_levels_vs_brute(src, chain, "latlong")) <= 1e-3

@@ -28,10 +28,8 @@ import envmap
 from envmap.metrics import luminance
 from envmap.sampling import sample
 
-PROBES = Path(__file__).parents[2] / "shared" / "probes"
+PROBES = Path(__file__).parent / "data" / "probes"  # shipped with the tests (CC0)
 NAMES = ["apartment", "dawn", "esplanade"]
-
-pytestmark = pytest.mark.skipif(not PROBES.is_dir(), reason="real probes not available")
 
 
 def load(name: str, **kw) -> envmap.EnvMap:

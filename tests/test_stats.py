@@ -23,7 +23,7 @@ from envmap.hdr.stats import (
 from envmap.metrics import REC709_Y, flux
 from probes_synth.scene import DaylightSky, Scene, Sun
 
-PROBES = Path(__file__).parents[2] / "shared" / "probes"
+PROBES = Path(__file__).parent / "data" / "probes"  # shipped with the tests (CC0)
 
 
 def _const(rgb, projection="latlong", size=16, meta=None) -> EnvMap:
@@ -197,7 +197,6 @@ def _aperture_share(em: EnvMap, direction, radius_deg: float) -> float:
     return float((np.sum(om * np.maximum(y, 0) * cone) - bg * np.sum(om * cone)) / np.sum(om * y))
 
 
-@pytest.mark.skipif(not (PROBES / "esplanade.exr").exists(), reason="real probes not present")
 def test_sun_of_the_esplanade_probe():
     em = envmap.load(PROBES / "esplanade.exr")
     s = statistics(em)["sun"]
@@ -210,7 +209,6 @@ def test_sun_of_the_esplanade_probe():
     assert 0.3 < s["flux_share"] < 0.4
 
 
-@pytest.mark.skipif(not (PROBES / "dawn.exr").exists(), reason="real probes not present")
 @pytest.mark.parametrize("name", ["dawn", "apartment"])
 def test_no_sun_where_no_compact_region_dominates(name):
     em = envmap.load(PROBES / f"{name}.exr")
@@ -226,7 +224,6 @@ def test_no_sun_where_no_compact_region_dominates(name):
     assert statistics(em)["sun"] is None
 
 
-@pytest.mark.skipif(not (PROBES / "esplanade.exr").exists(), reason="real probes not present")
 def test_percentiles_of_a_real_probe_by_definition():
     em = envmap.load(PROBES / "esplanade.exr")
     y = luminance_map(em).ravel()

@@ -13,7 +13,7 @@ from envmap.metrics import flux, luminance
 from envmap.prefilter import sh_project, sh_to_diffuse
 from envmap.prefilter.sun import DirectionalLight, extract_sun, irradiance_with_sun
 
-ESPLANADE = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "probes", "esplanade.exr")
+ESPLANADE = os.path.join(os.path.dirname(__file__), "data", "probes", "esplanade.exr")
 
 
 def _fibonacci(n: int) -> np.ndarray:
@@ -96,7 +96,6 @@ def test_ringing_sky_sun(sky_sun):
     assert abs(u_split) * 10.0 <= abs(u_full)
 
 
-@pytest.mark.skipif(not os.path.exists(ESPLANADE), reason="shared probe not available")
 def test_esplanade():
     em = envmap.load(ESPLANADE)
     light, residual = extract_sun(em)

@@ -55,9 +55,15 @@ def real_probes(paths: tuple[str, ...], size: int) -> dict[str, EnvMap]:
     return out
 
 
+#: the CC0 test probes of a source checkout (``tests/data/probes``); an installed
+#: package has no tests folder, and then the section runs on synthetic scenes only
+CHECKOUT_PROBES = Path(__file__).resolve().parents[2] / "tests" / "data" / "probes"
+
+
 def default_probe_paths() -> tuple[str, ...]:
-    """The CC0 probes beside the repository (``../shared/probes``), if present."""
-    d = Path(__file__).resolve().parents[3] / "shared" / "probes"
+    """The real probes used when ``envmap bench`` gets no ``--probe``: the ``*.exr`` of
+    :data:`CHECKOUT_PROBES` when running from a checkout, else none."""
+    d = CHECKOUT_PROBES
     return tuple(str(p) for p in sorted(d.glob("*.exr"))) if d.is_dir() else ()
 
 
@@ -126,7 +132,10 @@ def run(cfg: Config) -> SectionResult:
         paths = paths[:1]
     scenes.update(real_probes(paths, src_size))
     if not paths:
-        res.notes.append("no real probes found (../shared/probes): synthetic scenes only")
+        res.notes.append(
+            "no real probes (none passed with --probe, not a checkout with tests/data/probes):"
+            " synthetic scenes only"
+        )
     table = []
     for name, em in scenes.items():
         rows = [r for r in measure_scene(name, em, out_size, cfg) if "skipped" not in r]

@@ -27,7 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="FILE",
-        help="real probe for the irradiance section (repeatable; default ../shared/probes)",
+        help="real probe for the irradiance section (repeatable; default: tests/data/probes "
+        "of a source checkout, else synthetic scenes only)",
     )
     p.add_argument("--no-charts", action="store_true", help="skip the PNG charts")
 
