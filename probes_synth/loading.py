@@ -136,11 +136,9 @@ def scene_from_json(text: str) -> Scene:
 
 
 def scene_from_toml(text: str) -> Scene:
-    """Parse a TOML scene description (needs Python ≥ 3.11 for :mod:`tomllib`)."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        raise SceneError("TOML scenes need Python ≥ 3.11 (tomllib); use JSON") from None
+    """Parse a TOML scene description (see :func:`scene_from_dict`)."""
+    import tomllib
+
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 
 import numpy as np
 import pytest
@@ -38,7 +37,6 @@ def test_load_dict_and_json() -> None:
     assert L.scene_from_json(json.dumps(SCENE_DICT)) == sc
 
 
-@pytest.mark.skipif(sys.version_info < (3, 11), reason="tomllib needs Python 3.11")
 def test_load_toml(tmp_path) -> None:
     text = """
 [sky]
