@@ -9,10 +9,11 @@
   envmap projection as texel averages (the sun disk added exactly).
 * :func:`reference_shading`: the reflectance integral under a distant environment,
   with an error estimate (the reference for IBL, irradiance and SH).
-* :class:`SkySunPatches` / :func:`render`: the analytic test probe of the core.
+* :class:`SkySunPatches` / :func:`render`: the analytic test probe of the core;
+  :func:`radiance` evaluates an analytic environment at given directions.
 """
 
-from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, render
+from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, radiance, render
 from .loading import load_scene, scene_from_dict
 from .probe import render_probe
 from .reference import Material, Shading, SunDisk, reference_shading
@@ -35,6 +36,7 @@ __all__ = [
     "load_scene",
     "primary_hits",
     "probe_radiance",
+    "radiance",
     "reference_shading",
     "render",
     "render_probe",

@@ -98,6 +98,31 @@ def integrate_sphere(fn: Radiance, n: int = 2048) -> NDArray[np.float64]:
     return acc * (4.0 * np.pi / (2 * n * n))
 
 
+def radiance(fn: Radiance, dirs: ArrayLike, chunk: int = 1 << 18) -> NDArray[np.float64]:
+    """Radiance of an analytic environment at given directions.
+
+    The direction-level entry point of the analytic scenes (:class:`SkySunPatches`, or
+    any ``fn``): what :func:`render` and independent renderers (the tests' geometry
+    oracle) evaluate at their own texel sample directions.
+
+    Parameters
+    ----------
+    fn : callable
+        Radiance of unit directions ``(..., 3)`` → ``(..., C)``.
+    dirs : (..., 3) array_like
+        Unit directions (world frame, +Y up, F = +Z), in chunks of ``chunk`` rows.
+
+    Returns
+    -------
+    (..., C) ndarray, float64
+    """
+    d = np.asarray(dirs, dtype=np.float64)
+    flat = d.reshape(-1, 3)
+    vals = [np.asarray(fn(flat[i : i + chunk]), np.float64) for i in range(0, flat.shape[0], chunk)]
+    out = np.concatenate(vals, axis=0) if vals else np.zeros((0, 1))
+    return out.reshape(d.shape[:-1] + out.shape[-1:])
+
+
 def render(
     fn: Radiance,
     projection: str | Projection,
@@ -138,9 +163,7 @@ def render(
             w = np.where(valid, proj.uv_density(uv), 0.0)
             if q is not None:
                 d = d @ q
-            vals = np.concatenate(
-                [fn(d[i : i + chunk]) for i in range(0, d.shape[0], chunk)], axis=0
-            )
+            vals = radiance(fn, d, chunk)
             acc = vals * w[:, None] if acc is None else acc + vals * w[:, None]
             wsum += w
     with np.errstate(invalid="ignore", divide="ignore"):
