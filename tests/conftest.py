@@ -1,4 +1,8 @@
-"""Shared fixtures: analytic probes rendered once per session."""
+"""Shared fixtures: analytic probes rendered once per session.
+
+The renders are texel averages built with the tests' own geometry oracle
+(``oracle_projections.render``), not with envmap's projections: expected images of
+conversion tests then cannot share a fault with the code under test."""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import functools
 
 import numpy as np
 import pytest
+from oracle_projections import render as oracle_render
 
 import probes_synth as ps
 from probes_synth import SkySunPatches
@@ -18,7 +23,7 @@ SMOOTH = SkySunPatches(sun_rgb=(0.0, 0.0, 0.0), sun_radius_deg=0.0, patches=())
 @functools.lru_cache(maxsize=64)
 def rendered(which: str, projection: str, size: int, spp: int = 8):
     fn = {"probe": ps.DEFAULT_PROBE, "smooth": SMOOTH}[which]
-    return ps.render(fn, projection, size, spp=spp)
+    return oracle_render(fn, projection, size, spp=spp)
 
 
 @pytest.fixture(scope="session")

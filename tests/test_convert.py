@@ -2,6 +2,10 @@
 the target as texel averages (CONVENTIONS §6.1: solid-angle weighted relative RMSE on
 luminance).
 
+Sources and expected images are rendered with the tests' independent geometry oracle
+(``oracle_projections``, via the ``render_cached`` fixture), never with the
+``envmap.projections`` under test.
+
 Bounds are the errors measured when the test was written (printed by the test, see
 ``-s``) with ~30 % headroom, so a regression in geometry, seams or filtering fails
 while float noise and platform differences in OpenCV's fixed-point interpolation
@@ -13,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracle_projections import render as oracle_render
 
 import envmap
-import probes_synth as ps
 from envmap import EnvMap, metrics
 from envmap.geometry import yaw_pitch_roll
 
@@ -188,7 +192,7 @@ def test_rotation_matches_rotated_render(render_cached):
     q = yaw_pitch_roll(30.0, 20.0, 10.0)
     src = render_cached("smooth", "latlong", 128, 8)
     out = envmap.convert(src, "cubemap", size=32, rotation=q)
-    ref = ps.render(SMOOTH, "cubemap", 32, spp=16, rotation=q)
+    ref = oracle_render(SMOOTH, "cubemap", 32, spp=16, rotation=q)
     e = metrics.rel_rmse_luminance(out, ref)
     unrotated = metrics.rel_rmse_luminance(envmap.convert(src, "cubemap", size=32), ref)
     print(f"\nrotated: {e:.5f} (unrotated vs rotated ref: {unrotated:.3f})")

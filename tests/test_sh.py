@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from oracle_projections import render as oracle_render
 
 import envmap
-import probes_synth as ps
 from envmap.errors import UsageError
 from envmap.prefilter import (
     SH,
@@ -214,17 +214,18 @@ def test_projections_agree(proj):
     # same analytic environment rendered (texel averages, spp 4) into each projection;
     # order-4 coefficients differ only by texel-averaging / quadrature error, measured
     # 1.5e-4 (cube 64) and 1.1e-4 (octahedral 128) relative to |L00|; bound 1e-3.
-    ref = sh_project(ps.render(_smooth_env, "latlong", 128, spp=4), 4).coeffs
-    got = sh_project(ps.render(_smooth_env, proj, 64 if proj == "cubemap" else 128, spp=4), 4)
+    # (rendered with the tests' geometry oracle, independent of envmap.projections)
+    ref = sh_project(oracle_render(_smooth_env, "latlong", 128, spp=4), 4).coeffs
+    got = sh_project(oracle_render(_smooth_env, proj, 64 if proj == "cubemap" else 128, spp=4), 4)
     assert np.abs(got.coeffs - ref).max() <= 1e-3 * np.abs(ref[0]).max()
 
 
 def test_world_from_probe_rotation(rng):
     # rotated content: SH of the map with Q equals SH of fn(Q⁻¹ d) rendered directly
     q = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # R_y(90°)
-    em = ps.render(_smooth_env, "latlong", 64, spp=2)
+    em = oracle_render(_smooth_env, "latlong", 64, spp=2)
     a = sh_project(em.with_meta(world_from_probe=q), 2).coeffs
-    b = sh_project(ps.render(_smooth_env, "latlong", 64, spp=2, rotation=q), 2).coeffs
+    b = sh_project(oracle_render(_smooth_env, "latlong", 64, spp=2, rotation=q), 2).coeffs
     assert np.abs(a - b).max() <= 2e-3 * np.abs(b[0]).max()  # resampling differences
 
 
