@@ -19,12 +19,13 @@ from envmap.metrics import srgb_encode
 
 # the real CC0 probes ship with the tests (tests/data/probes, see its README)
 PROBES_DIR = os.path.join(os.path.dirname(__file__), "data", "probes")
-PROBES = sorted(glob.glob(os.path.join(PROBES_DIR, "*.exr")))
+# named, not globbed: a missing file fails its parametrised tests instead of emptying them
+PROBES = [os.path.join(PROBES_DIR, f"{n}.exr") for n in ("apartment", "dawn", "esplanade")]
 
 
 def test_real_probes_are_there():
-    """Guard: the parametrised tests below must not silently run on nothing."""
-    assert [os.path.basename(p) for p in PROBES] == ["apartment.exr", "dawn.exr", "esplanade.exr"]
+    """Guard: the shipped probes are exactly these three files."""
+    assert sorted(glob.glob(os.path.join(PROBES_DIR, "*.exr"))) == PROBES
 
 
 # tolerances of the stored sample types

@@ -588,7 +588,7 @@ REGIONS = {
 def test_wrap_reads_the_right_region(name):
     proj = projections.get(name)
     if REGIONS[name] is None:
-        pytest.skip("one region")
+        pytest.skip(f"{name} is one image region (no faces or halves): not applicable")
     region_of_dir, region_of_texel = REGIONS[name]
     for shape in _wrap_shapes(proj):
         for src, idx, ii, jj in _tiles(proj, shape):
@@ -673,7 +673,7 @@ def test_wrap_extended_positions(name):
     stands for (no jump across any seam); bound in local spacings (WRAP_BOUND)."""
     proj = projections.get(name)
     if EXTENDED[name] is None:
-        pytest.skip("disk map: no filtering across the rim (see the disk tests)")
+        pytest.skip("disk map: no filtering across the rim, not applicable (see the disk tests)")
     for shape in _wrap_shapes(proj):
         if name == "latlong" and shape[1] % 2:
             continue  # odd W: rows clamp (test_latlong_odd_width_clamps_rows)
@@ -694,7 +694,7 @@ def test_wrap_seam_neighbours_are_one_texel_apart(name):
     the other side's nearest texel is diagonal (paraboloid rim)."""
     proj = projections.get(name)
     if EXTENDED[name] is None:
-        pytest.skip("disk map: no filtering across the rim")
+        pytest.skip("disk map: no filtering across the rim, so no seam neighbours (not applicable)")
     for shape in _wrap_shapes(proj):
         d, valid = proj.texel_dirs(shape)
         d, valid = d.reshape(-1, 3), valid.ravel()
