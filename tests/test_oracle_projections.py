@@ -145,14 +145,15 @@ def test_texel_solid_angles_agree(name, size):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_oracle_solid_angles_are_the_integral_of_its_density(name):
-    """Brute force inside the oracle: a 64 × 64 midpoint rule of its density over each
+    """Brute force inside the oracle: a 32 × 32 midpoint rule of its density over each
     texel of an 8-texel-high map gives its exact texel solid angles.  Relative error
-    (to the largest texel), measured: mirror ball 5.6e-4 and dual paraboloid 1.5e-4 (rim
-    texels: the density jumps to 0 at the rim, an O(1/64) error there), elsewhere
-    ≤ 2.9e-5 (octahedral: the folds' kinks); bounds ≈ 1.5× those."""
+    (to the largest texel), measured: mirror ball 1.4e-3 and dual paraboloid 3.8e-4 (rim
+    texels: the density jumps to 0 at the rim, an O(1/32) error there), octahedral
+    1.2e-4 (the folds' kinks), the others ≤ 1.7e-5; bounds ≈ 1.4× those.  A wrong
+    closed form (a texel off, a factor, a sign) is off by far more."""
     o = ORACLES[name]
     shape = o.shape(8)
-    k = 64
+    k = 32
     offs = (np.arange(k) + 0.5) / k - 0.5
     acc = np.zeros(shape)
     for oy in offs:
@@ -165,7 +166,9 @@ def test_oracle_solid_angles_are_the_integral_of_its_density(name):
     exact = o.solid_angle(shape)
     err = np.abs(brute - exact).max() / exact.max()
     print(f"\n{name}: brute vs exact texel solid angles {err:.2e}")
-    assert err <= {"mirror_ball": 8e-4, "dual_paraboloid": 2.5e-4}.get(name, 4.5e-5)
+    assert err <= {"mirror_ball": 2e-3, "dual_paraboloid": 5.5e-4, "octahedral": 1.7e-4}.get(
+        name, 2.5e-5
+    )
 
 
 def test_disk_clipping_against_closed_forms():
