@@ -229,7 +229,7 @@ STEPS.add(
             Option("levels", _int_ge1, None, "number of levels"),
             Option("size", _int_ge1, None, "level-0 size (default the input's)"),
             Option("to", _PROJ, "cubemap", "projection of the levels"),
-            Option("method", _registry_name("envmap.prefilter", "METHODS"), "brute", "method"),
+            Option("method", _registry_name("envmap.prefilter", "METHODS"), "auto", "method"),
             Option("gloss_scale", _float, 10.0, "s of CONVENTIONS §3.5"),
             Option("gloss_bias", _float, 1.0, "b of CONVENTIONS §3.5"),
             Option("layout", _LAYOUT, "hstrip", "cube layout of the levels"),

@@ -41,9 +41,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--method",
         type=registry_choice(METHODS),
-        default="brute",
+        default="auto",
         metavar="METHOD",
-        help="filter method (default brute; auto is the fast one): "
+        help="filter method (default auto: per level the cheapest method predicted to "
+        "stay within 1e-3 of brute; brute is the slow reference): "
         + ", ".join(METHODS.names())
         + " (ggx: brute, fis, cube, auto)",
     )

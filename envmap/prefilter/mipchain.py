@@ -219,7 +219,7 @@ def build_mipchain(
     to: str = "cubemap",
     gloss_scale: float = 10.0,
     gloss_bias: float = 1.0,
-    method: str = "brute",
+    method: str = "auto",
     *,
     show_progress: bool | None = False,
 ) -> MipChain:
@@ -241,7 +241,9 @@ def build_mipchain(
     gloss_scale, gloss_bias : float
         ``s`` and ``b`` of §3.5 (Phong-type lobes).
     method : str
-        Filter method (:data:`METHODS`): ``brute`` (direct discrete integral), ``sh``
+        Filter method (:data:`METHODS`), default ``auto``: ``brute`` (direct discrete
+        integral, the reference: level 0 of a 6×256² chain from a 6×256² input is
+        estimated at ~3000 s, docs/prefilter.md), ``sh``
         (frequency space, for wide lobes; capped order for narrow ones) or ``fis``
         (filtered importance sampling, 64 samples) or ``spatial`` (sparse lobe-truncated
         kernel over the texels inside the cut-off cone, ε = 1e-4) or ``cube`` (cube →
