@@ -7,7 +7,7 @@ Public API::
     cube = envmap.convert(em, "cubemap", size=512, filter="area")
     envmap.save(cube, "probe_cube.exr", layout="hcross")
 
-Frame: right-handed, +Y up, forward F = +Z (``../shared/CONVENTIONS.md``).
+Frame: right-handed, +Y up, forward F = +Z (``docs/conventions.md``).
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ def load(path: Any, projection: Any = None, **options: Any) -> EnvMap:
     return _load(path, projection, **options)
 
 
-def save(em: EnvMap, path: Any, **options: Any) -> None:
-    """Write an environment map atomically; see :func:`envmap.hdr.io.save`."""
+def save(em: EnvMap, path: Any, **options: Any) -> list[str]:
+    """Write an environment map atomically; returns the files written (images, then the
+    sidecar if any); see :func:`envmap.hdr.io.save`."""
     from .hdr.io import save as _save
 
     return _save(em, path, **options)

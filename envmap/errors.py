@@ -2,8 +2,9 @@
 
 Every error envmap raises on purpose derives from :class:`EnvmapError`, and also from
 the built-in exception a caller would expect (``ValueError``, ``KeyError`` …), so generic
-``except ValueError`` code keeps working.  The CLI maps :class:`InputFileError` to exit
-code 1 and :class:`UsageError` (and every other ``EnvmapError``) to exit code 2.
+``except ValueError`` code keeps working.  The CLI maps :class:`InputFileError` and
+:class:`OutputFileError` (a bad file, a failed write) to exit code 1, and
+:class:`UsageError` (and every other ``EnvmapError``) to exit code 2.
 """
 
 from __future__ import annotations
@@ -29,4 +30,5 @@ class InputFileError(EnvmapError, OSError):
 
 
 class OutputFileError(EnvmapError, OSError):
-    """An output that cannot be written, or would overwrite something it must not."""
+    """An output that cannot be written, or would overwrite something it must not
+    (exit code 1)."""

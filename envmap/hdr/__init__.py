@@ -1,4 +1,7 @@
-"""HDR image I/O (and, later, colour, tone mapping, statistics and merging)."""
+"""HDR images: file I/O (:mod:`.io`, :mod:`.formats`, :mod:`.exr`), value policies
+(:mod:`.policy`), colour spaces, white balance and exposure (:mod:`.colour`),
+solid-angle weighted statistics (:mod:`.stats`) and tone mapping (:mod:`.tonemap`).
+Merging brackets is :mod:`envmap.capture.merge`."""
 
 from .colour import COLOUR_SPACES, convert_colour_space, expose, white_balance
 from .io import load, read_image, save, write_image
