@@ -6,7 +6,8 @@ time, so a command added to the docs is picked up without touching this file:
 * every line ``uv run envmap ...`` or ``envmap ...`` (an optional ``$`` prompt, ``\\``
   continuations joined, ``# comments`` dropped) of every fenced block whose language is
   ``sh``, ``console``, ``bash``, ``shell`` or none, in README.md and docs/*.md;
-* every fenced ``python`` block of README.md, run as a script.
+* every fenced ``python`` block of README.md (standing alone) and of docs/*.md (given
+  the names of :data:`PY_PRELUDE`: ``em``, ``dirs``, ``normals``), run as a script.
 
 Each runs in its own empty folder holding the small inputs of :data:`FIXTURES` under the
 names the documents use (``probe.exr``, ``ball.png``, ``b1.jpg`` …), through
@@ -21,7 +22,8 @@ listed in :data:`NOT_RUN` with the reason; every entry there must still match a 
 in the docs.
 
 To extend: a new input name → a builder in :data:`FIXTURES`; a new slow option → a row
-of :data:`SHRINK`; a new subcommand → an entry of :data:`CHECKS`.
+of :data:`SHRINK` (python: :data:`PY_SHRINK`); a new subcommand → an entry of
+:data:`CHECKS`.  Failures name the document, the line and the command as run.
 """
 
 from __future__ import annotations
@@ -135,10 +137,12 @@ def doc_commands() -> list[DocCommand]:
     return cmds
 
 
-def readme_python_blocks() -> list[tuple[int, str]]:
+def python_blocks() -> list[tuple[str, int, str]]:
+    """``(doc, first line, code)`` of every fenced python block of README.md and docs/."""
     return [
-        (start, "\n".join(body))
-        for lang, start, body in fenced_blocks(REPO / "README.md")
+        (path.relative_to(REPO).as_posix(), start, "\n".join(body))
+        for path in DOCS
+        for lang, start, body in fenced_blocks(path)
         if lang in ("python", "py")
     ]
 
@@ -194,10 +198,25 @@ APPEND: dict[str, tuple[list[str], str]] = {
     "synth": (["--samples-per-axis|--spp", "1"], "1 sample per texel instead of 4²"),
     "shade": (["--size", "16"], "figure tile size (default 128)"),
 }
-#: regex → replacement applied to the README's python blocks, and why
+#: regex → replacement applied to the python blocks, and why
 PY_SHRINK: list[tuple[str, str, str]] = [
     (r"(envmap\.convert\([^)]*size=)\d+", r"\g<1>32", "a 6×512² area conversion is slow"),
+    (r"width=512, height=512", "width=48, height=48", "a 512² render with IBL is slow"),
+    (r"(render_probe\(.*\"cubemap\", )128", r"\g<1>16", "ray tracing 6×128² texels"),
+    (r"\b(spp|samples_per_axis)=\d+", r"\g<1>=1", "1 sample per texel / pixel axis"),
 ]
+#: names the docs' python snippets use without defining them (the README's blocks
+#: define everything they use): name → value built in the working folder
+PY_PRELUDE: dict[str, Callable[[], object]] = {
+    "em": lambda: envmap.load("probe.exr"),
+    "dirs": lambda: _unit_vectors(64),
+    "normals": lambda: _unit_vectors(64),
+}
+
+
+def _unit_vectors(n: int) -> np.ndarray:
+    v = np.random.default_rng(7).normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
 def _known_option(sub: str, spelling: str) -> str:
@@ -604,33 +623,41 @@ def test_doc_command_runs(cmd, inputs, tmp_path, monkeypatch, capsys):
     check(args, stdout, head)
 
 
-@pytest.mark.parametrize("line,code", readme_python_blocks(),
-                         ids=[f"README.md:{s}" for s, _ in readme_python_blocks()])  # fmt: skip
-def test_readme_python_block_runs(line, code, inputs, tmp_path, monkeypatch, capsys):
+PY_BLOCKS = python_blocks()
+
+
+@pytest.mark.parametrize("doc,line,code", PY_BLOCKS, ids=[f"{d}:{n}" for d, n, _ in PY_BLOCKS])
+def test_python_block_runs(doc, line, code, inputs, tmp_path, monkeypatch, capsys):
     cwd = tmp_path / "cwd"
     shutil.copytree(inputs, cwd)
     monkeypatch.chdir(cwd)
     for pattern, repl, _why in PY_SHRINK:
         code = re.sub(pattern, repl, code)
     before = set(os.listdir(cwd))
-    ns: dict = {"__name__": "__readme__"}
+    ns: dict = {"__name__": "__doc_block__"}
+    if doc != "README.md":  # the README's blocks must stand alone
+        ns.update({k: make() for k, make in PY_PRELUDE.items()})
+    where = f"{doc}:{line}: the python block"
     with _timer() as t:
-        exec(compile(code, f"README.md:{line}", "exec"), ns)  # noqa: S102 - README's own code
-    _assert_time(t, f"README.md:{line}: the python block")
+        try:
+            exec(compile(code, f"{doc}:{line}", "exec"), ns)  # noqa: S102 - the docs' own code
+        except Exception as e:  # noqa: BLE001 - say which doc block
+            pytest.fail(f"{where} fails: {type(e).__name__}: {e}")
+    _assert_time(t, where)
     # every file name in a string literal that was not an input must now exist
     names = set(re.findall(r"[\"']([\w./-]+\.(?:exr|hdr|png|jpg|json))[\"']", code))
     for name in sorted(names - before):
-        assert os.path.isfile(name), f"README.md:{line}: {name} was not written"
-        if name.endswith(".exr"):
-            _finite_map(name, f"README.md:{line}")
+        assert os.path.exists(name), f"{where}: {name} was not written"
+        if name.endswith(".exr") and os.path.isfile(name):
+            _finite_map(name, where)
     # every array and map the block made is finite
     for k, v in ns.items():
         if isinstance(v, envmap.EnvMap):
-            assert np.isfinite(v.pixels).all(), f"README.md:{line}: {k} not finite"
+            assert np.isfinite(v.pixels).all(), f"{where}: {k} not finite"
         elif isinstance(v, np.ndarray) and v.dtype.kind == "f":
-            assert np.isfinite(v).all(), f"README.md:{line}: {k} not finite"
+            assert np.isfinite(v).all(), f"{where}: {k} not finite"
         elif hasattr(v, "levels") and hasattr(v, "lookup"):
-            assert all(np.isfinite(lv.pixels).all() for lv in v.levels), f"{k} not finite"
+            assert all(np.isfinite(lv.pixels).all() for lv in v.levels), f"{where}: {k}"
 
 
 def test_docs_do_not_reach_outside_the_repository():
