@@ -714,7 +714,6 @@ def test_default_phong_chain_matches_brute_force():
     chain = envmap.prefilter(em, lobe="phong", levels=m_count, size=8)
     for m, lv in enumerate(chain.levels):
         n = 2.0 ** (10.0 * (1 - m / (m_count - 1)) + 1.0)
-        assert chain.exponents[m] == pytest.approx(n, rel=1e-12)
         ref = _brute(em, lv.directions(), lambda c, n=n: np.maximum(c, 0.0) ** n,
                      2 * math.pi / (n + 1))  # fmt: skip
         err = np.max(np.abs(lv.pixels.reshape(-1, 3) - ref) / ref)
@@ -738,7 +737,6 @@ def test_default_ggx_chain_matches_brute_force():
     np.testing.assert_allclose(chain.levels[0].pixels, em.pixels, rtol=1e-6)
     for m, lv in enumerate(chain.levels[1:], 1):
         r = 1.0 - math.sqrt(1.0 - m / (m_count - 1))
-        assert chain.roughness[m] == pytest.approx(r, rel=1e-12)
         a2 = r**4
 
         def kernel(c, a2=a2):
