@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     n = a.rays or (1 << 16 if a.quick else 1 << 20)
     reps = a.repeats or (3 if a.quick else 5)
     sc = ten_object_scene()
-    packed = T.pack(sc)
+    packed = T.pack(sc).geometry
     d = S.normalize(np.random.default_rng(0).normal(size=(n, 3)))
     o = np.broadcast_to(np.array([0.0, 0.5, 0.0]), d.shape)
 

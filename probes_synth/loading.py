@@ -10,7 +10,7 @@ File format (JSON or TOML, same structure)::
                                "texture": {"kind": "checker", "scale": 0.5}}}]}
 
 Names are resolved through the registries :data:`~probes_synth.scene.SKIES`,
-:data:`~probes_synth.scene.MATERIALS`, :data:`~probes_synth.textures.TEXTURES` and
+:data:`~probes_synth.scene.MATERIALS`, :data:`~envmap.shading.procedural.TEXTURES` and
 :data:`~probes_synth.scene.SHAPES`; every error is a :class:`SceneError` naming the path
 to the offending entry.
 """
@@ -26,9 +26,9 @@ import numpy as np
 
 from envmap.errors import UsageError
 from envmap.registry import Registry
+from envmap.shading.procedural import TEXTURES
 
 from .scene import MATERIALS, SHAPES, SKIES, Scene, SceneError, Sun
-from .textures import TEXTURES
 
 
 def _convert(value: Any, typ: str, where: str) -> Any:

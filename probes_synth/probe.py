@@ -99,13 +99,15 @@ def _splat_sun(scene: Scene, proj: Projection, shape, origin: NDArray, n_cap: in
     ``n_cap`` equal-area points, each unoccluded point carries ``L_sun Ω_sun / n_cap``
     into the texel it falls in (divided by that texel's solid angle).  The total is
     exact up to visibility; the split between texels is good to ~1/n_cap."""
+    from envmap.raytrace import intersect
+
     from .reference import cap_points
-    from .tracer import intersect, pack
+    from .tracer import pack
 
     sun = scene.sun
     d = cap_points(sun.direction, np.radians(sun.radius_deg), n_cap)
     if scene.objects:
-        hit = intersect(pack(scene), np.broadcast_to(origin, d.shape).copy(), d)
+        hit = intersect(pack(scene).geometry, np.broadcast_to(origin, d.shape).copy(), d)
         d = d[hit.obj < 0]
     out = np.zeros((int(np.prod(shape)), 3))
     if d.shape[0]:

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from envmap.errors import UsageError
 from envmap.geometry import normalize, reflect
+from envmap.raytrace import orthonormal_frame
 from envmap.registry import Registry
 
 Radiance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -75,23 +76,13 @@ class Shading:
     specular: NDArray[np.float64]
 
 
-def _frame(n: NDArray) -> tuple[NDArray, NDArray]:
-    """Two unit tangents ``(..., 3)`` orthogonal to unit ``n`` (Duff et al. 2017)."""
-    s = np.where(n[..., 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (s + n[..., 2])
-    b = n[..., 0] * n[..., 1] * a
-    t1 = np.stack([1.0 + s * n[..., 0] ** 2 * a, s * b, -s * n[..., 0]], axis=-1)
-    t2 = np.stack([b, s + n[..., 1] ** 2 * a, -n[..., 1]], axis=-1)
-    return t1, t2
-
-
 def _lobe_dirs(axis: NDArray, u: NDArray, v: NDArray, exponent: float) -> tuple[NDArray, NDArray]:
     """Directions about ``axis (m, 3)`` with pdf ∝ cos^exponent (per steradian) for
     uniform ``u, v (m, k)``; returns ``(dirs (m, k, 3), pdf (m, k))``."""
     cos_t = u ** (1.0 / (exponent + 1.0))
     sin_t = np.sqrt(np.maximum(1.0 - cos_t * cos_t, 0.0))
     phi = 2.0 * np.pi * v
-    t1, t2 = _frame(axis)
+    t1, t2 = orthonormal_frame(axis)
     d = (
         (sin_t * np.cos(phi))[..., None] * t1[:, None, :]
         + (sin_t * np.sin(phi))[..., None] * t2[:, None, :]
@@ -119,7 +110,7 @@ def cap_points(direction: ArrayLike, radius: float, n: int) -> NDArray[np.float6
     cos_t = 1.0 - (1.0 - cos_r) * k / n
     phi = np.pi * (3.0 - np.sqrt(5.0)) * k
     sin_t = np.sqrt(np.maximum(1.0 - cos_t**2, 0.0))
-    t1, t2 = _frame(s[None])
+    t1, t2 = orthonormal_frame(s[None])
     return (
         (sin_t * np.cos(phi))[:, None] * t1
         + (sin_t * np.sin(phi))[:, None] * t2

@@ -2,7 +2,7 @@
 
 Everything is a frozen dataclass; names in a scene file (``"kind"`` of skies and
 materials, ``"shape"`` of objects) are resolved through the registries :data:`SKIES`,
-:data:`MATERIALS` and :data:`SHAPES` (textures: :mod:`probes_synth.textures`).  Radiance
+:data:`MATERIALS` and :data:`SHAPES` (textures: :mod:`envmap.shading.procedural`).  Radiance
 is linear RGB, positions are in scene units, directions follow CONVENTIONS §1.1
 (right-handed, +Y up, forward +Z).  Reading scene files (JSON or TOML) is
 :mod:`probes_synth.loading`; the textures are re-exported here.
@@ -21,8 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from envmap.errors import UsageError
 from envmap.geometry import normalize
 from envmap.registry import Registry
-
-from .textures import TEXTURES, Checker, Noise, Stripes, perlin3
+from envmap.shading.procedural import TEXTURES, Checker, Noise, Stripes, perlin3
 
 Vec3 = tuple[float, float, float]
 F64 = NDArray[np.float64]
@@ -243,9 +242,14 @@ class Sphere:
     radius: float = 1.0
     material: Any = _DEFAULT_MAT
 
+    primitive = "sphere"  # ray casting: envmap.raytrace.PRIMITIVES
+
     def __post_init__(self) -> None:
         if not self.radius > 0:
             raise SceneError(f"sphere radius must be > 0, got {self.radius}")
+
+    def primitive_params(self) -> tuple[Any, ...]:
+        return self.center, self.radius
 
 
 @SHAPES.register("plane")
@@ -257,8 +261,13 @@ class Plane:
     normal: Vec3 = (0.0, 1.0, 0.0)
     material: Any = _DEFAULT_MAT
 
+    primitive = "plane"
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "normal", _unit(self.normal, "plane normal"))
+
+    def primitive_params(self) -> tuple[Any, ...]:
+        return self.point, self.normal
 
 
 @SHAPES.register("box")
@@ -271,9 +280,14 @@ class Box:
     inside: bool = False
     material: Any = _DEFAULT_MAT
 
+    primitive = "box"
+
     def __post_init__(self) -> None:
         if not np.all(_v3(self.max) > _v3(self.min)):
             raise SceneError(f"box max {self.max} must exceed min {self.min} on every axis")
+
+    def primitive_params(self) -> tuple[Any, ...]:
+        return self.min, self.max, self.inside
 
 
 @SHAPES.register("rect")
@@ -292,9 +306,14 @@ class Rect:
     material: Any = _DEFAULT_MAT
     window: bool = False
 
+    primitive = "rect"
+
     def __post_init__(self) -> None:
         if not np.linalg.norm(np.cross(_v3(self.u), _v3(self.v))) > 0:
             raise SceneError(f"rect half-axes u={self.u}, v={self.v} are parallel or zero")
+
+    def primitive_params(self) -> tuple[Any, ...]:
+        return self.center, self.u, self.v
 
 
 # ------------------------------------------------------------------------------------

@@ -12,39 +12,38 @@ Light scale (CONVENTIONS §5.3): every light enters the course model through
 ρ under a sun of radiance L_s and solid angle Ω has radiance ``ρ·L_s·Ω·cos θ/π``, and an
 area light contributes ``dC_L = L_e cos θ_e dA/(π d²)``.
 
-Ray–object intersection (``intersect_spheres`` …, :func:`pack`, :func:`intersect`,
-:func:`primary_hits`) lives in :mod:`probes_synth.intersect` and is re-exported here.
+Ray–object intersection is :mod:`envmap.raytrace` (the kernels are re-exported here);
+:func:`pack` adds this tracer's per-object material tables to the packed geometry.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .intersect import (
-    ROLE_CODE,
+from envmap.raytrace import PackedShapes, intersect, nearest_hits, orthonormal_frame, pack_shapes
+from envmap.raytrace.primitives import (
     TMIN,
     Hit,
-    Packed,
     _rowdot,
     box_normal,
     box_t,
-    intersect,
     intersect_boxes,
     intersect_planes,
     intersect_rects,
     intersect_spheres,
-    pack,
     plane_t,
-    primary_hits,
     rect_frame,
     rect_t,
     sphere_t,
 )
-from .scene import Rect, Scene, Sphere
+
+from .scene import Scene
 
 F64 = NDArray[np.float64]
 
@@ -71,6 +70,57 @@ __all__ = [
 ]
 
 
+ROLE_CODE = {"emit": 0, "surface": 1, "mirror": 2}
+I64 = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Packed:
+    """A scene's geometry packed per primitive kind plus per-object material tables
+    (object ids are indices into ``scene.objects``)."""
+
+    geometry: PackedShapes
+    role: I64
+    emission: F64
+    course: F64  # (N, 10): C_D(3) C_S(3) k_A k_D k_S h
+    blinn: NDArray[np.bool_]
+    reflectance: F64
+    textures: tuple[tuple[int, Any], ...]
+
+
+@functools.lru_cache(maxsize=16)
+def pack(scene: Scene) -> Packed:
+    """Pack ``scene`` for the kernels (cached per scene value)."""
+    objs = scene.objects
+    n = len(objs)
+    role = np.array([ROLE_CODE[o.material.role] for o in objs], dtype=np.int64)
+    emission = np.zeros((n, 3))
+    course = np.zeros((n, 10))
+    refl = np.zeros((n, 3))
+    blinn_flag = np.zeros(n, dtype=bool)
+    textures = []
+    for i, o in enumerate(objs):
+        m = o.material
+        emission[i] = getattr(m, "radiance", (0, 0, 0))
+        refl[i] = getattr(m, "reflectance", (0, 0, 0))
+        if m.role == "surface":
+            cd, cs, ka, kd, ks, h, blinn = m.course()
+            course[i] = (*cd, *cs, ka, kd, ks, h)
+            blinn_flag[i] = blinn
+            if m.texture is not None:
+                textures.append((i, m.texture))
+    return Packed(pack_shapes(objs), role, emission, course, blinn_flag, refl, tuple(textures))
+
+
+def primary_hits(
+    scene: Scene, origins: ArrayLike, dirs: ArrayLike, *, chunk: int = 1 << 15,
+    threads: int | None = None,
+) -> Hit:  # fmt: skip
+    """Nearest hits of many rays (unit ``dirs (n, 3)``) with ``scene``'s objects,
+    chunked over a thread pool (:func:`envmap.raytrace.nearest_hits`)."""
+    return nearest_hits(pack(scene).geometry, origins, dirs, chunk=chunk, threads=threads)
+
+
 # ------------------------------------------------------------------------------------
 # shading
 # ------------------------------------------------------------------------------------
@@ -91,28 +141,18 @@ def _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn) -> F64:
     return np.where(cos_a[:, None] > 0, out, 0.0)
 
 
-def _frame(w: F64) -> tuple[F64, F64]:
-    """Two unit vectors orthogonal to unit ``w (n, 3)`` (Duff et al. 2017)."""
-    s = np.where(w[:, 2] >= 0, 1.0, -1.0)
-    a = -1.0 / (s + w[:, 2])
-    b = w[:, 0] * w[:, 1] * a
-    t1 = np.stack([1 + s * w[:, 0] ** 2 * a, s * b, -s * w[:, 0]], axis=1)
-    t2 = np.stack([b, s + w[:, 1] ** 2 * a, -w[:, 1]], axis=1)
-    return t1, t2
-
-
 def _strata(rng: np.random.Generator, n: int, k: int) -> F64:
     """Jittered ``k × k`` strata in [0, 1)² for each of ``n`` points: ``(k², n, 2)``."""
     g = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), -1).reshape(-1, 1, 2)
     return (g + rng.random((k * k, n, 2))) / k
 
 
-def _area_lights(packed: Packed) -> list[tuple[type, int, int]]:
-    """(shape class, local index, object id) of every emissive sphere and rect."""
+def _area_lights(packed: Packed) -> list[tuple[str, int, int]]:
+    """(primitive kind, local index, object id) of every emissive sphere and rect."""
     out = []
-    for cls in (Sphere, Rect):
-        if cls in packed.kinds:
-            ids = packed.kinds[cls][0]
+    for cls in ("sphere", "rect"):
+        if cls in packed.geometry.kinds:
+            ids = packed.geometry.kinds[cls][0]
             out += [(cls, j, int(i)) for j, i in enumerate(ids) if packed.role[i] == 0]
     return out
 
@@ -120,7 +160,7 @@ def _area_lights(packed: Packed) -> list[tuple[type, int, int]]:
 def _sample_light(cls, arrs, j, p, uv) -> tuple[F64, F64, F64]:
     """Direction ``wl``, distance and ``C_L = L_e·(pdf-weighted solid angle)/π`` factor
     (without ``L_e``) of one sample per point toward area light ``j``."""
-    if cls is Sphere:
+    if cls == "sphere":
         w = arrs[0][j] - p
         dist = np.linalg.norm(w, axis=1)
         w /= dist[:, None]
@@ -129,7 +169,7 @@ def _sample_light(cls, arrs, j, p, uv) -> tuple[F64, F64, F64]:
         ct = 1.0 - uv[:, 0] * (1.0 - cmax)
         st = np.sqrt(np.maximum(1.0 - ct * ct, 0.0))
         ph = 2 * math.pi * uv[:, 1]
-        t1, t2 = _frame(w)
+        t1, t2 = orthonormal_frame(w)
         wl = (st * np.cos(ph))[:, None] * t1 + (st * np.sin(ph))[:, None] * t2 + ct[:, None] * w
         factor = np.where(dist > arrs[1][j], 2.0 * (1.0 - cmax), 0.0)  # Ω/π
         return wl, dist, factor
@@ -162,20 +202,20 @@ def _direct(scene, packed, p, n, e, obj, rng, area_samples) -> F64:
         lit = _rowdot(n, wl) > 0
         vis = np.zeros(len(p), dtype=bool)
         if lit.any():
-            vis[lit] = ~np.isfinite(intersect(packed, po[lit], wl[lit]).t)
+            vis[lit] = ~np.isfinite(intersect(packed.geometry, po[lit], wl[lit]).t)
         c_l = np.asarray(sun.radiance) * sun.solid_angle / math.pi
         terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
         out = out + np.where(vis[:, None], c_l * terms, 0.0)
     k = max(1, int(math.ceil(math.sqrt(area_samples))))
     for cls, j, oid in _area_lights(packed):
-        arrs = packed.kinds[cls][1]
+        arrs = packed.geometry.kinds[cls][1]
         strata = _strata(rng, len(p), k)
         acc = np.zeros_like(p)
         for uv in strata:
             wl, dist, factor = _sample_light(cls, arrs, j, p, uv)
             ok = (factor > 0) & (_rowdot(n, wl) > 0)
             if ok.any():
-                hit = intersect(packed, po[ok], wl[ok])
+                hit = intersect(packed.geometry, po[ok], wl[ok])
                 ok[ok] = hit.obj == oid
             terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
             acc += np.where(ok[:, None], factor[:, None] * terms, 0.0)
@@ -184,7 +224,7 @@ def _direct(scene, packed, p, n, e, obj, rng, area_samples) -> F64:
 
 
 def _shade(scene, packed, o, d, rng, depth, area_samples) -> F64:
-    hit = intersect(packed, o, d)
+    hit = intersect(packed.geometry, o, d)
     out = np.zeros_like(o)
     miss = hit.obj < 0
     if miss.any():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from envmap.errors import InputFileError, UsageError
+from envmap.raytrace import build_bvh, intersect_brute, intersect_mesh
 from envmap.shading import (
     Camera,
     DirectionalLight,
@@ -18,7 +19,6 @@ from envmap.shading import (
     Sphere,
     render,
 )
-from probes_synth.mesh import build_bvh, intersect_brute, intersect_mesh
 
 trimesh = pytest.importorskip("trimesh")
 

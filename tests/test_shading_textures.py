@@ -47,7 +47,7 @@ def test_trilinear_blends_levels_linearly():
 def _plane_scene(mat, n=16, light=None):
     """Plane z = 0 facing a camera on −Z; the view covers u, v ∈ [0, 1] exactly (its
     tangent frame spans the ±1 view, uv_scale = 2, origin at a corner)."""
-    from probes_synth.reference import _frame
+    from envmap.raytrace import orthonormal_frame as _frame
 
     t1, t2 = _frame(np.array([[0.0, 0.0, -1.0]]))
     corner = -(t1[0] + t2[0])
@@ -82,7 +82,7 @@ def test_render_picks_the_level_of_the_pixel_footprint():
 
 
 def test_procedural_textures_reuse_probes_synth():
-    from probes_synth.textures import Checker, Noise
+    from envmap.shading.procedural import Checker, Noise
 
     pts = np.random.default_rng(2).normal(size=(100, 3))
     hits = SurfacePoints(pts, np.zeros((100, 2)), np.zeros(100))

@@ -237,5 +237,5 @@ def test_primary_hits_threads_match_intersect() -> None:
     sc = get_scene("room")
     d = S.normalize(np.random.default_rng(4).normal(size=(5000, 3)))
     h = T.primary_hits(sc, [0, 0, 0], d, chunk=1000, threads=2)
-    ref = T.intersect(T.pack(sc), np.zeros_like(d), d)
+    ref = T.intersect(T.pack(sc).geometry, np.zeros_like(d), d)
     assert np.array_equal(h.obj, ref.obj) and np.array_equal(h.t, ref.t)

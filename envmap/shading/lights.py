@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UsageError
+from ..raytrace import orthonormal_frame
 from ..registry import Registry
 
 F64 = NDArray[np.float64]
@@ -205,8 +206,6 @@ class SphereLight:
             raise UsageError(f"samples must be ≥ 1, got {self.samples}")
 
     def sample(self, p: F64) -> list[LightSample]:
-        from probes_synth.reference import _frame
-
         rng = np.random.default_rng(self.seed)
         xi = _grid(int(self.samples), len(p), rng)
         k = xi.shape[0]
@@ -216,7 +215,7 @@ class SphereLight:
         sin_a = np.minimum(self.radius / dc, 1.0)  # inside the sphere: the whole sphere
         cos_a = np.sqrt(np.maximum(1.0 - sin_a * sin_a, 0.0))
         omega = 2.0 * math.pi * (1.0 - cos_a)
-        t1, t2 = _frame(axis)
+        t1, t2 = orthonormal_frame(axis)
         le = np.asarray(self.radiance)
         out = []
         for s in range(k):

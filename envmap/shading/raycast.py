@@ -1,14 +1,13 @@
 """The vectorised ray caster of a shading scene: nearest hits and shadow rays.
 
-Analytic shapes go through :func:`probes_synth.intersect.intersect` (packed once as a
-probes_synth scene), meshes through :func:`probes_synth.mesh.intersect_mesh`; the
-nearest of all wins.  Rays are chunked over a thread pool like
-:func:`probes_synth.intersect.primary_hits`.
+Analytic shapes go through :func:`envmap.raytrace.intersect` (packed once with
+:func:`envmap.raytrace.pack_shapes`), meshes through
+:func:`envmap.raytrace.intersect_mesh`; the nearest of all wins.  Rays are chunked over
+a thread pool like :func:`envmap.raytrace.nearest_hits`.
 """
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -16,6 +15,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..raytrace import PRIMITIVES, intersect, intersect_mesh, pack_shapes
+from ..raytrace.primitives import usable_cores
 from .materials import _rowdot
 from .shapes import Mesh
 
@@ -37,29 +38,24 @@ class SceneHit(NamedTuple):
 
 
 def _workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    return usable_cores()
 
 
 @dataclass(frozen=True)
 class Geometry:
-    """Ray casting over ``shapes`` (analytic ones packed for probes_synth)."""
+    """Ray casting over ``shapes`` (analytic ones packed per primitive kind)."""
 
     shapes: tuple[Any, ...]
 
     def __post_init__(self) -> None:
-        from probes_synth.intersect import pack
-        from probes_synth.scene import Scene
-
         analytic = [i for i, s in enumerate(self.shapes) if not isinstance(s, Mesh)]
         meshes = [i for i, s in enumerate(self.shapes) if isinstance(s, Mesh)]
-        scene = Scene(objects=tuple(self.shapes[i].synth() for i in analytic))
+        packed = pack_shapes([self.shapes[i] for i in analytic]) if analytic else None
         object.__setattr__(self, "_analytic", np.array(analytic, dtype=np.int64))
         object.__setattr__(self, "_meshes", meshes)
-        object.__setattr__(self, "_packed", pack(scene) if analytic else None)
+        object.__setattr__(self, "_packed", packed)
 
     def _analytic_hits(self, o: F64, d: F64) -> tuple[F64, I64, F64]:
-        from probes_synth.intersect import intersect
-
         n = len(o)
         if self._packed is None:
             return np.full(n, np.inf), np.full(n, -1, np.int64), np.zeros((n, 3))
@@ -80,9 +76,7 @@ class Geometry:
         self, o: F64, d: F64, tmax: F64, threads: int | None = None
     ) -> NDArray[np.bool_]:
         """Any analytic shape closer than ``tmax``: the distance kernels of
-        :mod:`probes_synth.intersect` only (no normals), chunked over threads."""
-        from probes_synth.intersect import _T_FUN
-
+        :data:`envmap.raytrace.PRIMITIVES` only (no normals), chunked over threads."""
         out = np.zeros(len(o), dtype=bool)
         if self._packed is None:
             return out
@@ -90,7 +84,7 @@ class Geometry:
         def work(s: int) -> None:
             sl = slice(s, s + CHUNK)
             for cls, (_, arrs) in self._packed.kinds.items():
-                t = _T_FUN[cls](o[sl], d[sl], *arrs)
+                t = PRIMITIVES.get(cls).distances(o[sl], d[sl], *arrs)
                 out[sl] |= np.min(t, axis=1) < tmax[sl]
 
         with ThreadPoolExecutor(threads or _workers()) as ex:
@@ -99,8 +93,6 @@ class Geometry:
 
     def hit(self, origins: F64, dirs: F64) -> SceneHit:
         """Nearest hits of rays ``origins, dirs (n, 3)`` (``dirs`` unit)."""
-        from probes_synth.mesh import intersect_mesh
-
         o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
         d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
         t, shape, ng = self._analytic_hits(o, d)
@@ -128,8 +120,6 @@ class Geometry:
     ) -> NDArray[np.bool_]:
         """Whether anything lies on the rays strictly before ``tmax (n,)``; ``threads``
         (None: one per usable core) — 1 when the caller already runs on every core."""
-        from probes_synth.mesh import intersect_mesh
-
         o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
         d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
         tmax = np.broadcast_to(np.asarray(tmax, dtype=np.float64), (len(o),))

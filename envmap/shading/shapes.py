@@ -1,10 +1,11 @@
 """Shapes of a shading scene and the ray caster over them.
 
 Spheres, planes and boxes are intersected by the kernels of
-:mod:`probes_synth.intersect` (the same code the synthetic probes use): the shapes are
-packed as a probes_synth scene once and :func:`probes_synth.intersect.intersect` finds
-the nearest hit.  Triangle meshes use the BVH of :mod:`probes_synth.mesh`; meshes are
-loaded from OBJ/PLY with trimesh (the optional ``mesh`` extra, imported lazily).
+:mod:`envmap.raytrace.primitives` (the same code the probes_synth ray tracer uses): each
+names its kind in ``primitive`` and gives ``primitive_params()`` for
+:func:`envmap.raytrace.pack_shapes`.  Triangle meshes use the BVH of
+:mod:`envmap.raytrace.bvh`; meshes are loaded from OBJ/PLY with trimesh (the optional
+``mesh`` extra, imported lazily).
 
 Each shape gives, at hit points, the outward normal, texture coordinates ``(u, v)`` and
 the tangents ``∂p/∂u, ∂p/∂v`` (for bump mapping):
@@ -28,6 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputFileError, UsageError
+from ..raytrace import build_bvh, orthonormal_frame
+from ..raytrace.primitives import box_normal
 from ..registry import Registry
 
 F64 = NDArray[np.float64]
@@ -48,12 +51,6 @@ class Surface(NamedTuple):
     dpdv: F64
 
 
-def _frame(n: F64) -> tuple[F64, F64]:
-    from probes_synth.reference import _frame as frame
-
-    return frame(n)
-
-
 @SHAPES.register("sphere")
 @dataclass(frozen=True)
 class Sphere:
@@ -63,10 +60,10 @@ class Sphere:
     radius: float = 1.0
     material: str = "default"
 
-    def synth(self) -> Any:
-        from probes_synth.scene import Sphere as S
+    primitive = "sphere"  # ray casting: envmap.raytrace.PRIMITIVES
 
-        return S(tuple(self.center), float(self.radius))
+    def primitive_params(self) -> tuple[Any, ...]:
+        return tuple(self.center), float(self.radius)
 
     def normals_at(self, p: F64, tri: I64, b: F64) -> F64:
         """Outward unit normals ``(m, 3)`` only (no texture coordinates)."""
@@ -97,10 +94,11 @@ class Plane:
     uv_scale: float = 1.0
     material: str = "default"
 
-    def synth(self) -> Any:
-        from probes_synth.scene import Plane as P
+    primitive = "plane"
 
-        return P(tuple(self.point), tuple(self.normal))
+    def primitive_params(self) -> tuple[Any, ...]:
+        n = np.asarray(self.normal, dtype=np.float64)
+        return tuple(self.point), n / float(np.linalg.norm(n))
 
     def normals_at(self, p: F64, tri: I64, b: F64) -> F64:
         n = np.asarray(self.normal, float)
@@ -109,7 +107,7 @@ class Plane:
     def surface(self, p: F64, tri: I64, b: F64) -> Surface:
         n = np.asarray(self.normal, float)
         n = n / np.linalg.norm(n)
-        t1, t2 = _frame(n[None])
+        t1, t2 = orthonormal_frame(n[None])
         q = p - np.asarray(self.point, float)
         uv = np.stack([q @ t1[0], q @ t2[0]], axis=-1) / self.uv_scale
         m = len(p)
@@ -130,17 +128,15 @@ class Box:
     max: Vec3 = (1.0, 1.0, 1.0)
     material: str = "default"
 
-    def synth(self) -> Any:
-        from probes_synth.scene import Box as B
+    primitive = "box"
 
-        return B(tuple(self.min), tuple(self.max), False)
+    def primitive_params(self) -> tuple[Any, ...]:
+        return tuple(self.min), tuple(self.max), False
 
     def normals_at(self, p: F64, tri: I64, b: F64) -> F64:
         return self.surface(p, tri, b).normal
 
     def surface(self, p: F64, tri: I64, b: F64) -> Surface:
-        from probes_synth.intersect import box_normal
-
         lo, hi = np.asarray(self.min, float), np.asarray(self.max, float)
         m = len(p)
         n = box_normal(p, np.broadcast_to(lo, (m, 3)), np.broadcast_to(hi, (m, 3)))
@@ -197,8 +193,6 @@ class Mesh:
     bvh: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        from probes_synth.mesh import build_bvh
-
         if self.vertices is None:
             if not self.path:
                 raise UsageError("mesh needs 'path' (an OBJ or PLY file)")

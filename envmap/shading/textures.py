@@ -15,7 +15,7 @@ bilinear in the two levels around ``λ`` and linear in ``λ`` (trilinear).  ``fi
 "nearest"`` or ``"bilinear"`` use level 0 only (for comparison: they alias under
 minification).
 
-Procedural textures reuse :mod:`probes_synth.textures` (3D ``checker``, ``stripes``,
+Procedural textures reuse :mod:`envmap.shading.procedural` (3D ``checker``, ``stripes``,
 ``noise``), evaluated at the world hit point; ``uv_checker`` is a checkerboard in
 ``(u, v)``.
 """
@@ -187,11 +187,11 @@ class UVChecker:
 
 
 def _procedural(cls_name: str, kind: str) -> type:
-    """A shading texture evaluating the probes_synth 3D texture ``kind`` at world hit
-    points (same parameters as :mod:`probes_synth.textures`)."""
-    from probes_synth import textures as pst
+    """A shading texture evaluating the solid texture ``kind`` at world hit points
+    (same parameters as :mod:`envmap.shading.procedural`)."""
+    from .procedural import TEXTURES as SOLID
 
-    base = pst.TEXTURES.get(kind)
+    base = SOLID.get(kind)
 
     def call(self: Any, hits: SurfacePoints) -> F64:
         return base.__call__(self, hits.p)

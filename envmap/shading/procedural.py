@@ -1,8 +1,9 @@
-"""Procedural textures: diffuse colour as a function of the 3D hit point.
+"""Procedural solid textures: diffuse colour as a function of the 3D hit point.
 
 Named in scene files by ``"kind"`` through the registry :data:`TEXTURES` (a material's
 ``"texture"`` entry); each texture is a frozen dataclass, callable on points ``(..., 3)``
-and returning linear RGB ``(..., 3)``.  Independent of :mod:`probes_synth.scene`.
+and returning linear RGB ``(..., 3)``.  :mod:`envmap.shading.textures` evaluates them at
+shading hit points; the probes_synth scenes use them directly.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from envmap.registry import Registry
+from ..registry import Registry
 
 Vec3 = tuple[float, float, float]
 F64 = NDArray[np.float64]

@@ -1,29 +1,34 @@
-"""Ray–object intersection for :mod:`probes_synth.scene` scenes (vectorised numpy).
+"""Ray–primitive intersection (vectorised numpy): spheres, planes, boxes, parallelograms.
 
 The kernels (``intersect_spheres`` …) take rays ``o, d (n, 3)`` (``d`` unit) and the
-packed arrays of one shape kind, test all objects of that kind at once and return
+packed arrays of one primitive kind, test all objects of that kind at once and return
 ``(t (n,), normal (n, 3), k (n,))``: nearest distance (inf on a miss), the unit normal
-facing the ray, and the index of the object hit (−1 on a miss).  :func:`pack` packs a
-scene per shape kind, :func:`intersect` finds the nearest hit over all of it, and
-:func:`primary_hits` does so for many rays over a thread pool.  Shading is
-:mod:`probes_synth.tracer`.
+facing the ray, and the index of the object hit (−1 on a miss).  The distance kernels
+(``sphere_t`` …) return the full ``(n, m)`` distance matrices.
+
+:func:`pack_shapes` packs any sequence of shapes per kind (:data:`PRIMITIVES`; a shape
+names its kind in ``primitive`` and gives its parameters with ``primitive_params()``),
+:func:`intersect` finds the nearest hit over all of them and :func:`nearest_hits` does
+so for many rays over a thread pool.  Used by :mod:`envmap.shading` and by the
+probes_synth ray tracer (which adds materials and shading on top).
 """
 
 from __future__ import annotations
 
-import functools
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .scene import Box, Plane, Rect, Scene, Sphere
+from ..registry import Registry
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 TMIN = 1e-9
-ROLE_CODE = {"emit": 0, "surface": 1, "mirror": 2}
 
 
 class Hit(NamedTuple):
@@ -150,74 +155,77 @@ def intersect_boxes(o: F64, d: F64, bmin: F64, bmax: F64, inside, tmin: float = 
 
 
 # ------------------------------------------------------------------------------------
-# packed scene
+# primitive kinds and packed shapes
 # ------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Packed:
-    """A scene's objects packed per shape kind, plus per-object material tables."""
+class Primitive:
+    """A primitive kind: the dtypes of its parameters (one array per parameter, one
+    row per object), its distance kernel ``distances(o, d, *arrays, tmin) -> (n, m)``
+    and its outward normals ``normals(p (k, 3), arrays, idx (k,)) -> (k, 3)``."""
 
-    kinds: dict[type, tuple[I64, tuple[F64, ...]]]  # shape class → (object ids, arrays)
-    windows: tuple[F64, F64, F64, F64]  # centres, normals, du, dv of window rects
-    role: I64
-    emission: F64
-    course: F64  # (N, 10): C_D(3) C_S(3) k_A k_D k_S h
-    blinn: NDArray[np.bool_]
-    reflectance: F64
-    textures: tuple[tuple[int, Any], ...]
+    dtypes: tuple[type, ...]
+    distances: Callable[..., F64]
+    normals: Callable[[F64, tuple[F64, ...], I64], F64]
 
 
-def _arrays(objs: list[Any]) -> tuple[F64, ...]:
-    keys = [k for k in objs[0].__dict__ if k not in ("material", "window")]
-    a = {k: np.array([getattr(o, k) for o in objs], dtype=np.float64) for k in keys}
-    return {
-        Sphere: lambda: (a["center"], a["radius"]),
-        Plane: lambda: (a["point"], a["normal"]),
-        Box: lambda: (a["min"], a["max"], a["inside"].astype(bool)),
-        Rect: lambda: (a["center"], a["u"], a["v"]),
-    }[type(objs[0])]()
+#: primitive kind → :class:`Primitive`; parameters in ``primitive_params()`` order
+PRIMITIVES: Registry[Primitive] = Registry("primitive")
+PRIMITIVES.add(  # (center (3,), radius)
+    "sphere", Primitive((np.float64, np.float64), sphere_t,
+                        lambda p, a, k: (p - a[0][k]) / a[1][k][:, None]),
+)  # fmt: skip
+PRIMITIVES.add(  # (point (3,), unit normal (3,))
+    "plane", Primitive((np.float64, np.float64), plane_t, lambda p, a, k: a[1][k])
+)
+PRIMITIVES.add(  # (min (3,), max (3,), inside)
+    "box", Primitive((np.float64, np.float64, np.bool_), box_t,
+                     lambda p, a, k: box_normal(p, a[0][k], a[1][k])),
+)  # fmt: skip
+PRIMITIVES.add(  # (center (3,), half-axis u (3,), half-axis v (3,))
+    "rect", Primitive((np.float64, np.float64, np.float64), rect_t,
+                      lambda p, a, k: rect_frame(*a)[0][k]),
+)  # fmt: skip
 
 
-_T_FUN = {Sphere: sphere_t, Plane: plane_t, Box: box_t, Rect: rect_t}
+@dataclass(frozen=True)
+class PackedShapes:
+    """Shapes packed per primitive kind for the kernels.
+
+    ``kinds``: kind → (indices into the packed sequence ``(m,)``, parameter arrays), in
+    order of first appearance (ties between kinds go to the earlier one);
+    ``windows``: centres, unit normals and dual axes ``du, dv`` ``(w, 3)`` of the window
+    rects (shapes with ``window`` true), which cut the inner faces of ``inside`` boxes.
+    """
+
+    kinds: dict[str, tuple[I64, tuple[F64, ...]]]
+    windows: tuple[F64, F64, F64, F64]
 
 
-@functools.lru_cache(maxsize=16)
-def pack(scene: Scene) -> Packed:
-    """Pack ``scene`` for the kernels (cached per scene value)."""
-    objs = scene.objects
-    n = len(objs)
-    role = np.array([ROLE_CODE[o.material.role] for o in objs], dtype=np.int64)
-    emission = np.zeros((n, 3))
-    course = np.zeros((n, 10))
-    refl = np.zeros((n, 3))
-    blinn_flag = np.zeros(n, dtype=bool)
-    textures = []
-    groups: dict[type, list[int]] = {}
-    win = [o for o in objs if isinstance(o, Rect) and o.window]
-    for i, o in enumerate(objs):
-        if not (isinstance(o, Rect) and o.window):
-            groups.setdefault(type(o), []).append(i)
-        m = o.material
-        emission[i] = getattr(m, "radiance", (0, 0, 0))
-        refl[i] = getattr(m, "reflectance", (0, 0, 0))
-        if m.role == "surface":
-            cd, cs, ka, kd, ks, h, blinn = m.course()
-            course[i] = (*cd, *cs, ka, kd, ks, h)
-            blinn_flag[i] = blinn
-            if m.texture is not None:
-                textures.append((i, m.texture))
-    kinds = {
-        cls: (np.array(ids, dtype=np.int64), _arrays([objs[i] for i in ids]))
-        for cls, ids in groups.items()
-    }
+def pack_shapes(shapes: Sequence[Any]) -> PackedShapes:
+    """Pack ``shapes`` (each with ``primitive``, ``primitive_params()`` and optionally
+    ``window``) per kind; indices in the result refer to positions in ``shapes``."""
+    groups: dict[str, list[int]] = {}
+    win = [o for o in shapes if getattr(o, "window", False)]
+    for i, o in enumerate(shapes):
+        if not getattr(o, "window", False):
+            groups.setdefault(o.primitive, []).append(i)
+    kinds = {}
+    for kind, ids in groups.items():
+        params = [shapes[i].primitive_params() for i in ids]
+        dtypes = PRIMITIVES.get(kind).dtypes
+        arrs = tuple(
+            np.array([q[j] for q in params], dtype=np.float64).astype(dt, copy=False)
+            for j, dt in enumerate(dtypes)
+        )
+        kinds[kind] = (np.array(ids, dtype=np.int64), arrs)
     if win:
-        c = np.array([w.center for w in win], dtype=np.float64)
-        u = np.array([w.u for w in win], dtype=np.float64)
-        v = np.array([w.v for w in win], dtype=np.float64)
+        c, u, v = (np.array([w.primitive_params()[j] for w in win], dtype=np.float64)
+                   for j in range(3))  # fmt: skip
         wn, du, dv = rect_frame(c, u, v)
         windows = (c, wn, du, dv)
     else:
         windows = tuple(np.zeros((0, 3)) for _ in range(4))
-    return Packed(kinds, windows, role, emission, course, blinn_flag, refl, tuple(textures))
+    return PackedShapes(kinds, windows)
 
 
 def _cut_windows(t: F64, o: F64, d: F64, inside: NDArray[np.bool_], windows) -> F64:
@@ -240,8 +248,9 @@ def _cut_windows(t: F64, o: F64, d: F64, inside: NDArray[np.bool_], windows) -> 
     return t
 
 
-def intersect(packed: Packed, o: F64, d: F64, tmin: float = TMIN) -> Hit:
-    """Nearest hit of rays ``o, d (n, 3)`` over all objects of a packed scene."""
+def intersect(packed: PackedShapes, o: F64, d: F64, tmin: float = TMIN) -> Hit:
+    """Nearest hit of rays ``o, d (n, 3)`` (``d`` unit) over all packed shapes; the
+    object index is the position in the packed sequence."""
     n = len(o)
     best_t = np.full(n, np.inf)
     best_obj = np.full(n, -1, dtype=np.int64)
@@ -249,8 +258,8 @@ def intersect(packed: Packed, o: F64, d: F64, tmin: float = TMIN) -> Hit:
     classes = list(packed.kinds)
     for ci, cls in enumerate(classes):
         ids, arrs = packed.kinds[cls]
-        t = _T_FUN[cls](o, d, *arrs, tmin)
-        if cls is Box:
+        t = PRIMITIVES.get(cls).distances(o, d, *arrs, tmin)
+        if cls == "box":
             t = _cut_windows(t, o, d, arrs[2], packed.windows)
         tk, k = _nearest(t)
         better = tk < best_t
@@ -265,35 +274,19 @@ def intersect(packed: Packed, o: F64, d: F64, tmin: float = TMIN) -> Hit:
             continue
         ids, arrs = packed.kinds[cls]
         local = np.searchsorted(ids, best_obj[m])
-        normal[m] = _normals(cls, p[m], arrs, local)
+        normal[m] = PRIMITIVES.get(cls).normals(p[m], arrs, local)
     return Hit(best_t, _face(normal, d), best_obj)
 
 
-_NORMAL_FUN = {
-    Sphere: lambda p, a, k: (p - a[0][k]) / a[1][k][:, None],
-    Plane: lambda p, a, k: a[1][k],
-    Box: lambda p, a, k: box_normal(p, a[0][k], a[1][k]),
-    Rect: lambda p, a, k: rect_frame(*a)[0][k],
-}
-
-
-def _normals(cls: type, p: F64, arrs: tuple[F64, ...], k: I64) -> F64:
-    """Outward (un-faced) normals at points ``p`` on objects ``k`` of one kind."""
-    return _NORMAL_FUN[cls](p, arrs, k)
-
-
-def primary_hits(
-    scene: Scene, origins: ArrayLike, dirs: ArrayLike, *, chunk: int = 1 << 15,
+def nearest_hits(
+    packed: PackedShapes, origins: ArrayLike, dirs: ArrayLike, *, chunk: int = 1 << 15,
     threads: int | None = None,
 ) -> Hit:  # fmt: skip
-    """Nearest hits of many rays (unit ``dirs (n, 3)``), chunked over a thread pool
-    (numpy releases the GIL; ``threads`` None = one per usable core)."""
-    import os
-    from concurrent.futures import ThreadPoolExecutor
-
+    """Nearest hits of many rays (unit ``dirs (n, 3)``; ``origins`` broadcast), chunked
+    over a thread pool (numpy releases the GIL; ``threads`` None = one per usable
+    core)."""
     d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), d.shape)
-    packed = pack(scene)
     n = len(d)
     t, nrm, obj = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.int64)
 
@@ -301,7 +294,11 @@ def primary_hits(
         h = intersect(packed, o[s : s + chunk], d[s : s + chunk])
         t[s : s + chunk], nrm[s : s + chunk], obj[s : s + chunk] = h
 
-    workers = threads or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
-    with ThreadPoolExecutor(max(1, workers)) as ex:
+    with ThreadPoolExecutor(max(1, threads or usable_cores())) as ex:
         list(ex.map(work, range(0, n, chunk)))
     return Hit(t, nrm, obj)
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (the default thread-pool size)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1

@@ -20,7 +20,7 @@ contiguous: numpy's inner loops then run over the rays, ~3× faster than over ``
 rows).  The visiting order is the same as a stack that pushes the far child, then the
 near one, so results (including ties between equal distances) do not depend on the
 layout.  Rays are processed in chunks over a thread pool (numpy releases the GIL).
-Needs only numpy (trimesh is used by :mod:`envmap.shading` to load files).
+Needs only numpy (:mod:`envmap.shading` loads mesh files with trimesh).
 """
 
 from __future__ import annotations
