@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any
 
@@ -12,6 +12,11 @@ from numpy.typing import ArrayLike, NDArray
 from . import projections
 from .errors import UsageError
 from .projections.base import Projection
+
+#: The functions :class:`EnvMap`'s convenience methods delegate to, added by the modules
+#: that define them (``convert``: :mod:`envmap.sampling.resample`, loaded by ``import
+#: envmap``), so that the value never imports the algorithms built on it.
+DELEGATES: dict[str, Callable[..., Any]] = {}
 
 #: metadata keys with a defined meaning (others are carried along untouched)
 KNOWN_META = {
@@ -169,15 +174,14 @@ class EnvMap:
 
     def to(self, projection: str | Projection, **kwargs: Any) -> EnvMap:
         """Shorthand for :func:`envmap.convert` ``(self, projection, **kwargs)``."""
-        from .sampling import convert
-
-        return convert(self, projection, **kwargs)
+        return DELEGATES["convert"](self, projection, **kwargs)
 
     def flux(self) -> NDArray[np.float64]:
-        """``Σ Ω_i L_i`` per channel over valid texels (≈ ∫ L dω), float64."""
-        from .metrics import flux
-
-        return flux(self)
+        """``Σ Ω_i L_i`` per channel over valid texels (≈ ∫ L dω), float64
+        (:func:`envmap.metrics.flux`)."""
+        w = self.solid_angle * self.valid
+        p = np.nan_to_num(self.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        return np.tensordot(w, p, axes=w.ndim)
 
     def __repr__(self) -> str:
         return (

@@ -28,10 +28,9 @@ def _weights(em: EnvMap) -> NDArray[np.float64]:
 
 
 def flux(em: EnvMap) -> NDArray[np.float64]:
-    """``Φ = Σ Ω_i L_i`` per channel over valid texels (float64, sr · radiance)."""
-    w = _weights(em)
-    p = np.nan_to_num(em.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    return np.tensordot(w, p, axes=w.ndim)
+    """``Φ = Σ Ω_i L_i`` per channel over valid texels (float64, sr · radiance;
+    :meth:`EnvMap.flux`, non-finite texels count 0)."""
+    return em.flux()
 
 
 def _pair(a: EnvMap, b: EnvMap) -> tuple[NDArray, NDArray, NDArray]:

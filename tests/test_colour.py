@@ -11,16 +11,14 @@ import pytest
 
 from envmap import EnvMap
 from envmap.errors import UnknownNameError, UsageError
+from envmap.hdr.adjust import expose, region_mask, white_balance
 from envmap.hdr.colour import (
     COLOUR_SPACES,
     chromatic_adaptation_matrix,
     colour_space_of,
     conversion_matrix,
     convert_colour_space,
-    expose,
     get_colour_space,
-    region_mask,
-    white_balance,
 )
 
 colour = pytest.importorskip("colour")

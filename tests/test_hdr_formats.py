@@ -399,7 +399,7 @@ def test_radiance_file_without_its_magic_is_refused(tmp_path):
 
 
 def test_write_parts_round_trip(tmp_path):
-    from envmap.hdr.exr import write_parts
+    from envmap.hdr.multipart import write_parts
 
     a, b = smooth(), smooth(8, 16) * 3  # parts may differ in size
     meta = {"envmap:projection": "latlong", "envmap:scale": 2.0}

@@ -11,12 +11,8 @@ import pytest
 import envmap
 from envmap.envmap import EnvMap
 from envmap.errors import OutputFileError, UsageError
-from envmap.prefilter.mipchain import (
-    MipChain,
-    level_material_exponent,
-    load_mipchain_exr,
-    save_mipchain_exr,
-)
+from envmap.prefilter.mipchain import MipChain, level_material_exponent
+from envmap.prefilter.mipchain_exr import load_mipchain_exr, save_mipchain_exr
 
 
 def _chain(

@@ -1,6 +1,7 @@
 """HDR image I/O (and, later, colour, tone mapping, statistics and merging)."""
 
-from .colour import COLOUR_SPACES, convert_colour_space, expose, white_balance
+from .adjust import expose, white_balance
+from .colour import COLOUR_SPACES, convert_colour_space
 from .io import load, read_image, save, write_image
 from .policy import check_values
 from .stats import statistics

@@ -1,5 +1,5 @@
 """Colour spaces and chromatic adaptation of linear maps (exposure and white balance:
-:mod:`envmap.hdr.adjust`, re-exported here).
+:mod:`envmap.hdr.adjust`, also exported by :mod:`envmap.hdr`).
 
 Every envmap pixel is *linear* (scene-referred) RGB; a colour space here is a set of
 primaries and a white point, never a transfer function.  :data:`COLOUR_SPACES` holds
@@ -322,8 +322,6 @@ def convert_colour_space(
     return _apply_matrix(em, m, **meta, provenance=_prov(em, step))
 
 
-from .adjust import expose, region_mask, white_balance  # noqa: E402  (re-exported)
-
 __all__ = [
     "COLOUR_SPACES",
     "ColourSpace",
@@ -332,8 +330,5 @@ __all__ = [
     "colour_space_of",
     "conversion_matrix",
     "convert_colour_space",
-    "expose",
     "get_colour_space",
-    "region_mask",
-    "white_balance",
 ]

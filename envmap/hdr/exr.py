@@ -1,6 +1,7 @@
 """OpenEXR specifics and multi-channel files: channel selection, parts, UINT channels,
 and the EXR writer (through the OpenEXR package, so that every attribute reaches the
-file; ``textureformat`` becomes OpenEXR's typed ``envmap`` attribute).
+file; ``textureformat`` becomes OpenEXR's typed ``envmap`` attribute).  Multi-part
+files are written by :mod:`envmap.hdr.multipart`.
 
 :func:`select_channels` is used for every format (PFM names its channels ``Y`` or
 ``R G B``); the OIIO reader in :mod:`envmap.hdr.codecs` uses :func:`_find_part` and
@@ -10,11 +11,11 @@ file; ``textureformat`` becomes OpenEXR's typed ``envmap`` attribute).
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ..errors import InputFileError
 
@@ -241,61 +242,6 @@ def _write_exr(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) ->
         f.write(path)
 
 
-def write_parts(
-    path: str | os.PathLike,
-    parts: Mapping[str, tuple[ArrayLike, Mapping[str, Any] | None]],
-    *,
-    dtype: str | None = None,
-    compression: str | None = None,
-    force: bool = False,
-    input_paths: Iterable[str | os.PathLike] = (),
-) -> None:
-    """Write a multi-part OpenEXR file, atomically: one part per ``name → (pixels,
-    attrs)`` (pixels ``(H, W, C)`` linear, attributes as for
-    :func:`~envmap.hdr.formats.write_image`).  :func:`envmap.load` reads a part with
-    ``part=name`` (or its index).
-
-    Raises
-    ------
-    UsageError
-        No parts, a non-EXR path, a bad sample type, compression or pixel array.
-    OutputFileError
-        The file exists (and not ``force``), is an input, or cannot be written.
-    """
-    import OpenEXR
-
-    from ..errors import UsageError
-    from .atomic import _check_target, _write_atomically
-    from .formats import _as_image, _stored, format_for_path
-
-    p = os.fspath(path)
-    fmt = format_for_path(p)
-    if fmt.name != "exr" or not parts:
-        raise UsageError(f"{p}: write_parts writes one or more parts to an .exr file")
-    st = fmt.sample_type(dtype)
-    comp = fmt.compression(compression)
-    built = []
-    for name, (px, attrs) in parts.items():
-        stored = _stored(_as_image(px), fmt, st, p)
-        header = _exr_header({**dict(attrs or {}), **comp})
-        built.append((str(name), header, _exr_channels(stored)))
-    _check_target(p, force, [os.fspath(x) for x in input_paths])
-
-    # OpenEXR: every part of a file shares one display window (here: the largest part)
-    hmax = max(next(iter(ch.values())).shape[0] for _, _, ch in built)
-    wmax = max(next(iter(ch.values())).shape[1] for _, _, ch in built)
-    display = (np.array([0, 0], np.int32), np.array([wmax - 1, hmax - 1], np.int32))
-
-    def job(tmp: str) -> None:
-        exr_parts = [
-            OpenEXR.Part({**h, "displayWindow": display}, ch, name=n) for n, h, ch in built
-        ]
-        with OpenEXR.File(exr_parts) as f:
-            f.write(tmp)
-
-    _write_atomically([(p, job)])
-
-
 def mipmapped_job(plain: Any, latlong_environment: bool, compression: str | None) -> Any:
     """A writer job ``job(tmp)`` that writes a tiled, MIP-mapped EXR at ``tmp``.
 
@@ -327,4 +273,4 @@ def mipmapped_job(plain: Any, latlong_environment: bool, compression: str | None
     return job
 
 
-__all__ = ["EXR_COMPRESSIONS", "mipmapped_job", "select_channels", "write_parts"]
+__all__ = ["EXR_COMPRESSIONS", "mipmapped_job", "select_channels"]

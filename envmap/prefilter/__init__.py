@@ -21,10 +21,9 @@ from .mipchain import (
     MipChain,
     build_mipchain,
     load_mipchain,
-    load_mipchain_exr,
     save_mipchain,
-    save_mipchain_exr,
 )
+from .mipchain_exr import load_mipchain_exr, save_mipchain_exr
 from .planner import plan_level, prefilter_auto
 from .sh import (
     PROJECT_METHODS,

@@ -374,20 +374,3 @@ def load_mipchain(folder: str | os.PathLike) -> MipChain:
         if isinstance(exc, UsageError | InputFileError):
             raise
         raise InputFileError(f"{man_path}: not a readable mip-chain manifest ({exc})") from exc
-
-
-def save_mipchain_exr(
-    chain: MipChain, path: str | os.PathLike, layout: str = "hstrip", force: bool = False
-) -> list[str]:
-    """One tiled, mip-mapped float EXR, MIP level ``m`` = chain level ``m`` (cube maps in
-    ``layout``); see :func:`envmap.prefilter.mipchain_exr.save_mipchain_exr`."""
-    from .mipchain_exr import save_mipchain_exr as save_exr
-
-    return save_exr(chain, path, layout=layout, force=force)
-
-
-def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
-    """Read a chain written by :func:`save_mipchain_exr` (bit-exact)."""
-    from .mipchain_exr import load_mipchain_exr as load_exr
-
-    return load_exr(path)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import projections
-from ..envmap import EnvMap, _wrap_owned
+from ..envmap import DELEGATES, EnvMap, _wrap_owned
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
@@ -152,6 +152,9 @@ def convert(
     if out is em.pixels:
         return EnvMap(out, dst, md)
     return _wrap_owned(np.ascontiguousarray(out, dtype=np.float32), dst, md)
+
+
+DELEGATES["convert"] = convert  # EnvMap.to
 
 
 def sample(

@@ -100,9 +100,23 @@ def _read(path: Path) -> dict[str, Any]:
         raise InputFileError(f"{path}: not a valid scene file: {e}") from None
 
 
+def load_texture(data: dict[str, Any], where: str, base: Path | None = None) -> Any:
+    """A texture from a scene-file table ``{kind = ..., ...}`` (paths relative to
+    ``base``); errors name ``where``."""
+    from .textures import TEXTURES
+
+    data = dict(data)
+    if base is not None and "path" in data:
+        data["path"] = str((base / str(data["path"])).resolve())
+    try:
+        return build_from_table(TEXTURES, "kind", data, where)
+    except InputFileError as e:
+        raise InputFileError(f"{where}: {e}") from None
+
+
 def _material(name: str, data: Any, where: str, base: Path) -> Any:
     from .materials import MATERIALS
-    from .textures import HeightMap, ImageTexture, load_texture
+    from .textures import HeightMap, ImageTexture
 
     if not isinstance(data, dict):
         raise InputFileError(f"{where}: expected a table, got {data!r}")

@@ -23,7 +23,6 @@ Procedural textures reuse :mod:`envmap.shading.procedural` (3D ``checker``, ``st
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -229,18 +228,3 @@ class HeightMap:
         gu = (f(uv + off_u) - f(uv - off_u)) / (2 * du)
         gv = (f(uv + off_v) - f(uv - off_v)) / (2 * dv)
         return self.scale * gu, self.scale * gv
-
-
-def load_texture(data: dict[str, Any], where: str, base: Path | None = None) -> Any:
-    """A texture from a scene-file table ``{kind = ..., ...}`` (paths relative to
-    ``base``); errors name ``where``."""
-    from ..errors import InputFileError
-    from .scene_io import build_from_table
-
-    data = dict(data)
-    if base is not None and "path" in data:
-        data["path"] = str((base / str(data["path"])).resolve())
-    try:
-        return build_from_table(TEXTURES, "kind", data, where)
-    except InputFileError as e:
-        raise InputFileError(f"{where}: {e}") from None
