@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(0)
     nrm = rng.normal(size=(2000 if not a.quick else 500, 3))
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    mat = ps.Material("phong", c_d=(0.8, 0.3, 0.2), k_d=0.6, k_s=0.4, h=100, normalized=True)
+    mat = ps.Material("phong", (0.8, 0.3, 0.2), (1, 1, 1), k_D=0.6, k_S=0.4, h=100, normalized=True)
     base = median_time(lambda: ps.reference_shading(sky, nrm, -nrm, mat, samples=256,
                                                     batches=2), repeats=1, warmup=0)  # fmt: skip
     ref_px = base.median / len(nrm)

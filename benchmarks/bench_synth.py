@@ -36,7 +36,7 @@ def ten_object_scene() -> S.Scene:
     d, e, m = S.Diffuse((0.6, 0.6, 0.6)), S.Emissive((5.0, 5.0, 5.0)), S.Mirror()
     return S.Scene(
         sky=S.GradientSky(),
-        sun=S.Sun((0.3, 0.8, 0.5), 0.27),
+        sun=S.Sun.from_degrees((0.3, 0.8, 0.5), 0.27),
         objects=(
             S.Sphere((0, 0, 4), 1.0, d), S.Sphere((2, 0.5, 3), 0.5, m),
             S.Sphere((-2, 0, -3), 0.8, d), S.Sphere((1, 2, -2), 0.3, e),

@@ -8,14 +8,17 @@
 * :func:`render_probe`: the radiance seen from a point, rendered directly into any
   envmap projection as texel averages (the sun disk added exactly).
 * :func:`reference_shading`: the reflectance integral under a distant environment,
-  with an error estimate (the reference for IBL, irradiance and SH).
+  with an error estimate (the reference for IBL, irradiance and SH), for envmap's
+  course :class:`~envmap.shading.Material` (re-exported here as :class:`Material`).
 * :class:`SkySunPatches` / :func:`render`: the analytic test probe of the core.
 """
+
+from envmap.shading.materials import Material
 
 from .analytic import DEFAULT_PROBE, Patch, SkySunPatches, integrate_sphere, render
 from .loading import load_scene, scene_from_dict
 from .probe import render_probe
-from .reference import Material, Shading, SunDisk, reference_shading
+from .reference import Shading, reference_shading
 from .scene import Scene, SceneError, Sun
 from .scenes import get_scene, scene_names
 from .tracer import primary_hits, probe_radiance, trace
@@ -29,7 +32,6 @@ __all__ = [
     "Shading",
     "SkySunPatches",
     "Sun",
-    "SunDisk",
     "get_scene",
     "integrate_sphere",
     "load_scene",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,7 @@ from envmap.errors import UsageError
 from envmap.registry import Registry
 from envmap.shading.procedural import TEXTURES
 
-from .scene import MATERIALS, SHAPES, SKIES, Scene, SceneError, Sun
+from .scene import MATERIALS, SHAPES, SKIES, Preset, Scene, SceneError, Sun
 
 
 def _convert(value: Any, typ: str, where: str) -> Any:
@@ -67,14 +68,16 @@ def _build(reg: Registry[type], key: str, data: Any, where: str) -> Any:
     if key not in data:
         raise SceneError(f"{where}: missing {key!r} (one of {', '.join(reg.names())})")
     try:
-        cls = reg.get(str(data[key]))
+        entry = reg.get(str(data[key]))
     except UsageError as e:
         raise SceneError(f"{where}: {e}") from None
-    return _instantiate(cls, {k: v for k, v in data.items() if k != key}, where)
+    cls, fixed = (entry.cls, entry.fixed) if isinstance(entry, Preset) else (entry, {})
+    return _instantiate(cls, {k: v for k, v in data.items() if k != key}, where, fixed)
 
 
-def _instantiate(cls: type, data: dict[str, Any], where: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+def _instantiate(cls: type, data: dict[str, Any], where: str, fixed: dict | None = None) -> Any:
+    fixed = fixed or {}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in fixed}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise SceneError(
@@ -90,11 +93,24 @@ def _instantiate(cls: type, data: dict[str, Any], where: str) -> Any:
         else:
             kw[name] = _convert(value, str(fields[name].type), sub)
     try:
-        return cls(**kw)
-    except SceneError as e:
+        return cls(**fixed, **kw)
+    except (UsageError, TypeError) as e:  # SceneError is a UsageError
         raise SceneError(f"{where}: {e}") from None
-    except TypeError as e:
-        raise SceneError(f"{where}: {e}") from None
+
+
+def _sun(data: Any) -> Sun:
+    """The scene file's sun: ``radius_deg`` (degrees, default 0.27) becomes the radius
+    in radians of :class:`Sun`."""
+    if not isinstance(data, dict):
+        raise SceneError(f"scene.sun: expected a table/object, got {data!r}")
+    d = dict(data)
+    if "radius" in d:
+        raise SceneError("scene.sun: unknown key(s) ['radius'] (valid: direction, radiance, "
+                         "radius_deg)")  # fmt: skip
+    if "radius_deg" in d:
+        deg = _convert(d.pop("radius_deg"), "float", "scene.sun.radius_deg")
+        d["radius"] = math.radians(deg)
+    return _instantiate(Sun, d, "scene.sun")
 
 
 def scene_from_dict(data: dict[str, Any]) -> Scene:
@@ -113,7 +129,7 @@ def scene_from_dict(data: dict[str, Any]) -> Scene:
     if unknown:
         raise SceneError(f"scene: unknown key(s) {unknown} (valid: ambient, objects, sky, sun)")
     sun_d = data.get("sun")
-    sun = None if sun_d is None else _instantiate(Sun, dict(sun_d), "scene.sun")
+    sun = None if sun_d is None else _sun(sun_d)
     sky_d = dict(data.get("sky", {"kind": "constant"}))
     if sun is not None and str(sky_d.get("kind", "")).lower() == "daylight":
         sky_d.setdefault("sun_direction", list(sun.direction))

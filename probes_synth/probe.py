@@ -67,7 +67,7 @@ def _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples) -> tuple:
             if scene.sun is not None:
                 # the sun disk seen directly is added exactly by _splat_sun, not sampled
                 sun_l = np.asarray(scene.sun.radiance, dtype=np.float64)
-                cos_r = np.cos(np.radians(scene.sun.radius_deg))
+                cos_r = np.cos(scene.sun.radius)
                 seen = (d @ np.asarray(scene.sun.direction, float) >= cos_r) & np.all(
                     vals == sun_l, axis=-1
                 )
@@ -105,7 +105,7 @@ def _splat_sun(scene: Scene, proj: Projection, shape, origin: NDArray, n_cap: in
     from .tracer import pack
 
     sun = scene.sun
-    d = cap_points(sun.direction, np.radians(sun.radius_deg), n_cap)
+    d = cap_points(sun.direction, sun.radius, n_cap)
     if scene.objects:
         hit = intersect(pack(scene).geometry, np.broadcast_to(origin, d.shape).copy(), d)
         d = d[hit.obj < 0]
@@ -177,7 +177,7 @@ def render_probe(
         if scene.sun is not None:
             rad = _texel_radius(proj, shape, uv0, dirs)
             cos = np.clip(dirs @ np.asarray(scene.sun.direction, float), -1.0, 1.0)
-            redo |= np.arccos(cos) <= np.radians(scene.sun.radius_deg) + rad
+            redo |= np.arccos(cos) <= scene.sun.radius + rad
         # strongly varying texels: the spread of their own first-pass samples
         with np.errstate(invalid="ignore", divide="ignore"):
             spread = (hi - lo) / np.maximum(np.abs(px @ _Y), 1e-12)

@@ -34,35 +34,11 @@ from envmap.errors import UsageError
 from envmap.geometry import normalize, reflect
 from envmap.raytrace import orthonormal_frame
 from envmap.registry import Registry
+from envmap.shading.materials import Material
+
+from .scene import Sun
 
 Radiance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
-
-
-@dataclass(frozen=True)
-class SunDisk:
-    """A uniform disk light at infinity: unit direction, angular radius (rad), RGB."""
-
-    direction: tuple[float, float, float]
-    radius: float
-    radiance: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Material:
-    """Course material (CONVENTIONS §5.1) or Lambert.
-
-    ``kind`` is ``lambert`` (uses ``albedo``), ``phong`` or ``blinn_phong`` (use
-    ``c_d, c_s, k_d, k_s, h``; ``k_a`` is not part of the reflectance integral).
-    """
-
-    kind: str = "lambert"
-    albedo: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    c_d: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    c_s: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    k_d: float = 1.0
-    k_s: float = 1.0
-    h: float = 50.0
-    normalized: bool = True
 
 
 @dataclass(frozen=True)
@@ -118,7 +94,7 @@ def cap_points(direction: ArrayLike, radius: float, n: int) -> NDArray[np.float6
     )
 
 
-def _sun_term(sun: SunDisk, weight: Callable[[NDArray], NDArray], n_cap: int = 4096) -> NDArray:
+def _sun_term(sun: Sun, weight: Callable[[NDArray], NDArray], n_cap: int = 4096) -> NDArray:
     """∫ over the sun's cap of ``weight(ω)`` × its radiance, by :func:`cap_points`
     (measured error ≤ 1e-5 of the sun term for a cosine weight)."""
     d = cap_points(sun.direction, sun.radius, n_cap)
@@ -170,8 +146,8 @@ class _SpecularLobe:
     weight: Callable[..., NDArray]
 
 
-#: material kind → specular lobe (``lambert`` has none)
-SPECULAR_LOBES: Registry[_SpecularLobe] = Registry("material kind")
+#: specular model (:data:`envmap.shading.MODELS` names) → the reference's own lobe
+SPECULAR_LOBES: Registry[_SpecularLobe] = Registry("specular model")
 SPECULAR_LOBES.add(
     "phong", _SpecularLobe(lambda h: (h + 1.0) / 2.0, _phong_estimate, _phong_weight)
 )
@@ -192,7 +168,7 @@ def reference_shading(
     views: ArrayLike,
     material: Material,
     *,
-    sun: SunDisk | None = None,
+    sun: Sun | None = None,
     samples: int = 1024,
     batches: int = 8,
     seed: int = 0,
@@ -209,9 +185,14 @@ def reference_shading(
     normals, views : array_like, (..., 3)
         Unit normal and unit direction towards the eye (both pointing away from the
         surface, CONVENTIONS §5.1); broadcast against each other.
-    material : Material
-    sun : SunDisk, optional
-        A small bright disk integrated separately over its cap.
+    material : envmap.shading.Material
+        The course material (CONVENTIONS §5.1): ``model`` (``phong`` or
+        ``blinn_phong``), ``C_D, C_S, k_D, k_S, h, normalized``; ``k_A``, textures and
+        bumps are not part of the reflectance integral.  Lambert of albedo ρ is
+        ``k_D = 1, k_S = 0, C_D = ρ`` (the ``lambert`` preset of
+        :data:`envmap.shading.MATERIALS`).
+    sun : Sun, optional
+        A small bright disk (radius in radians) integrated separately over its cap.
     samples : int
         Lobe samples per batch (rounded to a square).
     batches : int
@@ -227,14 +208,9 @@ def reference_shading(
         scene = radiance
         radiance = scene.sky
         if sun is None and scene.sun is not None:
-            sun = SunDisk(
-                tuple(scene.sun.direction),
-                float(np.radians(scene.sun.radius_deg)),
-                tuple(float(x) for x in scene.sun.radiance),
-            )
-    if material.kind != "lambert" and material.kind not in SPECULAR_LOBES:
-        kinds = ", ".join(["lambert", *SPECULAR_LOBES.names()])
-        raise UsageError(f"unknown material kind {material.kind!r} ({kinds})")
+            sun = scene.sun
+    if not isinstance(material, Material):
+        raise UsageError(f"material must be an envmap.shading.Material, got {material!r}")
     n, e = np.broadcast_arrays(
         normalize(np.asarray(normals, float)), normalize(np.asarray(views, float))
     )
@@ -244,15 +220,10 @@ def reference_shading(
     m = n.shape[0]
     rng = np.random.default_rng(seed)
     h = float(material.h)
-    if material.kind == "lambert":
-        lobe = None
-        kd = np.asarray(material.albedo, float)
-        ks = np.zeros(3)
-    else:
-        lobe = SPECULAR_LOBES.get(material.kind)
-        spec_scale = lobe.normalization(h) if material.normalized else 1.0
-        kd = material.k_d * np.asarray(material.c_d, float)
-        ks = material.k_s * np.asarray(material.c_s, float) * spec_scale
+    lobe = SPECULAR_LOBES.get(material.model)
+    spec_scale = lobe.normalization(h) if material.normalized else 1.0
+    kd = material.k_D * np.asarray(material.C_D, float)
+    ks = material.k_S * np.asarray(material.C_S, float) * spec_scale
     r_e = reflect(e, n)
 
     diff_b, spec_b = [], []

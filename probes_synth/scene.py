@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from envmap.errors import UsageError
 from envmap.geometry import normalize
 from envmap.registry import Registry
+from envmap.shading.materials import Material
 from envmap.shading.procedural import TEXTURES, Checker, Noise, Stripes, perlin3
 
 Vec3 = tuple[float, float, float]
@@ -127,26 +128,39 @@ class DaylightSky:
 
 @dataclass(frozen=True)
 class Sun:
-    """A uniform disk of angular radius ``radius_deg`` about unit ``direction``.
+    """A uniform disk at infinity: angular ``radius`` (radians) about unit
+    ``direction``, radiance ``radiance`` (RGB).
 
     ``radiance`` None means "1e5 × the mean zenith radiance of the sky" (filled in by
     :class:`Scene`).  Irradiance at normal incidence ``E⊥ = L·Ω`` with
-    ``Ω = 2π(1 − cos r)`` (:attr:`solid_angle`).
+    ``Ω = 2π(1 − cos r)`` (:attr:`solid_angle`).  Scene files give the radius in degrees
+    (``radius_deg``, :meth:`from_degrees`); inside, it is radians.
     """
 
     direction: Vec3 = (0.3, 0.8, 0.5)
-    radius_deg: float = 0.27
+    radius: float = math.radians(0.27)
     radiance: Vec3 | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "direction", _unit(self.direction, "sun direction"))
-        if not 0 < self.radius_deg < 90:
-            raise SceneError(f"sun radius_deg must be in (0, 90), got {self.radius_deg}")
+        if not 0 < self.radius < math.pi / 2:
+            raise SceneError(
+                f"sun radius must be in (0, 90) degrees, got {math.degrees(self.radius)}°"
+            )
+        object.__setattr__(self, "radius", float(self.radius))
+
+    @classmethod
+    def from_degrees(
+        cls, direction: Vec3 = (0.3, 0.8, 0.5), radius_deg: float = 0.27,
+        radiance: Vec3 | None = None,
+    ) -> Sun:  # fmt: skip
+        """The sun of a scene file: angular radius ``radius_deg`` in degrees."""
+        return cls(direction, math.radians(radius_deg), radiance)
 
     @property
     def solid_angle(self) -> float:
         """Ω = 2π(1 − cos r) in sr."""
-        return 2 * math.pi * (1 - math.cos(math.radians(self.radius_deg)))
+        return 2 * math.pi * (1 - math.cos(self.radius))
 
     def irradiance(self) -> F64:
         """E⊥ = L·Ω (RGB) at normal incidence."""
@@ -154,9 +168,9 @@ class Sun:
 
 
 # ------------------------------------------------------------------------------------
-# materials; ``role`` tells the tracer how to shade (no dispatch on names)
+# materials; ``role`` (:func:`material_role`) tells the tracer how to shade
 # ------------------------------------------------------------------------------------
-MATERIALS: Registry[type] = Registry("material kind")
+MATERIALS: Registry[Any] = Registry("material kind")
 
 
 @MATERIALS.register("emissive")
@@ -182,39 +196,36 @@ class Diffuse:
         return self.albedo, (0.0, 0.0, 0.0), 1.0, 1.0, 0.0, 1.0, False
 
 
-@MATERIALS.register("phong")
 @dataclass(frozen=True)
-class Phong:
-    """Course Phong model, CONVENTIONS §5.1 (``texture`` replaces ``C_D``)."""
+class Preset:
+    """A registry entry that builds ``cls`` with the fields ``fixed`` set (not settable
+    from a scene file): ``kind = "phong"`` is :class:`envmap.shading.Material` with
+    ``model = "phong"``."""
 
-    C_D: Vec3 = (0.8, 0.8, 0.8)
-    C_S: Vec3 = (1.0, 1.0, 1.0)
-    k_A: float = 0.0
-    k_D: float = 0.7
-    k_S: float = 0.3
-    h: float = 32.0
-    texture: Any = None
-    role = "surface"
-    blinn = False
-
-    def __post_init__(self) -> None:
-        for k in ("k_A", "k_D", "k_S"):
-            if not 0 <= getattr(self, k) <= 1:
-                raise SceneError(f"{k} must be in [0, 1], got {getattr(self, k)}")
-        if self.h < 1:
-            raise SceneError(f"h must be ≥ 1, got {self.h}")
-
-    def course(self) -> tuple[Vec3, Vec3, float, float, float, float, bool]:
-        """(C_D, C_S, k_A, k_D, k_S, h, blinn)."""
-        return self.C_D, self.C_S, self.k_A, self.k_D, self.k_S, self.h, self.blinn
+    cls: type
+    fixed: dict[str, Any]
 
 
-@MATERIALS.register("blinn_phong", "blinn")
-@dataclass(frozen=True)
-class BlinnPhong(Phong):
-    """Course Blinn–Phong model, CONVENTIONS §5.1 (normalised half vector)."""
+# course Phong / Blinn–Phong (CONVENTIONS §5.1): envmap's one Material class; in these
+# scenes its ``texture`` is a solid texture of the hit point (envmap.shading.procedural)
+# and ``bump`` is not supported
+MATERIALS.add("phong", Preset(Material, {"model": "phong", "bump": None}))
+MATERIALS.add("blinn_phong", Preset(Material, {"model": "blinn_phong", "bump": None}), "blinn")
+_BLINN = {"phong": False, "blinn_phong": True}  # specular model → the tracer's half-vector flag
 
-    blinn = True
+
+def material_role(m: Any) -> str:
+    """How the tracer shades material ``m``: ``emit``, ``surface`` or ``mirror``."""
+    return "surface" if isinstance(m, Material) else m.role
+
+
+def course_of(m: Any) -> tuple[Vec3, Vec3, float, float, float, float, bool]:
+    """(C_D, C_S, k_A, k_D, k_S·S, h, blinn) of a surface material (S: the specular
+    normalisation of an energy-normalised :class:`~envmap.shading.Material`, else 1)."""
+    if not isinstance(m, Material):
+        return m.course()
+    ks = m.k_S * m.specular_scale()
+    return m.C_D, m.C_S, m.k_A, m.k_D, ks, m.h, _BLINN[m.model]
 
 
 @MATERIALS.register("mirror")
@@ -341,7 +352,7 @@ class Scene:
         d = normalize(np.asarray(d, dtype=np.float64))
         out = self.sky(d)
         if self.sun is not None:
-            cos_r = math.cos(math.radians(self.sun.radius_deg))
+            cos_r = math.cos(self.sun.radius)
             inside = (d @ _v3(self.sun.direction))[..., None] >= cos_r
             out = np.where(inside, _v3(self.sun.radiance), out)
         return out
@@ -352,7 +363,6 @@ __all__ = [
     "SHAPES",
     "SKIES",
     "TEXTURES",
-    "BlinnPhong",
     "Box",
     "Checker",
     "ConstantSky",
@@ -361,8 +371,9 @@ __all__ = [
     "Emissive",
     "GradientSky",
     "Mirror",
+    "Material",
     "Noise",
-    "Phong",
+    "Preset",
     "Plane",
     "Rect",
     "Scene",
@@ -371,5 +382,7 @@ __all__ = [
     "Stripes",
     "Sun",
     "Vec3",
+    "course_of",
+    "material_role",
     "perlin3",
 ]

@@ -17,8 +17,8 @@ from .scene import (
     Diffuse,
     Emissive,
     GradientSky,
+    Material,
     Mirror,
-    Phong,
     Plane,
     Rect,
     Scene,
@@ -34,7 +34,7 @@ BLACK = ConstantSky((0.0, 0.0, 0.0))
 @SCENES.register("sky_sun")
 def sky_sun() -> Scene:
     """Daylight sky and a 0.27° sun at 1e5 × the mean zenith radiance; no geometry."""
-    return Scene(sky=DaylightSky(SUN_DIR), sun=Sun(SUN_DIR, 0.27))
+    return Scene(sky=DaylightSky(SUN_DIR), sun=Sun.from_degrees(SUN_DIR, 0.27))
 
 
 @SCENES.register("studio")
@@ -60,12 +60,12 @@ def room() -> Scene:
     sun_dir = (0.25, 0.45, 0.86)
     return Scene(
         sky=DaylightSky(sun_dir),
-        sun=Sun(sun_dir, 0.27),
+        sun=Sun.from_degrees(sun_dir, 0.27),
         objects=(
             Box((-3, -1, -3), (3, 2, 3), True, Diffuse((0.7, 0.65, 0.6))),
             Rect((0, 0.7, 3), (1.0, 0, 0), (0, 0.7, 0), window=True),
             Sphere((-1.2, -0.4, 1.2), 0.6, Diffuse((0.8, 0.2, 0.2))),
-            Box((0.8, -1, -1.8), (1.8, 0, -0.8), False, Phong((0.2, 0.4, 0.8))),
+            Box((0.8, -1, -1.8), (1.8, 0, -0.8), False, Material("phong", (0.2, 0.4, 0.8))),
             Sphere((1.2, -0.6, 1.0), 0.4, Mirror((0.9, 0.9, 0.9))),
             Rect((0, 1.99, 0), (0.5, 0, 0), (0, 0, 0.5), Emissive((2.0, 2.0, 2.0))),
         ),
@@ -79,7 +79,7 @@ def checker() -> Scene:
     tex = Checker(0.1, ((0.9, 0.9, 0.9), (0.05, 0.05, 0.05)))
     return Scene(
         sky=GradientSky(),
-        sun=Sun(SUN_DIR, 0.27, (2e4, 2e4, 2e4)),
+        sun=Sun.from_degrees(SUN_DIR, 0.27, (2e4, 2e4, 2e4)),
         objects=(Plane((0, -1, 0), (0, 1, 0), Diffuse(texture=tex)),),
     )
 

@@ -43,7 +43,7 @@ from envmap.raytrace.primitives import (
     sphere_t,
 )
 
-from .scene import Scene
+from .scene import Scene, course_of, material_role
 
 F64 = NDArray[np.float64]
 
@@ -93,7 +93,7 @@ def pack(scene: Scene) -> Packed:
     """Pack ``scene`` for the kernels (cached per scene value)."""
     objs = scene.objects
     n = len(objs)
-    role = np.array([ROLE_CODE[o.material.role] for o in objs], dtype=np.int64)
+    role = np.array([ROLE_CODE[material_role(o.material)] for o in objs], dtype=np.int64)
     emission = np.zeros((n, 3))
     course = np.zeros((n, 10))
     refl = np.zeros((n, 3))
@@ -103,8 +103,8 @@ def pack(scene: Scene) -> Packed:
         m = o.material
         emission[i] = getattr(m, "radiance", (0, 0, 0))
         refl[i] = getattr(m, "reflectance", (0, 0, 0))
-        if m.role == "surface":
-            cd, cs, ka, kd, ks, h, blinn = m.course()
+        if material_role(m) == "surface":
+            cd, cs, ka, kd, ks, h, blinn = course_of(m)
             course[i] = (*cd, *cs, ka, kd, ks, h)
             blinn_flag[i] = blinn
             if m.texture is not None:

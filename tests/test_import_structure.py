@@ -1,5 +1,6 @@
 """Package structure: the product does not import its test oracle, the import graph of
-``envmap/`` has no cycles between files, and ``probes_synth`` is built on ``envmap``.
+``envmap/`` has no cycles between files, ``probes_synth`` is built on ``envmap``, and
+each concept (directional light, course material, sun disk) has one type.
 
 The graph is read from the source with :mod:`ast` (nothing is imported): every
 ``import`` / ``from … import`` statement counts, at module level or inside a function
@@ -237,3 +238,37 @@ def test_probes_synth_is_built_on_envmap():
 
     assert len(importers("envmap")) >= 5
     assert {"probes_synth.tracer", "probes_synth.probe"} <= importers("envmap.raytrace")
+
+
+def _class_definitions(name: str) -> list[str]:
+    """Files under envmap/ and probes_synth/ that define a class ``name``."""
+    out = []
+    for package in ("envmap", "probes_synth"):
+        for path in _files(package).values():
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            if any(isinstance(n, ast.ClassDef) and n.name == name for n in ast.walk(tree)):
+                out.append(str(path.relative_to(ROOT)))
+    return out
+
+
+def test_one_type_per_concept():
+    """One directional light (sun extraction and shading), one course material (the
+    shading renderer, the probes_synth tracer and reference), one sun disk (radians)."""
+    import envmap.lights
+    import envmap.prefilter
+    import envmap.shading
+    import probes_synth
+    from probes_synth import reference, scene
+
+    assert _class_definitions("DirectionalLight") == ["envmap/lights.py"]
+    assert _class_definitions("Material") == ["envmap/shading/materials.py"]
+    assert _class_definitions("Sun") == ["probes_synth/scene.py"]
+    for gone in ("Phong", "BlinnPhong", "SunDisk"):
+        assert _class_definitions(gone) == [], gone
+    light = envmap.lights.DirectionalLight
+    assert envmap.prefilter.DirectionalLight is light
+    assert envmap.shading.DirectionalLight is light
+    assert envmap.shading.LIGHTS.get("directional") is light
+    assert probes_synth.Material is envmap.shading.Material is reference.Material
+    for kind in ("phong", "blinn_phong"):
+        assert scene.MATERIALS.get(kind).cls is envmap.shading.Material

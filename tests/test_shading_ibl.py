@@ -83,10 +83,7 @@ def _errors(scene, env, model, h, k_d=0.0, k_s=1.0):
     mat = Material(model, (0.6, 0.6, 0.6), (1, 1, 1), 0.0, k_d, k_s, h, normalized=True)
     r, hit, nrm, e = _sphere_view(env, mat)
     a = r.image.reshape(-1, 3)[hit].astype(float)
-    kind = "lambert" if k_s == 0 else model
-    ref = ps.reference_shading(scene, nrm, e, ps.Material(kind, albedo=(0.6,) * 3,
-                               c_d=(0.6,) * 3, k_d=k_d, k_s=k_s, h=h, normalized=True),
-                               samples=256, batches=4)  # fmt: skip
+    ref = ps.reference_shading(scene, nrm, e, mat, samples=256, batches=4)  # the same material
     cosv = nrm @ e
     out = {}
     for name, (lo, hi) in BINS.items():

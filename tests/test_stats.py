@@ -177,7 +177,7 @@ def test_sun_of_sky_sun(sky_sun):
 
 def test_sun_radius_of_a_resolved_disk():
     # a 2° sun covers whole 1.4° texels: Ω_eq = Φ / L_sun is exact up to the fill
-    scene = Scene(sky=DaylightSky(ps.scenes.SUN_DIR), sun=Sun(ps.scenes.SUN_DIR, 2.0))
+    scene = Scene(sky=DaylightSky(ps.scenes.SUN_DIR), sun=Sun.from_degrees(ps.scenes.SUN_DIR, 2.0))
     em = ps.render_probe(scene, "latlong", 128, spp=2)
     s = statistics(em)["sun"]
     assert s["angular_radius_deg"] == pytest.approx(2.0, rel=0.01)  # measured 0.08 %

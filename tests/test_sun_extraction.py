@@ -76,7 +76,7 @@ def test_ringing_sky_sun(sky_sun):
     scene, em, light, residual = sky_sun
     normals = _fibonacci(600)
     ref = probes_synth.reference_shading(
-        scene, normals, normals, probes_synth.Material("lambert")
+        scene, normals, normals, probes_synth.Material("phong", (1.0, 1.0, 1.0), k_D=1.0, k_S=0.0)
     ).diffuse  # exact Ē (albedo 1), sun integrated over its cap
     full = sh_to_diffuse(sh_project(em, 2), normals)
     split = irradiance_with_sun(sh_project(residual, 2), light, normals)
@@ -160,7 +160,7 @@ def test_irradiance_with_sun_none_is_sh(sky_sun):
 def test_seams(projection, size, direction):
     """A sun on the lat-long u-seam / a cube corner is extracted whole (angle rule)."""
     sky = probes_synth.get_scene("sky_sun").sky
-    scene = probes_synth.Scene(sky=sky, sun=probes_synth.scene.Sun(direction, 0.27))
+    scene = probes_synth.Scene(sky=sky, sun=probes_synth.scene.Sun.from_degrees(direction, 0.27))
     em = probes_synth.render_probe(scene, projection, size, spp=2)
     light, residual = extract_sun(em)
     assert light is not None
@@ -186,7 +186,7 @@ def test_ringing_by_order(sky_sun, order, gain):
     scene, em, light, residual = sky_sun
     normals = _fibonacci(600)
     ref = probes_synth.reference_shading(
-        scene, normals, normals, probes_synth.Material("lambert")
+        scene, normals, normals, probes_synth.Material("phong", (1.0, 1.0, 1.0), k_D=1.0, k_S=0.0)
     ).diffuse
     full = sh_to_diffuse(sh_project(em, order), normals)
     split = irradiance_with_sun(sh_project(residual, order), light, normals)

@@ -33,9 +33,38 @@ def test_load_dict_and_json() -> None:
     sc = L.scene_from_dict(SCENE_DICT)
     assert sc.sun.direction == (0.0, 1.0, 0.0)
     assert sc.objects[1].normal == (0.0, 1.0, 0.0)
-    assert isinstance(sc.objects[0].material, S.Phong)
+    assert isinstance(sc.objects[0].material, S.Material)
     assert isinstance(sc.objects[1].material.texture, S.Noise)
     assert L.scene_from_json(json.dumps(SCENE_DICT)) == sc
+
+
+def test_sun_radius_degrees_in_files_radians_inside() -> None:
+    sc = L.scene_from_dict(SCENE_DICT)  # radius_deg = 0.5
+    # 0.5° = π/360 rad: equal up to the rounding of the conversion (measured 0 ulp)
+    assert sc.sun.radius == pytest.approx(math.pi / 360, rel=1e-15)
+    assert sc.sun.solid_angle == pytest.approx(2 * math.pi * (1 - math.cos(math.pi / 360)))
+    assert S.Sun.from_degrees((0, 1, 0), 0.5) == S.Sun((0, 1, 0), math.pi / 360)
+    with pytest.raises(S.SceneError, match="radius"):
+        L.scene_from_dict({"sun": {"radius": 0.01}})  # the file key is radius_deg
+    with pytest.raises(S.SceneError, match="sun radius"):
+        S.Sun((0, 1, 0), math.radians(95.0))
+
+
+@pytest.mark.parametrize("normalized", [False, True])
+def test_phong_specular_under_the_sun(normalized) -> None:
+    """A specular-only Phong plane (envmap's Material) seen along the sun's mirror
+    direction: ``k_S C_S S C_L`` with ``C_L = L_sun Ω/π`` and ``S = (h+1)/2`` when
+    normalised, 1 otherwise (CONVENTIONS §5.1, §5.3)."""
+    h, l_sun, r = 20.0, 1e4, math.radians(0.27)
+    mat = S.Material("phong", (0.0, 0.0, 0.0), (0.5, 1.0, 0.25), k_A=0.0, k_D=0.0, k_S=0.8,
+                     h=h, normalized=normalized)  # fmt: skip
+    sc = S.Scene(sky=S.ConstantSky((0.0, 0.0, 0.0)), sun=S.Sun((0, 1, 0), r, (l_sun,) * 3),
+                 objects=(S.Plane((0, 0, 0), (0, 1, 0), mat),))  # fmt: skip
+    out = T.trace(sc, [0.0, 1.0, 0.0], [[0.0, -1.0, 0.0]])
+    c_l = l_sun * 2 * math.pi * (1 - math.cos(r)) / math.pi
+    s = (h + 1) / 2 if normalized else 1.0
+    expect = 0.8 * np.array([0.5, 1.0, 0.25]) * s * c_l
+    assert np.allclose(out[0], expect, rtol=1e-12)  # closed form; measured ≤ 2e-16
 
 
 @pytest.mark.skipif(sys.version_info < (3, 11), reason="tomllib needs Python 3.11")
@@ -56,7 +85,7 @@ material = { kind = "mirror", reflectance = [0.9, 0.9, 0.9] }
     sc = L.load_scene(p)
     assert isinstance(sc.sky, S.DaylightSky)
     assert np.allclose(sc.sky.sun_direction, sc.sun.direction)  # filled from the sun
-    assert sc.sun.radius_deg == 0.27 and sc.sun.radiance[0] > 1e4
+    assert sc.sun.radius == math.radians(0.27) and sc.sun.radiance[0] > 1e4
 
 
 @pytest.mark.parametrize(
@@ -167,7 +196,7 @@ def test_mirror_sphere_reflects_sky_behind_camera() -> None:
 def test_diffuse_plane_under_sun(theta_deg) -> None:
     # convention: E⊥ = L_sun·Ω (Ω = 2π(1 − cos r)); radiance = albedo·E⊥·cos θ/π
     th = math.radians(theta_deg)
-    sun = S.Sun((math.sin(th), math.cos(th), 0.0), 0.27, (1e5, 2e5, 3e5))
+    sun = S.Sun.from_degrees((math.sin(th), math.cos(th), 0.0), 0.27, (1e5, 2e5, 3e5))
     alb = np.array([0.5, 0.25, 0.8])
     sc = S.Scene(sky=S.ConstantSky((0.0, 0.0, 0.0)), sun=sun,
                  objects=(S.Plane((0, 0, 0), (0, 1, 0), S.Diffuse(tuple(alb))),))  # fmt: skip
@@ -177,7 +206,7 @@ def test_diffuse_plane_under_sun(theta_deg) -> None:
 
 
 def test_shadow_under_occluder() -> None:
-    sun = S.Sun((0.0, 1.0, 0.0), 0.27, (1e5, 1e5, 1e5))
+    sun = S.Sun.from_degrees((0.0, 1.0, 0.0), 0.27, (1e5, 1e5, 1e5))
     mat = S.Diffuse((0.5, 0.5, 0.5))
     objs = (S.Plane((0, 0, 0), (0, 1, 0), mat), S.Sphere((0, 2, 0), 0.5, mat))
     sc = S.Scene(sky=S.ConstantSky((0.0, 0.0, 0.0)), sun=sun, objects=objs)

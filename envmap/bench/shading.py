@@ -37,13 +37,13 @@ def surface_points(count: int, seed: int = 1) -> np.ndarray:
 def reference(normals: np.ndarray, h: float, samples: int) -> tuple[np.ndarray, float]:
     """Reference ``P_h(N)`` ``(P, 3)`` and its relative 1σ (luminance RMS)."""
     import probes_synth
-    from probes_synth import Material, SunDisk, reference_shading
+    from probes_synth import Material, Sun, reference_shading
 
     p = probes_synth.DEFAULT_PROBE
     sky = dataclasses.replace(p, sun_radius_deg=0.0)
     d = np.asarray(p.sun_dir, float)
-    sun = SunDisk(tuple(d / np.linalg.norm(d)), float(np.radians(p.sun_radius_deg)), p.sun_rgb)
-    mat = Material("phong", k_d=0.0, k_s=1.0, h=h, normalized=True)
+    sun = Sun.from_degrees(tuple(d / np.linalg.norm(d)), p.sun_radius_deg, p.sun_rgb)
+    mat = Material("phong", (1, 1, 1), (1, 1, 1), k_D=0.0, k_S=1.0, h=h, normalized=True)
     s = reference_shading(sky, normals, normals, mat, sun=sun, samples=samples, batches=8)
     y = luminance(s.value)
     sig = float(np.sqrt(np.mean(luminance(s.error) ** 2)) / np.sqrt(np.mean(y**2)))

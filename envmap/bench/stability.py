@@ -95,7 +95,7 @@ def blinn_grazing(
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     t = np.cross(nrm, rng.normal(size=(points, 3)))
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    mat = Material("blinn_phong", k_d=0.0, k_s=1.0, h=h, normalized=True)
+    mat = Material("blinn_phong", (1, 1, 1), (1, 1, 1), k_D=0.0, k_S=1.0, h=h, normalized=True)
     rows = []
     for deg in angles:
         a = np.radians(deg)

@@ -25,8 +25,10 @@ The region's texels are replaced in the residual by the solid-angle-weighted mea
 between the region's angular radius and that radius + 2 texels).  The light carries the
 excess ``Φ_light = Σ_region Ω (L − F)``, so
 ``Φ_light + Φ_residual_region = Φ_original_region`` exactly (up to float32 storage of
-the residual pixels).  ``radiance = Φ_light / Ω_region`` is the mean excess radiance
-over the region and ``irradiance() = radiance · solid_angle = Φ_light``.
+the residual pixels).  The light (:class:`envmap.lights.DirectionalLight`, the same
+type a shading scene uses) has ``solid_angle = Ω_region`` and ``C_L = Φ_light/π``, so
+``irradiance() = Φ_light`` and ``radiance = Φ_light / Ω_region`` is the mean excess
+radiance over the region.
 
 Directions are in the world frame (``meta['world_from_probe']`` applied), like
 :func:`envmap.prefilter.sh_project`.
@@ -35,61 +37,19 @@ Directions are in the world frame (``meta['world_from_probe']`` applied), like
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..envmap import EnvMap
 from ..errors import UsageError
+from ..lights import DirectionalLight
 from ..metrics import luminance
 from .sh import SH, sh_to_diffuse
 
 F64 = NDArray[np.float64]
 
 __all__ = ["DirectionalLight", "extract_sun", "irradiance_with_sun"]
-
-
-@dataclass(frozen=True)
-class DirectionalLight:
-    """A distant light of small extent.
-
-    Attributes
-    ----------
-    direction : (3,) float64
-        Unit direction towards the light, world frame.
-    solid_angle : float
-        Ω of the extracted region (sr).
-    radiance : (C,) float64
-        Mean (excess) radiance over the region; ``radiance · solid_angle`` is its flux.
-    """
-
-    direction: F64
-    solid_angle: float
-    radiance: F64
-
-    def __post_init__(self) -> None:
-        d = np.array(self.direction, dtype=np.float64).reshape(3)
-        n = float(np.linalg.norm(d))
-        if not n > 0:
-            raise UsageError("DirectionalLight needs a non-zero direction")
-        d = d / n
-        r = np.array(self.radiance, dtype=np.float64).reshape(-1)
-        d.setflags(write=False)
-        r.setflags(write=False)
-        object.__setattr__(self, "direction", d)
-        object.__setattr__(self, "solid_angle", float(self.solid_angle))
-        object.__setattr__(self, "radiance", r)
-
-    def irradiance(self) -> F64:
-        """Irradiance at normal incidence ``E⊥ = radiance · solid_angle`` (C,)."""
-        return self.radiance * self.solid_angle
-
-    def diffuse(self, normals: ArrayLike) -> F64:
-        """Ē contribution ``(E⊥/π) · max(N·s, 0)`` at ``normals (..., 3)`` → ``(..., C)``."""
-        n = np.asarray(normals, dtype=np.float64)
-        cos = np.maximum(n @ self.direction, 0.0)
-        return cos[..., None] * (self.irradiance() / math.pi)
 
 
 def _image_axes(y: NDArray) -> tuple[int, int]:
@@ -199,7 +159,7 @@ def extract_sun(
     res = em.pixels.copy()
     res[region] = fill.astype(res.dtype)
     direction = em.world_from_probe @ c
-    light = DirectionalLight(direction, solid, excess / solid)
+    light = DirectionalLight.from_radiance(direction, excess / solid, solid)
     prov = tuple(em.meta.get("provenance", ())) + (
         f"extract_sun(threshold={threshold}, Ω={solid:.4g} sr)",
     )

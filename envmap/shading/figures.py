@@ -94,6 +94,8 @@ def phong_vs_blinn(env=None, size: int = 128) -> F32:
 def envmap_vs_raytrace(env=None, size: int = 128) -> F32:
     """Mirror sphere in the ``room``: traced | mapped | |diff| × 4, offsets 0 … 1
     (the room is its own environment; ``env`` is not used)."""
+    # the one figure that shows the oracle: the ray tracer is probes_synth (which builds
+    # on envmap), imported here only when this figure is drawn (tests/test_import_structure)
     import probes_synth as ps
     from probes_synth.compare import envmap_vs_raytrace as compare
 

@@ -12,7 +12,7 @@ added back as a directional light.
   ``phong`` chain serves Blinn–Phong materials too (read at ``h/4``).
 * Sun: :func:`envmap.prefilter.extract_sun` splits a compact bright source from the map;
   the SH and the chain are then made from the residual and the sun returns as a
-  :class:`~envmap.shading.lights.DirectionalLight` with ``C_L = E⊥/π`` (shadowed, with
+  :class:`~envmap.lights.DirectionalLight` with ``C_L = E⊥/π`` (shadowed, with
   the course's diffuse and specular terms).
 
 Directions are world-frame; lookups rotate them into the map's frame with
@@ -21,7 +21,6 @@ Directions are world-frame; lookups rotate them into the map's frame with
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -30,7 +29,7 @@ from numpy.typing import NDArray
 
 from ..envmap import EnvMap
 from ..errors import UsageError
-from .lights import DirectionalLight
+from ..lights import DirectionalLight
 
 F64 = NDArray[np.float64]
 
@@ -168,11 +167,10 @@ def chain_exponent_for(chain: Any, n_phong: F64) -> F64:
     return (np.asarray(n_phong, dtype=np.float64) - b) / a
 
 
-def sun_to_light(sun: Any) -> DirectionalLight:
-    """:class:`envmap.prefilter.DirectionalLight` (radiance, Ω) → a shading light with
-    ``C_L = radiance · Ω / π`` (§5.3)."""
-    e = np.asarray(sun.irradiance(), dtype=np.float64)[:3] / math.pi
-    return DirectionalLight(tuple(sun.direction), tuple(float(x) for x in e))
+def sun_to_light(sun: DirectionalLight) -> DirectionalLight:
+    """An extracted sun (``C_L = radiance · Ω / π``, §5.3) as a shading light: its first
+    three channels, shadowed."""
+    return replace(sun, color=sun.color[:3], shadows=True)
 
 
 def prepare_environment(

@@ -11,7 +11,8 @@ diffuse term ``k_D C_D L_e`` as a constant environment of radiance ``L_e``.  For
 lights §5.2's ``dC_L = L_e cos θ_e dA / d²`` is therefore divided by π here.
 
 * ``ambient``: ``C_A`` (the ambient term ``C_A C_D k_A``, no direction).
-* ``directional``: ``direction`` (towards the light), ``color`` = ``C_L``.
+* ``directional``: ``direction`` (towards the light), ``color`` = ``C_L``
+  (:class:`envmap.lights.DirectionalLight`, also the type of an extracted sun).
 * ``point``: ``position``, ``color`` = ``C_L0``; ``C_L(d) = C_L0 / (k_c + k_l d + k_q d²)``
   (default inverse square, ``k_q = 1``).
 * ``rect``: parallelogram ``center + a·u + b·v`` (``|a|, |b| ≤ 1``) of radiance
@@ -30,12 +31,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import UsageError
+from ..lights import DirectionalLight, LightSample
 from ..raytrace import orthonormal_frame
 from ..registry import Registry
 
@@ -44,14 +45,6 @@ Vec3 = tuple[float, float, float]
 
 #: light kind → class (scene files: ``kind = "point"`` …)
 LIGHTS: Registry[type] = Registry("light kind")
-
-
-class LightSample(NamedTuple):
-    """``L (m, 3)`` unit towards the light, ``c_l (m, 3)``, ``dist (m,)`` (inf = far)."""
-
-    L: F64
-    c_l: F64
-    dist: F64
 
 
 def _vec(v: object, what: str, positive: bool = False) -> tuple[float, float, float]:
@@ -73,27 +66,8 @@ class AmbientLight:
         object.__setattr__(self, "color", _vec(self.color, "ambient color", True))
 
 
-@LIGHTS.register("directional", "sun")
-@dataclass(frozen=True)
-class DirectionalLight:
-    """Distant light towards unit ``direction`` with ``C_L = color`` (= E⊥/π)."""
-
-    direction: Vec3 = (0.0, 1.0, 0.0)
-    color: Vec3 = (1.0, 1.0, 1.0)
-    shadows: bool = True
-
-    def __post_init__(self) -> None:
-        d = np.asarray(_vec(self.direction, "light direction"))
-        if not np.linalg.norm(d) > 0:
-            raise UsageError("light direction must be non-zero")
-        object.__setattr__(self, "direction", tuple(float(x) for x in d / np.linalg.norm(d)))
-        object.__setattr__(self, "color", _vec(self.color, "light color", True))
-
-    def sample(self, p: F64) -> list[LightSample]:
-        m = len(p)
-        return [LightSample(np.broadcast_to(np.asarray(self.direction), (m, 3)),
-                            np.broadcast_to(np.asarray(self.color), (m, 3)),
-                            np.full(m, np.inf))]  # fmt: skip
+#: ``directional``: the one directional-light type of envmap (:mod:`envmap.lights`)
+LIGHTS.add("directional", DirectionalLight, "sun")
 
 
 @LIGHTS.register("point")
