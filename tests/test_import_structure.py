@@ -254,17 +254,18 @@ def _class_definitions(name: str) -> list[str]:
 def test_one_type_per_concept():
     """One directional light (sun extraction and shading), one course material (the
     shading renderer, the probes_synth tracer and reference), one sun disk (radians)."""
+    assert _class_definitions("DirectionalLight") == ["envmap/lights.py"]
+    assert _class_definitions("Material") == ["envmap/shading/materials.py"]
+    assert _class_definitions("Sun") == ["probes_synth/scene.py"]
+    for gone in ("Phong", "BlinnPhong", "SunDisk"):
+        assert _class_definitions(gone) == [], gone
+
     import envmap.lights
     import envmap.prefilter
     import envmap.shading
     import probes_synth
     from probes_synth import reference, scene
 
-    assert _class_definitions("DirectionalLight") == ["envmap/lights.py"]
-    assert _class_definitions("Material") == ["envmap/shading/materials.py"]
-    assert _class_definitions("Sun") == ["probes_synth/scene.py"]
-    for gone in ("Phong", "BlinnPhong", "SunDisk"):
-        assert _class_definitions(gone) == [], gone
     light = envmap.lights.DirectionalLight
     assert envmap.prefilter.DirectionalLight is light
     assert envmap.shading.DirectionalLight is light
