@@ -36,7 +36,7 @@ def ten_object_scene() -> S.Scene:
     d, e, m = S.Diffuse((0.6, 0.6, 0.6)), S.Emissive((5.0, 5.0, 5.0)), S.Mirror()
     return S.Scene(
         sky=S.GradientSky(),
-        sun=S.Sun((0.3, 0.8, 0.5), 0.27),
+        sun=S.Sun.from_degrees((0.3, 0.8, 0.5), 0.27),
         objects=(
             S.Sphere((0, 0, 4), 1.0, d), S.Sphere((2, 0.5, 3), 0.5, m),
             S.Sphere((-2, 0, -3), 0.8, d), S.Sphere((1, 2, -2), 0.3, e),
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     n = a.rays or (1 << 16 if a.quick else 1 << 20)
     reps = a.repeats or (3 if a.quick else 5)
     sc = ten_object_scene()
-    packed = T.pack(sc)
+    packed = T.pack(sc).geometry
     d = S.normalize(np.random.default_rng(0).normal(size=(n, 3)))
     o = np.broadcast_to(np.array([0.0, 0.5, 0.0]), d.shape)
 

@@ -3,7 +3,8 @@
 solid-angle weighted statistics (:mod:`.stats`) and tone mapping (:mod:`.tonemap`).
 Merging brackets is :mod:`envmap.capture.merge`."""
 
-from .colour import COLOUR_SPACES, convert_colour_space, expose, white_balance
+from .adjust import expose, white_balance
+from .colour import COLOUR_SPACES, convert_colour_space
 from .io import load, read_image, save, write_image
 from .policy import check_values
 from .stats import statistics

@@ -15,7 +15,7 @@ bilinear in the two levels around ``λ`` and linear in ``λ`` (trilinear).  ``fi
 "nearest"`` or ``"bilinear"`` use level 0 only (for comparison: they alias under
 minification).
 
-Procedural textures reuse :mod:`probes_synth.textures` (3D ``checker``, ``stripes``,
+Procedural textures reuse :mod:`envmap.shading.procedural` (3D ``checker``, ``stripes``,
 ``noise``), evaluated at the world hit point; ``uv_checker`` is a checkerboard in
 ``(u, v)``.
 """
@@ -23,7 +23,6 @@ Procedural textures reuse :mod:`probes_synth.textures` (3D ``checker``, ``stripe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -187,11 +186,11 @@ class UVChecker:
 
 
 def _procedural(cls_name: str, kind: str) -> type:
-    """A shading texture evaluating the probes_synth 3D texture ``kind`` at world hit
-    points (same parameters as :mod:`probes_synth.textures`)."""
-    from probes_synth import textures as pst
+    """A shading texture evaluating the solid texture ``kind`` at world hit points
+    (same parameters as :mod:`envmap.shading.procedural`)."""
+    from .procedural import SOLID_TEXTURES as SOLID
 
-    base = pst.TEXTURES.get(kind)
+    base = SOLID.get(kind)
 
     def call(self: Any, hits: SurfacePoints) -> F64:
         return base.__call__(self, hits.p)
@@ -229,18 +228,3 @@ class HeightMap:
         gu = (f(uv + off_u) - f(uv - off_u)) / (2 * du)
         gv = (f(uv + off_v) - f(uv - off_v)) / (2 * dv)
         return self.scale * gu, self.scale * gv
-
-
-def load_texture(data: dict[str, Any], where: str, base: Path | None = None) -> Any:
-    """A texture from a scene-file table ``{kind = ..., ...}`` (paths relative to
-    ``base``); errors name ``where``."""
-    from ..errors import InputFileError
-    from .scene_io import build_from_table
-
-    data = dict(data)
-    if base is not None and "path" in data:
-        data["path"] = str((base / str(data["path"])).resolve())
-    try:
-        return build_from_table(TEXTURES, "kind", data, where)
-    except InputFileError as e:
-        raise InputFileError(f"{where}: {e}") from None

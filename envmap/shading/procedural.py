@@ -1,8 +1,9 @@
-"""Procedural textures: diffuse colour as a function of the 3D hit point.
+"""Procedural solid textures: diffuse colour as a function of the 3D hit point.
 
-Named in scene files by ``"kind"`` through the registry :data:`TEXTURES` (a material's
+Named in scene files by ``"kind"`` through the registry :data:`SOLID_TEXTURES` (a material's
 ``"texture"`` entry); each texture is a frozen dataclass, callable on points ``(..., 3)``
-and returning linear RGB ``(..., 3)``.  Independent of :mod:`probes_synth.scene`.
+and returning linear RGB ``(..., 3)``.  :mod:`envmap.shading.textures` evaluates them at
+shading hit points; the probes_synth scenes use them directly.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from envmap.registry import Registry
+from ..registry import Registry
 
 Vec3 = tuple[float, float, float]
 F64 = NDArray[np.float64]
@@ -22,11 +23,11 @@ def _v3(x: ArrayLike) -> F64:
     return np.asarray(x, dtype=np.float64)
 
 
-TEXTURES: Registry[type] = Registry("texture kind")
+SOLID_TEXTURES: Registry[type] = Registry("solid texture kind")
 _EPS_TEX = 1e-7  # keeps points exactly on a cell boundary (y = 0 ground) on one side
 
 
-@TEXTURES.register("checker")
+@SOLID_TEXTURES.register("checker")
 @dataclass(frozen=True)
 class Checker:
     """3D checkerboard of cell size ``scale``: ``colors[(⌊x/s⌋+⌊y/s⌋+⌊z/s⌋) mod 2]``."""
@@ -40,7 +41,7 @@ class Checker:
         return np.where(k[..., None] == 1, _v3(self.colors[1]), _v3(self.colors[0]))
 
 
-@TEXTURES.register("stripes")
+@SOLID_TEXTURES.register("stripes")
 @dataclass(frozen=True)
 class Stripes:
     """Stripes of width ``scale`` across world axis ``axis`` (0 = x, 1 = y, 2 = z)."""
@@ -78,7 +79,7 @@ def perlin3(p: F64, seed: int = 0) -> F64:
     return out
 
 
-@TEXTURES.register("noise")
+@SOLID_TEXTURES.register("noise")
 @dataclass(frozen=True)
 class Noise:
     """``lerp(colors[0], colors[1], clip(0.5 + 0.5·perlin3(p/scale), 0, 1))``."""
