@@ -43,7 +43,7 @@ BOUND = {1: 0.25e-2, 4: 1.2e-2}
 
 @pytest.fixture(scope="module")
 def source() -> envmap.EnvMap:
-    scene = Scene(sky=ConstantSky((0.0, 0.0, 0.0)), sun=Sun(SUN_DIR, SUN_R_DEG, (SUN_L,) * 3))
+    scene = Scene(sky=ConstantSky((0.0, 0.0, 0.0)), sun=Sun.from_degrees(SUN_DIR, SUN_R_DEG, (SUN_L,) * 3))
     return probes_synth.render_probe(scene, "latlong", H, samples_per_axis=1, refine=1)
 
 
