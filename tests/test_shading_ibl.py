@@ -54,19 +54,33 @@ def test_constant_environment_closed_forms(constant_env, model, h):
     diff = r.layers["ibl_diffuse"].reshape(-1, 3)[hit]
     spec = r.layers["ibl_specular"].reshape(-1, 3)[hit]
     # L00 of a constant map is exact (Σ Ω = 4π), but on 32 lat-long rows the texel
-    # quadrature of Y20 is not exactly 0: Ē is off by ≤ 5e-4 (measured), bound 1e-3
-    np.testing.assert_allclose(diff, np.broadcast_to(0.6 * cd * L, diff.shape), rtol=1e-3)
+    # quadrature of Y20 is not exactly 0: Ē is off by 4.1e-4 (measured, deterministic),
+    # bound 6e-4 (1.5×: only that quadrature may move it)
+    np.testing.assert_allclose(diff, np.broadcast_to(0.6 * cd * L, diff.shape), rtol=6e-4)
     # brute prefilter, analytic normalisation (§4.1): the discrete kernel sum over a
-    # 16² cube source differs from 1 by its discretisation error (measured ≤ 2.8e-3)
-    np.testing.assert_allclose(spec, np.broadcast_to(0.3 * cs * L, spec.shape), rtol=5e-3)
+    # 16² cube source differs from 1 by its discretisation error (measured ≤ 2.77e-3 at
+    # h = 50; ≤ 7e-4 at the other h), bound 4e-3 (1.4×)
+    np.testing.assert_allclose(spec, np.broadcast_to(0.3 * cs * L, spec.shape), rtol=4e-3)
     lit = Material(model, tuple(cd), tuple(cs), 0.0, 0.6, 0.3, h, normalized=False)
     r2, _, _, _ = _sphere_view(env, lit, 16)
     spec2 = r2.layers["ibl_specular"].reshape(-1, 3)[hit]
-    np.testing.assert_allclose(spec2, spec / lit.specular_model.scale(h), rtol=1e-5)
-    if model == "phong":  # literal: the course sum loses 2/(h+1)
-        np.testing.assert_allclose(
-            spec2, np.broadcast_to(0.6 * cs * L / (h + 1), spec2.shape), rtol=5e-3
-        )
+    # literal = normalised / S, S written out (CONVENTIONS §5.3): Phong (h+1)/2, Blinn
+    # 1/((1/π)∫_{N·ω>0} cos^h(θ/2) dω) = (h+2)/(8(1 − 2^{−(h+2)/2})); both maps read the
+    # same chain texels, so only float32 rounding separates them (measured ≤ 1.2e-7 =
+    # 1 ulp; bound 1e-6, a few ulp — the code's S would have to be right to 1e-6)
+    s_closed = (h + 1) / 2 if model == "phong" else (h + 2) / (8 * (1 - 2 ** (-(h + 2) / 2)))
+    np.testing.assert_allclose(spec2, spec / s_closed, rtol=1e-6)
+    # and against the oracle: probes_synth's literal lobe under the same constant L at
+    # normal incidence (the lobe never crosses the horizon there; Blinn estimate with
+    # 4096 stratified samples, its 1 σ ≤ 1e-3 of the value)
+    ref = ps.reference_shading(lambda d: np.broadcast_to(L, d.shape[:-1] + (3,)),
+                               [[0.0, 0.0, -1.0]], [[0.0, 0.0, -1.0]],
+                               ps.Material(model, c_s=tuple(cs), k_d=0.0, k_s=0.3, h=h,
+                                           normalized=False), samples=4096)  # fmt: skip
+    centre = r2.layers["ibl_specular"][8, 8].astype(float)  # N·E = 0.998 at pixel (8, 8)
+    # measured |rel. diff| ≤ 1.5e-3 (Phong h = 50: the prefilter's kernel sum, above;
+    # Blinn ≤ 4e-4, its reference noise ≤ 2.3e-5 relative); bound 3e-3 (2×)
+    np.testing.assert_allclose(centre, ref.specular[0], rtol=3e-3)
 
 
 @pytest.fixture(scope="module")
@@ -101,14 +115,17 @@ def test_ibl_diffuse_matches_reference(sky_sun):
     err, ref_err = _errors(scene, env, "phong", 1.0, k_d=1.0, k_s=0.0)
     print("diffuse", err)
     # order-2 SH of the smooth residual sky + exact sun: measured ≤ 0.63 % in every
-    # bin (reference noise ~0.2 %); bound 2 %
-    assert max(err.values()) < 0.02
+    # bin (reference noise ~0.2 %, deterministic seeds); bound 0.9 % (1.4×)
+    assert max(err.values()) < 0.009
 
 
 # measured rel. RMSE for cos θ_v ≥ 0.5 (64² cube probe, chain N0 = 64, auto):
-# h = 1: 12 % (the lobe is clipped by the horizon in the reference), 10: 4.6 %,
-# 50: 3.6 %, 200: 5.9 %, 1000: 1.8 %; bounds ≈ 1.2-2 × those (deterministic inputs)
-PHONG_FACING_BOUND = {1.0: 0.25, 10.0: 0.06, 50.0: 0.06, 200.0: 0.08, 1000.0: 0.05}
+# h = 1: 12.2 % (the lobe is clipped by the horizon in the reference), 10: 4.6 %,
+# 50: 3.6 %, 200: 5.9 %, 1000: 1.8 %; bounds ≈ 1.25 × those (deterministic inputs and
+# seeds: the margin only absorbs platform differences in OpenCV's remap weights)
+PHONG_FACING_BOUND = {1.0: 0.15, 10.0: 0.058, 50.0: 0.045, 200.0: 0.074, 1000.0: 0.023}
+# measured rel. RMSE in the "normal" bin (cos θ_v ≥ 0.9): 11.2 %, 6.4 %, 6.0 %
+BLINN_NORMAL_BOUND = {10.0: 0.14, 200.0: 0.08, 1000.0: 0.075}
 
 
 @pytest.mark.parametrize("h", [1.0, 10.0, 50.0, 200.0, 1000.0])
@@ -132,15 +149,15 @@ def test_ibl_blinn_specular_breaks_at_oblique_views(sky_sun, h):
     scene, env = sky_sun
     err, _ = _errors(scene, env, "blinn_phong", h)
     print("blinn", h, {k: round(v, 4) for k, v in err.items()})
-    assert err["normal"] < 0.35
-    # measured: normal 6-11 %, grazing 95-590 % (h = 10 … 1000)
+    assert err["normal"] < BLINN_NORMAL_BOUND[h]
+    # measured: grazing 95-590 % (h = 10 … 1000), 8-99 × the normal bin
     assert err["grazing"] > 0.5
     assert err["grazing"] > 5 * err["normal"]
 
 
 def test_irradiance_map_diffuse_equals_sh_diffuse(sky_sun):
     """Diffuse from an Ē map (sh_irradiance_map of the same map) vs from the SH: the
-    map is sampled bilinearly at 32² per face, Ē is smooth (order 2): ≤ 1e-3."""
+    map is sampled bilinearly at 32² per face, Ē is smooth (order 2)."""
     from envmap.prefilter import sh_irradiance_map
 
     scene, env = sky_sun
@@ -150,4 +167,5 @@ def test_irradiance_map_diffuse_equals_sh_diffuse(sky_sun):
     mat = Material("phong", (0.6, 0.6, 0.6), k_D=1.0, k_S=0.0)
     a = _sphere_view(full, mat, 16)[0].layers["ibl_diffuse"]
     b = _sphere_view(irr, mat, 16)[0].layers["ibl_diffuse"]
-    assert _rel(b, a) < 1e-3
+    # measured 3.6e-4 (bilinear reads of the 32² Ē map); bound 5e-4 (1.4×)
+    assert _rel(b, a) < 5e-4

@@ -57,13 +57,91 @@ def test_directional_and_ambient_closed_form(model, normalized):
     else:
         hv = (ldir + e) / np.linalg.norm(ldir + e)
         base = np.maximum(n @ hv, 0)
-    s = mat.specular_scale()
+    s = _closed_form_scale(model, h) if normalized else 1.0
     lit = (cos_a > 0)[:, None]
     want = ca * cd * 0.5 + lit * (cl * cd * 0.6 * np.maximum(cos_a, 0)[:, None]
                                   + cl * cs * 0.4 * s * (base**h)[:, None])  # fmt: skip
     np.testing.assert_allclose(r.image.reshape(-1, 3)[hit], want, rtol=F32_RTOL, atol=1e-7)
-    if normalized and model == "phong":
-        assert s == pytest.approx((h + 1) / 2)
+
+
+def _closed_form_scale(model, h):
+    """Energy normalisation S written out (CONVENTIONS §5.3; not read from envmap): Phong
+    ``(h+1)/2``; Blinn–Phong ``1 / ((1/π) ∫_{N·ω>0} (N·H)^h dω)`` at E = N, where
+    ``N·H = cos(θ/2)``: ``(1/π) 2π ∫_0^{π/2} cos^h(θ/2) sin θ dθ
+    = 8 ∫_0^{π/4} cos^{h+1} t sin t dt = 8 (1 − 2^{−(h+2)/2}) / (h+2)``."""
+    if model == "phong":
+        return (h + 1.0) / 2.0
+    return (h + 2.0) / (8.0 * (1.0 - 2.0 ** (-(h + 2.0) / 2.0)))
+
+
+@pytest.mark.parametrize("h", [1.0, 8.0, 50.0, 300.0, 2000.0])
+def test_blinn_closed_form_is_the_hemisphere_integral(h):
+    """The Blinn closed form above against an independent quadrature of
+    ``(1/π) ∫_{N·ω>0} cos^h(θ/2) dω`` (scipy.integrate.quad in θ)."""
+    from scipy.integrate import quad
+
+    val, _ = quad(lambda t: 2.0 * np.cos(t / 2.0) ** h * np.sin(t), 0.0, np.pi / 2.0,
+                  epsabs=0.0, epsrel=1e-13, limit=200)  # fmt: skip
+    # measured |rel. diff| ≤ 3e-16 (both are double-precision evaluations of one integral)
+    assert 1.0 / val == pytest.approx(_closed_form_scale("blinn_phong", h), rel=1e-12)
+
+
+def _course_points(mat, light, n, e):
+    """(diffuse, specular) ``(m, 3)`` of points with normals ``n`` and views ``e``
+    ``(m, 3)`` under one light, through the renderer's light loop (no shadows)."""
+    from envmap.shading.materials import gather
+    from envmap.shading.raycast import Geometry
+    from envmap.shading.render import _light_terms
+
+    p = np.zeros_like(n)
+    arr = gather([mat], np.zeros(len(n), int), np.broadcast_to(mat.C_D, n.shape).copy())
+    return _light_terms(Geometry(()), (light,), p, n, n, e, arr, False)
+
+
+@pytest.mark.parametrize("h", [1.0, 8.0, 50.0, 300.0, 2000.0])
+@pytest.mark.parametrize("model", ["phong", "blinn_phong"])
+def test_normalised_direct_specular_matches_reference_shading(model, h):
+    """Normalised specular of a directional light vs probes_synth.reference_shading (the
+    oracle, with its own lobe normalisation) of a tiny sun disk in the same direction with
+    the same irradiance (``C_L = L_sun sin² r``, CONVENTIONS §5.3), black sky, k_D = 0.
+    Views at 0°, 40° and 75° from a base normal; normals scattered about the half vector
+    by ~2/√h so that the whole lobe, down to 1e-3 of its peak, is sampled."""
+    from probes_synth.reference import Material as RefMaterial
+    from probes_synth.reference import SunDisk, reference_shading
+
+    rng = np.random.default_rng(7)
+    ldir = np.array([0.3, 0.5, -0.8])
+    ldir /= np.linalg.norm(ldir)
+    rad, l_sun = np.radians(0.01), 1.0e6
+    cs = np.array([1.0, 0.8, 0.6])
+    mat = Material(model, (0.0, 0.0, 0.0), tuple(cs), 0.0, 0.0, 0.7, h, normalized=True)
+    light = DirectionalLight(tuple(ldir), (l_sun * np.sin(rad) ** 2,) * 3)
+    ns, es = [], []
+    for ang in (0.0, 40.0, 75.0):  # angle between L and E is 2·ang: N·E = cos(ang) at N = H
+        t = np.cross(ldir, [0.0, 0.0, 1.0])
+        t /= np.linalg.norm(t)
+        c, s_ = np.cos(np.radians(2 * ang)), np.sin(np.radians(2 * ang))
+        e = c * ldir + s_ * np.cross(t, ldir)
+        hv = (ldir + e) / np.linalg.norm(ldir + e)
+        spread = min(2.0 / np.sqrt(h if model == "phong" else h / 4), 0.6)
+        nn = hv + spread * rng.normal(size=(60, 3)) / np.sqrt(3)
+        ns.append(nn / np.linalg.norm(nn, axis=1, keepdims=True))
+        es.append(np.broadcast_to(e, (60, 3)))
+    n, e = np.concatenate(ns), np.concatenate(es)
+    got = _course_points(mat, light, n, e)[1]
+    ref = reference_shading(lambda d: np.zeros(d.shape[:-1] + (3,)), n, e,
+                            RefMaterial(model, c_s=tuple(cs), k_d=0.0, k_s=0.7, h=h),
+                            sun=SunDisk(tuple(ldir), rad, (l_sun,) * 3),
+                            samples=4, batches=2)  # fmt: skip
+    big = ref.specular[:, 1] > 1e-3 * ref.specular[:, 1].max()
+    assert big.sum() >= 60  # the lobe is sampled, not only its zeros
+    err = np.abs(got - ref.specular) / ref.specular.max(axis=0)
+    print(f"\n{model} h={h}: max |Δ|/peak {err.max():.2e}, {big.sum()} points in the lobe")
+    # the reference averages the lobe over the 0.01° cap (a curvature term ∝ h r²), the
+    # light is a point: measured max |Δ|/peak ≈ 1.1e-8·h (2.3e-8 at h = 1, 2.3e-5 at
+    # h = 2000, both models).  Bound 3e-8·h + 1e-7, ~2.5× the measured value at every h:
+    # a wrong S by 0.01 % shows.
+    assert err.max() <= 3e-8 * h + 1e-7
 
 
 def _plane_points(lights, mat, n=16, shapes=()):
@@ -102,8 +180,9 @@ def test_sphere_light_converges_to_closed_form():
         want = 3.0 * (rad / dc) ** 2 * (w[:, 1] / dc)
         errs.append(float(np.sqrt(np.mean((r.image.reshape(-1, 3)[:, 0] - want) ** 2))
                           / np.sqrt(np.mean(want**2))))  # fmt: skip
-    # stratified cone sampling: error ~ k^(-3/4); measured 1.4e-2 … 1.5e-4
-    assert errs[-1] < 3e-3
+    # stratified cone sampling (deterministic): measured 3.3e-2, 1.1e-2, 2.8e-3, 7.3e-4
+    # at k = 4 … 256 (~k^(-0.7)); bound 1e-3 at k = 256 (1.4×)
+    assert errs[-1] < 1e-3
     assert all(b < a for a, b in zip(errs, errs[1:], strict=False))
 
 
@@ -118,7 +197,9 @@ def test_rect_light_converges_to_lambert_polygon_formula():
         want = rect_irradiance(light, p, np.array([0.0, 1.0, 0.0]))[:, 0] / np.pi
         errs.append(float(np.sqrt(np.mean((r.image.reshape(-1, 3)[:, 0] - want) ** 2))
                           / np.sqrt(np.mean(want**2))))  # fmt: skip
-    assert errs[-1] < 5e-3  # measured ≈ 1e-3 at 256 samples
+    # measured 0.11, 2.8e-2, 6.6e-3, 1.9e-3 at k = 4 … 256 (deterministic strata);
+    # bound 2.5e-3 at k = 256 (1.3×)
+    assert errs[-1] < 2.5e-3
     assert errs[-1] < errs[0] / 5
 
 
@@ -143,10 +224,12 @@ def test_soft_shadow_of_coaxial_occluder():
     light = SphereLight((0.0, 3.0, 0.0), 0.6, (1.0, 1.0, 1.0), 1024)
     occ = Sphere((0.0, 1.0, 0.0), 0.1, "default")
     got = _shade_point((light,), (occ,), [0, 0, 0], [0, 1, 0])[0]
-    # 1024 stratified cone samples, the occluder's rim cuts through strata: ≤ 1 %
-    assert got == pytest.approx((0.6 / 3.0) ** 2 - (0.1 / 1.0) ** 2, rel=0.01)
+    # 1024 stratified cone samples, the occluder's rim cuts through strata: measured
+    # −1.24e-3 relative; bound 2e-3 (1.6×)
+    assert got == pytest.approx((0.6 / 3.0) ** 2 - (0.1 / 1.0) ** 2, rel=2e-3)
     free = _shade_point((light,), (), [0, 0, 0], [0, 1, 0])[0]
-    assert free == pytest.approx((0.6 / 3.0) ** 2, rel=1e-3)
+    # unoccluded: only the strata's quadrature error, measured −1.9e-6; bound 5e-6
+    assert free == pytest.approx((0.6 / 3.0) ** 2, rel=5e-6)
 
 
 def test_hard_shadow_is_exactly_the_umbra():
