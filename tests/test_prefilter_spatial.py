@@ -8,12 +8,11 @@ kernels) ``‖P_brute − P_spatial‖_2 ≤ ε^{(n+1)/n} ‖L‖_2``, i.e.
 ``e_rel ≤ ε^{(n+1)/n} ‖L‖/‖P‖`` — the rigorous bound asserted below; the measured
 errors are also asserted under the plain lobe mass ε^{(n+1)/n} (≈ ε).
 
-Brute force is run at a small target (24² faces) to keep the module < 15 s.
+Brute force is run at a small target (16² faces) to keep every test ≲ 3 s (quiet 2-core
+machine); its cost is source × target texels.
 """
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
@@ -30,7 +29,7 @@ from envmap.prefilter.spatial import (
 )
 
 EPS = 1e-4
-TARGET = 24
+TARGET = 16
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +44,7 @@ def brute_cache(probe):
     def get(n):
         if n not in out:
             src = spatial_source(probe, n)
-            t0 = time.perf_counter()
-            b = prefilter_brute(src, n, "cubemap", TARGET)
-            out[n] = (src, b, time.perf_counter() - t0)
+            out[n] = (src, prefilter_brute(src, n, "cubemap", TARGET))
         return out[n]
 
     return get
@@ -58,9 +55,13 @@ def _l2_lum(em):
     return float(np.sqrt(np.sum(w * luminance(em.pixels) ** 2)))
 
 
+# e_rel vs brute measured at ε = 1e-4, 16² target (deterministic inputs)
+MEASURED_E_REL = {16: 3.19e-6, 64: 1.02e-5, 256: 1.12e-5, 2048: 5.3e-7}
+
+
 @pytest.mark.parametrize("n", [16, 64, 256, 2048])
 def test_matches_brute_within_truncation_bound(probe, brute_cache, n):
-    src, ref, _ = brute_cache(n)
+    src, ref = brute_cache(n)
     got = prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
     assert got.pixels.dtype == np.float32
     e = rel_rmse_luminance(got, ref)
@@ -74,7 +75,10 @@ def test_matches_brute_within_truncation_bound(probe, brute_cache, n):
     # both sides must agree on the normalisation (the auto rule is mirrored)
     assert ref.meta["provenance"][-1].split("normalization=")[1].startswith(ker.mode)
     assert e <= bound
-    assert e <= mass  # measured: ~5e-7 … 1.1e-5 for ε = 1e-4
+    assert e <= mass
+    # the measured errors sit well below the rigorous bound (the sky is smooth where the
+    # cut-off falls); a looser cut-off would show here first: bound 1.5× the measured
+    assert e <= 1.5 * MEASURED_E_REL[n]
 
 
 def test_auto_source_size(probe):
@@ -94,23 +98,31 @@ def test_constant_map_stays_constant():
         shape = ps.render(ps.DEFAULT_PROBE, proj, size, spp=1)
         one = shape.with_pixels(np.full(shape.shape + (3,), 2.5, np.float32))
         for n in (0, 4, 64, 1000):
-            # discrete normalisation: exact up to float32
+            # discrete normalisation: exact up to float32 — measured ≤ 2.4e-7 = 1 ulp of
+            # 2.5; bound 2 ulp
             p = prefilter_spatial(one, n, "cubemap", 16, normalization="discrete")
-            assert np.max(np.abs(p.pixels[p.valid] - 2.5)) <= 2.5 * 1e-6
-            # auto: analytic only where its kernel sum is within 1e-2 (+ the truncation)
+            assert np.max(np.abs(p.pixels[p.valid] - 2.5)) <= 4.8e-7
+            # auto: analytic only where its kernel sum is within 1e-2 (+ the truncation);
+            # measured ≤ 3.6e-3 (n = 4), but the bound must be the rule's own threshold:
+            # the planner may legally pick analytic up to 1e-2
             p = prefilter_spatial(one, n, "cubemap", 16)
             assert np.max(np.abs(p.pixels[p.valid] / 2.5 - 1)) <= 1e-2 + EPS
 
 
+FLUX_ERR = {16: 2.19e-4, 256: 8.0e-5, 2048: 3.9e-3}
+
+
 @pytest.mark.parametrize("n", [16, 256, 2048])
 def test_flux_preserved(probe, brute_cache, n):
-    _, ref, _ = brute_cache(n)
+    _, ref = brute_cache(n)
     got = prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
     fe = flux_error(got, probe)
     fb = flux_error(ref, probe)
     print(f"\nn={n}: flux error spatial {fe.max():.3g}, brute {fb.max():.3g}")
-    # target-grid quadrature of a point-sampled P_n (24² faces): measured ≤ 2.5e-4
-    assert np.all(fe <= 2e-3)
+    # target-grid quadrature of a point-sampled P_n (16² faces), the same for brute
+    # (measured spatial / brute: n = 16: 2.19e-4 / 2.22e-4, 256: 8.0e-5 / 9.4e-5, 2048:
+    # 3.9e-3 / 3.9e-3 — a 0.45° lobe on 5.6° texels); bound 1.3× the measured
+    assert np.all(fe <= 1.3 * FLUX_ERR[n])
     # the truncation removes at most the lobe mass outside the cone
     assert np.all(np.abs(flux(got) - flux(ref)) / flux(ref) <= EPS ** ((n + 1) / n) + 1e-6)
 
@@ -141,21 +153,16 @@ def test_seam_rows_use_neighbouring_faces(probe):
         assert centre[f] == pytest.approx(1.0)
 
 
-def test_faster_than_brute_for_narrow_lobes(probe, brute_cache):
+def test_cached_kernel_gives_the_same_map(probe):
+    """A second call reuses the cached kernel and returns the first call's map bit for
+    bit (the speed of either against brute is measured in benchmarks/bench_spatial.py)."""
     for n in (256, 2048):
-        _, _, t_brute = brute_cache(n)
         spm.clear_cache()
-        t0 = time.perf_counter()
-        prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
-        t_first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
-        t_cached = time.perf_counter() - t0
-        print(
-            f"\nn={n} (64² source, {TARGET}² target): brute {t_brute:.3f} s, spatial "
-            f"{t_first:.3f} s incl. build (×{t_brute / t_first:.1f}), cached "
-            f"{t_cached:.4f} s (×{t_brute / t_cached:.0f})"
-        )
+        first = prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
+        assert len(spm._CACHE) == 1
+        again = prefilter_spatial(probe, n, "cubemap", TARGET, eps=EPS)
+        assert len(spm._CACHE) == 1
+        assert np.array_equal(first.pixels, again.pixels)
 
 
 def test_kernel_cache_reused_and_bounded(probe):
@@ -174,4 +181,4 @@ def test_huge_exponent_is_nearest_texel(probe):
     # a lobe far narrower than a texel: discrete normalisation, no zero rows
     p = prefilter_spatial(probe, 1e6, "cubemap", 64)
     assert np.all(np.isfinite(p.pixels))
-    assert rel_rmse_luminance(p, probe) < 1e-6
+    assert rel_rmse_luminance(p, probe) <= 1e-7  # measured 0: one weight, normalised to 1
