@@ -41,8 +41,10 @@ def angles_to(em: envmap.EnvMap, axis) -> np.ndarray:
 @pytest.mark.parametrize("n", [0.0, 1.0, 8.0, 64.0, 1e5])
 def test_constant_map_is_preserved(n):
     # auto normalisation: analytic while the kernel sum is within DEFAULT_KERNEL_TOL of 1,
-    # else the discrete kernel (exact for constants) → |P − L| ≤ tol · L everywhere; for
-    # n = 1e5 (lobe ≪ a texel) the result must be L, not black or NaN
+    # else the discrete kernel (exact for constants) → |P − L| ≤ tol · L everywhere (the
+    # rule's contract, so the bound is tol itself; measured 0, 5.2e-4, 6.2e-3 at n = 0,
+    # 1, 8, 0 for the discrete n ≥ 64); for n = 1e5 (lobe ≪ a texel) the result must be
+    # L, not black or NaN
     p = prefilter_brute(const_cube(8, 3.0), n)
     assert np.all(np.isfinite(p.pixels))
     assert np.abs(p.pixels - 3.0).max() <= 3.0 * DEFAULT_KERNEL_TOL
@@ -54,10 +56,11 @@ def test_constant_map_is_preserved(n):
 def test_analytic_kernel_quadrature_error():
     # measured max |(n+1)/2π ΣΩK − 1| on a 16² cube: n=1: 1.6e-4, n=8: 1.7e-3, n=64: 7.2e-3
     # (HWHM 8.4° ≈ 1.5 texels), n=362: 0.12 (HWHM < 1 texel: under-resolved, §4.1)
+    # (deterministic quadratures; bounds ~1.25× those, the last a lower bound at 0.4×)
     em = const_cube(16)
-    assert kernel_sum_deviation(em, 1) < 3e-4
-    assert kernel_sum_deviation(em, 8) < 3e-3
-    assert kernel_sum_deviation(em, 64) < 1e-2
+    assert kernel_sum_deviation(em, 1) < 2e-4
+    assert kernel_sum_deviation(em, 8) < 2.2e-3
+    assert kernel_sum_deviation(em, 64) < 9e-3
     assert kernel_sum_deviation(em, 362) > 5e-2
     p = prefilter_brute(em, 8, normalization="analytic")
     assert "normalization=analytic" in p.meta["provenance"][-1]
@@ -67,19 +70,20 @@ def test_chunking_does_not_change_the_result(render_cached):
     em = render_cached("smooth", "cubemap", 8, 4)
     a = prefilter_brute(em, 8, chunk=1 << 30)
     b = prefilter_brute(em, 8, chunk=20_000)  # ≈ 1 target row per block
-    assert np.abs(a.pixels - b.pixels).max() <= 1e-6 * np.abs(a.pixels).max()
+    # measured 0 (the same sums in the same order); bound 1 float32 ulp
+    assert np.abs(a.pixels - b.pixels).max() <= 1.2e-7 * np.abs(a.pixels).max()
 
 
 # ---- irradiance, flux ----------------------------------------------------------------
 def test_p1_is_irradiance_of_linear_sky():
     # L = 1 + y → Ē(N) = 1 + (2/3) N_y (§4.2, exact).  Measured error with a 16² source
     # (texel averages, spp 4) → 8² target: 6.9e-4 (the midpoint quadrature of the
-    # clipped cosine on the source grid); bound 3e-3
+    # clipped cosine on the source grid, deterministic); bound 9e-4 (1.3×)
     em = ps.render(lambda d: 1.0 + d[..., 1:2], "cubemap", 16, spp=4)
     p = prefilter_brute(em, 1.0, "cubemap", 8)
     ref = 1.0 + (2.0 / 3.0) * p.directions()[..., 1]
     err = np.abs(p.pixels[..., 0] - ref).max()
-    assert err < 3e-3
+    assert err < 9e-4
     lob = get_lobe("cosine")
     assert lob.conv(123.0) == 1.0
 
@@ -87,20 +91,21 @@ def test_p1_is_irradiance_of_linear_sky():
 @pytest.mark.parametrize("n", [1.0, 8.0])
 def test_flux_preserved(render_cached, n):
     # ∫ P_n dR = ∫ L dω (§4.1); measured relative error 16² → 16² smooth sky: 2.1e-5
-    # (n = 1) and 8.0e-5 (n = 8; the kernel's quadrature error); bound 0.5 %
+    # (n = 1) and 8.0e-5 (n = 8; the kernel's quadrature error); bound 1.4× those
     em = render_cached("smooth", "cubemap", 16, 4)
     p = prefilter_brute(em, n, normalization="analytic")
     rel = np.abs(p.flux() - em.flux()) / em.flux()
-    assert rel.max() < 5e-3
+    assert rel.max() < {1.0: 3e-5, 8.0: 1.1e-4}[n]
 
 
 # ---- width of the lobe ---------------------------------------------------------------
 def test_small_disk_blur_peak_and_hwhm():
     # a 1° disk (≪ the 2.8° texels of a 32² face) at s, n = 64 (HWHM 8.42°, ≈ 3 texels);
-    # point samples of P_n at the 32² texel centres: the peak texel is within one texel of
-    # s, and the half-maximum contour lies within one texel of the §3.2 HWHM.  Measured:
-    # peak 1.71° off s, last texel ≥ half max at 8.39°, first below at 8.80° (HWHM
-    # 8.42°, centre texel 3.58°)
+    # point samples of P_n at the 32² texel centres: the peak texel is within half a texel
+    # diagonal of s (the nearest centre can be that far), and the half-maximum contour
+    # lies within half a texel of the §3.2 HWHM.  Measured: peak 1.71° off s (bound
+    # 2.53°), last texel ≥ half max at 8.39°, first below at 8.80° (HWHM 8.42°: 0.03° and
+    # 0.38° off, bound 1.79°; centre texel 3.58°)
     s = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     cos_r = math.cos(math.radians(1.0))
     em = ps.render(lambda d: np.where((d @ s)[..., None] >= cos_r, 1000.0, 0.0), "cubemap",
@@ -110,12 +115,12 @@ def test_small_disk_blur_peak_and_hwhm():
     v = p.pixels[..., 0].astype(np.float64)
     ang = angles_to(p, s)
     texel = 2.0 * math.atan(1.0 / 32)  # the largest (centre) texel of the face
-    assert ang.reshape(-1)[np.argmax(v)] <= texel
+    assert ang.reshape(-1)[np.argmax(v)] <= texel / math.sqrt(2)
     half = v.max() / 2.0
     hwhm = float(phong_hwhm(n))
     inside, outside = ang[v >= half], ang[v < half]
-    assert abs(inside.max() - hwhm) <= texel
-    assert abs(outside.min() - hwhm) <= texel
+    assert abs(inside.max() - hwhm) <= texel / 2
+    assert abs(outside.min() - hwhm) <= texel / 2
 
 
 def test_huge_exponent_is_the_plain_lookup(render_cached):
@@ -123,7 +128,8 @@ def test_huge_exponent_is_the_plain_lookup(render_cached):
     # equals the source texels (same grid) to float32 rounding, not 0
     em = render_cached("smooth", "cubemap", 16, 4)
     p = prefilter_brute(em, 1e5)
-    assert np.abs(p.pixels - em.pixels).max() <= 1e-5 * em.pixels.max()
+    # measured 0 (a single weight, normalised to 1); bound 1 float32 ulp
+    assert np.abs(p.pixels - em.pixels).max() <= 1.2e-7 * em.pixels.max()
 
 
 # ---- lobes and §3.5 ------------------------------------------------------------------

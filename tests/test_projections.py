@@ -402,10 +402,10 @@ def test_solid_angles_sum_to_4pi(name):
     for shape in shapes:
         om = proj.texel_solid_angle(shape)
         assert om.shape == tuple(shape) and om.dtype == np.float64
-        if proj.closed_form_solid_angle:
-            assert abs(om.sum() - FOUR_PI) <= 1e-9, shape  # §2: closed forms
-        else:
-            assert abs(om.sum() / FOUR_PI - 1.0) <= 1e-5, shape  # §2: supersampled
+        # measured |ΣΩ − 4π| ≤ 7.1e-15 (≤ 5.6e-16 relative) for every projection and
+        # shape, closed forms and the supersampled angular map alike: only the float64
+        # summation of ≤ 2.6e5 terms is left; bound 3e-15 relative (~5×)
+        assert abs(om.sum() / FOUR_PI - 1.0) <= 3e-15, shape
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -447,9 +447,10 @@ def _disk_grid(proj, shape):
 def test_solid_angle_matches_density_integral(name):
     """Ω_ij = ∫ uv_density over the texel.  Gauss–Legendre 16² is exact to ~1e-14 where
     the density is smooth over the texel (detected as GL 8² ≈ GL 16² to 1e-10 of the mean
-    Ω): tolerance 1e-10 of the mean Ω there.  Texels cut by a rim or a fold (disk rims,
-    the octahedral diamond) use midpoint 96² instead: a jump across a curve in the texel
-    costs O(1/96) of a sliver, so 3e-3 of the mean Ω (measured ≤ 1e-3)."""
+    Ω): measured ≤ 6.3e-14 of the mean Ω there (cube), tolerance 2e-13.  Texels cut by a
+    rim or a fold (disk rims, the octahedral diamond) use midpoint 96² instead: a jump
+    across a curve in the texel costs O(1/96) of a sliver; measured ≤ 6.2e-4 of the mean
+    Ω (mirror ball), tolerance 1e-3."""
     proj = projections.get(name)
     for shape in allowed_shapes(proj, (8, 7, 32)):
         om = proj.texel_solid_angle(shape)
@@ -460,12 +461,12 @@ def test_solid_angle_matches_density_integral(name):
         rough = np.abs(q8 - q16) > 1e-10 * mean
         # rough texels lie along curves: O(perimeter) of them, never most of the image
         assert rough.sum() <= 8 * max(proj.uv_grid_shape(shape)), (shape, rough.sum())
-        assert np.abs(om - q16)[~rough].max() <= 1e-10 * mean, shape
+        assert np.abs(om - q16)[~rough].max() <= 2e-13 * mean, shape
         if rough.any():
             k = 96
             x = (np.arange(k) + 0.5) / k - 0.5
             qm = integrate_density(proj, uv[rough], half, x, np.full(k, 1.0 / k))
-            assert np.abs(om[rough] - qm).max() <= 3e-3 * mean, shape
+            assert np.abs(om[rough] - qm).max() <= 1e-3 * mean, shape
 
 
 @pytest.mark.parametrize("name", NAMES)
