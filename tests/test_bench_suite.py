@@ -68,14 +68,48 @@ def test_charts(tmp_path):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+# where the baseline is itself a measured row of the same run: section → (key of the
+# rows that share a baseline, predicate picking the baseline row among them)
+BASELINE_ROWS = {
+    "prefilter": (lambda r: r["level"], lambda r: r["method"] == "brute"),
+    "shading": (lambda r: (r["h"], r["baseline"]),
+                lambda r: r["method"] == ("brute" if "brute" in r["baseline"] else "auto N0=4")),
+    "planner": (lambda r: 0, lambda r: r["method"] == "brute (full source)"),
+    "scaling": (lambda r: r["case"], lambda r: r["baseline"] == f"same case at N={r['N']}"),
+}  # fmt: skip
+
+
 def test_every_timing_has_a_same_run_baseline(tiny):
+    """Every timed row names a baseline with a positive time; where the baseline is a
+    row of the same run (brute of the same level, same h, the full-source brute chain,
+    the smallest N of the case), ``baseline_s`` is that row's own ``time_s`` and the
+    ratio is taken to it — checked against that row, not against the row's own fields.
+    Elsewhere (cv2.remap, brute Ē: timed beside the rows, not rows themselves) the rows
+    of one job share one baseline measurement."""
     _, rec = tiny
     for name in ("conversions", "prefilter", "irradiance", "shading", "planner", "scaling"):
-        for r in rec["sections"][name]["rows"]:
-            if "time_s" not in r or r.get("method", "").startswith("py360"):
-                continue
-            assert r["time_s"] > 0 and r["baseline_s"] > 0, (name, r)
-            assert r["ratio"] == pytest.approx(r["time_s"] / r["baseline_s"])
+        rows = [r for r in rec["sections"][name]["rows"]
+                if "time_s" in r and not r.get("method", "").startswith("py360")]  # fmt: skip
+        assert rows, name
+        for r in rows:
+            assert r["time_s"] > 0 and r["baseline_s"] > 0 and r["baseline"], (name, r)
+        if name in BASELINE_ROWS:
+            key, is_base = BASELINE_ROWS[name]
+            groups: dict = {}
+            for r in rows:
+                groups.setdefault(key(r), []).append(r)
+            for k, grp in groups.items():
+                base = [r for r in grp if is_base(r)]
+                assert len(base) == 1, (name, k, len(base))
+                for r in grp:
+                    assert r["baseline_s"] == base[0]["time_s"], (name, r)
+                    assert r["ratio"] == pytest.approx(r["time_s"] / base[0]["time_s"])
+        else:
+            job = (lambda r: (r["pair"], r["size"])) if name == "conversions" else (
+                lambda r: r["scene"])  # fmt: skip
+            shared: dict = {}
+            for r in rows:
+                assert shared.setdefault(job(r), r["baseline_s"]) == r["baseline_s"], (name, r)
 
 
 def test_errors_are_against_ground_truth(tiny):

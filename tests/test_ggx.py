@@ -79,41 +79,61 @@ def test_filament_roughness_level_map():
     assert roughness_level(0.5, 5) == pytest.approx(4 * 0.5 * 1.5)
 
 
+def _ggx_k(c, alpha):
+    """GGX split-sum kernel written out (module notes of envmap.prefilter.ggx, Karis
+    2013): ``D(h) max(c, 0)/4``, ``(n·h)² = (1 + c)/2``, ``D = α²/(π(x(α² − 1) + 1)²)``."""
+    a2 = alpha * alpha
+    x = 0.5 * (1.0 + c)
+    return a2 / (math.pi * (x * (a2 - 1.0) + 1.0) ** 2) * np.maximum(c, 0.0) / 4.0
+
+
 @pytest.mark.parametrize("alpha", [0.05, 0.4, 1.0])
 def test_constant_environment_stays_constant(probe, alpha):
-    """L ≡ 2: the discrete normalisation is exact (1e-6, float32 storage); the analytic
-    one differs from 2 by the kernel's own quadrature error, which the provenance reports
-    (max |ΣΩK/I − 1|) — checked to be that number."""
+    """L ≡ 2: the discrete normalisation is exact (measured 0; bound 1 float32 ulp of
+    2); the analytic one gives 2 ΣΩK/I, the kernel's own quadrature on the 32² source —
+    checked texel by texel against that sum written out here (brute force over every
+    source texel, I by adaptive quadrature)."""
     one = probe.with_pixels(np.full(probe.pixels.shape, 2.0, np.float32))
-    for fn in (
-        lambda e, **k: prefilter_ggx_brute(e, alpha, "cubemap", 8, **k),
-        lambda e, **k: prefilter_ggx_cube(e, alpha, 8, **k),
+    i_num = quad(lambda t: _ggx_k(math.cos(t), alpha) * 2 * math.pi * math.sin(t), 0.0,
+                 math.pi / 2, points=[min(alpha, 0.7)], limit=200, epsabs=1e-14)[0]  # fmt: skip
+    src, om = one.directions().reshape(-1, 3), one.solid_angle.reshape(-1)
+    for name, fn in (
+        ("brute", lambda e, **k: prefilter_ggx_brute(e, alpha, "cubemap", 8, **k)),
+        ("cube", lambda e, **k: prefilter_ggx_cube(e, alpha, 8, **k)),
     ):
         p = fn(one, normalization="discrete")
-        assert np.abs(p.pixels - 2.0).max() <= 2e-6
+        assert np.abs(p.pixels - 2.0).max() <= 2.4e-7
         p = fn(one, normalization="analytic")
-        dev = float(p.meta["provenance"][-1].split("ΣΩK/I−1| = ")[1].split(",")[0].rstrip(")"))
-        assert np.abs(p.pixels / 2.0 - 1.0).max() == pytest.approx(dev, rel=1e-2, abs=1e-6)
+        want = (_ggx_k(p.directions().reshape(-1, 3) @ src.T, alpha) * om).sum(1) / i_num
+        got = p.pixels.reshape(-1, p.pixels.shape[-1])[:, 0].astype(np.float64) / 2.0
+        # measured max |ΣΩK/I − 1| = 2.4e-3, 1.4e-4, 5.0e-5 (α = 0.05, 0.4, 1): the test
+        # sees the quadrature error, not float noise.  got vs want: brute ≤ 6e-8 (float32
+        # storage; bound 2.4e-7), cube ≤ 1.5e-5 (its cut-off drops ≤ 1e-4 of the mass;
+        # bound 1e-4, the cut-off's contract)
+        assert np.abs(want - 1.0).max() > 2e-5
+        assert np.abs(got / want - 1.0).max() <= (2.4e-7 if name == "brute" else 1e-4)
     f = prefilter_ggx_fis(one, alpha, "cubemap", 8)  # a weighted mean of exact 2s
-    assert np.abs(f.pixels - 2.0).max() <= 2e-6
+    assert np.abs(f.pixels - 2.0).max() <= 2.4e-7  # measured 0; bound 1 ulp
 
 
 @pytest.mark.parametrize("alpha", [0.1, 0.3, 0.6])
 def test_cube_and_fis_against_brute(probe, alpha):
     """Sky + sun + patches, 6×32² → 6×16².  The symmetric cut-off filter drops 1e-4 of
-    the lobe mass: within 1e-4 of brute (measured ≤ 6e-6).  Karis-style FIS with 256
-    samples is biased by its box-filtered mip reads: measured 2.2 %, 3.1 %, 4.7 %
-    (α = 0.1, 0.3, 0.6); bound 6 %."""
+    the lobe mass: within 1e-4 of brute (its contract), measured ≤ 1.5e-6 (bound 3e-6:
+    a cut-off dropping more mass shows).  Karis-style FIS with 256 samples (fixed seed)
+    is biased by its box-filtered mip reads: measured 2.16 %, 3.09 %, 4.69 %
+    (α = 0.1, 0.3, 0.6); bound 1.25× those."""
     ref = prefilter_ggx_brute(probe, alpha, "cubemap", 16)
     cube = prefilter_ggx_cube(probe, alpha, 16)
-    assert metrics.rel_rmse_luminance(cube, ref) <= 1e-4
+    assert metrics.rel_rmse_luminance(cube, ref) <= 3e-6
     fis = prefilter_ggx_fis(probe, alpha, "cubemap", 16, samples=256)
-    assert metrics.rel_rmse_luminance(fis, ref) <= 0.06
+    assert metrics.rel_rmse_luminance(fis, ref) <= {0.1: 0.027, 0.3: 0.039, 0.6: 0.059}[alpha]
     # spot reference at arbitrary directions agrees with the map
     d = ref.directions().reshape(-1, 3)[::97]
     mode = "analytic" if "normalization=analytic" in ref.meta["provenance"][-1] else "discrete"
     at = prefilter_ggx_brute_at(probe, alpha, d, normalization=mode)
-    assert np.allclose(at, ref.pixels.reshape(-1, 3)[::97], rtol=1e-5, atol=1e-6)
+    # the same sums, float32 storage of the map: measured ≤ 5.7e-8 relative; bound 2 ulp
+    assert np.allclose(at, ref.pixels.reshape(-1, 3)[::97], rtol=2.4e-7, atol=0)
 
 
 def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
@@ -125,7 +145,8 @@ def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
     lv0 = probe.to("cubemap", size=16, filter="area")
     assert np.array_equal(chain.levels[0].pixels, lv0.pixels)
     ref = prefilter_ggx_brute(probe, chain.roughness[2] ** 2, "cubemap", 4)
-    assert metrics.rel_rmse_luminance(chain.levels[2], ref) <= 1e-3  # own 8-texel source
+    # own 8-texel source: measured 7.1e-6; bound 1e-5 (1.4×)
+    assert metrics.rel_rmse_luminance(chain.levels[2], ref) <= 1e-5
     save_mipchain(chain, tmp_path / "c")
     back = load_mipchain(tmp_path / "c")
     assert back.roughness == chain.roughness and back.lobe == "ggx"
