@@ -230,8 +230,12 @@ def test_demo_writes_every_projection_and_a_contact_sheet(tmp_path, capsys):
         assert f"probe_{p}.exr" in names
         em = envmap.load(str(out / f"probe_{p}.exr"))
         assert em.projection.name == p
-    # rerunning the demo overwrites its own outputs
-    assert run(["demo", "--out", out, "--size", 32], capsys)[0] == 0
+    # rerunning the demo overwrites its own outputs (the analytic scene: no ray tracing,
+    # the same file names)
+    before = (out / "probe_latlong.exr").stat().st_mtime_ns
+    assert run(["demo", "--out", out, "--size", 16, "--scene", "patches"], capsys)[0] == 0
+    assert (out / "probe_latlong.exr").stat().st_mtime_ns > before
+    assert envmap.load(str(out / "probe_latlong.exr")).shape[:2] == (16, 32)
 
 
 def test_info_reports_the_stored_sample_type(tmp_path, capsys):

@@ -120,25 +120,28 @@ def test_accuracy_smooth(pair, render_cached):
 
 # 4× downsampling of the sharp probe (sun + hard patches): aliasing dominates
 # bilinear point sampling; the footprint filter must be ≥ 2× better (the issue's
-# criterion) — measured 6× to 600× better.
+# criterion).  Measured (source spp 4², reference texel averages spp 16²): bilinear /
+# area = 0.200 / 0.0005, 0.165 / 0.029, 0.249 / 0.046, 0.325 / 0.031 (5.5× to 420×);
+# the last number of each case bounds e_area at ~1.25× its measured value.  Half the
+# sizes of the first version (512 → 256 sources): the same ratios within 2×, 5× faster.
 DOWN4 = [
-    ("latlong", 512, "latlong", 128),
-    ("latlong", 512, "cubemap", 64),
-    ("cubemap", 256, "latlong", 64),
-    ("latlong", 512, "octahedral", 128),
+    ("latlong", 256, "latlong", 64, 0.001),
+    ("latlong", 256, "cubemap", 32, 0.037),
+    ("cubemap", 128, "latlong", 32, 0.057),
+    ("latlong", 256, "octahedral", 64, 0.039),
 ]
 
 
 @pytest.mark.parametrize("case", DOWN4, ids=lambda c: f"{c[0]}{c[1]}-{c[2]}{c[3]}")
 def test_area_filter_beats_bilinear_when_downsampling(case, render_cached):
-    s, ss, d, ds = case
+    s, ss, d, ds, area_bound = case
     src = render_cached("probe", s, ss, 4)
     ref = render_cached("probe", d, ds, 16)
     e_bil = metrics.rel_rmse_luminance(envmap.convert(src, d, size=ds, filter="bilinear"), ref)
     e_area = metrics.rel_rmse_luminance(envmap.convert(src, d, size=ds, filter="area"), ref)
     print(f"\n4x down {s}{ss}→{d}{ds}: bilinear {e_bil:.4f}, area {e_area:.4f}")
     assert e_area * 2 <= e_bil
-    assert e_area <= 0.05  # measured ≤ 0.037
+    assert e_area <= area_bound
 
 
 def test_mirror_ball_error_is_at_the_rim(render_cached):

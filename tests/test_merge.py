@@ -82,12 +82,13 @@ def crf_log_rmse(response):
 
 
 RADIANCE_METHODS = [n for n, m in MERGE_METHODS.items() if m.radiance]
-# measured (64×128 scene; docs/capture.md): log RMSE debevec 0.013,
-# robertson 0.028; response log RMSE (worst channel) debevec 0.026, robertson 0.050.
-# Bounds: about twice the measured values, far below a wrong response (the gamma-2.2
-# inverse that ignores the shoulder is 0.35 off) or wrong exposure times (1.9).
-LOG_RMSE_MAX = {"debevec": 0.03, "robertson": 0.06}
-CRF_RMSE_MAX = {"debevec": 0.06, "robertson": 0.10}
+# measured (64×128 scene, fixed seeds; docs/capture.md): log RMSE debevec 0.0129,
+# robertson 0.0283; response log RMSE (worst channel) debevec 0.0262, robertson 0.0505.
+# Bounds: 1.3× the measured values (only platform differences in OpenCV's solvers may
+# move them), far below a wrong response (the gamma-2.2 inverse that ignores the
+# shoulder is 0.35 off) or wrong exposure times (1.9).
+LOG_RMSE_MAX = {"debevec": 0.0168, "robertson": 0.037}
+CRF_RMSE_MAX = {"debevec": 0.034, "robertson": 0.066}
 
 
 @pytest.mark.parametrize("method", RADIANCE_METHODS)
@@ -124,12 +125,12 @@ def test_mertens_is_fusion_not_radiance():
     assert np.all(np.isfinite(res.pixels))
     # display-referred: most values inside [0, 1], and ordered like the scene's
     # luminance (Spearman rank correlation; fusion compresses, but keeps the order)
-    assert np.mean((res.pixels >= -0.05) & (res.pixels <= 1.05)) > 0.99
+    assert np.mean((res.pixels >= -0.05) & (res.pixels <= 1.05)) > 0.998  # measured 0.99915
     from scipy.stats import spearmanr
 
     y_true = e @ [0.2126, 0.7152, 0.0722]
     y_fused = res.pixels.astype(np.float64) @ [0.2126, 0.7152, 0.0722]
-    assert spearmanr(y_true.ravel(), y_fused.ravel()).statistic > 0.9
+    assert spearmanr(y_true.ravel(), y_fused.ravel()).statistic > 0.97  # measured 0.981
 
 
 def test_align_mtb_undoes_shifts():
@@ -148,8 +149,9 @@ def test_align_mtb_undoes_shifts():
     err_ref = log_rmse(ref.pixels, e, omega * good)
     err_aligned = log_rmse(res.pixels, e, omega * good)
     err_unaligned = log_rmse(merge_brackets(moved, times, "debevec").pixels, e, omega * good)
-    assert err_aligned < 1.25 * err_ref  # response refit on other samples: small change
-    assert err_unaligned > 3 * err_ref
+    # response refit on other samples: small change (measured 0.977×; bound 1.1×)
+    assert err_aligned < 1.1 * err_ref
+    assert err_unaligned > 10 * err_ref  # measured 31× (0.353 vs 0.0112)
 
 
 def test_bad_arguments():
