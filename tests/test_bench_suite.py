@@ -41,6 +41,7 @@ def test_sections_registered_in_order():
     }
 
 
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_tiny_run_writes_every_output(tiny):
     out, rec = tiny
     assert list(rec["sections"]) == list(ORDER)
@@ -60,10 +61,11 @@ def test_tiny_run_writes_every_output(tiny):
 
 
 def test_charts(tmp_path):
-    assert main(["bench", "--tiny", "--sections", "planner,prefilter", "--out", str(tmp_path)]) == 0
+    # one section (the cheapest, 1.5 s): the chart path is the same for every section
+    assert main(["bench", "--tiny", "--sections", "planner", "--out", str(tmp_path)]) == 0
     rec = json.loads((tmp_path / "bench.json").read_text())
     names = [c for s in rec["sections"].values() for c in s["charts"]]
-    assert names == ["planner_tolerance", "prefilter_levels"]
+    assert names == ["planner_tolerance"]
     for name in names:
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -79,6 +81,7 @@ BASELINE_ROWS = {
 }  # fmt: skip
 
 
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_every_timing_has_a_same_run_baseline(tiny):
     """Every timed row names a baseline with a positive time; where the baseline is a
     row of the same run (brute of the same level, same h, the full-source brute chain,
@@ -112,6 +115,7 @@ def test_every_timing_has_a_same_run_baseline(tiny):
                 assert shared.setdefault(job(r), r["baseline_s"]) == r["baseline_s"], (name, r)
 
 
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_errors_are_against_ground_truth(tiny):
     _, rec = tiny
     s = rec["sections"]
@@ -157,6 +161,7 @@ def test_bad_usage_exits_2(tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.slow  # two interpreters and two tiny benchmark runs: ~10 s
 def test_scripts_run(tmp_path):
     for script, extra, made in (
         ("bench_suite.py", ["--sections", "planner", "--no-charts"], "bench.json"),

@@ -8,9 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow  # a subprocess rendering 3 jobs' sources and references: ~8 s
 def test_bench_convert_quick(tmp_path):
     r = subprocess.run(
         [
@@ -36,7 +39,8 @@ def test_bench_convert_quick(tmp_path):
     assert data["machine"] and data["command_line"]
     for row in rows:
         assert row["ratio_second_remap"] > 0 and row["ratio_first_remap"] > 0
-        # the error against the analytic probe is finite and small even at quick sizes
-        assert 0 < row["e_rel_luminance"] < 0.5
+        # the error against the analytic probe (2² / 3² spp renders, hard sun edge) is
+        # finite and small even at quick sizes: measured 0.086 … 0.176; bound 0.22
+        assert 0 < row["e_rel_luminance"] < 0.22
         if row["filter"] == "bilinear":
             assert row["remap_matches_convert"]  # the baseline is the same computation

@@ -220,6 +220,7 @@ def test_console_entry_point(tmp_path):
     assert r.returncode == 1 and "Traceback" not in r.stderr and "x.exr" in r.stderr
 
 
+@pytest.mark.slow  # the demo's fixed ray-traced figure: ~7 s whatever --size
 def test_demo_writes_every_projection_and_a_contact_sheet(tmp_path, capsys):
     out = tmp_path / "demo"
     code, stdout, err = run(["demo", "--out", out, "--size", 32], capsys)
