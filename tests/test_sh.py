@@ -120,13 +120,13 @@ def test_polynomial_exact(rng, name, fn, b_mat, b_vec, c):
 
 def test_one_plus_y_latlong_quadrature(rng):
     # same anchor through a real 256×512 lat-long: texel-centre quadrature error only.
-    # Measured max |ΔE| = 5.1e-5 over 2000 normals (midpoint rule in θ, O(1/H²)),
-    # i.e. 1.6e-5 relative to π; bound 1e-4.
+    # Measured max |ΔE| = 5.0e-5 over the 200 normals (midpoint rule in θ, O(1/H²)),
+    # i.e. 1.6e-5 relative to π; bound 6.5e-5 (1.3×, deterministic quadrature).
     d = envmap.EnvMap(np.ones((256, 512, 1)), "latlong").directions()
     em = envmap.EnvMap(1 + d[..., 1:2], "latlong")
     n = rand_dirs(rng, 200)
     err = np.abs(sh_to_irradiance(sh_project(em, 2), n)[:, 0] - (PI + 2 * PI / 3 * n[:, 1]))
-    assert err.max() <= 1e-4
+    assert err.max() <= 6.5e-5
 
 
 # ---- directional light, windows ------------------------------------------------------
@@ -200,7 +200,8 @@ def test_latlong_fast_path_equals_generic(rng):
     for order in (2, 6):
         a = sh_project(em, order).coeffs
         b = sh_project(em, order, method="generic").coeffs
-        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+        # measured 4.3e-14 (float64 summation order); bound 1e-13
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
 
 
 def _smooth_env(d):
@@ -213,10 +214,12 @@ def _smooth_env(d):
 def test_projections_agree(proj):
     # same analytic environment rendered (texel averages, spp 4) into each projection;
     # order-4 coefficients differ only by texel-averaging / quadrature error, measured
-    # 1.5e-4 (cube 64) and 1.1e-4 (octahedral 128) relative to |L00|; bound 1e-3.
+    # 1.51e-4 (cube 64) and 1.08e-4 (octahedral 128) relative to |L00|; bound 2e-4 /
+    # 1.4e-4 (1.3×; deterministic renders).
     ref = sh_project(ps.render(_smooth_env, "latlong", 128, spp=4), 4).coeffs
     got = sh_project(ps.render(_smooth_env, proj, 64 if proj == "cubemap" else 128, spp=4), 4)
-    assert np.abs(got.coeffs - ref).max() <= 1e-3 * np.abs(ref[0]).max()
+    bound = 2e-4 if proj == "cubemap" else 1.4e-4
+    assert np.abs(got.coeffs - ref).max() <= bound * np.abs(ref[0]).max()
 
 
 def test_world_from_probe_rotation(rng):
@@ -225,16 +228,18 @@ def test_world_from_probe_rotation(rng):
     em = ps.render(_smooth_env, "latlong", 64, spp=2)
     a = sh_project(em.with_meta(world_from_probe=q), 2).coeffs
     b = sh_project(ps.render(_smooth_env, "latlong", 64, spp=2, rotation=q), 2).coeffs
-    assert np.abs(a - b).max() <= 2e-3 * np.abs(b[0]).max()  # resampling differences
+    # the renderer rotates exactly what the map's world_from_probe rotates: measured
+    # 4.8e-16 (float64 rounding); bound 1e-14
+    assert np.abs(a - b).max() <= 1e-14 * np.abs(b[0]).max()
 
 
 def test_irradiance_map():
     # constant L = 2 → Ē = 2; the residual is the lat-long texel-centre quadrature of
-    # L20 (O(1/H²)): measured 2.4e-4 at H = 32, ≈1.5e-5 at H = 128; bound 3e-5.
+    # L20 (O(1/H²)): measured 2.4e-4 at H = 32, 1.50e-5 at H = 128; bound 2e-5.
     em = envmap.EnvMap(np.full((128, 256, 3), 2.0), "latlong")
     out = sh_irradiance_map(em, "cubemap", 8, window="hann")
     assert out.projection.name == "cubemap" and out.shape == (6, 8, 8)
-    assert np.abs(out.pixels - 2.0).max() <= 3e-5
+    assert np.abs(out.pixels - 2.0).max() <= 2e-5
 
 
 # ---- value and export ----------------------------------------------------------------
