@@ -23,9 +23,10 @@ def test_plans_wide_lobes_to_sh_and_narrow_ones_to_spatial():
 
 def test_auto_chain_meets_the_tolerance_against_brute():
     """Sky + sun + patches (3° sun at 60× the sky), 6×32² source, 5 levels, against brute
-    on the full-resolution source: every level within the 1e-3 tolerance (measured
-    ≤ 8.6e-4: the chain's own source downsampling included); 20 % headroom for
-    OpenCV's fixed-point interpolation weights on other platforms."""
+    on the full-resolution source: every level within the 1e-3 tolerance (the planner's
+    contract; 20 % headroom for OpenCV's fixed-point interpolation weights on other
+    platforms) — and, tighter, within 1.35× of what it achieves now: measured ≤ 3.7e-6
+    (level 3; the chain's own source downsampling included)."""
     src = ps.render(ps.DEFAULT_PROBE, "cubemap", 32, spp=4)
     chain = envmap.prefilter(src, levels=5, size=16, method="auto")
     errs = []
@@ -38,6 +39,7 @@ def test_auto_chain_meets_the_tolerance_against_brute():
         [lv.meta["provenance"][-2].split(" (")[0] for lv in chain.levels],
     )
     assert max(errs) <= 1.2e-3
+    assert max(errs) <= 5e-6
     assert all(np.isfinite(lv.pixels).all() for lv in chain.levels)
 
 
@@ -83,16 +85,16 @@ def test_auto_latlong_chain_on_real_probes(name):
 
 def test_auto_chain_sky_sun_scene():
     """The synthetic sky_sun scene (a bright sun disk) on a 6×16² cube, 5 levels: within
-    1e-3 of brute (measured ≤ 2.2e-6 at 6×32²)."""
+    the 1e-3 tolerance of brute, and within 1.35× of the measured ≤ 6.0e-6 (level 2)."""
     src = ps.render_probe(ps.get_scene("sky_sun"), "cubemap", 16, spp=2)
     chain = envmap.prefilter(src, levels=5, size=16, method="auto")
-    assert max(_levels_vs_brute(src, chain, "cubemap")) <= 1e-3
+    assert max(_levels_vs_brute(src, chain, "cubemap")) <= 8e-6
 
 
 def test_cube_method_matches_brute_and_symmetry():
     """prefilter_cube vs prefilter_brute on sky + sun + patches, 6×32² → 6×16² and
     6×16² → 6×2², n = 0.5 … 2048: the ε = 1e-5 cut-off bounds the difference (measured
-    ≤ 2.3e-6; n = 0 is left out: its hard 90° edge meets texel pairs at exactly c = 0
+    ≤ 6.8e-7 at 16², bound 1e-6; 7.5e-6 at 2², bound 1e-5; n = 0 is left out: its hard 90° edge meets texel pairs at exactly c = 0
     that round either way in the two methods, 1e-3 at 16²); the rotation map is a
     permutation of the texels."""
     from envmap.prefilter.cubesym import prefilter_cube, rotated_index
@@ -103,8 +105,8 @@ def test_cube_method_matches_brute_and_symmetry():
         img = rotated_index((4 * nt + jj.ravel()) * nt + ii.ravel(), nt).ravel()
         assert np.array_equal(np.sort(img), np.arange(6 * nt * nt))
     src = ps.render(ps.DEFAULT_PROBE, "cubemap", 16, spp=4)
-    for n, size, tol in ((0.5, 16, 1e-5), (1.0, 16, 1e-5), (16.0, 16, 1e-5), (200.0, 16, 1e-5),
-                         (2048.0, 16, 1e-5), (64.0, 2, 1e-4)):  # fmt: skip
+    for n, size, tol in ((0.5, 16, 1e-6), (1.0, 16, 1e-6), (16.0, 16, 1e-6), (200.0, 16, 1e-6),
+                         (2048.0, 16, 1e-6), (64.0, 2, 1e-5)):  # fmt: skip
         a = prefilter_cube(src, n, size)
         b = prefilter_brute(src, n, "cubemap", size)
         assert metrics.rel_rmse(a, b).max() <= tol, (n, size)
