@@ -94,9 +94,9 @@ def test_auto_chain_sky_sun_scene():
 def test_cube_method_matches_brute_and_symmetry():
     """prefilter_cube vs prefilter_brute on sky + sun + patches, 6×32² → 6×16² and
     6×16² → 6×2², n = 0.5 … 2048: the ε = 1e-5 cut-off bounds the difference (measured
-    ≤ 6.8e-7 at 16², bound 1e-6; 7.5e-6 at 2², bound 1e-5; n = 0 is left out: its hard 90° edge meets texel pairs at exactly c = 0
-    that round either way in the two methods, 1e-3 at 16²); the rotation map is a
-    permutation of the texels."""
+    ≤ 6.8e-7 at 16², bound 1e-6; 7.5e-6 at 2², bound 1e-5; n = 0 is left out: its hard
+    90° edge meets texel pairs at exactly c = 0 that round either way in the two
+    methods, 1e-3 at 16²); the rotation map is a permutation of the texels."""
     from envmap.prefilter.cubesym import prefilter_cube, rotated_index
 
     for nt in (2, 4, 16):

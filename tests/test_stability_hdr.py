@@ -55,17 +55,20 @@ def test_everything_finite(hdr):
 @pytest.mark.parametrize("ratio", RATIOS)
 def test_spatial_meets_its_cutoff_bound_at_any_sun(hdr, ratio):
     # ε = 1e-4: the dropped lobe mass bounds the relative L2 error (§3.4), whatever
-    # the dynamic range (measured 7e-6 at n = 100, 1e-7 at n = 1000)
-    for n in (100.0, 1000.0):
+    # the dynamic range; measured ≤ 9.6e-6 at n = 100, ≤ 1.5e-7 at n = 1000 over all
+    # suns (deterministic): bounds 1.3× those, under the rigorous 1e-4
+    for n, measured in ((100.0, 9.6e-6), (1000.0, 1.53e-7)):
         assert _lobe(hdr, ratio, n, "spatial")["error"] < 1e-4
+        assert _lobe(hdr, ratio, n, "spatial")["error"] < 1.3 * measured
 
 
 def test_fis_aliasing_is_bounded(hdr):
-    # 64 importance samples of a lobe that sees a 1e6 sun: noisy but bounded
-    # (measured 7–12 %), and it does not grow with the sun beyond 2×
+    # 64 importance samples (fixed seed) of a lobe that sees a 1e6 sun: noisy but
+    # bounded (measured 7.0 / 11.6 % at n = 100, 8.0 / 9.1 % at n = 1000 for the 1e2 /
+    # 1e6 sun), and it does not grow with the sun beyond 2× (measured ≤ 1.66×)
     for n in (100.0, 1000.0):
         lo, hi = _lobe(hdr, 1e2, n, "fis")["error"], _lobe(hdr, 1e6, n, "fis")["error"]
-        assert hi < 0.2 and hi < 2.0 * lo + 0.02
+        assert hi < 0.145 and hi < 2.0 * lo
 
 
 @pytest.mark.parametrize("ratio", [1e4, 1e6])
@@ -74,16 +77,17 @@ def test_sun_extraction_removes_sh_ringing(hdr, ratio):
     ext = _irr(hdr, ratio, 2, "none", True)
     # order-2 SH of a sun-dominated map: ~8.5 % error and negative irradiance opposite
     # the sun (measured −7 % / −15 % of the mean at 1e4 / 1e6); with the sun as a
-    # directional light the residual is smooth: ≤ 1 % (measured 0.5 %), never negative
-    assert plain["neg"] < 0.0
-    assert ext["error"] < 0.01 and ext["neg"] == 0.0
-    assert ext["error"] < 0.2 * plain["error"]
+    # directional light the residual is smooth: measured 0.51 % / 0.54 % (bound 0.7 %),
+    # never negative; 16× below the plain error (bound 10×)
+    assert plain["neg"] < -0.05  # measured −0.072 / −0.146
+    assert ext["error"] < 0.007 and ext["neg"] == 0.0
+    assert ext["error"] < 0.1 * plain["error"]
 
 
 def test_higher_order_reduces_but_does_not_remove_ringing(hdr):
     e2 = _irr(hdr, 1e6, 2, "none", False)["error"]
     e8 = _irr(hdr, 1e6, 8, "none", False)["error"]
-    assert e8 < 0.5 * e2  # measured 1.8 % vs 8.7 %
+    assert e8 < 0.26 * e2  # measured 1.75 % vs 8.68 % (×0.20)
     assert e8 > _irr(hdr, 1e6, 8, "none", True)["error"]
 
 
