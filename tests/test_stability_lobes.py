@@ -38,8 +38,8 @@ def test_closed_form_matches_brute_on_a_fine_grid():
     em = render_smooth("cubemap", 48)
     out = prefilter_brute(em, 10.0, "cubemap", 8)
     truth = phong_closed_form(out.directions(), 10.0)
-    # texel-average quadrature of a smooth field at 48²: ~1e-4
-    np.testing.assert_allclose(out.pixels, truth, rtol=2e-3)
+    # texel-average quadrature of a smooth field at 48²: measured 2.6e-4; bound 3.5e-4
+    np.testing.assert_allclose(out.pixels, truth, rtol=3.5e-4)
 
 
 @pytest.mark.parametrize("n", LOBE_EXPONENTS)
@@ -53,32 +53,34 @@ def test_every_method_is_finite_and_never_black(profile, n):
 @pytest.mark.parametrize("n", [0.0, 1.0, 10.0])
 def test_wide_lobes_match_the_closed_form(profile, n):
     for meth in METHODS.names():
-        # 8² faces: the texel-average quadrature error is ~5e-3 (brute measures 4e-3
-        # at n = 10); fis adds its 64-sample noise (measured 1.5e-2)
-        tol = 3e-2 if meth == "fis" else 1e-2
+        # 8² faces: the texel-average quadrature error, measured ≤ 4.05e-3 (n = 10,
+        # every deterministic method; spatial 2.5e-3 at n = 0); fis adds its 64-sample
+        # noise (fixed seed; measured ≤ 1.45e-2).  Bounds 1.3× those
+        tol = 1.9e-2 if meth == "fis" else 5.3e-3
         assert _row(profile, meth, n)["error_closed_form"] < tol, meth
 
 
 @pytest.mark.parametrize("meth", ["brute", "spatial"])
 def test_narrow_lobe_converges_to_the_plain_lookup(profile, meth):
     # n = 1e5 has HWHM 0.15°, far below the 11° texels: the discrete normalisation
-    # returns each texel's own value (float32 rounding only)
-    assert _row(profile, meth, 1e5)["error_vs_plain_lookup"] < 1e-6
-    assert _row(profile, meth, 1e4)["error_vs_plain_lookup"] < 1e-6
+    # returns each texel's own value (measured exactly 0 for n = 1e4 and 1e5; bound 1
+    # float32 ulp)
+    assert _row(profile, meth, 1e5)["error_vs_plain_lookup"] <= 1.2e-7
+    assert _row(profile, meth, 1e4)["error_vs_plain_lookup"] <= 1.2e-7
 
 
 def test_fis_converges_towards_the_plain_lookup(profile):
     e = [_row(profile, "fis", n)["error_vs_plain_lookup"] for n in (1e3, 1e4, 1e5)]
-    assert e[0] > e[1] > e[2] and e[2] < 1e-3  # measured 9.7e-4, 3.0e-4, 9.6e-5
+    assert e[0] > e[1] > e[2] and e[2] < 1.25e-4  # measured 9.7e-4, 3.0e-4, 9.6e-5
 
 
 def test_sh_does_not_resolve_narrow_lobes_and_the_planner_knows(profile):
     # SH is capped at order 24: a 1e5 lobe comes out as the order-24 blur (documented
     # failure, measured 0.73 relative RMSE against the plain lookup) …
-    assert _row(profile, "sh", 1e5)["error_vs_plain_lookup"] > 0.3
+    assert _row(profile, "sh", 1e5)["error_vs_plain_lookup"] > 0.5
     # … so the planner never picks SH there, and 'auto' converges like spatial
     assert plan_level(1e5, 6 * 64 * 64, 6 * 64 * 64, 1e-3).method != "sh"
-    assert _row(profile, "auto", 1e5)["error_vs_plain_lookup"] < 1e-6
+    assert _row(profile, "auto", 1e5)["error_vs_plain_lookup"] <= 1.2e-7  # measured 0
 
 
 def test_chain_lookup_at_extreme_exponents():
@@ -102,17 +104,18 @@ def test_blinn_normal_incidence(blinn):
     r = blinn[0]
     assert r["view_angle_deg"] == 0.0
     # n = h/4 reproduces the Blinn lobe at V = N up to its shape difference and the
-    # 32² chain (measured 2.4 %)
-    assert r["error"] < 0.05
+    # 32² chain (measured 2.41 %, fixed seeds); bound 3 %
+    assert r["error"] < 0.03
 
 
 def test_blinn_grazing_overestimates_by_one_over_ndotv(blinn):
     """The documented failure: the Phong-lobe lookup ignores the 4 (ω·H) Jacobian of
     the half-vector lobe, so at view angle θ it reads ≈ 1/cos θ too bright; scaling the
-    lookup by N·V recovers the reference within 20 % up to 85°."""
+    lookup by N·V recovers the reference up to 85° (measured: mean within 4.1 %, rel.
+    RMSE ≤ 19 %, at 75° and 85°)."""
     for r in blinn[1:]:
         c = np.cos(np.radians(r["view_angle_deg"]))
         if r["view_angle_deg"] <= 85.0:
-            assert abs(r["mean_ratio"] * c - 1.0) < 0.1  # measured ≤ 4 %
-            assert r["error_times_ndotv"] < 0.25  # measured ≤ 19 %
+            assert abs(r["mean_ratio"] * c - 1.0) < 0.055
+            assert r["error_times_ndotv"] < 0.24
         assert r["error"] > r["error_times_ndotv"]
