@@ -1,9 +1,10 @@
 """probes_synth.render_probe: texel averages of traced radiance, in every projection.
 
 Tolerances: a spherical emitter's flux is its solid angle 2π(1 − √(1 − r²/d²)) to
-≤ 1e-3 (the issue's bound; measured ≤ 6e-4 at these sizes thanks to the edge
-refinement, ~5e-3 without it); the furnace is exact up to float32 storage; orientation
-checks sample the middle of each patch, where the colour is exact."""
+≤ 1e-3 (the issue's bound; measured ≤ 2.7e-4 at these sizes thanks to the edge
+refinement, ~5e-3 without it: also asserted at 3.6e-4); the furnace is exact up to
+float32 storage (measured exactly 1, flux to 5.6e-15); orientation checks sample the
+middle of each patch, where the colour is exact."""
 
 from __future__ import annotations
 
@@ -38,18 +39,19 @@ def test_spherical_emitter_flux_is_its_solid_angle(proj):
     err = em.flux()[0] / exact - 1
     print(f"\n{proj}: flux error {err:+.2e}")
     assert abs(err) <= 1e-3
+    assert abs(err) <= 3.6e-4  # measured ≤ 2.74e-4 (dual paraboloid), deterministic
 
 
 @pytest.mark.parametrize("proj", envmap.projections.names())
 def test_furnace_integrates_to_4pi(proj):
     em = render_probe(get_scene("furnace"), proj, SIZES[proj] // 2, spp=2)
     valid = em.valid
-    assert np.allclose(em.pixels[valid], 1.0, atol=1e-6)
+    assert np.allclose(em.pixels[valid], 1.0, rtol=0, atol=1.2e-7)
     # Σ Ω over valid texels: 4π for full-sphere maps; disks lose their partial rim texels
     om = np.sum(em.solid_angle * valid)
-    assert np.allclose(em.flux(), om, rtol=1e-6)
+    assert np.allclose(em.flux(), om, rtol=2e-14, atol=0)  # float64 sums: 5.6e-15
     if not em.projection.has_invalid_texels:
-        assert abs(om - 4 * np.pi) < 1e-9
+        assert abs(om - 4 * np.pi) < 1e-14  # measured 1.8e-15
 
 
 # the `axes` scene uses the patch colours of the analytic probe (+X red, −X green,
@@ -82,7 +84,8 @@ def test_same_seed_same_image_and_seed_matters_for_area_lights():
 
 def test_sun_disk_flux_is_resolved():
     """The sun (0.27°, far below a texel at this size) is refined: its flux in the map
-    is L_sun Ω_sun to ≤ 1e-3 of the sun's share."""
+    is L_sun Ω_sun to ≤ 1e-3 of the sun's share (measured −1.07e-5, deterministic:
+    also asserted at 1.5e-5)."""
     scene = get_scene("sky_sun")
     sun = scene.sun
     em = render_probe(scene, "latlong", 64)
@@ -90,3 +93,4 @@ def test_sun_disk_flux_is_resolved():
     sun_flux = (em.flux() - sky_only.flux()) / (np.array(sun.radiance) * sun.solid_angle)
     print(f"\nsun flux / exact: {sun_flux}")
     assert np.all(np.abs(sun_flux - 1) <= 1e-3)
+    assert np.all(np.abs(sun_flux - 1) <= 1.5e-5)
