@@ -163,13 +163,16 @@ def test_sun_of_sky_sun(sky_sun):
     scene, em = sky_sun
     s = statistics(em)["sun"]
     ang = math.degrees(math.acos(min(1.0, float(np.dot(s["direction"], scene.sun.direction)))))
-    assert ang < 0.5 * 180.0 / 128  # half a texel
+    # measured 0.30° off (a quarter texel: the sun is unresolved); bound 0.4°, under
+    # half a texel (0.70°)
+    assert ang < 0.4
     assert s["elevation_deg"] == pytest.approx(
-        math.degrees(math.asin(scene.sun.direction[1])), abs=0.71
-    )
+        math.degrees(math.asin(scene.sun.direction[1])), abs=0.35
+    )  # measured 0.27°
     # the light keeps the flux above the ring fill: the sky under the region
-    # (≤ 3e-5 of the sun's radiance over ≈ 13 Ω_sun) is all that is lost: measured 5e-5
-    assert s["flux_share"] == pytest.approx(_analytic_share(scene), rel=2e-3)
+    # (≤ 3e-5 of the sun's radiance over ≈ 13 Ω_sun) is all that is lost: measured
+    # 3.9e-5 relative; bound 1e-4 (deterministic render)
+    assert s["flux_share"] == pytest.approx(_analytic_share(scene), rel=1e-4)
     # a 0.27° disk in 1.4° texels is unresolved: the equivalent-disk radius is bounded
     # by the true radius below (texel averages never exceed L_sun) and by the region
     assert 0.27 <= s["angular_radius_deg"] <= s["region_radius_deg"]
@@ -180,9 +183,10 @@ def test_sun_radius_of_a_resolved_disk():
     scene = Scene(sky=DaylightSky(ps.scenes.SUN_DIR), sun=Sun(ps.scenes.SUN_DIR, 2.0))
     em = ps.render_probe(scene, "latlong", 128, spp=2)
     s = statistics(em)["sun"]
-    assert s["angular_radius_deg"] == pytest.approx(2.0, rel=0.01)  # measured 0.08 %
-    # edge texels below 1 % of the peak stay out of the region: ≤ 0.5 % of the flux
-    assert s["flux_share"] == pytest.approx(_analytic_share(scene), rel=5e-3)
+    assert s["angular_radius_deg"] == pytest.approx(2.0, rel=1e-3)  # measured −0.074 %
+    # edge texels below 1 % of the peak stay out of the region: measured −0.104 % of
+    # the flux; bound 0.14 %
+    assert s["flux_share"] == pytest.approx(_analytic_share(scene), rel=1.4e-3)
     assert s["region_radius_deg"] > 2.0
 
 
