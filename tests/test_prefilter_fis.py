@@ -13,13 +13,15 @@ from envmap.prefilter import prefilter_brute
 from envmap.prefilter.fis import phong_sample_set, prefilter_fis
 
 #: constant map → constant: trilinear reads of a constant pyramid, float32 storage
-TOL_CONST = 1e-5
+#: (measured exactly 3 in every case; bound 1 float32 ulp relative)
+TOL_CONST = 1.2e-7
 #: max |FIS − brute| / max |brute| on the smooth sky, cube 32 → 16, 64 samples.
-#: Measured (seed 0): n=4: 0.0333, n=16: 0.0261, n=64: 0.0262; bounds ≈ 1.5× measured.
+#: Measured (seed 0): n=4: 0.0333, n=16: 0.0261, n=64: 0.0262; bounds ≈ 1.25× measured.
 #: The error is mostly the bias of the mip box footprint standing in for the lobe.
-BOUND_SMOOTH = {4: 0.05, 16: 0.04, 64: 0.04}
-#: flux of FIS vs brute on the sun + patches probe (measured ≤ 1.0 % at n = 4, 64 spp)
-TOL_FLUX = 0.02
+BOUND_SMOOTH = {4: 0.042, 16: 0.033, 64: 0.033}
+#: flux of FIS vs brute on the sun + patches probe, 64 samples (seed 0): measured
+#: −1.03 % at n = 4, −0.15 % at n = 64; bounds 1.3× those
+TOL_FLUX = {4: 0.0135, 64: 0.002}
 
 
 def _rel_err(a: envmap.EnvMap, b: envmap.EnvMap) -> float:
@@ -74,10 +76,11 @@ def test_error_decreases_with_samples(render_cached, n):
     ref = prefilter_brute(src, n, size=16)
     errs = {s: _rms_rel(prefilter_fis(src, n, size=16, samples=s), ref) for s in (16, 64, 256)}
     print(f"\nFIS n={n} rms rel vs samples: " + ", ".join(f"{s}: {e:.4f}" for s, e in errs.items()))
-    # measured ≈ 0.08 / 0.027 / 0.0075 (n=4), 0.046 / 0.017 / 0.0046 (n=64)
-    assert errs[64] < errs[16]
-    assert errs[256] < errs[64]
-    assert errs[256] < 0.25 * errs[16]
+    # measured 0.081 / 0.027 / 0.0075 (n=4), 0.046 / 0.017 / 0.0046 (n=64): each 4×
+    # the samples cuts the error by ≥ 2.6× (asserted ≥ 2×), 16× by ≥ 10× (asserted 8×)
+    assert errs[64] < errs[16] / 2
+    assert errs[256] < errs[64] / 2
+    assert errs[256] < errs[16] / 8
 
 
 @pytest.mark.parametrize("n", [4, 64])
@@ -89,7 +92,7 @@ def test_sun_probe_finite_nonnegative_flux(render_cached, n):
     assert np.all(out.pixels >= 0.0)
     rel = out.flux() / ref.flux() - 1.0
     print(f"\nFIS n={n} sun probe flux rel. error {np.round(rel, 5)}")
-    assert np.all(np.abs(rel) <= TOL_FLUX)
+    assert np.all(np.abs(rel) <= TOL_FLUX[n])
 
 
 def test_deterministic_for_a_seed(render_cached):
@@ -106,7 +109,7 @@ def test_chunking_does_not_change_result(render_cached):
     src = render_cached("smooth", "cubemap", 32)
     a = prefilter_fis(src, 16, size=8, samples=32)
     b = prefilter_fis(src, 16, size=8, samples=32, chunk=100)
-    np.testing.assert_allclose(a.pixels, b.pixels, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a.pixels, b.pixels, rtol=0, atol=0)  # measured identical
 
 
 def test_sample_set_follows_the_lobe():
@@ -114,7 +117,8 @@ def test_sample_set_follows_the_lobe():
     local, pdf = phong_sample_set(n, 4096, seed=None)
     np.testing.assert_allclose(np.linalg.norm(local, axis=1), 1.0, atol=1e-12)
     # E[cos θ] under (n+1) c^n dc is (n+1)/(n+2)
-    assert abs(local[:, 2].mean() - (n + 1) / (n + 2)) < 1e-4
+    # unshifted Hammersley points (deterministic): measured 2.9e-6 off; bound 4e-6
+    assert abs(local[:, 2].mean() - (n + 1) / (n + 2)) < 4e-6
     np.testing.assert_allclose(pdf, (n + 1) / (2 * np.pi) * local[:, 2] ** n, rtol=1e-10)
 
 

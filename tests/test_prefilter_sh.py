@@ -23,13 +23,13 @@ def probe():
 @pytest.mark.parametrize("n", [1, 4, 16])
 def test_sh_method_matches_brute_for_wide_lobes(probe, n):
     """Bands are kept while |â_l(n)| ≥ 1e-3 (order 18, 7, 13 here): measured e_rel vs the
-    brute discrete integral 6.7e-4, 2.1e-4, 3.6e-4 (sun + hard-edged patches probe);
-    bound 1.5e-3."""
+    brute discrete integral 6.7e-4, 2.1e-4, 3.6e-4 (sun + hard-edged patches probe,
+    deterministic); bounds 1.3× those."""
     b = prefilter_brute(probe, n, "cubemap", 16)
     s = prefilter_sh(probe, n, "cubemap", 16)
     err = metrics.rel_rmse_luminance(s, b)
     print(f"\nn = {n}: sh vs brute {err:.2e} ({s.meta['provenance'][-1]})")
-    assert err <= 1.5e-3
+    assert err <= {1: 8.7e-4, 4: 2.8e-4, 16: 4.7e-4}[n]
 
 
 def test_narrow_lobes_are_capped_and_say_so(probe):
@@ -44,8 +44,9 @@ def test_constant_environment_stays_constant():
     for n in (1.0, 8.0):
         s = prefilter_sh(em, n, "latlong", 8)
         # texel-centre quadrature of Y_lm (l > 0) on a 16² cube aliases the cube's own
-        # l = 4, 8 symmetry into the constant: measured ≤ 1.5e-3 relative
-        assert np.allclose(s.pixels, 0.7, rtol=3e-3)
+        # l = 4, 8 symmetry into the constant: measured 1.8e-4 (n = 1), 1.47e-3 (n = 8)
+        # relative; bound 1.3× the larger
+        assert np.allclose(s.pixels, 0.7, rtol=1.9e-3, atol=0)
 
 
 def test_callable_package_and_cli(probe, tmp_path, capsys):
