@@ -53,6 +53,7 @@ def test_direction_within_half_texel(sky_sun):
     half_texel = 0.5 * 180.0 / em.shape[0]
     print(f"\nsky_sun: direction error {ang:.3f}° (half texel {half_texel:.3f}°)")
     assert ang < half_texel
+    assert ang < 0.4  # measured 0.297° (deterministic render)
 
 
 def test_irradiance_matches_sun(sky_sun):
@@ -60,7 +61,7 @@ def test_irradiance_matches_sun(sky_sun):
     truth = np.asarray(scene.sun.radiance) * scene.sun.solid_angle  # L_sun Ω_sun
     rel = np.abs(light.irradiance() / truth - 1.0)
     print(f"\nsky_sun: light E⊥ rel error {rel.max():.2e}, Ω_region {light.solid_angle:.3e} sr")
-    assert np.all(rel < 0.01)
+    assert np.all(rel < 5e-5)  # measured 3.2e-5
     np.testing.assert_allclose(light.irradiance(), light.radiance * light.solid_angle)
 
 
@@ -69,7 +70,8 @@ def test_flux_conserved(sky_sun):
     phi0 = flux(em)
     err = np.abs(light.irradiance() + flux(residual) - phi0) / phi0
     print(f"\nsky_sun: flux conservation rel error {err.max():.2e}")
-    assert np.all(err < 1e-6)  # float32 storage of the residual
+    # the residual is exact in float64 (measured 6.6e-12); bound 1e-10
+    assert np.all(err < 1e-10)
 
 
 def test_ringing_sky_sun(sky_sun):
@@ -90,10 +92,11 @@ def test_ringing_sky_sun(sky_sun):
         f"split {u_split:.4f} (min Ē: full {full[away].min():.4f}, split "
         f"{split[away].min():.4f}, exact {ref[away].min():.4f})"
     )
-    assert e_full > 0.03  # the sun makes order-2 SH ring
-    assert e_split * 10.0 <= e_full
-    assert u_full < -0.02
-    assert abs(u_split) * 10.0 <= abs(u_full)
+    # measured: full 0.0492 vs split 0.0034 (14.5×), far side −0.0361 vs −0.0026 (14×)
+    assert e_full > 0.04  # the sun makes order-2 SH ring
+    assert e_split * 11.6 <= e_full
+    assert u_full < -0.03
+    assert abs(u_split) * 11.0 <= abs(u_full)
 
 
 @pytest.mark.skipif(not os.path.exists(ESPLANADE), reason="shared probe not available")
@@ -167,22 +170,26 @@ def test_seams(projection, size, direction):
     truth = np.asarray(scene.sun.radiance) * scene.sun.solid_angle
     cos = float(np.clip(light.direction @ np.asarray(scene.sun.direction), -1.0, 1.0))
     texel_deg = (180.0 if projection == "latlong" else 90.0) / size
-    assert np.degrees(np.arccos(cos)) < 0.5 * texel_deg
-    assert np.all(np.abs(light.irradiance() / truth - 1.0) < 0.01)
+    # measured 0.138° (u-seam) and 1.7e-5° (corner) off, under half a texel (0.70°)
+    assert np.degrees(np.arccos(cos)) < 0.25 * texel_deg
+    # measured 2.6e-6 / 2.2e-7 relative; bound 5e-6
+    assert np.all(np.abs(light.irradiance() / truth - 1.0) < 5e-6)
     phi0 = flux(em)
-    assert np.all(np.abs(light.irradiance() + flux(residual) - phi0) / phi0 < 1e-6)
+    # measured ≤ 5.1e-12 (float64); bound 1e-10
+    assert np.all(np.abs(light.irradiance() + flux(residual) - phi0) / phi0 < 1e-10)
 
 
 @pytest.mark.parametrize(
-    ("order", "gain"),
-    [(2, 10.0), (4, 5.0), (8, 3.0)],
+    ("order", "gain", "gain_far"),
+    [(2, 11.6, 11.0), (4, 6.7, 17.0), (8, 3.0, 8.0)],
 )
-def test_ringing_by_order(sky_sun, order, gain):
+def test_ringing_by_order(sky_sun, order, gain, gain_far):
     """Ringing of SH irradiance with and without the extracted sun, orders 2 / 4 / 8
     (sky_sun, 256×128, 600 normals vs the exact Ē).  Measured rel RMSE full → split:
     0.049 → 0.0034, 0.024 → 0.0029, 0.011 → 0.0029; most negative error on the far
-    side: −0.036 → −0.0026, −0.026 → −0.0012, −0.011 → −0.0011.  Bound: the split is
-    better by ``gain`` (half the measured ratio or less) in both."""
+    side: −0.036 → −0.0026, −0.026 → −0.0012, −0.011 → −0.0011 (ratios 14.5, 8.4, 3.8
+    and 14, 22, 10).  Bound: the split is better by ``gain`` / ``gain_far`` (0.8× the
+    measured ratio; reference_shading with a fixed seed)."""
     scene, em, light, residual = sky_sun
     normals = _fibonacci(600)
     ref = probes_synth.reference_shading(
@@ -196,4 +203,4 @@ def test_ringing_by_order(sky_sun, order, gain):
     print(f"\norder {order}: rel RMSE {e_full:.4f} → {e_split:.4f}, far side ", end="")
     print(f"{u_full:.4f} → {u_split:.4f}")
     assert e_split * gain <= e_full
-    assert abs(u_split) * gain <= abs(u_full)
+    assert abs(u_split) * gain_far <= abs(u_full)
