@@ -204,9 +204,10 @@ CASES = [
 ]
 SHAPES = {"latlong": LATLONG_SHAPE, "cubemap": CUBE_SHAPE}
 #: resampled round trip of smooth_map (bilinear lookup out, cubic interpolation back):
-#: measured max 1.6e-3 (lat-long rows next to the poles, cube corners), rel. RMSE 5e-4
-RESAMPLED_MAX = 3e-3
-RESAMPLED_RMSE = 1e-3
+#: measured max 1.59e-3 (lat-long rows next to the poles, cube corners), rel. RMSE
+#: 5.3e-4 (deterministic); bounds 1.3× those
+RESAMPLED_MAX = 2.1e-3
+RESAMPLED_RMSE = 7e-4
 
 
 @pytest.mark.parametrize(("name", "proj"), CASES, ids=[f"{a}-{b}" for a, b in CASES])
@@ -336,8 +337,9 @@ def test_mitsuba_emitter_sees_the_map_written_with_the_mitsuba_preset():
     d = unit(np.random.default_rng(3).standard_normal((3000, 3)))
     file_px = conventions.get("mitsuba").from_internal(em).pixels
     err = np.abs(mitsuba_eval(file_px, d, q) - truth(d)).max()
-    # bilinear on a quadratic field, h = π/63: ≤ h²/8 · |L''| ≈ 1e-3 (measured 5.9e-4)
-    assert err <= 2e-3
+    # bilinear on a quadratic field, h = π/63: ≤ h²/8 · |L''| ≈ 1e-3 (the closed-form
+    # bound, asserted; measured 5.9e-4)
+    assert err <= 1e-3
     wrong = np.abs(mitsuba_eval(em.pixels, d, q) - truth(d)).max()
     assert wrong > 10 * err  # texel-centre rows read as j/(H−1): measured 1.4e-2
     unrotated = np.abs(mitsuba_eval(file_px, d, np.eye(3)) - truth(d)).max()
