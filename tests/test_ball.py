@@ -110,12 +110,14 @@ def cone(em, centre, deg):
 def test_find_ball_subpixel(yaw, cx, cy):
     img = photo(yaw, cx, cy)
     c = find_ball(img)
-    # measured: ≤ 0.06 px in centre and radius.  Bound 0.25 px: a quarter pixel at the
-    # rim is ≈ 0.3° there after the crop (dθ/dr = 2/cos(θ/2) at r = 0.9)
-    assert abs(c.cx - cx) < 0.25 and abs(c.cy - cy) < 0.25 and abs(c.r - R_BALL) < 0.25
-    # the Hough circle alone is only good to a few pixels (the smeared rim fools it)
+    # measured: ≤ 0.054 px in centre and radius (fixed noise seed); bound 0.08 px (a
+    # quarter pixel at the rim would already be ≈ 0.3° after the crop: dθ/dr =
+    # 2/cos(θ/2) at r = 0.9)
+    assert abs(c.cx - cx) < 0.08 and abs(c.cy - cy) < 0.08 and abs(c.r - R_BALL) < 0.08
+    # the Hough circle alone is only good to about a pixel (the smeared rim fools it):
+    # measured ≤ 1.13 px; bound 1.5 px
     h = find_ball(img, refine=False)
-    assert abs(h.cx - cx) < 4 and abs(h.cy - cy) < 4 and abs(h.r - R_BALL) < 4
+    assert abs(h.cx - cx) < 1.5 and abs(h.cy - cy) < 1.5 and abs(h.r - R_BALL) < 1.5
 
 
 def test_no_ball_found():
@@ -137,13 +139,13 @@ def test_crop_is_the_rendered_ball():
     world = crop.directions() @ rot_y(math.radians(yaw)).T
     away_from_sun = angle_between(world, SUN) > math.radians(6)  # its edge aliases
     w = crop.solid_angle * (crop.valid & (disk_r(96) < 0.85) & away_from_sun)
-    # measured 0.016 (2 % photo noise, two resamplings); a 1.5-pixel shift of the
-    # circle gives ≥ 0.097 (per channel), a mirrored crop ≥ 1.6
-    assert metrics.rel_rmse(crop.pixels, ref.pixels, w).max() < 0.035
+    # measured 0.0159 (2 % photo noise, two resamplings; bound 0.021); a 1.5-pixel
+    # shift of the circle gives ≥ 0.097 (per channel), a mirrored crop ≥ 1.6
+    assert metrics.rel_rmse(crop.pixels, ref.pixels, w).max() < 0.021
     assert np.all(crop.pixels[~crop.valid] == 0)
     shifted = crop_ball(img, Circle(cx + 1.5, cy, R_BALL), size=96, r_max=0.9)
-    assert metrics.rel_rmse(shifted.pixels, ref.pixels, w).max() > 0.06
-    assert metrics.rel_rmse(crop.pixels[:, ::-1], ref.pixels, w).max() > 0.3
+    assert metrics.rel_rmse(shifted.pixels, ref.pixels, w).max() > 0.07
+    assert metrics.rel_rmse(crop.pixels[:, ::-1], ref.pixels, w).max() > 1.0
 
 
 def test_crop_rejects_balls_outside_the_photo():
@@ -203,8 +205,9 @@ def test_single_view_unwrap_orientation(crops):
         wrong = unwrap_view(ball, "latlong", SIZE, -yaw if yaw else 180.0)
         e_ok = metrics.rel_rmse(v.pixels, t.pixels, t.solid_angle * ok).max()
         e_wrong = metrics.rel_rmse(wrong.pixels, t.pixels, t.solid_angle * ok).max()
-        # measured 0.13–0.165 (the sun's edge through two resamplings); wrong yaw ≥ 0.87
-        assert e_ok < 0.25 and e_wrong > 2 * e_ok
+        # measured 0.142 / 0.165 (the sun's edge through two resamplings; bound 0.21);
+        # wrong yaw ≥ 0.975 (≥ 5.9×; bound 4×)
+        assert e_ok < 0.21 and e_wrong > 4 * e_ok
 
 
 def test_two_views_beat_each_single_view_and_remove_the_photographer(crops):
@@ -213,14 +216,14 @@ def test_two_views_beat_each_single_view_and_remove_the_photographer(crops):
     singles = [unwrap_view(b, "latlong", SIZE, v[0]) for b, v in zip(crops, VIEWS, strict=True)]
     e_merged = metrics.rel_rmse_luminance(merged, t)
     e_single = [metrics.rel_rmse_luminance(s, t) for s in singles]
-    # measured: merged 0.143, single views 0.167 and 0.181 (e_rel on luminance, the
-    # sun's edge dominates all three); away from the sun merged 0.021 vs single ≥ 0.30
-    # (docs/capture.md)
-    assert e_merged < 0.92 * min(e_single)
-    assert e_merged < 0.2
+    # measured: merged 0.1425, single views 0.167 and 0.181 (ratio 0.851; e_rel on
+    # luminance, the sun's edge dominates all three); away from the sun merged 0.021 vs
+    # single ≥ 0.164 per channel (docs/capture.md).  Bounds ~1.25× / 0.8× those
+    assert e_merged < 0.9 * min(e_single)
+    assert e_merged < 0.18
     w_ns = t.solid_angle * (angle_between(t.directions(), SUN) > math.radians(6))
-    assert metrics.rel_rmse(merged.pixels, t.pixels, w_ns).max() < 0.05
-    assert all(metrics.rel_rmse(s.pixels, t.pixels, w_ns).min() > 0.15 for s in singles)
+    assert metrics.rel_rmse(merged.pixels, t.pixels, w_ns).max() < 0.027
+    assert all(metrics.rel_rmse(s.pixels, t.pixels, w_ns).min() > 0.13 for s in singles)
     for k, (yaw, _, _) in enumerate(VIEWS):
         c = camera_direction(yaw)
         for centre, deg in ((c, 20.0), (-c, 40.0)):  # photographer cone, rim cone
@@ -229,8 +232,8 @@ def test_two_views_beat_each_single_view_and_remove_the_photographer(crops):
             e_s = metrics.rel_rmse(singles[k].pixels, t.pixels, w).max()
             # measured in the photographer cones: merged ≤ 0.054, the view that has the
             # photographer 0.78–0.82; rim cones: merged ≤ 0.027, single view ≥ 0.70
-            assert e_m < 0.1, (yaw, deg, e_m)
-            assert e_s > 0.3, (yaw, deg, e_s)
+            assert e_m < (0.068 if deg == 20.0 else 0.035), (yaw, deg, e_m)
+            assert e_s > 0.55, (yaw, deg, e_s)
 
 
 # -------------------------------------------------------------------------------------
@@ -273,8 +276,8 @@ def test_cli_ball_two_views_matches_api(photo_files, crops, tmp_path, capsys):
         capsys,
     )
     assert code == 0, err
-    # the printed circles are rounded to 0.0005 px: measured e_rel 2e-4
-    assert metrics.rel_rmse(envmap.load(str(out2)), got).max() < 2e-3
+    # the printed circles are rounded to 0.0005 px: measured e_rel 4.7e-5; bound 1e-4
+    assert metrics.rel_rmse(envmap.load(str(out2)), got).max() < 1e-4
 
 
 def test_cli_ball_any_projection(photo_files, tmp_path, capsys):
@@ -348,4 +351,4 @@ def test_end_to_end_brackets_to_probe(tmp_path, capsys):
     # measured away from the sun: 0.032 (0.021 from the exact HDR photos; the rest is
     # the recovered response); a probe with the photographer left in is ≥ 0.30
     e = metrics.rel_rmse(m.pixels * scale, t.pixels, w[..., 0])
-    assert e.max() < 0.06
+    assert e.max() < 0.04  # measured 0.0320
