@@ -140,8 +140,10 @@ def test_info_reports_statistics_and_sun(tmp_path, capsys):
     assert set(info["luminance"]["percentiles"]) == {"p1", "p50", "p99", "p99.9"}
     sun = info["sun"]
     cos = float(np.dot(sun["direction"], scene.sun.direction))
-    assert np.degrees(np.arccos(min(cos, 1.0))) < 0.5 * 180 / 64  # half a texel
-    assert 0.3 < sun["flux_share"] < 0.6  # analytic 0.43 (test_stats checks it closely)
+    # measured 0.97° off (half a texel is 1.41°); bound 1.2°
+    assert np.degrees(np.arccos(min(cos, 1.0))) < 1.2
+    # analytic 0.430 (sun L Ω over sun + sky, see test_stats); measured 0.4302
+    assert abs(sun["flux_share"] - 0.430) < 0.003
     code, out, _ = run(["info", path, "--no-sun", "--json"], capsys)
     assert json.loads(out)["sun"] is None
     code, out, _ = run(["info", path], capsys)

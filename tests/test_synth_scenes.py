@@ -205,7 +205,8 @@ def test_area_light_diffuse_irradiance() -> None:
         S.Sphere((0, h, 0), r, S.Emissive((le,) * 3))))  # fmt: skip
     out = T.trace(sc, [0.01, 1, -1], S.normalize(np.array([[-0.01, -1, 1.0]])), area_samples=256)
     expect = alb * le * (r / h) ** 2
-    assert out[0, 0] == pytest.approx(expect, rel=0.02)
+    # 256 area samples (fixed seed): measured −7.8e-5 relative; bound 2e-4
+    assert out[0, 0] == pytest.approx(expect, rel=2e-4)
 
 
 def test_determinism_and_builtin_scenes() -> None:
