@@ -38,10 +38,13 @@ def rel_err(a: np.ndarray, b: np.ndarray, per_pixel: bool = False) -> float:
 # -------------------------------------------------------------------------------------
 # sample types: float exact, half ≤ 1e-3 relative, RGBE ≤ 1 %
 # -------------------------------------------------------------------------------------
-HALF_REL = 1e-3  # half has an 11-bit significand: rounding ≤ 2^-11 = 4.9e-4 relative
+# half has an 11-bit significand: rounding ≤ 2^-11 = 4.9e-4 relative (the closed-form
+# bound, asserted; measured 4.68e-4)
+HALF_REL = 2**-11
 # RGBE: one shared exponent, 8-bit mantissas: a step is ≤ 2^-7 = 0.78 % of the pixel's
-# largest channel (relative to a smaller channel it can be more: measured 1.5 % here)
-RGBE_REL = 0.01
+# largest channel (closed form, asserted; measured 0.762 %; relative to a smaller
+# channel it can be more: measured 1.5 % here)
+RGBE_REL = 2**-7
 ROUND_TRIPS = [
     ("exr", "float", 0.0),
     ("exr", "half", HALF_REL),
@@ -94,11 +97,12 @@ def test_exr_uint_channels_keep_integer_values(tmp_path):
 # -------------------------------------------------------------------------------------
 LOSSLESS = ("zip", "none", "rle", "zips", "piz", "zstd", "htj2k256", "htj2k32")
 # lossy codecs on the smooth test image (measured with OpenEXR 3.5): pxr24 rounds float
-# to 24 bits (2^-16 relative; measured 1.5e-5); b44/b44a act on half channels only
-# (measured 1.5e-2); dwaa/dwab quantise DCT coefficients (measured 1.4e-2); lj2k was
-# exact on this image.  Tolerances: 2^-15 and 2e-2.
-LOSSY = {"pxr24": ("float", 2**-15), "b44": ("half", 0.02), "b44a": ("half", 0.02)}
-LOSSY.update({"dwaa": ("half", 0.02), "dwab": ("half", 0.02), "lj2k": ("half", 0.02)})
+# to 24 bits (2^-16 relative, the closed-form bound; measured 1.46e-5); b44/b44a act on
+# half channels only (measured 1.46e-2, bound 1.9e-2); dwaa/dwab quantise DCT
+# coefficients (measured 1.39e-2, bound 1.8e-2); lj2k was exact on this image (bound
+# one half-float rounding, 2^-11, should a codec version round differently).
+LOSSY = {"pxr24": ("float", 2**-16), "b44": ("half", 0.019), "b44a": ("half", 0.019)}
+LOSSY.update({"dwaa": ("half", 0.018), "dwab": ("half", 0.018), "lj2k": ("half", 2**-11)})
 
 
 def test_every_compression_is_listed():
@@ -224,8 +228,9 @@ def test_maketx_latlong_environment_is_read_as_openexr(tmp_path):
     assert back.meta["convention"] == "openexr"
     # maketx keeps the pixels (it averages the pole rows and the seam columns, which the
     # sample-border grid makes equal anyway); the difference is the two cubic
-    # resamplings (texel centres → sample-border on write, back on read): measured 5.6e-3
-    assert rel_err(back.pixels, em.pixels) <= 1e-2
+    # resamplings (texel centres → sample-border on write, back on read): measured 5.6e-3;
+    # bound 7.5e-3 (1.3×)
+    assert rel_err(back.pixels, em.pixels) <= 7.5e-3
 
 
 # -------------------------------------------------------------------------------------
