@@ -28,8 +28,10 @@ def test_real_probes_are_there():
 
 
 # tolerances of the stored sample types
-HALF_REL = 1e-3  # 11-bit mantissa: ≤ 2^-11 ≈ 4.9e-4 relative
-RGBE_REL = 0.01  # shared 8-bit exponent: ≤ 1/256 of the pixel's largest channel (+ rounding)
+HALF_REL = 2**-11  # 11-bit mantissa: ≤ 2^-11 ≈ 4.9e-4 relative (closed form; measured 4.7e-4)
+# shared exponent, 8-bit mantissas (truncated): ≤ 2^-7 of the pixel's largest channel
+# (closed form; measured 7.7e-3)
+RGBE_REL = 2**-7
 U8_ABS = 0.0046  # half a code step (1/510) × the largest slope of the sRGB decode (≈ 2.28)
 U16_ABS = 2e-5  # the same for 16 bits
 JPEG_ABS = 0.04  # lossy (quality 98, 4:4:4): measured 0.031 on smooth(32, 64)
@@ -478,7 +480,8 @@ def test_file_with_the_envmap_attribute_is_read_as_openexr(tmp_path):
     assert em.projection.name == "latlong" and em.meta["convention"] == "openexr"
     want = em.directions()
     cos = np.sum(em.pixels * want, -1) / np.linalg.norm(em.pixels, axis=-1)
-    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.5  # texel is 11.25°
+    # texel is 11.25°; measured 0.017° (float32 pixels: acos resolution ~0.02°)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.05
     # the same pixels without the attribute are taken as texel-centre envmap pixels
     _write_foreign_exr(tmp_path / "plain.exr", openexr_latlong_dirs(h, 2 * h))
     assert io.load(tmp_path / "plain.exr").meta["convention"] == "envmap"
@@ -490,7 +493,7 @@ def test_file_with_the_envmap_attribute_is_read_as_openexr(tmp_path):
     cube = io.load(tmp_path / "cube.exr")
     assert cube.projection.name == "cubemap" and cube.meta["layout"] == "vstrip"
     cos = np.sum(cube.pixels * cube.directions(), -1) / np.linalg.norm(cube.pixels, axis=-1)
-    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.25  # measured 0.184°
 
 
 def test_sampleborder_attribute_is_honoured(tmp_path):
@@ -503,7 +506,8 @@ def test_sampleborder_attribute_is_honoured(tmp_path):
     em = io.load(tmp_path / "sb.exr")
     assert em.meta["convention"] == "oiio"
     cos = np.sum(em.pixels * em.directions(), -1) / np.linalg.norm(em.pixels, axis=-1)
-    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.5
+    # measured 0.017° (float32 acos resolution)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.05
     # envmap's own metadata wins over the file's attributes
     assert io.load(tmp_path / "sb.exr", convention="envmap").meta["convention"] == "envmap"
 
