@@ -162,13 +162,14 @@ def test_mirror_ball_error_is_at_the_rim(render_cached):
     "mid", ["cubemap", "mirror_ball", "angular", "dual_paraboloid", "octahedral", "latlong"]
 )
 def test_flux_round_trip(mid, render_cached):
-    """lat-long → X → lat-long at default settings keeps ∫L dω within 0.5 %."""
+    """lat-long → X → lat-long at default settings keeps ∫L dω: measured ≤ 1.0e-3
+    (mirror ball; octahedral 9.4e-4, others ≤ 3.6e-4), bound 1.3e-3."""
     src = render_cached("probe", "latlong", 128, 8)
     there = envmap.convert(src, mid)  # default: bilinear, automatic size
     back = envmap.convert(there, "latlong", size=src.size)
     err = metrics.flux_error(back, src)
     print(f"\nflux round trip via {mid}{list(there.shape)}: {err}")
-    assert np.all(err <= 0.005)
+    assert np.all(err <= 1.3e-3)
 
 
 def test_flux_of_a_constant_is_exact_for_full_sphere_targets():
@@ -195,7 +196,7 @@ def test_rotation_matches_rotated_render(render_cached):
     e = metrics.rel_rmse_luminance(out, ref)
     unrotated = metrics.rel_rmse_luminance(envmap.convert(src, "cubemap", size=32), ref)
     print(f"\nrotated: {e:.5f} (unrotated vs rotated ref: {unrotated:.3f})")
-    assert e <= 0.0096  # same bound as the unrotated latlong→cubemap32 case
+    assert e <= 0.0083  # measured 0.00636 (1.3×)
     assert unrotated > 10 * e  # the rotation did something
 
 
