@@ -49,12 +49,13 @@ def lookup(path, dirs: np.ndarray) -> np.ndarray:
 
 
 # Bilinear interpolation of a field linear in d has error ≤ h²/8 · Σ|∂²L| ≈ 1e-3 for
-# texel spacing h = π/63 rad (measured 9e-4 at the 99th percentile).  Within a texel of
-# the poles the grid interpolates chords of the pole cap (measured 4.6e-3).  A wrong
-# pixel grid (sample-border read as texel centres) errs by half a texel · |∇L| = 2.5e-2,
-# a mirrored or rotated map by up to 2.
-AWAY_FROM_POLES_TOL = 2e-3
-EVERYWHERE_TOL = 1e-2
+# texel spacing h = π/63 rad (measured max 9.7e-4, openexr grid; 5.9e-4 texel
+# centres).  Within a texel of the poles the grid interpolates chords of the pole cap
+# (measured 4.6e-3).  Bounds 1.3× those.  A wrong pixel grid (sample-border read as
+# texel centres) errs by half a texel · |∇L| = 2.5e-2, a mirrored or rotated map by up
+# to 2.
+AWAY_FROM_POLES_TOL = 1.25e-3
+EVERYWHERE_TOL = 6e-3
 
 
 @pytest.mark.parametrize("convention", ["openexr", "envmap", "oiio"])
@@ -96,8 +97,9 @@ def test_envmap_reads_back_what_oiio_sees(tmp_path):
     dirs = back.directions()[::7, ::11].reshape(-1, 3)
     ours = back.pixels[::7, ::11].reshape(-1, 3)
     keep = np.abs(dirs[:, 1]) < 0.99
-    # envmap reads with cubic (Keys) interpolation, OIIO with bilinear: both ≤ 2e-3
-    assert np.abs(ours[keep] - lookup(path, dirs[keep])).max() <= 2 * AWAY_FROM_POLES_TOL
+    # envmap reads with cubic (Keys) interpolation, OIIO with bilinear: measured 4.1e-4
+    # apart; bound 6e-4
+    assert np.abs(ours[keep] - lookup(path, dirs[keep])).max() <= 6e-4
 
 
 @pytest.mark.parametrize("convention", ["openexr", "envmap"])
@@ -119,8 +121,9 @@ def test_mipmapped_file_for_texture_systems(tmp_path, convention):
     a, b = envmap.load(plain), envmap.load(mip)
     assert b.meta["convention"] == convention
     # envmap's grid: the same pixels; OpenEXR's: maketx averages the seam columns and
-    # pole rows of the sample-border grid (equal up to the resampling, measured 4.6e-4)
-    assert np.abs(a.pixels - b.pixels).max() <= (0.0 if convention == "envmap" else 1e-3)
+    # pole rows of the sample-border grid (equal up to the resampling: measured 9.5e-7
+    # with OIIO 3.2; bound 1e-5, as maketx's averaging may round differently elsewhere)
+    assert np.abs(a.pixels - b.pixels).max() <= (0.0 if convention == "envmap" else 1e-5)
     d = random_dirs(300, seed=4)
     ts = oiio.TextureSystem()
     opt = oiio.TextureOpt()
@@ -141,5 +144,7 @@ def test_mipmapped_file_for_texture_systems(tmp_path, convention):
     # 6.7e-2, largest at the seam (−Z): in the box-filtered levels of a sample-border
     # image the first and last columns no longer hold the same longitude, which OIIO's
     # shared-border wrap assumes (docs/io.md: prefer texel centres for MIP-mapped maps)
-    tol = {"envmap": 0.01, "openexr": 0.1}[convention]
-    assert 0.9 <= k <= 1.0 and resid <= tol
+    # measured k = 0.992 / 0.990 and residual 5.2e-3 / 6.5e-2 (envmap / openexr grid);
+    # bounds 1.3× the residuals
+    tol = {"envmap": 0.007, "openexr": 0.085}[convention]
+    assert 0.98 <= k <= 1.0 and resid <= tol
