@@ -140,11 +140,10 @@ def test_mipmapped_file_for_texture_systems(tmp_path, convention):
     g = np.array(got) - 1.5
     k = float(np.sum(g * d) / np.sum(d * d))
     resid = np.abs(g - k * d)[np.abs(d[:, 1]) < 0.95].max()
-    # measured at this footprint: texel centres 5.5e-3; OpenEXR's sample-border grid
-    # 6.7e-2, largest at the seam (−Z): in the box-filtered levels of a sample-border
-    # image the first and last columns no longer hold the same longitude, which OIIO's
-    # shared-border wrap assumes (docs/io.md: prefer texel centres for MIP-mapped maps)
-    # measured k = 0.992 / 0.990 and residual 5.2e-3 / 6.5e-2 (envmap / openexr grid);
-    # bounds 1.3× the residuals
+    # measured at this footprint: k = 0.992 / 0.990, residual 5.2e-3 with texel centres,
+    # 6.5e-2 with OpenEXR's sample-border grid, largest at the seam (−Z): in the
+    # box-filtered levels of a sample-border image the first and last columns no longer
+    # hold the same longitude, which OIIO's shared-border wrap assumes (docs/io.md:
+    # prefer texel centres for MIP-mapped maps).  Bounds 1.3× the residuals
     tol = {"envmap": 0.007, "openexr": 0.085}[convention]
     assert 0.98 <= k <= 1.0 and resid <= tol
