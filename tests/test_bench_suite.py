@@ -41,6 +41,7 @@ def test_sections_registered_in_order():
     }
 
 
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_tiny_run_writes_every_output(tiny):
     out, rec = tiny
     assert list(rec["sections"]) == list(ORDER)
@@ -60,24 +61,61 @@ def test_tiny_run_writes_every_output(tiny):
 
 
 def test_charts(tmp_path):
-    assert main(["bench", "--tiny", "--sections", "planner,prefilter", "--out", str(tmp_path)]) == 0
+    # one section (the cheapest, 1.5 s): the chart path is the same for every section
+    assert main(["bench", "--tiny", "--sections", "planner", "--out", str(tmp_path)]) == 0
     rec = json.loads((tmp_path / "bench.json").read_text())
     names = [c for s in rec["sections"].values() for c in s["charts"]]
-    assert names == ["planner_tolerance", "prefilter_levels"]
+    assert names == ["planner_tolerance"]
     for name in names:
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+# where the baseline is itself a measured row of the same run: section → (key of the
+# rows that share a baseline, predicate picking the baseline row among them)
+BASELINE_ROWS = {
+    "prefilter": (lambda r: r["level"], lambda r: r["method"] == "brute"),
+    "shading": (lambda r: (r["h"], r["baseline"]),
+                lambda r: r["method"] == ("brute" if "brute" in r["baseline"] else "auto N0=4")),
+    "planner": (lambda r: 0, lambda r: r["method"] == "brute (full source)"),
+    "scaling": (lambda r: r["case"], lambda r: r["baseline"] == f"same case at N={r['N']}"),
+}  # fmt: skip
+
+
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_every_timing_has_a_same_run_baseline(tiny):
+    """Every timed row names a baseline with a positive time; where the baseline is a
+    row of the same run (brute of the same level, same h, the full-source brute chain,
+    the smallest N of the case), ``baseline_s`` is that row's own ``time_s`` and the
+    ratio is taken to it — checked against that row, not against the row's own fields.
+    Elsewhere (cv2.remap, brute Ē: timed beside the rows, not rows themselves) the rows
+    of one job share one baseline measurement."""
     _, rec = tiny
     for name in ("conversions", "prefilter", "irradiance", "shading", "planner", "scaling"):
-        for r in rec["sections"][name]["rows"]:
-            if "time_s" not in r or r.get("method", "").startswith("py360"):
-                continue
-            assert r["time_s"] > 0 and r["baseline_s"] > 0, (name, r)
-            assert r["ratio"] == pytest.approx(r["time_s"] / r["baseline_s"])
+        rows = [r for r in rec["sections"][name]["rows"]
+                if "time_s" in r and not r.get("method", "").startswith("py360")]  # fmt: skip
+        assert rows, name
+        for r in rows:
+            assert r["time_s"] > 0 and r["baseline_s"] > 0 and r["baseline"], (name, r)
+        if name in BASELINE_ROWS:
+            key, is_base = BASELINE_ROWS[name]
+            groups: dict = {}
+            for r in rows:
+                groups.setdefault(key(r), []).append(r)
+            for k, grp in groups.items():
+                base = [r for r in grp if is_base(r)]
+                assert len(base) == 1, (name, k, len(base))
+                for r in grp:
+                    assert r["baseline_s"] == base[0]["time_s"], (name, r)
+                    assert r["ratio"] == pytest.approx(r["time_s"] / base[0]["time_s"])
+        else:
+            job = (lambda r: (r["pair"], r["size"])) if name == "conversions" else (
+                lambda r: r["scene"])  # fmt: skip
+            shared: dict = {}
+            for r in rows:
+                assert shared.setdefault(job(r), r["baseline_s"]) == r["baseline_s"], (name, r)
 
 
+@pytest.mark.slow  # the whole tiny suite: ~30-40 s, every section
 def test_errors_are_against_ground_truth(tiny):
     _, rec = tiny
     s = rec["sections"]
@@ -136,6 +174,7 @@ def test_bad_usage_exits_2(tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.slow  # two interpreters and two tiny benchmark runs: ~10 s
 def test_scripts_run(tmp_path):
     for script, extra, made in (
         ("bench_suite.py", ["--sections", "planner", "--no-charts"], "bench.json"),
