@@ -75,7 +75,7 @@ def test_constant_environment_closed_forms(constant_env, model, h):
     # 4096 stratified samples, its 1 σ ≤ 1e-3 of the value)
     ref = ps.reference_shading(lambda d: np.broadcast_to(L, d.shape[:-1] + (3,)),
                                [[0.0, 0.0, -1.0]], [[0.0, 0.0, -1.0]],
-                               ps.Material(model, c_s=tuple(cs), k_d=0.0, k_s=0.3, h=h,
+                               ps.Material(model, (0.0, 0.0, 0.0), tuple(cs), 0.0, 0.0, 0.3, h,
                                            normalized=False), samples=4096)  # fmt: skip
     centre = r2.layers["ibl_specular"][8, 8].astype(float)  # N·E = 0.998 at pixel (8, 8)
     # measured |rel. diff| ≤ 1.5e-3 (Phong h = 50: the prefilter's kernel sum, above;

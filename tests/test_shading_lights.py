@@ -106,8 +106,7 @@ def test_normalised_direct_specular_matches_reference_shading(model, h):
     the same irradiance (``C_L = L_sun sin² r``, CONVENTIONS §5.3), black sky, k_D = 0.
     Views at 0°, 40° and 75° from a base normal; normals scattered about the half vector
     by ~2/√h so that the whole lobe, down to 1e-3 of its peak, is sampled."""
-    from probes_synth.reference import Material as RefMaterial
-    from probes_synth.reference import SunDisk, reference_shading
+    from probes_synth import Sun, reference_shading
 
     rng = np.random.default_rng(7)
     ldir = np.array([0.3, 0.5, -0.8])
@@ -129,9 +128,8 @@ def test_normalised_direct_specular_matches_reference_shading(model, h):
         es.append(np.broadcast_to(e, (60, 3)))
     n, e = np.concatenate(ns), np.concatenate(es)
     got = _course_points(mat, light, n, e)[1]
-    ref = reference_shading(lambda d: np.zeros(d.shape[:-1] + (3,)), n, e,
-                            RefMaterial(model, c_s=tuple(cs), k_d=0.0, k_s=0.7, h=h),
-                            sun=SunDisk(tuple(ldir), rad, (l_sun,) * 3),
+    ref = reference_shading(lambda d: np.zeros(d.shape[:-1] + (3,)), n, e, mat,
+                            sun=Sun(tuple(ldir), rad, (l_sun,) * 3),
                             samples=4, batches=2)  # fmt: skip
     big = ref.specular[:, 1] > 1e-3 * ref.specular[:, 1].max()
     assert big.sum() >= 60  # the lobe is sampled, not only its zeros
