@@ -1,4 +1,4 @@
-"""Benchmark of a Phong mip chain (CONVENTIONS §3.5): time and error per level vs brute.
+"""Benchmark of a Phong mip chain (docs/conventions.md §3.5): time and error per level vs brute.
 
 Run::
 

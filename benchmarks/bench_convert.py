@@ -24,7 +24,7 @@ Jobs (RGB float32): lat-long 2048×1024 → cube 6×512², cube 6×512² → lat
 * ratios second/remap and first/remap with the targets of the issue (bilinear second
   call ≤ 1.5× remap, first call ≤ 4× remap); PASS/MISS is printed for every row
   (for the other filters for information) and never fails the script;
-* accuracy — ``e_rel`` (CONVENTIONS §6 solid-angle weighted relative RMSE of
+* accuracy — ``e_rel`` (docs/conventions.md §6 solid-angle weighted relative RMSE of
   luminance) and the largest per-channel flux error of the result against the
   analytic probe rendered directly into the target grid as texel averages
   (``--ref-samples-per-axis``² samples per texel; the source is rendered the same way at

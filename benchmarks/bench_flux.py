@@ -51,7 +51,7 @@ from envmap.sampling.filters import FILTERS  # noqa: E402
 from envmap.sampling.resample import auto_size  # noqa: E402
 from probes_synth.scene import Scene  # noqa: E402
 
-#: Rec. 709 luminance weights (CONVENTIONS §6)
+#: Rec. 709 luminance weights (docs/conventions.md §6)
 Y709 = np.array([0.2126, 0.7152, 0.0722])
 SCALES = {"same": 1, "4x down": 4}
 

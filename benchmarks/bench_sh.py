@@ -5,12 +5,12 @@ Run::
     uv run python benchmarks/bench_sh.py            # 2048×1024, median of 7
     uv run python benchmarks/bench_sh.py --quick    # 512×256, median of 3
 
-Rows: ``sh_project`` (lat-long separable fast path, CONVENTIONS §4.3) for orders 2, 4, 8,
+Rows: ``sh_project`` (lat-long separable fast path, docs/conventions.md §4.3) for orders 2, 4, 8,
 and the baseline measured in the same run: ``np.einsum`` of the full basis table
 ``(H, W, (L+1)²)`` with ``Ω · L`` over all texels (basis evaluation included).  Both use
 float64.  Target (issue): order 2 ≲ 30 ms.
 
-Second table: the irradiance cube 6×32² (Ē = E/π, order-2 SH, CONVENTIONS §4.4) from the
+Second table: the irradiance cube 6×32² (Ē = E/π, order-2 SH, docs/conventions.md §4.4) from the
 same lat-long, ``sh_irradiance_map(em, "cubemap", 32)`` (projection + evaluation), target
 ≤ 200 ms; baseline in the same run: the brute-force cosine convolution
 (``prefilter_brute(n = 1)``, the exact discrete Ē) from the lat-long reduced to 256×128

@@ -16,7 +16,7 @@ Source: the analytic probe (``probes_synth.DEFAULT_PROBE``) rendered into a 6×6
 * **spatial, cached**: the same call again (kernel reused, one sparse product);
 
 times as medians, each also as a ratio to the brute median of the same run, and the
-spatial map's solid-angle weighted relative RMSE of luminance against brute (CONVENTIONS
+spatial map's solid-angle weighted relative RMSE of luminance against brute (docs/conventions.md
 §6.1; bounded by the cut-off, ≤ ε^((n+1)/n), see the test).  The claim this records
 (moved here from the test suite, where a timing cannot be asserted reliably): for narrow
 lobes the spatial filter is much faster than brute at the same accuracy.

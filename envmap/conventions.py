@@ -1,13 +1,13 @@
 """Pixel and orientation conventions of other tools, applied at I/O time only.
 
-Inside envmap every map uses texel centres (CONVENTIONS.md §1.2) and envmap's directions
+Inside envmap every map uses texel centres (docs/conventions.md §1.2) and envmap's directions
 (§1.1, §2).  A *convention* describes how another tool's file differs, per projection,
 as data (a :class:`Rule`); :meth:`Convention.to_internal` turns a map *as read* from such
 a file into envmap's convention and :meth:`Convention.from_internal` does the reverse
 before writing.
 
 =========  =====================================================================
-preset     meaning (CONVENTIONS §1.3, §2.2.2)
+preset     meaning (docs/conventions.md §1.3, §2.2.2)
 =========  =====================================================================
 envmap     envmap itself (identity)
 openexr    OpenEXR ``LatLongMap`` / ``CubeMap``: sample-border texel positions
@@ -422,7 +422,7 @@ _LATLONG_ENV = ("textureformat", "LatLong Environment")
 _CUBE_ENV = ("textureformat", "CubeFace Environment")
 _SAMPLEBORDER = ("oiio:sampleborder", 1)
 
-#: OpenEXR cube faces relative to envmap's (CONVENTIONS §2.2.2)
+#: OpenEXR cube faces relative to envmap's (docs/conventions.md §2.2.2)
 OPENEXR_FACES: FaceTable = (
     (0, True, False),
     (1, True, False),
@@ -431,7 +431,7 @@ OPENEXR_FACES: FaceTable = (
     (4, True, False),
     (5, True, False),
 )
-#: left-handed producers with z → −z (CONVENTIONS §2.2.2): ±Z swap
+#: left-handed producers with z → −z (docs/conventions.md §2.2.2): ±Z swap
 LH_FACES: FaceTable = (
     (0, True, False),
     (1, True, False),
@@ -445,7 +445,9 @@ CONVENTIONS: Registry[Convention] = Registry("convention")
 CONVENTIONS.add(
     "envmap",
     Convention(
-        "envmap", "envmap's own convention (texel centres, CONVENTIONS §1–2)", (("*", Identity()),)
+        "envmap",
+        "envmap's own convention (texel centres, docs/conventions.md §1–2)",
+        (("*", Identity()),),
     ),
     "default",
     "internal",

@@ -1,7 +1,7 @@
 """Vector and rotation helpers in envmap's one world frame (+Y up, forward F = +Z).
 
 All functions take directions as arrays ``(..., 3)`` with the vector on the last axis
-and broadcast over leading axes (CONVENTIONS.md §0, §1.1).
+and broadcast over leading axes (docs/conventions.md §0, §1.1).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def normalize(v: ArrayLike) -> NDArray[np.floating]:
 
 
 def angle_between(a: ArrayLike, b: ArrayLike) -> NDArray[np.floating]:
-    """Angle in radians between unit vectors, ``atan2(|a×b|, a·b)`` (CONVENTIONS §0)."""
+    """Angle in radians between unit vectors, ``atan2(|a×b|, a·b)`` (docs/conventions.md §0)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     c = np.cross(a, b)
@@ -57,7 +57,7 @@ def reflect(dirs: ArrayLike, normals: ArrayLike) -> NDArray[np.floating]:
 
 
 def rot_y(theta: float) -> NDArray[np.float64]:
-    """``R_y(θ)`` of CONVENTIONS §1.1 (radians; ``R_y(90°)`` maps +Z → +X)."""
+    """``R_y(θ)`` of docs/conventions.md §1.1 (radians; ``R_y(90°)`` maps +Z → +X)."""
     c, s = np.cos(theta), np.sin(theta)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
@@ -78,7 +78,7 @@ def yaw_pitch_roll(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> NDArray
     """World-from-probe rotation from angles in **degrees**.
 
     ``Q = R_y(yaw) · R_x(−pitch) · R_z(roll)``: yaw turns about +Y (positive yaw brings
-    F = +Z toward +X, CONVENTIONS §1.1), pitch tilts F upward toward +Y, roll turns about
+    F = +Z toward +X, docs/conventions.md §1.1), pitch tilts F upward toward +Y, roll turns about
     the forward axis.  Applying ``Q`` to a map means ``L_world(d) = L_map(Q⁻¹ d)``: the
     content seen at F moves to ``Q F``.
     """

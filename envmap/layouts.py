@@ -1,4 +1,4 @@
-"""Cube-map layouts of a single image, as data (CONVENTIONS.md §2.2.1).
+"""Cube-map layouts of a single image, as data (docs/conventions.md §2.2.1).
 
 A layout says where each of the six faces (+X, −X, +Y, −Y, +Z, −Z, the internal order of
 :class:`envmap.projections.CubeMap`) sits in one image, in cells of ``N × N`` texels:

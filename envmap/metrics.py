@@ -1,4 +1,4 @@
-"""Error metrics of CONVENTIONS.md §6 (solid-angle weighted, over valid texels)."""
+"""Error metrics of docs/conventions.md §6 (solid-angle weighted, over valid texels)."""
 
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ def flux_error(a: EnvMap, b: EnvMap) -> NDArray[np.float64]:
 
 
 def srgb_encode(c: ArrayLike) -> NDArray[np.float64]:
-    """IEC 61966-2-1 transfer function (CONVENTIONS §6.3)."""
+    """IEC 61966-2-1 transfer function (docs/conventions.md §6.3)."""
     c = np.asarray(c, dtype=np.float64)
     return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(np.maximum(c, 0), 1 / 2.4) - 0.055)
 
@@ -105,7 +105,7 @@ def psnr(a: EnvMap, b: EnvMap, ev: float = 0.0, bits8: bool = False) -> float:
 
 def peak_direction(em: EnvMap) -> NDArray[np.float64]:
     """Peak direction ``normalize(Σ_S Ω Y d)`` over the connected texels around the
-    arg-max with ``Y ≥ ½ max Y`` (CONVENTIONS §6.4; connectivity in image space)."""
+    arg-max with ``Y ≥ ½ max Y`` (docs/conventions.md §6.4; connectivity in image space)."""
     from scipy import ndimage
 
     y = luminance(em.pixels) * em.valid

@@ -1,6 +1,6 @@
 """Ground-truth shading: the reflectance equation integrated numerically.
 
-``L_r = ∫ f_r(ω, E) L(ω) (N·ω)⁺ dω`` for the materials of CONVENTIONS §5 under a
+``L_r = ∫ f_r(ω, E) L(ω) (N·ω)⁺ dω`` for the materials of docs/conventions.md §5 under a
 *distant* environment ``L(ω)`` (no near geometry), with an error estimate.  This is the
 reference for prefiltered IBL, irradiance maps and SH (the scale conventions of §5.3):
 
@@ -133,7 +133,7 @@ def _blinn_weight(d, n, e, r_e, h: float) -> NDArray:
 
 @dataclass(frozen=True)
 class _SpecularLobe:
-    """A course specular lobe for the reference (CONVENTIONS §5.1).
+    """A course specular lobe for the reference (docs/conventions.md §5.1).
 
     ``normalization(h)``: factor that makes the literal lobe integrate to 1 at V = N;
     ``estimate(L, n, e, r_e, u, v, h)``: one batch's importance-sampled
@@ -184,9 +184,9 @@ def reference_shading(
         distant-environment reference).
     normals, views : array_like, (..., 3)
         Unit normal and unit direction towards the eye (both pointing away from the
-        surface, CONVENTIONS §5.1); broadcast against each other.
+        surface, docs/conventions.md §5.1); broadcast against each other.
     material : envmap.shading.Material
-        The course material (CONVENTIONS §5.1): ``model`` (``phong`` or
+        The course material (docs/conventions.md §5.1): ``model`` (``phong`` or
         ``blinn_phong``), ``C_D, C_S, k_D, k_S, h, normalized``; ``k_A``, textures and
         bumps are not part of the reflectance integral.  Lambert of albedo ρ is
         ``k_D = 1, k_S = 0, C_D = ρ`` (the ``lambert`` preset of

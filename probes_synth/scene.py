@@ -3,7 +3,7 @@
 Everything is a frozen dataclass; names in a scene file (``"kind"`` of skies and
 materials, ``"shape"`` of objects) are resolved through the registries :data:`SKIES`,
 :data:`MATERIALS` and :data:`SHAPES` (textures: :mod:`envmap.shading.procedural`).  Radiance
-is linear RGB, positions are in scene units, directions follow CONVENTIONS §1.1
+is linear RGB, positions are in scene units, directions follow docs/conventions.md §1.1
 (right-handed, +Y up, forward +Z).  Reading scene files (JSON or TOML) is
 :mod:`probes_synth.loading`; the textures are re-exported here.
 """
@@ -206,7 +206,7 @@ class Preset:
     fixed: dict[str, Any]
 
 
-# course Phong / Blinn–Phong (CONVENTIONS §5.1): envmap's one Material class; in these
+# course Phong / Blinn–Phong (docs/conventions.md §5.1): envmap's one Material class; in these
 # scenes its ``texture`` is a solid texture of the hit point (envmap.shading.procedural)
 # and ``bump`` is not supported
 MATERIALS.add("phong", Preset(Material, {"model": "phong", "bump": None}))

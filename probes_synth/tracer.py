@@ -7,7 +7,7 @@ shadow ray) and from emissive rects and spheres (stratified area sampling, soft
 shadows), plus the ambient term ``C_A·C_D·k_A``; a miss returns
 :meth:`Scene.radiance_distant`.
 
-Light scale (CONVENTIONS §5.3): every light enters the course model through
+Light scale (docs/conventions.md §5.3): every light enters the course model through
 ``C_L = E⊥/π``, E⊥ its irradiance at normal incidence; so a Lambertian surface of albedo
 ρ under a sun of radiance L_s and solid angle Ω has radiance ``ρ·L_s·Ω·cos θ/π``, and an
 area light contributes ``dC_L = L_e cos θ_e dA/(π d²)``.

@@ -1,6 +1,6 @@
 """An independent geometry oracle for the tests: every projection's uv ↔ direction
 maps, solid-angle density and exact texel solid angles written out a second time, plainly,
-from the formulas of the conventions (docs/projections.md; CONVENTIONS §1.2, §2), with
+from the formulas of the conventions (docs/projections.md; docs/conventions.md §1.2, §2), with
 numpy only — nothing here calls envmap's geometry code.
 
 :func:`render` renders an analytic environment (a ``probes_synth`` analytic scene, or any

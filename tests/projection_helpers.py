@@ -1,5 +1,5 @@
 """Independent helpers shared by the projection contract tests (written from
-CONVENTIONS.md, deliberately not calling envmap's own geometry code)."""
+docs/conventions.md, deliberately not calling envmap's own geometry code)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def unit(v) -> np.ndarray:
 
 
 def angle(a, b) -> np.ndarray:
-    """CONVENTIONS §0: ``atan2(|a×b|, a·b)``, stable near 0 and π (``acos`` would lose
+    """docs/conventions.md §0: ``atan2(|a×b|, a·b)``, stable near 0 and π (``acos`` would lose
     half the digits)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)

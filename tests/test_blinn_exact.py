@@ -1,5 +1,5 @@
 """The view-dependent Blinn–Phong table (envmap.prefilter.blinn) against the exact
-half-vector integral, next to the h/4 Phong approximation (CONVENTIONS §3.3)."""
+half-vector integral, next to the h/4 Phong approximation (docs/conventions.md §3.3)."""
 
 from __future__ import annotations
 

@@ -298,7 +298,7 @@ def test_synth_errors(tmp_path, capsys):
 
 def test_sh_and_irradiance_commands(tmp_path, capsys):
     """A constant map L = 2: L00 = 2·√(4π) (Y00 = 1/(2√π)), the other coefficients 0, and
-    Ē ≡ 2 everywhere (CONVENTIONS §4.2–4.4)."""
+    Ē ≡ 2 everywhere (docs/conventions.md §4.2–4.4)."""
     src = tmp_path / "const.exr"
     envmap.save(envmap.EnvMap(np.full((32, 64, 3), 2.0, np.float32), "latlong"), str(src))
     code, out, err = run(["sh", src, "--json"], capsys)

@@ -1,4 +1,4 @@
-"""envmap's ``lh`` preset read back with cmft's own formulas (CONVENTIONS §1.3, §2.2.2).
+"""envmap's ``lh`` preset read back with cmft's own formulas (docs/conventions.md §1.3, §2.2.2).
 
 cmft (Dario Manesku, https://github.com/dariomanesku/cmft) works in a left-handed frame.
 Its formulas are written out below from its sources, not taken from envmap:

@@ -1,4 +1,4 @@
-"""Conventions presets (CONVENTIONS §1.2, §1.3, §2.2.2): round trips and each tool's
+"""Conventions presets (docs/conventions.md §1.2, §1.3, §2.2.2): round trips and each tool's
 own direction formula.
 
 Direction-labelled checks use a map whose pixel value is its own direction (``x, y, z``
@@ -58,7 +58,7 @@ CUBE_TEXEL = np.arctan(2.0 / N)  # angular size of a texel at a face centre
 
 
 # -------------------------------------------------------------------------------------
-# the other tools' formulas (CONVENTIONS §1.3, §2.2.2, and the sources cited there)
+# the other tools' formulas (docs/conventions.md §1.3, §2.2.2, and the sources cited there)
 # -------------------------------------------------------------------------------------
 def openexr_latlong_dirs(h: int, w: int) -> np.ndarray:
     """OpenEXR LatLongMap::direction at pixel (x, y): sample-border latitude/longitude."""
@@ -179,7 +179,7 @@ def test_import_of_the_tools_file(name, proj, shape, formula, tol):
 
 def test_openexr_cube_faces_are_non_mirrored_views():
     """§2.2.2: in OpenEXR's +Z face the image right is −X and up is +Y (view from the
-    centre facing +Z, CONVENTIONS §1.1); envmap's own +Z face is mirrored."""
+    centre facing +Z, docs/conventions.md §1.1); envmap's own +Z face is mirrored."""
     d = openexr_cube_dirs(N)[4]
     assert d[N // 2, -1, 0] < -0.6 and d[0, N // 2, 1] > 0.6
     ours = projections.get("cubemap").texel_dirs(CUBE_SHAPE)[0][4]

@@ -1,5 +1,5 @@
 """Accuracy of any → any conversion against analytic probes rendered directly into
-the target as texel averages (CONVENTIONS §6.1: solid-angle weighted relative RMSE on
+the target as texel averages (docs/conventions.md §6.1: solid-angle weighted relative RMSE on
 luminance).
 
 Sources and expected images are rendered with the tests' independent geometry oracle
@@ -184,7 +184,7 @@ def test_flux_of_a_constant_is_exact_for_full_sphere_targets():
         assert np.allclose(out.pixels[valid], 2.5, rtol=1e-6), name
         assert np.all(out.pixels[~valid] == 0), name  # invalid target texels are 0
         f = out.flux()[0] / (2.5 * 4 * np.pi)
-        # disks lose the texels whose centre is outside the disk (CONVENTIONS §2.3)
+        # disks lose the texels whose centre is outside the disk (docs/conventions.md §2.3)
         lost = 1 - np.sum(out.solid_angle * valid) / (4 * np.pi)
         assert abs(f - (1 - lost)) < 1e-6, name
 
@@ -205,7 +205,7 @@ def test_rotation_matches_rotated_render(render_cached):
 
 
 def test_yaw_moves_forward_to_plus_x(render_cached):
-    """Yaw +90° brings the content seen at F = +Z to +X (CONVENTIONS §1.1)."""
+    """Yaw +90° brings the content seen at F = +Z to +X (docs/conventions.md §1.1)."""
     src = render_cached("probe", "latlong", 128, 8)
     out = envmap.convert(src, "latlong", size=64, rotation=(90, 0, 0))
     blue = envmap.sample(out, [1.0, 0.0, 0.0])  # the +Z patch is blue (0.1, 0.1, 1)

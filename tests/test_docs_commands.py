@@ -692,7 +692,7 @@ def test_info_json_keys_are_documented(inputs, capsys):
 
 # ---- the default prefilter method (auto) against a brute force written here -----------
 def _brute(em, targets, kernel, integral):
-    """``P(R) = Σ_i Ω_i K(R·d_i) L_i / I`` over every source texel (CONVENTIONS §4.1), with
+    """``P(R) = Σ_i Ω_i K(R·d_i) L_i / I`` over every source texel (docs/conventions.md §4.1), with
     the reference's normalisation rule (``prefilter_brute``'s ``auto``): the analytic
     kernel integral ``I`` unless ``Σ Ω K / I`` deviates from 1 by more than 1e-2 at some
     target (a lobe too narrow for the grid), then ``Σ Ω K`` everywhere."""
@@ -707,7 +707,7 @@ def _brute(em, targets, kernel, integral):
 
 def test_default_phong_chain_matches_brute_force():
     # envmap.prefilter(em, ...) without method= (now auto) on the sky + sun + patches
-    # cube 6×8², 4 levels: h_m = 2^(s(1 − m/(M−1)) + b), s = 10, b = 1 (CONVENTIONS §3.5),
+    # cube 6×8², 4 levels: h_m = 2^(s(1 − m/(M−1)) + b), s = 10, b = 1 (docs/conventions.md §3.5),
     # phong lobe n = h, K = max(c, 0)^n, ∫K dω = 2π/(n + 1)
     em = ps.render(ps.DEFAULT_PROBE, "cubemap", 8)
     m_count = 4

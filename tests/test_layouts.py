@@ -1,4 +1,4 @@
-"""Cube layouts (CONVENTIONS §2.2.1): placement, round trips, seamlessness."""
+"""Cube layouts (docs/conventions.md §2.2.1): placement, round trips, seamlessness."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from envmap import layouts, projections
 from envmap.errors import UnknownNameError, UsageError
 from envmap.geometry import angle_between
 
-# (column, row) of each face 0..5 (+X −X +Y −Y +Z −Z), from the CONVENTIONS table
+# (column, row) of each face 0..5 (+X −X +Y −Y +Z −Z), from docs/conventions.md §2.2.1
 CELLS = {
     "hcross": {0: (2, 1), 1: (0, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (3, 1)},
     "vcross": {0: (2, 1), 1: (0, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (1, 3)},
@@ -114,7 +114,7 @@ def _edge_angles(layout, n: int = 32):
 
 @pytest.mark.parametrize("name", ["hcross", "vcross"])
 def test_crosses_are_seamless(name):
-    """CONVENTIONS §2.2.1: across every internal edge adjacent texel centres are one
+    """docs/conventions.md §2.2.1: across every internal edge adjacent texel centres are one
     texel apart on the sphere (max 3.58° at N = 32, as inside a face)."""
     inside, across = _edge_angles(name)
     assert across.size > 0

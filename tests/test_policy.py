@@ -28,7 +28,7 @@ def ramp(h: int = H, w: int = W, c: int = 3) -> np.ndarray:
 def brute_mean(px: np.ndarray, omega: np.ndarray, j: int, i: int, ch: int) -> float:
     """Ω-weighted mean of the finite 8-neighbours of lat-long texel (j, i): columns
     periodic, across a pole row −1 is row 0 at column i + W/2 (the pole-aware wrap rule
-    of CONVENTIONS §2.1, envmap's default), each neighbour counted once."""
+    of docs/conventions.md §2.1, envmap's default), each neighbour counted once."""
     h, w = omega.shape
     seen = set()
     for dj in (-1, 0, 1):

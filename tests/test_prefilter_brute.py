@@ -1,4 +1,4 @@
-"""Brute-force Phong prefiltering, lobes and mip chains (CONVENTIONS §3, §3.5, §4.1)."""
+"""Brute-force Phong prefiltering, lobes and mip chains (docs/conventions.md §3, §3.5, §4.1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Filtered importance sampling prefilter (CONVENTIONS §3.5, §4.1) against brute force."""
+"""Filtered importance sampling prefilter (docs/conventions.md §3.5, §4.1) against brute force."""
 
 from __future__ import annotations
 

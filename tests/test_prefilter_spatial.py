@@ -1,6 +1,6 @@
 """Spatial (cut-off cone, sparse) Phong prefiltering vs the brute-force reference.
 
-Truncation bound (CONVENTIONS §3.4, §4.1): the spatial sum drops only source texels
+Truncation bound (docs/conventions.md §3.4, §4.1): the spatial sum drops only source texels
 whose centres lie beyond θ_ε + half a texel diagonal, where K < ε K(0).  The dropped
 part of the normalised lobe has mass ≤ ε^{(n+1)/n}, so with analytic normalisation
 ``P_brute − P_spatial = L * K_out`` with ``‖K_out‖_1 ≤ ε^{(n+1)/n}`` and (Young, zonal

@@ -1,4 +1,4 @@
-"""Singular-set probes (CONVENTIONS.md §2.x "Probes") and the wrap rule of every
+"""Singular-set probes (docs/conventions.md §2.x "Probes") and the wrap rule of every
 registered projection (padded sampling atlases: seams, poles, folds, rims).
 
 The per-projection tables (``PROBES``, ``EXTENDED``, ``WRAP_BOUND``, ``REGIONS``,
@@ -23,7 +23,7 @@ PHIS = np.linspace(0.0, 2.0 * np.pi, 13)[:-1] + 0.1  # azimuths, off the axes
 
 
 def sigma(t):
-    """σ(t) = +1 if t ≥ 0 else −1 (σ(−0.0) = +1), CONVENTIONS §0."""
+    """σ(t) = +1 if t ≥ 0 else −1 (σ(−0.0) = +1), docs/conventions.md §0."""
     return np.where(np.asarray(t) >= 0, 1.0, -1.0)
 
 

@@ -1,4 +1,4 @@
-"""Contract tests for every registered projection (CONVENTIONS.md §0–§2).
+"""Contract tests for every registered projection (docs/conventions.md §0–§2).
 
 Everything is parametrised over ``envmap.projections.names()``, so a newly registered
 projection is tested automatically; the per-projection tables below (labelled axes,
@@ -8,7 +8,7 @@ registered name (``test_every_projection_has_table_entries``).
 Singular-set probes and the wrap rule (seams, padded atlases) are tested in
 ``test_projection_singular.py``.
 
-Angles between unit vectors are always ``atan2(|a × b|, a · b)`` (CONVENTIONS §0).
+Angles between unit vectors are always ``atan2(|a × b|, a · b)`` (docs/conventions.md §0).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ FOUR_PI = 4.0 * np.pi
 S2 = np.sqrt(0.5)
 
 
-# -- helpers ------------------------------------------------------------------------------
+# -- helpers ---------------------------------------------------------------------------------------
 def random_dirs(n: int, seed: int) -> np.ndarray:
     return unit(np.random.default_rng(seed).normal(size=(n, 3)))
 
@@ -52,8 +52,8 @@ def integrate_density(proj, uv, half, nodes, weights):
     return acc * 4.0 * half[0] * half[1]
 
 
-# -- per-projection tables (every registered name MUST appear) ------------------------------
-# Labelled axes, CONVENTIONS §2.x "Axes": (direction, uv that dir_to_uv must return,
+# -- per-projection tables (every registered name MUST appear) -------------------------------------
+# Labelled axes, docs/conventions.md §2.x "Axes": (direction, uv that dir_to_uv must return,
 # further uv that uv_to_dir must map back to the same direction).
 MB_HI, MB_LO = (1.0 + S2) / 2.0, (1.0 - S2) / 2.0  # mirror ball at 90° from F: r = sin 45°
 AXES = {
@@ -134,7 +134,7 @@ def _mirror_ball_f32_tol(d: np.ndarray) -> np.ndarray:
 
 
 def _const_f32_tol(d: np.ndarray) -> np.ndarray:
-    return np.full(d.shape[:-1], 1e-6)  # CONVENTIONS §2 common rules
+    return np.full(d.shape[:-1], 1e-6)  # docs/conventions.md §2 common rules
 
 
 FLOAT32_TOL = {
@@ -179,7 +179,7 @@ def test_registry_get_returns_registered_objects():
     assert len(set(NAMES)) == len(NAMES)
 
 
-# -- shapes ---------------------------------------------------------------------------------
+# -- shapes ----------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     "name, bad",
     [
@@ -220,7 +220,7 @@ def test_shape_conventions():
         assert tuple(get(name).shape(8)) == (8, 8)
 
 
-# -- texel grid -----------------------------------------------------------------------------
+# -- texel grid ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", NAMES)
 def test_texel_uv_is_the_grid_of_texel_centres(name):
     """§1.2: texel centres at ((i + ½)/W, (j + ½)/H) of the uv grid (cube: hstrip)."""
@@ -251,7 +251,7 @@ def test_texel_dirs_match_uv_to_dir(name):
         assert np.abs(np.linalg.norm(d, axis=-1) - 1.0).max() < 1e-15
 
 
-# -- round trips (CONVENTIONS §2 common rules) --------------------------------------------------
+# -- round trips (docs/conventions.md §2 common rules) ---------------------------------------------
 def _not_excused(name, d):
     keep = np.ones(d.shape[:-1], dtype=bool)
     for p in SINGULAR_POINTS[name]:
@@ -307,7 +307,7 @@ def test_texel_centre_uv_dir_uv(name):
         assert np.abs((uv2[:, 1] - uv[valid][:, 1]) * rows).max() <= 1e-9, shape
 
 
-# -- labelled axes (CONVENTIONS §1.1, §2.x "Axes") ---------------------------------------------
+# -- labelled axes (docs/conventions.md §1.1, §2.x "Axes") -----------------------------------------
 @pytest.mark.parametrize("name", NAMES)
 def test_labelled_axes(name):
     proj = projections.get(name)
@@ -393,7 +393,7 @@ def test_cube_matches_the_opengl_tables():
         assert valid.all() and angle(got, want).max() < 1e-14
 
 
-# -- solid angles -----------------------------------------------------------------------------
+# -- solid angles ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", NAMES)
 def test_solid_angles_sum_to_4pi(name):
     proj = projections.get(name)
@@ -512,7 +512,7 @@ def test_latlong_row_formula():
 
 def test_cube_solid_angle_ratio():
     om = projections.get("cubemap").texel_solid_angle((6, 128, 128))
-    assert abs(om.max() / om.min() - 5.114) <= 0.002  # §2.2 [V-2]
+    assert abs(om.max() / om.min() - 5.114) <= 0.002  # §2.2
     assert abs(om.mean() - FOUR_PI / (6 * 128**2)) < 1e-15
     assert om.max() / om.min() < 3 * np.sqrt(3)  # the N → ∞ limit is approached from below
 
@@ -531,7 +531,7 @@ def test_mirror_ball_interior_texels_are_16_over_wh():
 
 def test_octahedral_solid_angle_ratio():
     om = projections.get("octahedral").texel_solid_angle((256, 256))
-    assert abs(om.max() / om.min() - 5.115) <= 0.002  # §2.6 [V-5]
+    assert abs(om.max() / om.min() - 5.115) <= 0.002  # §2.6
 
 
 def test_dual_paraboloid_density_ratio_and_angular_density():
@@ -547,7 +547,7 @@ def test_dual_paraboloid_density_ratio_and_angular_density():
     assert np.all(mb.uv_density([[0.5, 0.5], [0.9, 0.6], [1.0, 0.5]]) == 16.0)
 
 
-# -- valid domain ------------------------------------------------------------------------------
+# -- valid domain ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", NAMES)
 def test_valid_mask(name):
     """Full-sphere maps: every texel valid.  Disks: valid ⇔ centre has r ≤ 1 (per half),
@@ -607,7 +607,7 @@ def test_dir_to_uv_is_total(name):
         assert_lands_in_domain(name, dd.astype(np.float32))
 
 
-# -- bad inputs (CONVENTIONS §0) --------------------------------------------------------------
+# -- bad inputs (docs/conventions.md §0) -----------------------------------------------------------
 BAD_DIRS = [
     (0.0, 0.0, 0.0),
     (-0.0, 0.0, -0.0),
@@ -650,7 +650,7 @@ def test_huge_and_tiny_finite_dirs_normalise(name):
         assert np.abs(proj.dir_to_uv(d * k) - ref).max() < 1e-12
 
 
-# -- properties ----------------------------------------------------------------------------------
+# -- properties ------------------------------------------------------------------------------------
 # components 0 or of magnitude in [1e-100, 1e30]: k·v (k ∈ [1e-20, 1e20]) stays a normal
 # float, so the scaled input is exactly representable up to one rounding
 magnitude = st.floats(min_value=1e-100, max_value=1e30)

@@ -118,7 +118,7 @@ def test_default_reading_is_blender_turned_90_degrees_not_mirrored():
 
 def test_blender_formula_is_not_mirrored():
     """Turning right in Blender (clockwise seen from +Z) increases u, as in envmap
-    (turning right from +Z toward −X, CONVENTIONS §2.1): both are views from inside."""
+    (turning right from +Z toward −X, docs/conventions.md §2.1): both are views from inside."""
     u = np.array([0.50, 0.51])
     d = blender_direction(u, np.array([0.5, 0.5]))
     turn = np.cross(d[0], d[1])  # rotation axis from the first to the second direction

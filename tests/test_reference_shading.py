@@ -1,4 +1,4 @@
-"""probes_synth.reference_shading against closed forms (CONVENTIONS §4.2, §5).
+"""probes_synth.reference_shading against closed forms (docs/conventions.md §4.2, §5).
 
 Statistical checks use |estimate − exact| ≤ 5 σ̂ + 1e-6, σ̂ the returned error
 estimate: 8 batches give σ̂ to within a factor ~2, so 5 σ̂ is ≥ 2.5 true σ (a false
@@ -54,7 +54,7 @@ def test_constant_environment_lambert_is_the_albedo_exactly():
 
 
 def test_linear_environment_irradiance():
-    """L = 1 + y → Ē(N) = 1 + (2/3) N_y exactly (R&H; CONVENTIONS §4.4 anchors)."""
+    """L = 1 + y → Ē(N) = 1 + (2/3) N_y exactly (R&H; docs/conventions.md §4.4 anchors)."""
     s = reference_shading(lin_y, NORMALS, NORMALS, LAMBERT)
     assert close(s, (1 + 2 / 3 * NORMALS[:, 1])[:, None])
     assert np.all(s.error < 1e-3)

@@ -1,4 +1,4 @@
-"""Real SH (CONVENTIONS §4.3–4.6): basis, projection, irradiance, windows, export."""
+"""Real SH (docs/conventions.md §4.3–4.6): basis, projection, irradiance, windows, export."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Cameras: the labelled-axis convention (CONVENTIONS §1.1), projections, supersampling."""
+"""Cameras: the labelled-axis convention (docs/conventions.md §1.1), projections, supersampling."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""IBL shading (CONVENTIONS §5.3) against closed forms and probes_synth.reference_shading.
+"""IBL shading (docs/conventions.md §5.3) against closed forms and probes_synth.reference_shading.
 
 Each test names the specular form it checks: "normalised" (envmap default,
 ``k_S C_S P_{n(h)}(R_E)``) or "literal" (the course sum, ``k_S C_S (2/(h+1)) P_h``).
@@ -64,7 +64,7 @@ def test_constant_environment_closed_forms(constant_env, model, h):
     lit = Material(model, tuple(cd), tuple(cs), 0.0, 0.6, 0.3, h, normalized=False)
     r2, _, _, _ = _sphere_view(env, lit, 16)
     spec2 = r2.layers["ibl_specular"].reshape(-1, 3)[hit]
-    # literal = normalised / S, S written out (CONVENTIONS §5.3): Phong (h+1)/2, Blinn
+    # literal = normalised / S, S written out (docs/conventions.md §5.3): Phong (h+1)/2, Blinn
     # 1/((1/π)∫_{N·ω>0} cos^h(θ/2) dω) = (h+2)/(8(1 − 2^{−(h+2)/2})); both maps read the
     # same chain texels, so only float32 rounding separates them (measured ≤ 1.2e-7 =
     # 1 ulp; bound 1e-6, a few ulp — the code's S would have to be right to 1e-6)

@@ -1,4 +1,4 @@
-"""Local lights against closed forms (CONVENTIONS §5.1-§5.2, scale of §5.3), area lights
+"""Local lights against closed forms (docs/conventions.md §5.1-§5.2, scale of §5.3), area lights
 converging to them, shadows.  Specular forms are stated per test."""
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def test_directional_and_ambient_closed_form(model, normalized):
 
 
 def _closed_form_scale(model, h):
-    """Energy normalisation S written out (CONVENTIONS §5.3; not read from envmap): Phong
+    """Energy normalisation S written out (docs/conventions.md §5.3; not read from envmap): Phong
     ``(h+1)/2``; Blinn–Phong ``1 / ((1/π) ∫_{N·ω>0} (N·H)^h dω)`` at E = N, where
     ``N·H = cos(θ/2)``: ``(1/π) 2π ∫_0^{π/2} cos^h(θ/2) sin θ dθ
     = 8 ∫_0^{π/4} cos^{h+1} t sin t dt = 8 (1 − 2^{−(h+2)/2}) / (h+2)``."""
@@ -103,7 +103,7 @@ def _course_points(mat, light, n, e):
 def test_normalised_direct_specular_matches_reference_shading(model, h):
     """Normalised specular of a directional light vs probes_synth.reference_shading (the
     oracle, with its own lobe normalisation) of a tiny sun disk in the same direction with
-    the same irradiance (``C_L = L_sun sin² r``, CONVENTIONS §5.3), black sky, k_D = 0.
+    the same irradiance (``C_L = L_sun sin² r``, docs/conventions.md §5.3), black sky, k_D = 0.
     Views at 0°, 40° and 75° from a base normal; normals scattered about the half vector
     by ~2/√h so that the whole lobe, down to 1e-3 of its peak, is sampled."""
     from probes_synth import Sun, reference_shading

@@ -2,7 +2,7 @@
 and NaN / Inf / negative input under each value policy of ``envmap.load`` /
 ``envmap.hdr.policy.check_values``.
 
-Ground truth: ``prefilter_brute`` (the direct discrete integral, CONVENTIONS §4.1) of
+Ground truth: ``prefilter_brute`` (the direct discrete integral, docs/conventions.md §4.1) of
 the same map; the analytic smooth radiance for repaired texels; exact sums for the
 flux a clamp removes.
 """

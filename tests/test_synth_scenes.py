@@ -53,7 +53,7 @@ def test_sun_radius_degrees_in_files_radians_inside() -> None:
 def test_phong_specular_under_the_sun(normalized) -> None:
     """A specular-only Phong plane (envmap's Material) seen along the sun's mirror
     direction: ``k_S C_S S C_L`` with ``C_L = L_sun Ω/π`` and ``S = (h+1)/2`` when
-    normalised, 1 otherwise (CONVENTIONS §5.1, §5.3)."""
+    normalised, 1 otherwise (docs/conventions.md §5.1, §5.3)."""
     h, l_sun, r = 20.0, 1e4, math.radians(0.27)
     mat = S.Material("phong", (0.0, 0.0, 0.0), (0.5, 1.0, 0.25), k_A=0.0, k_D=0.0, k_S=0.8,
                      exponent=h, normalized=normalized)  # fmt: skip

@@ -232,8 +232,8 @@ STEPS.add(
             Option(
                 "method", _registry_name("envmap.prefilter", "PREFILTER_METHODS"), "auto", "method"
             ),
-            Option("gloss_scale", _float, 10.0, "s of CONVENTIONS §3.5"),
-            Option("gloss_bias", _float, 1.0, "b of CONVENTIONS §3.5"),
+            Option("gloss_scale", _float, 10.0, "s of docs/conventions.md §3.5"),
+            Option("gloss_bias", _float, 1.0, "b of docs/conventions.md §3.5"),
             Option("layout", _LAYOUT, "hstrip", "cube layout of the levels"),
             Option("container", _choice("exr", "folder"), "exr", "one mip-mapped EXR or a folder"),
         ),
@@ -246,7 +246,7 @@ STEPS.add(
     "irradiance",
     Step(
         "irradiance",
-        "the irradiance map Ē = E/π of each input, via SH (CONVENTIONS §4.2)",
+        "the irradiance map Ē = E/π of each input, via SH (docs/conventions.md §4.2)",
         (
             Option("to", _PROJ, "cubemap", "projection of the map"),
             Option("size", _int_ge1, 32, "size of the map"),

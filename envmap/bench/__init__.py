@@ -3,7 +3,7 @@
 Sections (registry :data:`SECTIONS`, run in this order): ``conversions``,
 ``prefilter``, ``irradiance``, ``shading``, ``planner``, ``scaling``, ``stability``.
 Each measures time (median of ≥ 5 runs after a warm-up, also as a ratio to a baseline
-timed in the same run) against error (CONVENTIONS §6 metrics vs probes_synth texel
+timed in the same run) against error (docs/conventions.md §6 metrics vs probes_synth texel
 averages, the reflectance integral or the ``brute`` reference) and returns rows,
 charts (log-log, Pareto front) and Markdown tables; :func:`run_suite` runs them and
 :func:`envmap.bench.report.write_outputs` writes ``bench.json``, ``bench.csv``,

@@ -3,7 +3,7 @@ projections, filter, supersampling (``area``'s ``max_samples``) and output size.
 
 Ground truth: the analytic probe (:data:`probes_synth.DEFAULT_PROBE`) rendered straight
 into the target grid as texel averages (3² samples per texel); the source is rendered the same way
-(2²).  Error: CONVENTIONS §6 solid-angle weighted relative RMSE of luminance.
+(2²).  Error: docs/conventions.md §6 solid-angle weighted relative RMSE of luminance.
 Times: repeated calls (coordinate maps cached — the steady state of a batch).
 Baseline in the same run: ``cv2.remap`` alone on the same float32 maps and padded
 atlas (bilinear); py360convert ``e2c`` for lat-long → cube when importable.

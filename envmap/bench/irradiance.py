@@ -1,6 +1,6 @@
 """Section ``irradiance``: SH irradiance (orders 2/4/8 × every window of
 :data:`envmap.prefilter.SH_WINDOWS`, with and without sun extraction) against the brute
-irradiance map ``prefilter_brute(em, 1)`` (the cosine lobe: ``Ē = E/π``, CONVENTIONS
+irradiance map ``prefilter_brute(em, 1)`` (the cosine lobe: ``Ē = E/π``, docs/conventions.md
 §4.1, §4.4), on synthetic scenes and on the real probes.
 
 Error: relative RMSE of luminance of the lat-long irradiance map (§6); ``neg`` is the

@@ -4,7 +4,7 @@ full-resolution settings (brute, order-24 SH, spatial ε = 1e-4, each from the i
 cube at every level).
 
 Error: the largest per-level relative RMSE of luminance against ``prefilter_brute``
-of the input (CONVENTIONS §4.1, §6); time: the whole chain.
+of the input (docs/conventions.md §4.1, §6); time: the whole chain.
 """
 
 from __future__ import annotations

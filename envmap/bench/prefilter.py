@@ -6,7 +6,7 @@ Each level is filtered from the cube map ``build_mipchain`` would use
 (:func:`envmap.prefilter.mipchain.source_size_for`: the input halved while the lobe
 HWHM still covers ≥ 4 texels), so the times are those of a real chain build; the
 reference is ``prefilter_brute`` of the *input* cube map at the level's exponent and
-size — the direct discrete integral (CONVENTIONS §4.1), so even ``brute`` on the
+size — the direct discrete integral (docs/conventions.md §4.1), so even ``brute`` on the
 reduced source has an error (the reduction's).
 """
 

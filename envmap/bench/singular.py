@@ -3,7 +3,7 @@
 A smooth analytic radiance (:func:`smooth_radiance`) is rendered as texel averages into
 the projection (``probes_synth.render``), looked up with :func:`envmap.sample` at
 directions a given angle ``δ`` away from the singular set, and compared with the
-analytic value there.  Sets (CONVENTIONS §2): mirror-ball and angular rims (angle from
+analytic value there.  Sets (docs/conventions.md §2): mirror-ball and angular rims (angle from
 −F), lat-long poles and back seam, cube edges and corners, the dual paraboloid's seam
 (z = 0), the octahedral map's folds (the equator y = 0, the lower half's fold lines
 x = 0 and z = 0, the −Y pole at the image corners).

@@ -2,10 +2,10 @@
 
 Image coordinates of a photo (and of :class:`Circle`) are measured in pixels from the
 top-left **corner** of the image, x right and y down: pixel ``(i, j)`` covers
-``[i, i+1) × [j, j+1)`` and its centre is ``(i + 0.5, j + 0.5)`` (CONVENTIONS §1.2
+``[i, i+1) × [j, j+1)`` and its centre is ``(i + 0.5, j + 0.5)`` (docs/conventions.md §1.2
 scaled to pixels).  OpenCV puts pixel centres at integers; the conversion is done here.
 
-The crop is a :class:`~envmap.projections.disk.MirrorBall` image (CONVENTIONS §2.3): the
+The crop is a :class:`~envmap.projections.disk.MirrorBall` image (docs/conventions.md §2.3): the
 ball's silhouette is the unit disk, texels with ``r > r_max`` are invalid (the rim of a
 real ball is smeared and ``dθ/dr → ∞`` there).  Unwrapping and merging several views is
 in :mod:`envmap.capture.views`.
@@ -232,7 +232,7 @@ def crop_ball(
         Output size N (default: the ball's diameter ``round(2 r)``).
     r_max : float
         Usable radius in units of the ball radius, ``0 < r_max ≤ 1``: texels beyond it
-        are invalid (0), CONVENTIONS §2.3.
+        are invalid (0), docs/conventions.md §2.3.
     meta : dict, optional
         Metadata of the result.
 

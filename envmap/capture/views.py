@@ -2,7 +2,7 @@
 
 View ``k`` is a mirror-ball crop taken by a camera whose position is turned by the yaw
 ``ψ_k`` about +Y (first view ``ψ = 0``; positive yaw: the photographer walked
-counter-clockwise seen from above, i.e. to their right, CONVENTIONS §1.1).  Its ball
+counter-clockwise seen from above, i.e. to their right, docs/conventions.md §1.1).  Its ball
 frame maps to the world by ``R_y(ψ_k)``, so its camera direction (the ball centre, where
 the photographer is reflected) is ``c_k = R_y(ψ_k) F = (sin ψ_k, 0, cos ψ_k)`` and its rim
 (stretched, smeared) looks at ``−c_k``.

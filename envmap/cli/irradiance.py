@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-HELP = "write the irradiance map Ē = E/π (CONVENTIONS §4.2) of an environment map, via SH"
+HELP = "write the irradiance map Ē = E/π (docs/conventions.md §4.2) of an environment map, via SH"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

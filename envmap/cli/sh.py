@@ -59,7 +59,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(sh_to_json(sh), indent=2))
         return 0
-    print(f"{args.input}: real SH order {sh.order} (CONVENTIONS §4.3 basis), window {args.window}")
+    print(
+        f"{args.input}: real SH order {sh.order} (docs/conventions.md §4.3 basis), "
+        f"window {args.window}"
+    )
     k = 0
     for l in range(sh.order + 1):
         for m in range(-l, l + 1):

@@ -8,7 +8,7 @@ Two levels:
 * :func:`load` / :func:`save` (this module) — :class:`~envmap.EnvMap` values: projection
   inference, cube layouts (:mod:`envmap.layouts`), conventions of other tools
   (:mod:`envmap.conventions`) and envmap's metadata (:mod:`envmap.hdr.metadata`);
-  ``oiio:updirection = y`` is written on lat-long files (CONVENTIONS §1.3).  Conventions
+  ``oiio:updirection = y`` is written on lat-long files (docs/conventions.md §1.3).  Conventions
   add their own attributes (``openexr``: the OpenEXR ``envmap`` attribute, which OIIO
   calls ``textureformat``).
 
@@ -84,7 +84,7 @@ def _square_projections() -> list[str]:
 
 
 def _infer_from_shape(path: str, shape: tuple[int, int]) -> tuple[str, str | None]:
-    """Projection (and cube layout) from the image shape (CONVENTIONS §2)."""
+    """Projection (and cube layout) from the image shape (docs/conventions.md §2)."""
     h, w = shape
     if w == 2 * h:
         return "latlong", None

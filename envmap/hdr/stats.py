@@ -1,6 +1,6 @@
 """Statistics of an environment map, all weighted by texel solid angle.
 
-Texels count by their exact solid angle Ω (``em.solid_angle``, CONVENTIONS §2), never
+Texels count by their exact solid angle Ω (``em.solid_angle``, docs/conventions.md §2), never
 one each: a lat-long's polar rows are tiny, a cube's face corners small.  Statistics run
 over the *usable* texels: valid (inside the projection's domain) with every channel
 finite; the non-finite and negative values are counted separately.

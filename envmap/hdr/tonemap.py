@@ -22,7 +22,7 @@ aces_hill          Hill's fit: ``v = A x``, ``(v (v + 0.0245786) − 0.000090537
 =================  ==================================================================
 
 :func:`to_srgb8` encodes display-linear values with the IEC 61966-2-1 transfer function
-(CONVENTIONS §6.3) and quantises to 8 bits; :func:`write_preview` writes a PNG/JPEG
+(docs/conventions.md §6.3) and quantises to 8 bits; :func:`write_preview` writes a PNG/JPEG
 atomically (cube maps as a cross).
 
 References

@@ -1,5 +1,5 @@
 """Prefiltering: lobes, Phong / Blinn–Phong / GGX prefiltering and mip chains
-(CONVENTIONS §3, §4.1), spherical harmonics (§4.3–4.6)."""
+(docs/conventions.md §3, §4.1), spherical harmonics (§4.3–4.6)."""
 
 from __future__ import annotations
 

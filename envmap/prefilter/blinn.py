@@ -1,4 +1,4 @@
-"""View-dependent Blinn–Phong prefiltering: a table over N·V (CONVENTIONS §3.1, §3.3).
+"""View-dependent Blinn–Phong prefiltering: a table over N·V (docs/conventions.md §3.1, §3.3).
 
 The Blinn–Phong lobe ``K(ω) = max(N·H, 0)^h``, ``H = normalize(ω + E)``, peaks at the
 reflected direction ``R = 2(N·E)N − E`` but its shape depends on the view: at normal

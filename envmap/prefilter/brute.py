@@ -1,4 +1,4 @@
-"""Brute-force Phong prefiltering: the direct discrete integral (CONVENTIONS §4.1).
+"""Brute-force Phong prefiltering: the direct discrete integral (docs/conventions.md §4.1).
 
 ``P_n(R) ≈ (n+1)/(2π) Σ_i Ω_i L_i max(R·d_i, 0)^n`` over every valid source texel, at
 each target texel centre R (point samples of the filtered function, as cmft does).  The

@@ -1,4 +1,4 @@
-"""Cube → cube Phong prefiltering that exploits the cube's 24 rotations (CONVENTIONS
+"""Cube → cube Phong prefiltering that exploits the cube's 24 rotations (docs/conventions.md
 §2.2, §3.4, §4.1).
 
 The texel grid of a cube map (texel centres at ``(i + ½)/N``) and its exact texel solid

@@ -1,4 +1,4 @@
-"""Phong prefiltering by filtered importance sampling (CONVENTIONS §3.5, §4.1).
+"""Phong prefiltering by filtered importance sampling (docs/conventions.md §3.5, §4.1).
 
 Colbert & Křivánek's estimator of ``P_n(R) = (n+1)/(2π) ∫ L(ω) max(R·ω, 0)^n dω`` at each
 target texel centre R: ``N_s`` directions ``ω_k`` distributed ∝ ``cos^n`` about R (pdf

@@ -1,4 +1,4 @@
-"""Filter lobes of prefiltered radiance maps (CONVENTIONS §3, §3.5).
+"""Filter lobes of prefiltered radiance maps (docs/conventions.md §3, §3.5).
 
 Every lobe is reduced to the **normalised Phong lobe** about the reflected direction R,
 ``D_n(ω) = (n+1)/(2π) · max(R·ω, 0)^n`` (a density on the sphere, §3.1), with a Phong

@@ -4,7 +4,7 @@ tolerance ("model no more than the scene needs").
 For a level with Phong exponent ``n`` the candidates are
 
 * ``sh`` with the smallest order whose dropped bands all have ``|â_l(n)| < tol``
-  (CONVENTIONS §4.5) — allowed up to order 24; cost ≈ ``(L+1)² (S + T)`` (×25 for a
+  (docs/conventions.md §4.5) — allowed up to order 24; cost ≈ ``(L+1)² (S + T)`` (×25 for a
   source that is not a lat-long: no separable projection);
 * ``spatial`` with cut-off ``ε = tol / 10`` (§3.4; its error is bounded by the dropped
   lobe mass ``ε^{(n+1)/n}``) — cost ≈ ``30 × T × S × Ω_cone / 4π`` (a sparse-kernel

@@ -1,4 +1,4 @@
-"""Real spherical harmonics: basis, projection, irradiance, windows (CONVENTIONS §4.3–4.6).
+"""Real spherical harmonics: basis, projection, irradiance, windows (docs/conventions.md §4.3–4.6).
 
 Basis (MUST, §4.3): real SH **without** the Condon–Shortley phase, written in world
 components with polar axis world +Z, linear index ``k = l² + l + m``; for l ≤ 2 it is
@@ -51,7 +51,7 @@ def _unit(dirs: ArrayLike) -> F64:
 
 
 def sh_basis(dirs: ArrayLike, order: int) -> F64:
-    """Real SH ``Y_k(d)``, ``k = l² + l + m``, for ``l ≤ order`` (CONVENTIONS §4.3).
+    """Real SH ``Y_k(d)``, ``k = l² + l + m``, for ``l ≤ order`` (docs/conventions.md §4.3).
 
     Parameters
     ----------
@@ -122,7 +122,7 @@ class SH:
     order : int
         ``L``.
     basis : str
-        Basis tag; only ``"envmap"`` (CONVENTIONS §4.3) is defined.
+        Basis tag; only ``"envmap"`` (docs/conventions.md §4.3) is defined.
     """
 
     coeffs: F64
@@ -274,7 +274,7 @@ def sh_evaluate(sh: SH, dirs: ArrayLike) -> F64:
 
 
 def irradiance_band_factors(order: int) -> F64:
-    """Clamped-cosine coefficients ``Â_l``, l = 0 … L (R&H 2001; CONVENTIONS §4.4).
+    """Clamped-cosine coefficients ``Â_l``, l = 0 … L (R&H 2001; docs/conventions.md §4.4).
 
     ``Â_0 = π``, ``Â_1 = 2π/3``, odd l > 1: 0, even l:
     ``2π (−1)^{l/2−1} l! / ((l+2)(l−1) 2^l ((l/2)!)²)`` (``l!/((l/2)!)² = C(l, l/2)``
@@ -291,7 +291,7 @@ def irradiance_band_factors(order: int) -> F64:
 
 
 def sh_to_irradiance(sh: SH, normals: ArrayLike) -> F64:
-    """True irradiance ``E(N) = Σ_l Â_l Σ_m L_lm Y_lm(N)`` (CONVENTIONS §4.4).
+    """True irradiance ``E(N) = Σ_l Â_l Σ_m L_lm Y_lm(N)`` (docs/conventions.md §4.4).
 
     ``normals (..., 3)`` world → ``(..., C)`` float64; L ≡ 1 gives π.  No clamping.
     """
@@ -299,7 +299,7 @@ def sh_to_irradiance(sh: SH, normals: ArrayLike) -> F64:
 
 
 def sh_to_diffuse(sh: SH, normals: ArrayLike) -> F64:
-    """``Ē(N) = E(N)/π`` (CONVENTIONS §4.2, "diffuse radiance"; L ≡ 1 gives 1)."""
+    """``Ē(N) = E(N)/π`` (docs/conventions.md §4.2, "diffuse radiance"; L ≡ 1 gives 1)."""
     return sh_to_irradiance(sh, normals) / math.pi
 
 
@@ -351,7 +351,7 @@ SH_WINDOWS.add("nonnegative", _nonnegative, "non_negative")
 
 def sh_window(sh: SH, window: str = "none") -> SH:
     """Multiply band l by the window ``w_l`` named ``window`` in :data:`SH_WINDOWS`
-    (CONVENTIONS §4.6).
+    (docs/conventions.md §4.6).
 
     ``hann``: ``(1 + cos(πl/(L+1)))/2``; ``lanczos``: ``sinc(l/(L+1))``;
     ``nonnegative`` (order 2 only): ``(1, 3/4, 2/5)``, whose order-2 irradiance kernel

@@ -2,9 +2,9 @@
 
 Conventions (what was checked, and how):
 
-* **envmap** (CONVENTIONS §4.3): real SH, no Condon–Shortley phase, polar axis +Z,
+* **envmap** (docs/conventions.md §4.3): real SH, no Condon–Shortley phase, polar axis +Z,
   ``k = l² + l + m``; coefficients are radiance projections ``L_lm``.
-* **three.js** ``SphericalHarmonics3``: the same basis, order and constants (CONVENTIONS
+* **three.js** ``SphericalHarmonics3``: the same basis, order and constants (docs/conventions.md
   §1.3, compared by reading); order 2 only, so the export is the first 9 coefficients
   (truncation of an orthonormal expansion; zero-padded below order 2), flattened as
   ``SphericalHarmonics3.fromArray`` expects (27 floats, coefficient-major, RGB).
@@ -32,7 +32,7 @@ import numpy as np
 
 from .sh import SH, irradiance_band_factors
 
-BASIS_TEXT = "envmap (CONVENTIONS §4.3: real, no Condon–Shortley phase, polar axis +Z)"
+BASIS_TEXT = "envmap (docs/conventions.md §4.3: real, no Condon–Shortley phase, polar axis +Z)"
 
 _C0 = 0.5 / math.sqrt(math.pi)
 _C1 = math.sqrt(3.0 / (4.0 * math.pi))

@@ -1,4 +1,4 @@
-"""Frequency-space prefiltering of wide lobes: P_n by SH convolution (CONVENTIONS §4.5).
+"""Frequency-space prefiltering of wide lobes: P_n by SH convolution (docs/conventions.md §4.5).
 
 ``P_n(R) = Σ_l â_l(n) Σ_m L_lm Y_lm(R)`` with the normalised Phong lobe's zonal
 coefficients ``â_l(n) = (n + 1) I_l(n)`` (exact recurrence).  The band limit is chosen

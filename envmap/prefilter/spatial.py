@@ -1,4 +1,4 @@
-"""Spatial Phong prefiltering with the lobe's support cut-off (CONVENTIONS §3.4, §4.1).
+"""Spatial Phong prefiltering with the lobe's support cut-off (docs/conventions.md §3.4, §4.1).
 
 ``P_n(R) ≈ Σ_i Ω_i L_i K(R·d_i)`` like :func:`~envmap.prefilter.prefilter_brute`, but the
 sum runs only over the source texels inside the cut-off cone ``θ_ε = acos(ε^{1/n})``

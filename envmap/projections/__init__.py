@@ -1,4 +1,4 @@
-"""Registered projections (CONVENTIONS.md §2).
+"""Registered projections (docs/conventions.md §2).
 
 >>> from envmap import projections
 >>> projections.get("latlong").dir_to_uv([0.0, 0.0, 1.0])

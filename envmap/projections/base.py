@@ -1,7 +1,7 @@
 """The :class:`Projection` interface and the shared machinery of all projections.
 
 A projection maps texture coordinates ``uv (..., 2)`` to unit world directions
-``(..., 3)`` and back (CONVENTIONS.md §2).  Single-image projections use the image's own
+``(..., 3)`` and back (docs/conventions.md §2).  Single-image projections use the image's own
 ``(u, v)``; the cube map uses the coordinates of its ``hstrip`` atlas,
 ``u = (f + s)/6``, ``v = t`` (face ``f``, face coordinates ``s, t``), so that every
 projection has one 2-D parameter space.
@@ -43,7 +43,7 @@ def as_float(x: ArrayLike) -> NDArray[np.floating]:
 
 def unit_dirs(dirs: ArrayLike) -> NDArray[np.floating]:
     """:func:`~envmap.geometry.normalize` of a float32/float64 copy of ``dirs``: zero or
-    non-finite vectors give NaN (CONVENTIONS §0)."""
+    non-finite vectors give NaN (docs/conventions.md §0)."""
     return normalize(as_float(dirs))
 
 
@@ -59,12 +59,12 @@ def ring_texels(h: int, w: int, pad: int) -> tuple[NDArray[np.int64], NDArray[np
 
 
 def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
-    """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), CONVENTIONS §0."""
+    """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), docs/conventions.md §0."""
     return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
 
 
 def texel_centres(h: int, w: int, dtype: type = np.float64) -> NDArray[np.floating]:
-    """``(h, w, 2)`` texel-centre ``(u, v)`` of an ``h × w`` image (CONVENTIONS §1.2)."""
+    """``(h, w, 2)`` texel-centre ``(u, v)`` of an ``h × w`` image (docs/conventions.md §1.2)."""
     u = (np.arange(w, dtype=np.float64) + 0.5) / w
     v = (np.arange(h, dtype=np.float64) + 0.5) / h
     uu, vv = np.meshgrid(u, v)

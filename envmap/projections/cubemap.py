@@ -1,4 +1,4 @@
-"""Cube map, CONVENTIONS.md §2.2 (OpenGL face table applied to world directions).
+"""Cube map, docs/conventions.md §2.2 (OpenGL face table applied to world directions).
 
 Pixels are ``(6, N, N, C)`` with faces +X, −X, +Y, −Y, +Z, −Z.  The 2-D texture
 coordinates used by :class:`Projection` are those of the ``hstrip`` atlas:
@@ -44,7 +44,7 @@ FACE_NAMES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
 
 def select_face(d: NDArray[np.floating]) -> NDArray[np.int64]:
     """Face index of directions ``(..., 3)``: largest |component|, ties X < Y < Z,
-    non-negative component → positive face (CONVENTIONS §2.2)."""
+    non-negative component → positive face (docs/conventions.md §2.2)."""
     ax, ay, az = np.abs(d[..., 0]), np.abs(d[..., 1]), np.abs(d[..., 2])
     is_x = (ax >= ay) & (ax >= az)
     is_y = ~is_x & (ay >= az)

@@ -1,4 +1,4 @@
-"""Mirror ball and angular map (Debevec light probe), CONVENTIONS.md §2.3–2.4.
+"""Mirror ball and angular map (Debevec light probe), docs/conventions.md §2.3–2.4.
 
 Both are square images whose inscribed disk holds the whole sphere; the centre is F = +Z
 and the rim the single direction −F.  Texels whose centre lies outside the disk are
@@ -107,7 +107,7 @@ class _Disk(Projection):
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """``(cos φ, sin φ, θ)`` of directions about F, with the ``x = y = 0`` rule of
-    CONVENTIONS §2.3 (azimuth 0 on the axis)."""
+    docs/conventions.md §2.3 (azimuth 0 on the axis)."""
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     rho = np.sqrt(x * x + y * y)
     theta = np.arctan2(rho, z)
@@ -151,7 +151,7 @@ class MirrorBall(_Disk):
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside: float32 arithmetic here costs ~2 ulp of uv, which the map's
-        # conditioning turns into > 1e-6 rad (float32 round trip, CONVENTIONS §2)
+        # conditioning turns into > 1e-6 rad (float32 round trip, docs/conventions.md §2)
         c, s, theta = _azimuth(d.astype(np.float64, copy=False))
         r = np.sin(theta / 2.0)
         return disk_uv(r * c, r * s).astype(d.dtype, copy=False)

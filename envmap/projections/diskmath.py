@@ -1,6 +1,6 @@
 """Geometry shared by the disk projections (mirror ball, angular map, paraboloid
 halves): disk coordinates, exact texel ∩ disk areas, quadrature over clipped texels and
-the nearest valid texel (CONVENTIONS §2, §2.3–2.5)."""
+the nearest valid texel (docs/conventions.md §2, §2.3–2.5)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from .base import gauss_legendre
 # Shared helpers for disk projections (mirror ball, angular, dual paraboloid)
 # -------------------------------------------------------------------------------------
 def disk_ab(uv: NDArray[np.floating]) -> tuple[NDArray, NDArray]:
-    """Disk coordinates ``a = 2u − 1`` (right), ``b = 1 − 2v`` (up), CONVENTIONS §2."""
+    """Disk coordinates ``a = 2u − 1`` (right), ``b = 1 − 2v`` (up), docs/conventions.md §2."""
     return 2.0 * uv[..., 0] - 1.0, 1.0 - 2.0 * uv[..., 1]
 
 

@@ -1,4 +1,4 @@
-"""Lat-long (equirectangular) projection, CONVENTIONS.md §2.1."""
+"""Lat-long (equirectangular) projection, docs/conventions.md §2.1."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Octahedral map (Cigolle et al. 2014, pole +Y), CONVENTIONS.md §2.6."""
+"""Octahedral map (Cigolle et al. 2014, pole +Y), docs/conventions.md §2.6."""
 
 from __future__ import annotations
 

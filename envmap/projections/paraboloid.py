@@ -1,4 +1,4 @@
-"""Dual paraboloid (Heidrich–Seidel 1998), CONVENTIONS.md §2.5.
+"""Dual paraboloid (Heidrich–Seidel 1998), docs/conventions.md §2.5.
 
 W = 2H; the left half holds the front hemisphere (z ≥ 0, centred on F = +Z), the right
 half the back hemisphere (z < 0, centred on −F, seen with +X to the left).

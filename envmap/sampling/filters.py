@@ -25,7 +25,7 @@ class Filter:
         Atlas padding the kernel needs (its support radius in texels, rounded up).
     snap : bool
         Round coordinates to texel centres first (exact nearest-texel rule of
-        CONVENTIONS §1.2, independent of OpenCV's rounding).
+        docs/conventions.md §1.2, independent of OpenCV's rounding).
     footprint : bool
         Whether the filter integrates over the target texel's footprint
         (supersampling + source mip levels) instead of point-sampling its centre.

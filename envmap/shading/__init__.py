@@ -6,7 +6,7 @@
   procedural, height maps for bump mapping), lights (:data:`LIGHTS`: ambient,
   directional, point, rect and sphere area lights);
 * :func:`prepare_environment` → :class:`Environment` (SH diffuse, mip-chain specular,
-  extracted sun), CONVENTIONS §5.3;
+  extracted sun), docs/conventions.md §5.3;
 * :func:`render` → :class:`Rendering` (image and per-term layers);
   :func:`load_shading_scene` reads TOML/JSON scene files; :mod:`.figures` holds the
   course figures.

@@ -1,6 +1,6 @@
 """Cameras: perspective and orthographic look-at cameras that generate primary rays.
 
-Frame (CONVENTIONS §1.1): the camera looks along ``forward = normalize(target − eye)``;
+Frame (docs/conventions.md §1.1): the camera looks along ``forward = normalize(target − eye)``;
 image right is ``forward × up`` (so a camera looking along +Z with +Y up has −X on its
 right) and image up is ``right × forward``.  Pixel ``(i, j)`` (column, row from the top)
 has its centre at ``((i + 0.5)/W, (j + 0.5)/H)`` (§1.2).

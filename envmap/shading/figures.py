@@ -9,7 +9,7 @@ columns run left to right, rows top to bottom.
   h = 50, Phong.
 * ``shininess``: h ∈ {2, 8, 32, 128, 512}, k_A = k_D = 0.5, k_S = 1.
 * ``phong_vs_blinn``: Phong h = 50, Blinn–Phong h = 50, Blinn–Phong h = 200 (≈ 4 × 50,
-  CONVENTIONS §3.3), light at 60° to the view.
+  docs/conventions.md §3.3), light at 60° to the view.
 * ``envmap_vs_raytrace``: a mirror sphere in the probes_synth ``room`` scene; rows at
   offsets 0, 0.25, 0.5, 1 from the probe point; columns ray traced, environment mapped,
   |difference| × 4 (:func:`probes_synth.compare.envmap_vs_raytrace`), at +3 EV.

@@ -1,4 +1,4 @@
-"""Local lights (CONVENTIONS §5.2) with the scale convention of §5.3.
+"""Local lights (docs/conventions.md §5.2) with the scale convention of §5.3.
 
 A light gives, for surface points ``p (m, 3)``, one or more :class:`LightSample` s: the
 unit direction ``L`` towards the light, its colour ``C_L`` at the point and the distance

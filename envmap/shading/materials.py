@@ -1,4 +1,4 @@
-"""Materials of the course model (CONVENTIONS §5.1) and their energy-normalised variant.
+"""Materials of the course model (docs/conventions.md §5.1) and their energy-normalised variant.
 
 Per RGB channel, with unit ``N`` (normal), ``L`` (to the light), ``E`` (to the eye):
 

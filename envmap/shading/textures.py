@@ -8,7 +8,7 @@ through :data:`TEXTURES`.
 
 Image textures (Williams 1983, "Pyramidal parametrics"): level 0 is the image, level
 ``k + 1`` the 2 × 2 box average of level ``k`` (OpenCV ``INTER_AREA``), down to 1 × 1.
-``(u, v)`` follows CONVENTIONS §1.2 (``v = 0`` is the top row), wrapped periodically
+``(u, v)`` follows docs/conventions.md §1.2 (``v = 0`` is the top row), wrapped periodically
 (``repeat``) or clamped.  The level of detail is ``λ = log2(footprint · max(W, H))``
 (one screen sample covers ``2^λ`` texels), clamped to the pyramid; the lookup is
 bilinear in the two levels around ``λ`` and linear in ``λ`` (trilinear).  ``filter =
