@@ -6,7 +6,7 @@ Run::
     uv run python benchmarks/bench_spatial.py --quick    # n = 2048 only, median of 3
 
 Source: the analytic probe (``probes_synth.DEFAULT_PROBE``) rendered into a 6×64² cube
-(spp 4²); target 6×24² faces, cut-off ε = 1e-4 (the settings of
+(4² samples per texel); target 6×24² faces, cut-off ε = 1e-4 (the settings of
 ``tests/test_prefilter_spatial.py``).  Per Phong exponent n, in one run:
 
 * **brute** (the baseline): ``prefilter_brute`` of the source ``spatial_source`` gives
@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     print(f"# spatial vs brute Phong prefilter (6×{SOURCE}² → 6×{TARGET}², ε = {EPS:g})")
     print(machine_summary(info))
-    probe = ps.render(ps.DEFAULT_PROBE, "cubemap", SOURCE, spp=4)
+    probe = ps.render(ps.DEFAULT_PROBE, "cubemap", SOURCE, samples_per_axis=4)
     print(
         "| n | source | brute ms | spatial 1st ms | 1st / brute | spatial cached ms "
         "| cached / brute | e_rel vs brute |"

@@ -124,7 +124,7 @@ def test_accuracy_smooth(pair, render_cached):
 
 # 4× downsampling of the sharp probe (sun + hard patches): aliasing dominates
 # bilinear point sampling; the footprint filter must be ≥ 2× better (the issue's
-# criterion).  Measured (source spp 4², reference texel averages spp 16²): bilinear /
+# criterion).  Measured (source 4² samples per texel, reference texel averages of 16²): bilinear /
 # area = 0.200 / 0.0005, 0.165 / 0.029, 0.249 / 0.046, 0.325 / 0.031 (5.5× to 420×);
 # the last number of each case bounds e_area at ~1.25× its measured value.  Half the
 # sizes of the first version (512 → 256 sources): the same ratios within 2×, 5× faster.
