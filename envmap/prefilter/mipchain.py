@@ -6,6 +6,13 @@ Phong exponent ``n_m = conv(h_m)`` of the lobe (:mod:`envmap.prefilter.lobes`). 
 material exponent ``h`` is looked up at the fractional level
 ``m(h) = (M − 1)(1 − (log2 h − b)/s)``, clamped to ``[0, M − 1]``, trilinearly.
 
+Analytic suns (``sun=`` of :func:`build_mipchain`, :data:`SUN_MODES`): the compact
+bright sources are split out with :func:`~envmap.prefilter.sun.extract_suns`, only the
+residual is filtered into the levels, and :meth:`MipChain.lookup` adds each sun's exact
+lobe integral over its cap (:func:`~envmap.prefilter.sun.sun_lobe_integral`) at the
+same exponent (or roughness) the level blend uses, so a terminator stays sharp at every
+level.
+
 Files: :func:`save_mipchain` writes one image per level plus ``manifest.json``;
 :func:`save_mipchain_exr` one tiled, mip-mapped float OpenEXR (one MIP level per chain
 level, :mod:`envmap.prefilter.mipchain_exr`).  Both read back bit-exactly.
@@ -26,8 +33,12 @@ from numpy.typing import ArrayLike, NDArray
 from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, OutputFileError, UsageError
+from ..lights import DirectionalLight
+from ..metrics import luminance
+from ..registry import Registry
 from .lobes import get_lobe, phong_hwhm
 from .methods import GGX_METHODS, PREFILTER_METHODS
+from .sun import cap_radius, extract_suns, sun_lobe_integral
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
@@ -77,6 +88,11 @@ class MipChain:
         ``ggx`` chain ``lobe_exponents`` hold the Phong exponent of equal width,
         ``(2/α² − 2)/4`` (Walter et al. 2007, α = r² floored at 1e-3), and
         ``material_exponents`` the Blinn–Phong one, ``2/α² − 2`` — informational.
+    suns : tuple of DirectionalLight
+        Suns split out of the source before filtering (empty: none).  Directions are in
+        the levels' own frame (the frame of :meth:`lookup`'s ``dirs``), each a uniform
+        cap of ``solid_angle`` Ω and radiance ``irradiance()/Ω``; the levels hold the
+        residual only and :meth:`lookup` adds the suns analytically.
     """
 
     levels: tuple[EnvMap, ...]
@@ -86,6 +102,7 @@ class MipChain:
     gloss_scale: float = 10.0
     gloss_bias: float = 1.0
     roughness: tuple[float, ...] | None = None
+    suns: tuple[DirectionalLight, ...] = ()
 
     def __post_init__(self) -> None:
         k = len(self.levels)
@@ -102,6 +119,14 @@ class MipChain:
             if len(self.roughness) != k:
                 raise UsageError("a MipChain needs one roughness per level")
             object.__setattr__(self, "roughness", tuple(float(x) for x in self.roughness))
+        suns = tuple(self.suns)
+        for sun in suns:
+            if not isinstance(sun, DirectionalLight) or not sun.solid_angle > 0:
+                raise UsageError("MipChain suns must be DirectionalLights with a solid angle > 0")
+            if len(sun.color) != self.levels[0].channels:
+                raise UsageError(f"a sun has {len(sun.color)} channels, the levels "
+                                 f"{self.levels[0].channels}")  # fmt: skip
+        object.__setattr__(self, "suns", suns)
 
     @property
     def num_levels(self) -> int:
@@ -119,6 +144,64 @@ class MipChain:
         """Fractional level ``m(h)`` for material exponent ``h = exponent``, clamped (§3.5)."""
         return material_exponent_level(exponent, self.num_levels, self.gloss_scale, self.gloss_bias)
 
+    def sun_flux_shares(self) -> tuple[float, ...]:
+        """Each sun's share of the whole map's luminance flux: ``Y(E⊥_sun)`` over
+        ``Σ_suns Y(E⊥) + Σ Ω Y`` of the last (widest) level (normalised lobes keep the
+        residual's flux)."""
+        if not self.suns:
+            return ()
+        last = self.levels[-1]
+        res = float(np.sum(last.solid_angle * last.valid * luminance(
+            np.nan_to_num(last.pixels.astype(np.float64)))))  # fmt: skip
+        fl = [float(luminance(s.irradiance()[None, :])[0]) if len(s.color) >= 3
+              else float(s.irradiance()[0]) for s in self.suns]  # fmt: skip
+        total = sum(fl) + res
+        return tuple(f / total if total > 0 else 0.0 for f in fl)
+
+    def sun_term(
+        self,
+        dirs: ArrayLike,
+        exponent: ArrayLike | None = None,
+        *,
+        roughness: ArrayLike | None = None,
+        normals: ArrayLike | None = None,
+    ) -> NDArray:
+        """The suns' filtered radiance ``Σ L_sun ∫_cap k dω`` ``(..., C)`` float64 at
+        ``dirs (..., 3)`` for material ``exponent`` ``h`` (kernel: the chain lobe's
+        normalised Phong lobe of ``n = conv(h)``) or, for a ``ggx`` chain, perceptual
+        ``roughness`` ``r`` (GGX ``α = r²``, r clamped to [0, 1]) — the exponent that
+        :meth:`lookup`'s level blend stands for inside the chain's range; beyond it (the
+        levels clamp) the sun still gets the requested exponent, since it can
+        (:func:`~envmap.prefilter.sun.sun_lobe_integral`).  With surface ``normals
+        (..., 3)`` (levels' frame) a sun below a point's horizon (``N·s ≤ 0``) adds
+        nothing there (shading: the reflectance integral stops at the horizon)."""
+        d = np.asarray(dirs, dtype=np.float64)
+        lead = d.shape[:-1]
+        out = np.zeros(lead + (self.levels[0].channels,))
+        if not self.suns:
+            return out
+        if (exponent is None) == (roughness is None):
+            raise UsageError("sun_term needs exactly one of exponent and roughness")
+        lob = get_lobe(self.lobe)
+        if lob.kind == "ggx":
+            if roughness is None:
+                raise UsageError("a ggx chain is looked up by roughness=")
+            kind = "ggx"
+            par = np.square(np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0))
+        else:
+            if exponent is None:
+                raise UsageError(f"a {self.lobe} chain is looked up by exponent=")
+            kind = "phong"
+            par = np.asarray(lob.conv(np.asarray(exponent, dtype=np.float64)), dtype=np.float64)
+        par = np.broadcast_to(par, lead)
+        nrm = None if normals is None else np.asarray(normals, dtype=np.float64)
+        for sun in self.suns:
+            w = sun_lobe_integral(d, sun.direction, sun.solid_angle, par, kind)
+            if nrm is not None:
+                w = np.where(nrm @ np.asarray(sun.direction) > 0, w, 0.0)
+            out += w[..., None] * sun.radiance
+        return out
+
     def roughness_to_level(self, roughness: ArrayLike):
         """Fractional level of perceptual roughness ``r = roughness`` (Filament:
         ``(M − 1) · r (2 − r)``, r clamped to [0, 1])."""
@@ -133,13 +216,16 @@ class MipChain:
         filter: str = "bilinear",  # noqa: A002
         *,
         roughness: ArrayLike | None = None,
+        suns: bool = True,
     ) -> NDArray:
         """Prefiltered radiance for reflected directions ``dirs (..., 3)`` and material
         exponent(s) ``h = exponent`` — or, for a ``ggx`` chain, perceptual ``roughness`` — (scalar
         or broadcastable to ``dirs.shape[:-1]``) → ``(..., C)`` float32: ``filter``
         lookups (:func:`envmap.sample`) in the two levels bracketing ``m(h)`` (or
         ``m(r)``), blended linearly in ``m`` (float64).  At integer ``m`` this is
-        exactly that level's lookup."""
+        exactly that level's lookup.  A chain with :attr:`suns` adds
+        :meth:`sun_term` at the same exponent or roughness (``suns=False``: the
+        residual levels only)."""
         from ..sampling import sample
 
         d = np.asarray(dirs, dtype=np.float64)
@@ -168,10 +254,54 @@ class MipChain:
             if np.any(sel):
                 val = sample(self.levels[int(k)], d[sel], filter).astype(np.float64)
                 out[sel] += w[sel, None] * val
+        if self.suns and suns:
+            par = np.broadcast_to(np.asarray(roughness if exponent is None else exponent,
+                                             dtype=np.float64), lead).reshape(-1)  # fmt: skip
+            key = "exponent" if roughness is None else "roughness"
+            out += self.sun_term(d, **{key: par})
         return out.astype(np.float32).reshape(lead + (out.shape[-1],))
 
 
 # ---- building -------------------------------------------------------------------------
+def _suns_off(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
+    return (), em
+
+
+def _suns_auto(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
+    return extract_suns(em, disk="peak")
+
+
+def _suns_on(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
+    suns, res = extract_suns(em, disk="peak")
+    if not suns:
+        raise UsageError(
+            "sun='on': the map has no compact sun (a region of ≤ 0.02 sr above 1 % of the "
+            "peak luminance holding ≥ 10 % of the flux); use sun='auto' or 'off'"
+        )
+    return suns, res
+
+
+#: ``sun=`` modes of :func:`build_mipchain`: name → ``em → (suns (world frame), residual)``
+SUN_MODES: Registry = Registry("sun mode")
+SUN_MODES.add("off", _suns_off)
+SUN_MODES.add("auto", _suns_auto)
+SUN_MODES.add("on", _suns_on)
+#: default ``sun=`` of :func:`build_mipchain`: ``off``, so that by default the levels hold
+#: the whole map (what engines reading the files, and the cmft-compatible per-texel
+#: accuracy, expect); ``auto`` makes :meth:`MipChain.lookup` far more accurate near a
+#: sun (docs/prefilter.md, "Chains with an analytic sun") and is what
+#: :func:`envmap.shading.prepare_environment` uses
+DEFAULT_SUN = "off"
+
+
+def _to_level_frame(em: EnvMap, sun: DirectionalLight) -> DirectionalLight:
+    """``sun`` (world frame) in ``em``'s own frame (``world_from_probe⁻¹``)."""
+    from dataclasses import replace
+
+    d = np.asarray(em.world_from_probe, dtype=np.float64).T @ np.asarray(sun.direction)
+    return replace(sun, direction=tuple(float(x) for x in d))
+
+
 def _equivalent_cube_size(em: EnvMap) -> int:
     """Face size of a cube map with as many texels as ``em`` has valid ones."""
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
@@ -227,6 +357,7 @@ def build_mipchain(
     gloss_bias: float = 1.0,
     method: str = "auto",
     *,
+    sun: str = DEFAULT_SUN,
     show_progress: bool | None = False,
 ) -> MipChain:
     """Prefilter ``em`` into a §3.5 mip chain.
@@ -257,6 +388,16 @@ def build_mipchain(
         :mod:`envmap.prefilter.cubesym`) or ``auto`` (per level the cheapest of those
         predicted to meet 1e-3, :mod:`envmap.prefilter.planner`).  ``ggx`` supports
         ``brute``, ``fis``, ``cube`` and ``auto`` (:data:`GGX_METHODS`).
+    sun : str
+        :data:`SUN_MODES`: ``off`` (default, :data:`DEFAULT_SUN`) filters the whole map;
+        ``auto`` splits the compact suns out with
+        :func:`~envmap.prefilter.sun.extract_suns` when there are any (a region of
+        ≤ 0.02 sr above 1 % of the peak luminance with ≥ 10 % of the luminance flux,
+        at most 4), filters only the residual and keeps the suns in
+        :attr:`MipChain.suns` for :meth:`MipChain.lookup` (each sun a uniform disk of
+        its flux at the region's peak radiance, ``disk="peak"``); ``on`` the same but a
+        map without such a sun is an error.  A chain with suns is only complete through
+        :meth:`MipChain.lookup`: its level images lack the suns.
     show_progress : bool or None
         A progress bar over the levels (``None``: only on a terminal,
         :func:`envmap.progress.progress`).
@@ -278,6 +419,7 @@ def build_mipchain(
     lob = get_lobe(lobe)
     ggx = lob.kind == "ggx"
     run = (GGX_METHODS if ggx else PREFILTER_METHODS).get(method)
+    split = SUN_MODES.get(sun)
     proj = projections.get(to)
     n0 = int(em.size if size is None else size)
     if n0 < 1:
@@ -291,6 +433,8 @@ def build_mipchain(
     else:
         h = [level_material_exponent(m, m_count, gloss_scale, gloss_bias) for m in range(m_count)]
         ns = [float(lob.conv(x)) for x in h]
+    suns, em = split(em)
+    suns = tuple(_to_level_frame(em, s) for s in suns)
     n_in = _equivalent_cube_size(em)
     # GGX: 8 texels per HWHM of the equal-width Phong lobe (its tails are long)
     per_hwhm = 8.0 if ggx else SOURCE_TEXELS_PER_HWHM.get(method, 4.0)
@@ -314,7 +458,37 @@ def build_mipchain(
         par = f"r={rough[m]:.4g}" if ggx else f"h={h[m]:g}"
         out.append(lv.add_provenance(f"mip level {m}/{m_count} lobe={lob.name} {par}"))
     return MipChain(tuple(out), lob.name, tuple(ns), tuple(h), float(gloss_scale),
-                    float(gloss_bias), None if rough is None else tuple(rough))  # fmt: skip
+                    float(gloss_bias), None if rough is None else tuple(rough),
+                    suns)  # fmt: skip
+
+
+# ---- suns in files --------------------------------------------------------------------
+def suns_to_json(chain: MipChain) -> list[dict[str, Any]]:
+    """The chain's suns as JSON values: ``direction`` (levels' frame), ``solid_angle``
+    (sr) and ``color`` (``C_L = E⊥/π`` per channel) — what is read back, exactly (float
+    reprs) — and, informational, ``radius`` (rad), ``radiance`` and ``flux_share``."""
+    shares = chain.sun_flux_shares()
+    return [{"direction": list(s.direction), "solid_angle": s.solid_angle,
+             "color": list(s.color), "radius": float(cap_radius(s.solid_angle)),
+             "radiance": [float(x) for x in s.radiance], "flux_share": f}
+            for s, f in zip(chain.suns, shares, strict=True)]  # fmt: skip
+
+
+def suns_from_json(entries: Any) -> tuple[DirectionalLight, ...]:
+    """Inverse of :func:`suns_to_json` (``None`` or absent: no suns)."""
+    if entries is None:
+        return ()
+    if not isinstance(entries, list):
+        raise ValueError(f"suns must be a list, got {type(entries).__name__}")
+    return tuple(
+        DirectionalLight(
+            tuple(float(x) for x in e["direction"]),
+            tuple(float(x) for x in e["color"]),
+            True,
+            float(e["solid_angle"]),
+        )  # fmt: skip
+        for e in entries
+    )
 
 
 # ---- files ----------------------------------------------------------------------------
@@ -353,6 +527,8 @@ def save_mipchain(
         "gloss_bias": chain.gloss_bias,
         "levels": entries,
     }
+    if chain.suns:
+        manifest["suns"] = suns_to_json(chain)
     tmp = man_path.with_name(MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, man_path)
@@ -377,6 +553,7 @@ def load_mipchain(folder: str | os.PathLike) -> MipChain:
             float(man["gloss_scale"]),
             float(man["gloss_bias"]),
             tuple(float(e["roughness"]) for e in entries) if "roughness" in entries[0] else None,
+            suns_from_json(man.get("suns")),
         )
     except (OSError, KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, UsageError | InputFileError):

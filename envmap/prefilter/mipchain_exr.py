@@ -7,8 +7,9 @@ chain's level shapes must halve exactly (cube maps: ``N_0`` a power of two); the
 levels after the chain's last one (OpenEXR needs them all, e.g. ``3×1`` and ``1×1`` after a
 ``6×1`` strip) are box-filtered padding, ignored on reading.
 
-Attributes: ``envmap:mipchain`` (JSON: lobe, projection, layout, gloss scale/bias, and per
-level size, exponents and metadata — floats as exact decimal reprs), ``envmap:lobe``,
+Attributes: ``envmap:mipchain`` (JSON: lobe, projection, layout, gloss scale/bias, per
+level size, exponents and metadata, and the chain's suns as in ``manifest.json``,
+:func:`~envmap.prefilter.mipchain.suns_to_json` — floats as exact decimal reprs), ``envmap:lobe``,
 ``envmap:gloss_scale`` and ``envmap:gloss_bias`` (float32 copies, for other tools), and
 level 0's ``envmap:*`` metadata, so :func:`envmap.load` reads the file as level 0.
 """
@@ -28,7 +29,7 @@ from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
 from ..hdr.atomic import _check_target, _one_line, _write_atomically
 from ..hdr.metadata import AttributeCarrier, _meta_to_store
-from .mipchain import MipChain
+from .mipchain import MipChain, suns_from_json, suns_to_json
 
 FORMAT = "envmap-mipchain-exr"
 VERSION = 1
@@ -164,6 +165,8 @@ def save_mipchain_exr(
     if chain.roughness is not None:
         for e, r in zip(info["levels"], chain.roughness, strict=True):
             e["roughness"] = r
+    if chain.suns:
+        info["suns"] = suns_to_json(chain)
     attrs = AttributeCarrier().embed({}, _meta_to_store(lv0, lay, "envmap"))
     attrs.update({ATTR: json.dumps(info, ensure_ascii=False), "envmap:lobe": chain.lobe})
     attrs.update({"envmap:gloss_scale": chain.gloss_scale, "envmap:gloss_bias": chain.gloss_bias})
@@ -204,6 +207,21 @@ def save_mipchain_exr(
 
 def _bad(path: str, why: str) -> InputFileError:
     return InputFileError(f"{path}: not a readable envmap mip-chain EXR ({why})")
+
+
+def is_mipchain_exr(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is an OpenEXR file with an ``envmap:mipchain`` attribute (reads
+    the header only; False for anything unreadable)."""
+    p = os.fspath(path)
+    if not (os.path.isfile(p) and p.lower().endswith(".exr")):
+        return False
+    inp = _oiio().ImageInput.open(p)
+    if inp is None:
+        return False
+    try:
+        return isinstance(inp.spec().getattribute(ATTR), str)
+    finally:
+        inp.close()
 
 
 def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
@@ -267,6 +285,7 @@ def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
                 tuple(float(e["roughness"]) for e in entries)
                 if "roughness" in entries[0]
                 else None,
+                suns_from_json(info.get("suns")),
             )
         except (KeyError, TypeError, ValueError, UsageError) as exc:
             raise _bad(p, _one_line(exc)) from None
