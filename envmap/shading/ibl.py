@@ -12,8 +12,14 @@ added back as a directional light.
   ``phong`` chain serves Blinn–Phong materials too (read at ``h/4``).
 * Sun: :func:`envmap.prefilter.extract_sun` splits a compact bright source from the map;
   the SH and the chain are then made from the residual and the sun returns as a
-  :class:`~envmap.lights.DirectionalLight` with ``C_L = E⊥/π`` (shadowed, with
-  the course's diffuse and specular terms).
+  :class:`~envmap.lights.DirectionalLight` with ``C_L = E⊥/π``.  Counted once: when the
+  chain carries the sun (:attr:`MipChain.suns <envmap.prefilter.MipChain>`, what
+  :func:`prepare_environment` builds) its specular is the chain's exact lobe integral
+  over the sun's cap and the light adds only the (shadowed) diffuse term
+  (:attr:`Environment.sun_in_chain`); with a chain without suns the light adds the
+  course's diffuse and specular terms, shadowed, as a point source.  The chain's sun
+  highlight is not shadowed by the scene's geometry (like the rest of the IBL
+  specular).
 
 Directions are world-frame; lookups rotate them into the map's frame with
 ``meta['world_from_probe']`` (SH coefficients are already world-frame).
@@ -91,14 +97,28 @@ class Environment:
             return self.scale * sample(em, self._to_map(em, normals)).astype(float)[:, :3]
         return None
 
-    def specular(self, dirs: F64, lobe_exponent: F64) -> F64 | None:
+    def specular(self, dirs: F64, lobe_exponent: F64, normals: F64 | None = None) -> F64 | None:
         """``P_n(R_E) (m, 3)`` at reflected directions ``dirs = R_E (m, 3)`` for the
-        lobes' own Phong exponents ``n = lobe_exponent (m,)``, or None without a chain."""
+        lobes' own Phong exponents ``n = lobe_exponent (m,)``, or None without a chain.
+        With the surface ``normals (m, 3)`` a chain's sun adds nothing where it is below
+        the horizon (:meth:`MipChain.sun_term <envmap.prefilter.MipChain.sun_term>`)."""
         if self.chain is None:
             return None
         h = chain_exponent_for(self.chain, lobe_exponent)
-        d = self._to_map(self.chain.levels[0], dirs)
-        return self.scale * self.chain.lookup(d, h).astype(np.float64)[:, :3]
+        lv0 = self.chain.levels[0]
+        d = self._to_map(lv0, dirs)
+        if normals is None or not self.sun_in_chain:
+            return self.scale * self.chain.lookup(d, h).astype(np.float64)[:, :3]
+        out = self.chain.lookup(d, h, suns=False).astype(np.float64)
+        nrm = self._to_map(lv0, np.asarray(normals, dtype=np.float64))
+        out += self.chain.sun_term(d, np.broadcast_to(h, d.shape[:-1]), normals=nrm)
+        return self.scale * out[:, :3]
+
+    @property
+    def sun_in_chain(self) -> bool:
+        """Whether the chain adds the sun's specular (then the sun light adds only its
+        diffuse term; module doc)."""
+        return self.chain is not None and bool(getattr(self.chain, "suns", ()))
 
     def background(self, dirs: F64) -> F64:
         """Radiance ``(m, 3)`` seen along ``dirs`` (0 without a map)."""
@@ -197,7 +217,8 @@ def prepare_environment(
     chain : MipChain, optional
         A prebuilt specular chain; otherwise one is built from the (residual) map with
         :func:`envmap.prefilter.build_mipchain` (``phong`` lobe, cube faces of
-        ``chain_size``, ``chain_method``).
+        ``chain_size``, ``chain_method``) and, when a sun is split, carries it
+        (:attr:`MipChain.suns`: the specular of the sun is the chain's cap integral).
     split_sun : bool
         Split a compact bright source out as a directional light first
         (:func:`envmap.prefilter.extract_sun`; nothing happens when there is none).
@@ -208,6 +229,8 @@ def prepare_environment(
         lighting instead of SH; it must hold the whole map's light, so no sun is split.
     """
     from ..prefilter import build_mipchain, extract_sun, sh_project
+    from ..prefilter.mipchain import _to_level_frame
+    from ..prefilter.sun import extract_suns
 
     if irradiance is not None:
         if not isinstance(irradiance, EnvMap):
@@ -218,9 +241,19 @@ def prepare_environment(
 
     if not isinstance(em, EnvMap):
         raise UsageError(f"prepare_environment needs an EnvMap, got {type(em).__name__}")
-    light, residual = extract_sun(em) if split_sun else (None, em)
+    if chain is None and split_sun:
+        # one sun (the environment's light), the chain's disk rule (build_mipchain)
+        suns, residual = extract_suns(em, max_suns=1, disk="peak")
+        light = suns[0] if suns else None
+        chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method,
+                               sun="off")  # fmt: skip
+        if light is not None:
+            chain = replace(chain, suns=(_to_level_frame(residual, light),))
+    else:
+        light, residual = extract_sun(em) if split_sun else (None, em)
+        if chain is None:
+            chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method,
+                                   sun="off")  # fmt: skip
     sh = sh_project(residual, sh_order)
-    if chain is None:
-        chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method)
     sun = None if light is None else sun_to_light(light)
     return Environment(em, sh, None, chain, sun, float(scale))

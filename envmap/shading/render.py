@@ -220,7 +220,7 @@ def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers, threads=None)
         if gl.size:
             ng_, e_ = n[gl], e[gl]
             r_e = (2.0 * _rowdot(ng_, e_))[:, None] * ng_ - e_
-            es = env.specular(r_e, mat.ibl_n[gl])
+            es = env.specular(r_e, mat.ibl_n[gl], ng_)
             if es is not None:
                 spec_w = mat.ks_cs[gl] * mat.ibl_factor[gl, None]
                 layers["ibl_specular"][idx[gl]] = spec_w * es
@@ -228,7 +228,8 @@ def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers, threads=None)
         if sun is not None:
             dd, ss = _light_terms(geo, [sun], p, ng, n, e, mat, shadows, threads)
             layers["ibl_diffuse"][idx] += dd
-            layers["ibl_specular"][idx] += ss
+            if not env.sun_in_chain:  # else the chain holds the sun's specular (ibl.py)
+                layers["ibl_specular"][idx] += ss
 
 
 def render(
