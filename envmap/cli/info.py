@@ -1,11 +1,15 @@
-"""``envmap info IN [--json]``."""
+"""``envmap info IN [--json]``: a map's statistics, or a mip chain's levels and suns (a
+chain folder with ``manifest.json`` or a mip-chain EXR)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-HELP = "print projection, shape, statistics and flux of an environment map"
+HELP = (
+    "print projection, shape, statistics and flux of an environment map, or the levels, "
+    "exponents and suns of a mip chain (folder or mip-chain EXR)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -97,8 +101,78 @@ def _text(info: dict, path: str, searched: bool) -> str:
     return "\n".join(lines)
 
 
+def describe_chain(chain) -> dict:  # type: ignore[no-untyped-def]
+    """A :class:`~envmap.prefilter.MipChain` as a JSON-ready dict: lobe, projection, per
+    level size, shape and exponents (roughness for ggx), and the suns
+    (:func:`envmap.prefilter.mipchain.suns_to_json`)."""
+    from ..prefilter.mipchain import suns_to_json
+
+    levels = []
+    for m, lv in enumerate(chain.levels):
+        e = {"level": m, "size": lv.size, "shape": list(lv.shape),
+             "exponent": chain.lobe_exponents[m],
+             "material_exponent": chain.material_exponents[m]}  # fmt: skip
+        if chain.roughness is not None:
+            e["roughness"] = chain.roughness[m]
+        levels.append(e)
+    return {
+        "kind": "mipchain",
+        "lobe": chain.lobe,
+        "projection": chain.projection.name,
+        "channels": chain.levels[0].channels,
+        "gloss_scale": chain.gloss_scale,
+        "gloss_bias": chain.gloss_bias,
+        "levels": levels,
+        "suns": suns_to_json(chain),
+    }
+
+
+def _chain_text(chain, path: str) -> str:  # type: ignore[no-untyped-def]
+    from .prefilter import sun_lines
+
+    head = (f"  mip chain    {chain.num_levels} levels  lobe {chain.lobe}  projection "
+            f"{chain.projection.name}  channels {chain.levels[0].channels}")  # fmt: skip
+    lines = [f"{path}", head]
+    for m, lv in enumerate(chain.levels):
+        par = (
+            f"roughness {chain.roughness[m]:.4g}"
+            if chain.roughness is not None
+            else f"h {chain.material_exponents[m]:.4g}  n {chain.lobe_exponents[m]:.4g}"
+        )
+        lines.append(f"  level {m:<6} size {lv.size:<5} shape {list(lv.shape)}  {par}")
+    suns = sun_lines(chain)
+    none = ["  suns         none (filtered into the levels)"]
+    lines += [f"  {s}" for s in suns] if suns else none
+    return "\n".join(lines)
+
+
+def _load_chain(path: str):  # type: ignore[no-untyped-def]
+    """The chain at ``path`` (a folder with manifest.json or a mip-chain EXR), else None."""
+    from pathlib import Path
+
+    from ..prefilter import load_mipchain, load_mipchain_exr
+    from ..prefilter.mipchain import MANIFEST
+    from ..prefilter.mipchain_exr import is_mipchain_exr
+
+    if Path(path).is_dir():
+        if not (Path(path) / MANIFEST).is_file():
+            from ..errors import InputFileError
+
+            raise InputFileError(f"{path}: a folder without {MANIFEST} (not a mip chain)")
+        return load_mipchain(path)
+    return load_mipchain_exr(path) if is_mipchain_exr(path) else None
+
+
 def run(args: argparse.Namespace) -> int:
     from . import load_input
+
+    chain = _load_chain(args.input)
+    if chain is not None:
+        if args.json:
+            print(json.dumps({"path": args.input, **describe_chain(chain)}, indent=2))
+        else:
+            print(_chain_text(chain, args.input))
+        return 0
 
     em = load_input(args)
     info = describe(em, sun=not args.no_sun)

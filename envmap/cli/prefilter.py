@@ -13,6 +13,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from .. import projections
     from ..layouts import LAYOUTS
     from ..prefilter import LOBES, PREFILTER_METHODS
+    from ..prefilter.mipchain import DEFAULT_SUN, SUN_MODES
     from . import add_input_options, registry_choice
 
     add_input_options(p)
@@ -48,6 +49,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         + ", ".join(PREFILTER_METHODS.names())
         + " (ggx: brute, fis, cube, auto)",
     )
+    p.add_argument(
+        "--sun",
+        type=registry_choice(SUN_MODES),
+        default=DEFAULT_SUN,
+        metavar="MODE",
+        help=f"analytic suns (default {DEFAULT_SUN}): auto splits compact suns out, filters "
+        "the residual and stores the suns with the chain for exact lookups; on requires "
+        "one; off filters the whole map",
+    )
     p.add_argument("--gloss-scale", type=float, default=10.0, help="s of §3.5 (default 10)")
     p.add_argument("--gloss-bias", type=float, default=1.0, help="b of §3.5 (default 1)")
     p.add_argument(
@@ -58,6 +68,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="cube layout of the level files (default hstrip)",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing chain")
+
+
+def sun_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
+    """One line per sun of ``chain``: direction, radius, radiance, flux share."""
+    import math
+
+    from ..prefilter.sun import cap_radius
+
+    out = []
+    for k, (s, share) in enumerate(zip(chain.suns, chain.sun_flux_shares(), strict=True)):
+        d = ", ".join(f"{x:.4f}" for x in s.direction)
+        rad = ", ".join(f"{x:.6g}" for x in s.radiance)
+        deg = math.degrees(cap_radius(s.solid_angle))
+        out.append(f"sun {k}: direction ({d})  radius {deg:.3g}°  radiance ({rad})  "
+                   f"flux share {share:.1%}")  # fmt: skip
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -80,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         gloss_scale=args.gloss_scale,
         gloss_bias=args.gloss_bias,
         method=args.method,
+        sun=args.sun,
         show_progress=None,  # a bar per level on a terminal only
     )
     save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
@@ -91,8 +118,11 @@ def run(args: argparse.Namespace) -> int:
             else f"h = {chain.material_exponents[m]:.4g}  n = {chain.lobe_exponents[m]:.4g}"
         )
         print(f"  level {m}: {lv.projection.name}{list(lv.shape)}  {par}")
+    for line in sun_lines(chain):
+        print(f"  {line}")
     print(
-        f"{args.output}: {len(chain.levels)} levels ({args.lobe}, {args.method}) in "
+        f"{args.output}: {len(chain.levels)} levels ({args.lobe}, {args.method}, "
+        f"{len(chain.suns)} sun{'' if len(chain.suns) == 1 else 's'}) in "
         f"{time.perf_counter() - t0:.2f} s, {len(files)} files",
         file=sys.stdout,
     )
