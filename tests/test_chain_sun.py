@@ -256,8 +256,9 @@ def _two_sun_map(third_share=0.0):
 
 
 def test_k_suns_rule_and_flux():
-    """Two suns above 10 % of the flux are both split out, brightest first; a third at
-    ~3 % is not; the flux is conserved: Σ E⊥ + residual = original (float32 storage)."""
+    """extract_suns (10 % rule): two suns above 10 % of the flux are split out, brightest
+    first, a third at 3.5 % is not; the flux is conserved: Σ E⊥ + residual = original
+    (float32 storage).  A chain's rule (≥ 1 %, SUN_MIN_FLUX_SHARE) takes all three."""
     em = _two_sun_map(third_share=0.2)
     suns, res = extract_suns(em)
     assert len(suns) == 2
@@ -273,7 +274,9 @@ def test_k_suns_rule_and_flux():
     total = sum(s.irradiance() for s in suns) + flux(res)
     np.testing.assert_allclose(total, flux(em), rtol=1e-6)  # measured 2e-8 (float32 fill)
     chain = envmap.prefilter(em, "phong", levels=3, size=8, sun="auto")
-    assert len(chain.suns) == 2
+    assert len(chain.suns) == 3
+    third = np.array([0.1, -0.5, 0.85]) / np.linalg.norm([0.1, -0.5, 0.85])
+    assert math.degrees(math.acos(min(1.0, float(np.dot(chain.suns[2].direction, third))))) < 1.4
 
 
 def test_sun_modes(sky_sun_cube):

@@ -263,20 +263,28 @@ class MipChain:
 
 
 # ---- building -------------------------------------------------------------------------
+#: a chain's sun holds at least this share of the map's luminance flux (``sun="auto"`` /
+#: ``"on"``): 1 %, below :func:`~envmap.prefilter.sun.extract_sun`'s 10 % — a 1° sun at
+#: 300 × the sky holds 2.2 % of a 512 × 256 map's flux, yet with the sun off lookups
+#: within 15° of it were 40 % off at n = 181 (1.8 % with it split out)
+SUN_MIN_FLUX_SHARE = 0.01
+
+
 def _suns_off(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
     return (), em
 
 
 def _suns_auto(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
-    return extract_suns(em, disk="peak")
+    return extract_suns(em, min_flux_share=SUN_MIN_FLUX_SHARE, disk="peak")
 
 
 def _suns_on(em: EnvMap) -> tuple[tuple[DirectionalLight, ...], EnvMap]:
-    suns, res = extract_suns(em, disk="peak")
+    suns, res = extract_suns(em, min_flux_share=SUN_MIN_FLUX_SHARE, disk="peak")
     if not suns:
         raise UsageError(
             "sun='on': the map has no compact sun (a region of ≤ 0.02 sr above 1 % of the "
-            "peak luminance holding ≥ 10 % of the flux); use sun='auto' or 'off'"
+            f"peak luminance holding ≥ {SUN_MIN_FLUX_SHARE:.0%} of the flux); use sun='auto' "
+            "or 'off'"
         )
     return suns, res
 
@@ -392,8 +400,8 @@ def build_mipchain(
         :data:`SUN_MODES`: ``off`` (default, :data:`DEFAULT_SUN`) filters the whole map;
         ``auto`` splits the compact suns out with
         :func:`~envmap.prefilter.sun.extract_suns` when there are any (a region of
-        ≤ 0.02 sr above 1 % of the peak luminance with ≥ 10 % of the luminance flux,
-        at most 4), filters only the residual and keeps the suns in
+        ≤ 0.02 sr above 1 % of the peak luminance with ≥ 1 % of the luminance flux,
+        :data:`SUN_MIN_FLUX_SHARE`, at most 4), filters only the residual and keeps the suns in
         :attr:`MipChain.suns` for :meth:`MipChain.lookup` (each sun a uniform disk of
         its flux at the region's peak radiance, ``disk="peak"``); ``on`` the same but a
         map without such a sun is an error.  A chain with suns is only complete through

@@ -229,7 +229,7 @@ def prepare_environment(
         lighting instead of SH; it must hold the whole map's light, so no sun is split.
     """
     from ..prefilter import build_mipchain, extract_sun, sh_project
-    from ..prefilter.mipchain import _to_level_frame
+    from ..prefilter.mipchain import SUN_MIN_FLUX_SHARE, _to_level_frame
     from ..prefilter.sun import extract_suns
 
     if irradiance is not None:
@@ -242,8 +242,9 @@ def prepare_environment(
     if not isinstance(em, EnvMap):
         raise UsageError(f"prepare_environment needs an EnvMap, got {type(em).__name__}")
     if chain is None and split_sun:
-        # one sun (the environment's light), the chain's disk rule (build_mipchain)
-        suns, residual = extract_suns(em, max_suns=1, disk="peak")
+        # one sun (the environment's light), with build_mipchain's rules
+        suns, residual = extract_suns(em, max_suns=1, min_flux_share=SUN_MIN_FLUX_SHARE,
+                                      disk="peak")  # fmt: skip
         light = suns[0] if suns else None
         chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method,
                                sun="off")  # fmt: skip
