@@ -432,3 +432,29 @@ def test_shading_counts_the_sun_once(big_sun_scene, h):
     assert e["both"] >= 1.5 * e["chain"]
     if h >= 200:
         assert e["light"] >= 1.5 * e["chain"]
+
+
+def test_chain_sun_highlight_is_shadowed(big_sun_scene):
+    """An occluder far along the sun's direction (outside the view, 8° seen from the
+    sphere > the sun's 2°) shadows the whole sphere: with shadows its IBL specular and
+    diffuse equal those of the environment without the sun, exactly; without shadows
+    the highlight is there."""
+    from dataclasses import replace
+
+    _, env = big_sun_scene
+    s = np.asarray(env.sun.direction)
+    mat = Material("phong", (0.6, 0.6, 0.6), (1, 1, 1), 0.0, 0.5, 0.5, 200.0, normalized=True)
+    cam = Camera((0, 0, -5), (0, 0, 0), (0, 1, 0), 16, 16, "orthographic", ortho_height=2.0)
+    shapes = (Sphere((0, 0, 0), 1, "m"), Sphere(tuple(20.0 * s), 3.0, "m"))
+    no_sun = replace(env, chain=replace(env.chain, suns=()), sun=None)
+
+    def img(e, shadows):
+        r = render(ShadingScene(cam, shapes, {"m": mat}, (), e), background=False,
+                   shadows=shadows)  # fmt: skip
+        return r.image.astype(np.float64)
+
+    shadowed, bare = img(env, True), img(no_sun, True)
+    np.testing.assert_array_equal(shadowed, bare)
+    lit = img(env, False)
+    print(f"\nunshadowed max {lit.max():.4g}, shadowed max {bare.max():.4g}")
+    assert lit.max() > 5 * bare.max()  # measured 9.14 vs 0.82 (11×): the sun's highlight

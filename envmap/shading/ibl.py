@@ -18,8 +18,8 @@ added back as a directional light.
   over the sun's cap and the light adds only the (shadowed) diffuse term
   (:attr:`Environment.sun_in_chain`); with a chain without suns the light adds the
   course's diffuse and specular terms, shadowed, as a point source.  The chain's sun
-  highlight is not shadowed by the scene's geometry (like the rest of the IBL
-  specular).
+  highlight is shadowed with the light's own shadow ray (``render``), the rest of the
+  IBL specular is not.
 
 Directions are world-frame; lookups rotate them into the map's frame with
 ``meta['world_from_probe']`` (SH coefficients are already world-frame).
@@ -97,11 +97,18 @@ class Environment:
             return self.scale * sample(em, self._to_map(em, normals)).astype(float)[:, :3]
         return None
 
-    def specular(self, dirs: F64, lobe_exponent: F64, normals: F64 | None = None) -> F64 | None:
+    def specular(
+        self,
+        dirs: F64,
+        lobe_exponent: F64,
+        normals: F64 | None = None,
+        sun_visible: F64 | None = None,
+    ) -> F64 | None:
         """``P_n(R_E) (m, 3)`` at reflected directions ``dirs = R_E (m, 3)`` for the
         lobes' own Phong exponents ``n = lobe_exponent (m,)``, or None without a chain.
         With the surface ``normals (m, 3)`` a chain's sun adds nothing where it is below
-        the horizon (:meth:`MipChain.sun_term <envmap.prefilter.MipChain.sun_term>`)."""
+        the horizon (:meth:`MipChain.sun_term <envmap.prefilter.MipChain.sun_term>`), and
+        ``sun_visible (m,)`` (0 … 1, the shadow test) scales its term."""
         if self.chain is None:
             return None
         h = chain_exponent_for(self.chain, lobe_exponent)
@@ -111,7 +118,10 @@ class Environment:
             return self.scale * self.chain.lookup(d, h).astype(np.float64)[:, :3]
         out = self.chain.lookup(d, h, suns=False).astype(np.float64)
         nrm = self._to_map(lv0, np.asarray(normals, dtype=np.float64))
-        out += self.chain.sun_term(d, np.broadcast_to(h, d.shape[:-1]), normals=nrm)
+        st = self.chain.sun_term(d, np.broadcast_to(h, d.shape[:-1]), normals=nrm)
+        if sun_visible is not None:
+            st *= np.asarray(sun_visible, dtype=np.float64)[:, None]
+        out += st
         return self.scale * out[:, :3]
 
     @property

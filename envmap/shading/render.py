@@ -185,6 +185,17 @@ def _light_terms(geo: Geometry, lights, p, ng, n, e, mat, shadows: bool, threads
     return diff, spec
 
 
+def _sun_visible(geo: Geometry, sun, p: F64, ng: F64, threads=None) -> F64:
+    """``(m,)`` 1 where ``sun``'s direction is unoccluded from ``p`` (geometric normals
+    ``ng``), else 0 — the shadow test of :func:`_light_terms` for the chain's sun."""
+    smp = sun.sample(p)[0]
+    side = np.where(_rowdot(ng, smp.L) >= 0, SHADOW_EPS, -SHADOW_EPS)
+    scale = 1.0 + _abs_max(p)
+    o = p + (side * scale)[:, None] * ng
+    tmax = smp.dist * (1.0 - 1e-7) - SHADOW_EPS * scale
+    return (~geo.occluded(o, smp.L, tmax, threads)).astype(np.float64)
+
+
 def _any_positive(c: F64) -> NDArray[np.bool_]:
     """``any(c > 0, axis=1)`` for ``(m, 3)`` (component-wise: ~3× faster)."""
     return (c[:, 0] > 0) | (c[:, 1] > 0) | (c[:, 2] > 0)
@@ -220,7 +231,11 @@ def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers, threads=None)
         if gl.size:
             ng_, e_ = n[gl], e[gl]
             r_e = (2.0 * _rowdot(ng_, e_))[:, None] * ng_ - e_
-            es = env.specular(r_e, mat.ibl_n[gl], ng_)
+            sun = env.sun_light()
+            vis = None  # the chain's sun highlight is shadowed like the light was
+            if sun is not None and env.sun_in_chain and shadows and sun.shadows:
+                vis = _sun_visible(geo, sun, p[gl], ng[gl], threads)
+            es = env.specular(r_e, mat.ibl_n[gl], ng_, vis)
             if es is not None:
                 spec_w = mat.ks_cs[gl] * mat.ibl_factor[gl, None]
                 layers["ibl_specular"][idx[gl]] = spec_w * es
