@@ -2,7 +2,7 @@
 (:func:`envmap.prefilter.extract_sun`) and the distant light of a shading scene
 (:mod:`envmap.shading.lights`).
 
-Scale (CONVENTIONS §5.3): the light's colour is ``C_L = E⊥/π``, E⊥ its irradiance at
+Scale (docs/conventions.md §5.3): the light's colour is ``C_L = E⊥/π``, E⊥ its irradiance at
 normal incidence, so a Lambertian surface of albedo ρ at angle θ has radiance
 ``ρ C_L cos θ`` (the course diffuse term with ``k_D C_D = ρ``).  A light of small
 extent also carries the solid angle Ω of its source; its mean radiance is then

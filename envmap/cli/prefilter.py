@@ -1,4 +1,4 @@
-"""``envmap prefilter IN OUT_DIR``: a prefiltered mip chain (CONVENTIONS §3.5, §4.1)."""
+"""``envmap prefilter IN OUT_DIR``: a prefiltered mip chain (docs/conventions.md §3.5, §4.1)."""
 
 from __future__ import annotations
 

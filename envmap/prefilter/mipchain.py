@@ -1,4 +1,4 @@
-"""Prefiltered mip chains: gloss → level mapping (CONVENTIONS §3.5), build, lookup, I/O.
+"""Prefiltered mip chains: gloss → level mapping (docs/conventions.md §3.5), build, lookup, I/O.
 
 Level ``m`` of ``M`` has size ``N_m = max(1, N_0 >> m)``, glossiness
 ``g_m = 1 − m/(M − 1)``, material exponent ``h_m = 2^{s·g_m + b}`` and is filtered with the

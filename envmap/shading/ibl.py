@@ -1,4 +1,4 @@
-"""Image-based lighting (CONVENTIONS §5.3): diffuse from SH or an irradiance map,
+"""Image-based lighting (docs/conventions.md §5.3): diffuse from SH or an irradiance map,
 specular from a prefiltered :class:`~envmap.prefilter.MipChain`, and an extracted sun
 added back as a directional light.
 
