@@ -344,3 +344,33 @@ def test_a_dying_worker_does_not_lose_jobs(tmp_path):
     assert set(statuses) <= {"ok", "skipped"} and statuses.count("skipped") <= 2, statuses
     for r, r0 in zip(rep.results, ref.results, strict=True):
         assert Path(r.outputs[0]).read_bytes() == Path(r0.outputs[0]).read_bytes()
+
+
+def test_prefilter_step_carries_the_sun_option(tmp_path):
+    """``sun = "auto"`` reaches build_mipchain: on a probe with a compact 2° sun at
+    1000 × the sky the batch chain stores one sun, the same as the library's chain (its
+    direction within 1e-12 of it), and its residual levels equal the library's byte for
+    byte; the default ``off`` stores none."""
+    import probes_synth as ps
+    from envmap.prefilter import build_mipchain, load_mipchain
+
+    sun_dir = np.array([0.3, 0.6, 0.74])
+    sun_dir /= np.linalg.norm(sun_dir)
+    scene = ps.Scene(sky=ps.scene.ConstantSky((1.0, 1.0, 1.0)),
+                     sun=ps.Sun.from_degrees(tuple(sun_dir), 2.0, (1000.0,) * 3))  # fmt: skip
+    src = str(tmp_path / "sunny.exr")
+    envmap.save(ps.render_probe(scene, "latlong", 32, samples_per_axis=2), src)
+    out = tmp_path / "out"
+    opts = {"size": 8, "levels": 3, "container": "folder", "sun": "auto"}
+    assert run_batch(BatchSpec.create("prefilter", [src], str(out), opts, jobs=0)).exit_code == 0
+    got = load_mipchain(out / "sunny_mip")
+    ref = build_mipchain(envmap.load(src), size=8, levels=3, sun="auto")
+    assert len(got.suns) == len(ref.suns) == 1
+    assert np.allclose(got.suns[0].direction, ref.suns[0].direction, atol=1e-12)
+    for a, b in zip(got.levels, ref.levels, strict=True):
+        assert np.array_equal(a.pixels, b.pixels)
+    off = tmp_path / "off"
+    opts_off = {k: v for k, v in opts.items() if k != "sun"}
+    rep = run_batch(BatchSpec.create("prefilter", [src], str(off), opts_off, jobs=0))
+    assert rep.exit_code == 0
+    assert load_mipchain(off / "sunny_mip").suns == ()

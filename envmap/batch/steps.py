@@ -125,6 +125,7 @@ def _prefilter_run(src: str, out: str, o: Mapping[str, Any], read: Mapping[str, 
         gloss_scale=o["gloss_scale"],
         gloss_bias=o["gloss_bias"],
         method=o["method"],
+        sun=o["sun"],
     )
     if o["container"] == "exr":
         return save_mipchain_exr(chain, out, layout=o["layout"], force=True)
@@ -234,6 +235,12 @@ STEPS.add(
             ),
             Option("gloss_scale", _float, 10.0, "s of docs/conventions.md §3.5"),
             Option("gloss_bias", _float, 1.0, "b of docs/conventions.md §3.5"),
+            Option(
+                "sun",
+                _registry_name("envmap.prefilter", "SUN_MODES"),
+                "off",
+                "analytic sun(s): off, auto (split out a compact sun), on (require one)",
+            ),
             Option("layout", _LAYOUT, "hstrip", "cube layout of the levels"),
             Option("container", _choice("exr", "folder"), "exr", "one mip-mapped EXR or a folder"),
         ),

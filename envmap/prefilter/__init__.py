@@ -18,6 +18,7 @@ from .lobes import LOBES, Lobe, get_lobe
 from .mipchain import (
     GGX_METHODS,
     PREFILTER_METHODS,
+    SUN_MODES,
     MipChain,
     build_mipchain,
     load_mipchain,
@@ -45,9 +46,11 @@ from .sh import (
 from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
 from .shfilter import prefilter_sh, sh_order_for
 from .spatial import prefilter_spatial
-from .sun import DirectionalLight, extract_sun, irradiance_with_sun
+from .sun import DirectionalLight, extract_sun, extract_suns, irradiance_with_sun
 
 __all__ = [
+    "SUN_MODES",
+    "extract_suns",
     "BlinnTable",
     "GGX_METHODS",
     "blinn_exact_at",
