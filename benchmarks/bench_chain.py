@@ -55,7 +55,7 @@ import probes_synth as ps  # noqa: E402
 from envmap.metrics import luminance  # noqa: E402
 from envmap.prefilter import PREFILTER_METHODS, build_mipchain  # noqa: E402
 from envmap.prefilter.brute import prefilter_brute_at  # noqa: E402
-from envmap.prefilter.mipchain import SOURCE_TEXELS_PER_HWHM, source_size_for  # noqa: E402
+from envmap.prefilter.mipchain import chain_source  # noqa: E402
 
 TARGET_S = {256: 10.0, 512: 40.0}
 TOLERANCE = 1e-3
@@ -102,8 +102,8 @@ def run_chain(name: str, src: envmap.EnvMap, size: int, method: str, k: int) -> 
             "e_rel", "texels")  # fmt: skip
     print("  " + " ".join(f"{h:>11s}" for h in head))
     for m, (lv, n) in enumerate(zip(chain.levels, chain.lobe_exponents, strict=True)):
-        s = source_size_for(n, size, SOURCE_TEXELS_PER_HWHM.get(method, 4.0))
-        lsrc = src if s == size else src.to("cubemap", size=s, filter="area")
+        lsrc = chain_source(src, method, lv.projection)  # every level: the full-resolution input
+        s = lsrc.size
         t1, c1 = time.perf_counter(), time.process_time()
         PREFILTER_METHODS.get(method)(lsrc, n, lv.projection, lv.size)  # the level alone, timed
         lw, lc = time.perf_counter() - t1, time.process_time() - c1

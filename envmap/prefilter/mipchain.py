@@ -316,17 +316,23 @@ def _equivalent_cube_size(em: EnvMap) -> int:
 
 
 def source_size_for(lobe_exponent: float, max_size: int, texels_per_hwhm: float = 4.0) -> int:
-    """Cube face size of the source a level with Phong lobe exponent ``n = lobe_exponent``
-    is filtered from.
+    """Cube face size of a reduced source for a level with Phong lobe exponent
+    ``n = lobe_exponent`` — the rule :func:`build_mipchain` used before it filtered every
+    level from the full-resolution input (kept for benchmarks and to measure what such a
+    reduction costs in accuracy, docs/prefilter.md "Every level from the full-resolution
+    source").
 
     Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most
     ``1/texels_per_hwhm`` of the lobe HWHM θ½ (§3.2), ``N ≥ k / tan(θ½ / 2)`` with
     ``k = texels_per_hwhm`` (default 4); and ``N`` is the input's size halved a whole
     number of times (``max_size >> j``), so the antialiased downsampling is an exact
-    solid-angle-weighted box average rather than a resampling at a fractional ratio
-    (which measurably biased the blurry levels next to a bright sun: 1e-2 vs brute at
-    HWHM ≥ 2 texels, fractional sizes).  Never above ``max_size`` (the input's
-    resolution).
+    solid-angle-weighted box average.  Never above ``max_size``; ``k = ∞`` gives
+    ``max_size``.  The box average keeps each coarse texel's flux but moves it to the
+    texel centre — up to half a coarse texel for a compact sun — so the filtered levels
+    are off the full-resolution integral by a first-order error that does not shrink
+    with the sun's size (a 2° sun at 1000 × the sky, 6×64² input, k = 4: 2.3e-3 at
+    n = 8 from 32², 4.7e-2 at n = 1 from 8², ``tests/test_chain_fullres.py``; 31 % at
+    n = 1 near the terminator on a real probe).
     """
     if not math.isfinite(texels_per_hwhm):
         return int(max_size)
@@ -338,12 +344,24 @@ def source_size_for(lobe_exponent: float, max_size: int, texels_per_hwhm: float 
     return size
 
 
-#: source texels per lobe HWHM (:func:`source_size_for`) by method; others use 4.
-#: ``cube`` and ``auto`` filter every level from the full-resolution input (``inf``):
-#: the symmetric cut-off filter is cheap enough, and downsampling moves a compact sun
-#: by up to half a coarse texel — on the real esplanade probe (6×256²) the blurry levels
-#: were 2e-3 … 1.8e-2 off the full-resolution brute even at 8 texels per HWHM
-SOURCE_TEXELS_PER_HWHM = {"cube": math.inf, "auto": math.inf}
+#: methods whose runner needs a cube-map source (``cube``; ``auto``, whose cheapest
+#: candidate is ``cube``): a non-cube input is resampled once to a cube map of as many
+#: texels (``filter='area'``) when the target is a cube map.  Every other method, and
+#: these for a cube-map input, filter every level from the input itself.
+CUBE_SOURCE_METHODS = frozenset({"cube", "auto"})
+
+
+def chain_source(em: EnvMap, method: str, to: str | projections.Projection) -> EnvMap:
+    """The source every level of a chain is filtered from: the full-resolution input
+    ``em`` itself, or — for :data:`CUBE_SOURCE_METHODS` with a non-cube input and a cube
+    target — ``em`` resampled to the cube map of :func:`_equivalent_cube_size` (no
+    reduction: as many texels as the input).  ``method``: a (canonical) method name."""
+    proj = projections.get(to)
+    if em.projection.name == "cubemap" or method not in CUBE_SOURCE_METHODS:
+        return em
+    if proj.name != "cubemap":
+        return em
+    return em.to("cubemap", size=_equivalent_cube_size(em), filter="area")
 
 
 def _ggx_levels(m_count: int) -> tuple[list[float], list[float], list[float]]:
@@ -412,12 +430,16 @@ def build_mipchain(
 
     Notes
     -----
-    Each level is filtered from a cube map made with ``envmap.convert(...,
-    filter='area')`` at :func:`source_size_for` ``(n_m, N_in, k)`` (``N_in`` = the
-    input's equivalent cube face size; ``k`` texels per HWHM: 4, 8 for ``ggx`` levels
-    (of the equal-width Phong lobe), and ∞ — the full-resolution input — for ``cube``
-    and ``auto``, :data:`SOURCE_TEXELS_PER_HWHM`; with a non-cube target these use the
-    input itself, not resampled).  Levels whose lobe is narrower than
+    Every level is filtered from the **full-resolution** input (:func:`chain_source`):
+    the input itself, or, for :data:`CUBE_SOURCE_METHODS` (``cube``, ``auto``) with a
+    non-cube input and a cube target, the input resampled once to a cube map of as many
+    texels.  No level is filtered from a downsampled source, so no reduction error is
+    added to the method's own (docs/prefilter.md, "Every level from the full-resolution
+    source": the old area reduction at 4 texels per HWHM, :func:`source_size_for`, put
+    a 2° sun's n = 1 level 4.7e-2 off; measured there, per method, each method's own
+    error against the full-resolution integral).  The cost stays that of level 0:
+    level ``m`` has ``4^{-m}`` of its targets, so a ``T·S`` method (``brute``) costs at
+    most 4/3 of level 0 for the whole chain.  Levels whose lobe is narrower than
     the input allows fall back to the discrete kernel normalisation (``auto`` rule of
     :func:`~envmap.prefilter.brute.prefilter_brute`).  A ``ggx`` chain's level 0
     (roughness 0) is the input resampled, as in Filament's cmgen.
@@ -426,7 +448,8 @@ def build_mipchain(
 
     lob = get_lobe(lobe)
     ggx = lob.kind == "ggx"
-    run = (GGX_METHODS if ggx else PREFILTER_METHODS).get(method)
+    registry = GGX_METHODS if ggx else PREFILTER_METHODS
+    run = registry.get(method)
     split = SUN_MODES.get(sun)
     proj = projections.get(to)
     n0 = int(em.size if size is None else size)
@@ -443,26 +466,18 @@ def build_mipchain(
         ns = [float(lob.conv(x)) for x in h]
     suns, em = split(em)
     suns = tuple(_to_level_frame(em, s) for s in suns)
-    n_in = _equivalent_cube_size(em)
-    # GGX: 8 texels per HWHM of the equal-width Phong lobe (its tails are long)
-    per_hwhm = 8.0 if ggx else SOURCE_TEXELS_PER_HWHM.get(method, 4.0)
-    out, cache = [], {}
+    src = chain_source(em, registry.canonical(method), proj)
+    out = []
     bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
     for m in bar:
         n = ns[m]
-        s = source_size_for(n, n_in, per_hwhm)
-        if s not in cache:
-            same = em.projection.name == "cubemap" and em.size == s
-            # full resolution for a non-cube target: the input itself, not resampled
-            keep = same or (math.isinf(per_hwhm) and proj.name != "cubemap")
-            cache[s] = em if keep else em.to("cubemap", size=s, filter="area")
         tsize = max(1, n0 >> m)
         if ggx and rough[m] ** 2 < 1e-6:
             lv = em.to(proj, size=tsize, filter="area").add_provenance(
                 "ggx roughness 0: the input resampled (mirror)"
             )
         else:
-            lv = run(cache[s], rough[m] if ggx else n, proj, tsize)
+            lv = run(src, rough[m] if ggx else n, proj, tsize)
         par = f"r={rough[m]:.4g}" if ggx else f"h={h[m]:g}"
         out.append(lv.add_provenance(f"mip level {m}/{m_count} lobe={lob.name} {par}"))
     return MipChain(tuple(out), lob.name, tuple(ns), tuple(h), float(gloss_scale),

@@ -23,7 +23,11 @@ How it works
   (``convert(em, "cubemap", s, filter="area")``) to the coarsest cube face size ``s`` at
   which the lobe's HWHM ``acos(2^{-1/n})`` still spans ≥ 2 of the largest (face-centre)
   texels, ``2·atan(1/s)``; never finer than the input (then the input is used as is).
-  A blurry level is therefore never computed from a full-resolution source.
+  A blurry level is therefore never computed from a full-resolution source — which
+  moves a compact sun by up to half a coarse texel (a 2° sun at 1000 × the sky, even
+  at 4 texels per HWHM: 2.3e-3 at n = 8, 4.7e-2 at n = 1, docs/prefilter.md); mip chains
+  (:func:`~envmap.prefilter.build_mipchain`) pass ``source_size`` = the input's, so
+  their levels are filtered from the full-resolution source.
 * The matrix depends only on the two grids, n and ε, so it is cached per
   ``(source grid, target grid, n, ε, kernel_tol)`` in a small bounded dict and reused
   across images.
