@@ -183,11 +183,11 @@ def point_maps(
     hit = MAP_CACHE.get(key)
     if hit is not None:
         return hit[0]
-    if dst.texel_dirs_cached(dst_shape, np.float32):
-        d, _ = dst.texel_dirs(dst_shape, np.float32)
-        xy = directions_to_atlas_xy(src, src_shape, d.reshape(-1, 3), m, filt.pad)
-    else:  # first use of this target grid: generate its directions block by block
-        xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
+    # always the block generator (separable grids build rows without a full table): a
+    # full float32 table left in the cache by other code rounds differently in the last
+    # bit, and a conversion must not depend on what an earlier call cached
+    # (tests/test_convert_determinism.py)
+    xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
     if filt.snap:
         np.floor(xy + np.float32(0.5), out=xy)
     if dst.has_invalid_texels:
