@@ -200,8 +200,14 @@ def test_lookup_trilinear(chain, rng):
         got = chain.lookup(d, chain.level_to_exponent(m))
         assert np.array_equal(got, envmap.sample(chain.levels[m], d))
     a, b = envmap.sample(chain.levels[1], d), envmap.sample(chain.levels[2], d)
-    mid = chain.lookup(d, chain.level_to_exponent(1.25))
-    ref = 0.75 * a.astype(np.float64) + 0.25 * b
+    h = chain.level_to_exponent(1.25)
+    mid = chain.lookup(d, h)
+    # the blend's weight w makes band 1 exact: (1 − w) â_1(n_1) + w â_1(n_2) = â_1(h), with
+    # â_1(n) = (n + 1)/(n + 2) (docs/conventions.md §4.5; phong: n = h)
+    a1 = [(x + 1.0) / (x + 2.0) for x in (chain.lobe_exponents[1], chain.lobe_exponents[2], h)]
+    w = (a1[0] - a1[2]) / (a1[0] - a1[1])
+    assert 0.1 < w < 0.25  # less of the wider level than the old linear-in-m 0.25
+    ref = (1.0 - w) * a.astype(np.float64) + w * b
     assert np.abs(mid - ref).max() <= TOL_F32 * np.abs(ref).max()
     # per-direction exponents
     h = np.where(np.arange(200) % 2 == 0, chain.level_to_exponent(0), chain.level_to_exponent(4))

@@ -4,7 +4,9 @@ Level ``m`` of ``M`` has size ``N_m = max(1, N_0 >> m)``, glossiness
 ``g_m = 1 − m/(M − 1)``, material exponent ``h_m = 2^{s·g_m + b}`` and is filtered with the
 Phong exponent ``n_m = conv(h_m)`` of the lobe (:mod:`envmap.prefilter.lobes`).  A
 material exponent ``h`` is looked up at the fractional level
-``m(h) = (M − 1)(1 − (log2 h − b)/s)``, clamped to ``[0, M − 1]``, trilinearly.
+``m(h) = (M − 1)(1 − (log2 h − b)/s)``, clamped to ``[0, M − 1]``: bilinear reads in
+the two bracketing levels, blended with :func:`blend_weight` (the blended kernel has the
+requested lobe's spread ``1 − â_1``, so the blend is the filter at ``h`` to first order).
 
 Analytic suns (``sun=`` of :func:`build_mipchain`, :data:`SUN_MODES`): the compact
 bright sources are split out with :func:`~envmap.prefilter.sun.extract_suns`, only the
@@ -63,6 +65,106 @@ def material_exponent_level(
         m = (levels - 1) * (1.0 - (np.log2(np.maximum(h, 0.0)) - bias) / scale)
     m = np.clip(np.nan_to_num(m, nan=levels - 1.0, posinf=levels - 1.0), 0.0, levels - 1.0)
     return float(m) if m.ndim == 0 else m
+
+
+# ---- blending two levels in exponent (docs/prefilter.md, "Blending between levels") -----
+def phong_spread(lobe_exponent: ArrayLike) -> NDArray[np.float64]:
+    """``1 − â_1(n) = 1/(n + 2)``: the mean of ``1 − R·ω`` under the normalised Phong lobe
+    ``(n+1)/2π max(R·ω, 0)^n`` (docs/conventions.md §4.5, ``â_1 = (n+1)/(n+2)``), ≈ half
+    the lobe's mean squared angle; ``n = lobe_exponent ≥ 0`` (any shape)."""
+    n = np.asarray(lobe_exponent, dtype=np.float64)
+    return 1.0 / (n + 2.0)
+
+
+#: Gauss–Legendre nodes for the GGX moments where ``|α² − 1|`` is too small for the
+#: closed form (its ``1/(α² − 1)³`` prefactor cancels): the integrand is then smooth
+_GGX_NEAR_ONE = 0.05
+_GGX_GL = np.polynomial.legendre.leggauss(16)
+
+
+def ggx_spread(roughness: ArrayLike) -> NDArray[np.float64]:
+    """``1 − â_1(α)``, the mean of ``1 − R·ω`` under Karis' normalised split-sum GGX kernel
+    ``K_α`` (:mod:`envmap.prefilter.ggx`), ``α = r²`` for perceptual ``r = roughness``
+    (clamped to [0, 1]; ``r = 0``, a mirror, gives 0).
+
+    With ``x = (n·h)² = (1 + c)/2`` (``c = R·ω``) the kernel measure is
+    ``K_α dω = α² (2x − 1)/(1 + a x)² dx`` on ``[½, 1]``, ``a = α² − 1``, so with
+    ``u = 1 + a x``, ``q = α²``::
+
+        M₀ = ∫ K dω = (q/a²) [2 ln u + (1 + q)/u]
+        ∫ (1 − c) K dω = α² ∫ (2x − 1)·2(1 − x)/(1 + a x)² dx
+                       = (2q/a³) [−2u + (3q + 1) ln u + (1 + q) q/u]
+
+    both from ``u = 1 + a/2`` to ``u = q``; the spread is their ratio.  For
+    ``|a| < 0.05`` both integrals are taken by 16-node Gauss–Legendre in ``x``.
+    """
+    r = np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
+    q = r**4  # α²
+    a = q - 1.0
+    out = np.zeros(r.shape)
+    far = (np.abs(a) >= _GGX_NEAR_ONE) & (q > 0)
+    if np.any(far):
+        qf, af = q[far], a[far]
+        u1, u2 = 1.0 + 0.5 * af, qf
+
+        def m0(u):
+            return 2.0 * np.log(u) + (1.0 + qf) / u
+
+        def m1(u):
+            return -2.0 * u + (3.0 * qf + 1.0) * np.log(u) + (1.0 + qf) * qf / u
+
+        tot = qf / af**2 * (m0(u2) - m0(u1))
+        out[far] = 2.0 * qf / af**3 * (m1(u2) - m1(u1)) / tot
+    near = np.abs(a) < _GGX_NEAR_ONE
+    if np.any(near):
+        x = 0.75 + 0.25 * _GGX_GL[0]  # nodes on [½, 1]
+        an = a[near][..., None]
+        den = (1.0 + an * x) ** 2
+        tot = np.sum(_GGX_GL[1] * (2.0 * x - 1.0) / den, axis=-1)
+        out[near] = np.sum(_GGX_GL[1] * (2.0 * x - 1.0) * 2.0 * (1.0 - x) / den, axis=-1) / tot
+    return out
+
+
+#: lobe kind (:attr:`envmap.prefilter.lobes.Lobe.kind`) → its spread ``1 − â_1`` of the
+#: per-level parameter (Phong exponent ``n``, or perceptual roughness for ``ggx``)
+BLEND_SPREADS: Registry = Registry("blend spread")
+BLEND_SPREADS.add("phong", phong_spread)
+BLEND_SPREADS.add("ggx", ggx_spread)
+
+
+def blend_weight(
+    parameter: ArrayLike, lower: ArrayLike, upper: ArrayLike, kind: str = "phong"
+) -> NDArray[np.float64]:
+    """Weight ``w`` of level ``upper`` in ``(1 − w)·P_lower + w·P_upper`` that stands for
+    the filter at ``parameter``, correct to first order in the lobe's spread.
+
+    ``w = (v(p) − v(p₀)) / (v(p₁) − v(p₀))`` with ``v = 1 − â_1`` the kernel's spread
+    (:data:`BLEND_SPREADS`): the blended kernel ``(1 − w) k₀ + w k₁`` then has exactly
+    the spread of ``k_p``, i.e. band 1 is exact and, for a field smooth over the lobe,
+    the blend is exact to first order in the lobe's second moment (every band ``l`` of a
+    narrow zonal kernel is ``â_l ≈ 1 − l(l+1)/2 · v``; derivation in docs/prefilter.md).
+    For Phong-type lobes this is ``w = (n₀ − n)(n₁ + 2) / ((n₀ − n₁)(n + 2))``: linear in
+    ``1/(n + 2)``, not in ``log n``.
+
+    Parameters
+    ----------
+    parameter, lower, upper : array_like
+        Phong exponent ``n`` (``kind="phong"``) or perceptual roughness (``"ggx"``) of the
+        lookup and of the two levels, broadcast together.
+    kind : str
+        :data:`BLEND_SPREADS` key.
+
+    Returns
+    -------
+    ndarray of float64
+        ``w`` clipped to [0, 1]; 0 where the two levels have the same spread.
+    """
+    spread = BLEND_SPREADS.get(kind)
+    v, v0, v1 = spread(parameter), spread(lower), spread(upper)
+    den = v1 - v0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(den != 0.0, (v - v0) / np.where(den != 0.0, den, 1.0), 0.0)
+    return np.clip(w, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -170,8 +272,10 @@ class MipChain:
         ``dirs (..., 3)`` for material ``exponent`` ``h`` (kernel: the chain lobe's
         normalised Phong lobe of ``n = conv(h)``) or, for a ``ggx`` chain, perceptual
         ``roughness`` ``r`` (GGX ``α = r²``, r clamped to [0, 1]) — the exponent that
-        :meth:`lookup`'s level blend stands for inside the chain's range; beyond it (the
-        levels clamp) the sun still gets the requested exponent, since it can
+        :meth:`lookup`'s level blend stands for inside the chain's range (its weight,
+        :func:`blend_weight`, is chosen so that the blend is the filter at the requested
+        exponent to first order); beyond it (the levels clamp) the sun still gets the
+        requested exponent, since it can
         (:func:`~envmap.prefilter.sun.sun_lobe_integral`).  With surface ``normals
         (..., 3)`` (levels' frame) a sun below a point's horizon (``N·s ≤ 0``) adds
         nothing there (shading: the reflectance integral stops at the horizon)."""
@@ -209,6 +313,24 @@ class MipChain:
 
         return roughness_level(roughness, self.num_levels)
 
+    def _level_weight(self, t, m0, m1, exponent, roughness, lead) -> NDArray:
+        """Weight of level ``m1`` in the blend with ``m0`` (flat ``(K,)``):
+        :func:`blend_weight` of the requested lobe parameter between the two levels'
+        (the bracket itself is §3.5's ``m(h)`` or Filament's ``m(r)``), 0 where the
+        fractional level ``t`` is 0 (an integer level is read alone, exactly)."""
+        lob = get_lobe(self.lobe)
+        if lob.kind == "ggx":
+            par = np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
+            table = np.asarray(self.roughness, dtype=np.float64)
+        else:
+            # as m(h): h ≤ 0 or NaN reads the last level, +inf the first (t = 0 there)
+            h = np.nan_to_num(np.asarray(exponent, dtype=np.float64), nan=0.0, posinf=1e300)
+            par = np.asarray(lob.conv_fn(np.clip(h, 0.0, 1e300)), dtype=np.float64)
+            table = np.asarray(self.lobe_exponents, dtype=np.float64)
+        par = np.broadcast_to(par, lead).reshape(-1)
+        w = blend_weight(par, table[m0], table[m1], lob.kind)
+        return np.where(t > 0, w, 0.0)
+
     def lookup(
         self,
         dirs: ArrayLike,
@@ -222,10 +344,13 @@ class MipChain:
         exponent(s) ``h = exponent`` — or, for a ``ggx`` chain, perceptual ``roughness`` — (scalar
         or broadcastable to ``dirs.shape[:-1]``) → ``(..., C)`` float32: ``filter``
         lookups (:func:`envmap.sample`) in the two levels bracketing ``m(h)`` (or
-        ``m(r)``), blended linearly in ``m`` (float64).  At integer ``m`` this is
-        exactly that level's lookup.  A chain with :attr:`suns` adds
-        :meth:`sun_term` at the same exponent or roughness (``suns=False``: the
-        residual levels only)."""
+        ``m(r)``), blended (float64) with the weight :func:`blend_weight` that makes
+        the blended kernel's spread ``1 − â_1`` that of the requested lobe — correct to
+        first order in the lobe's width, where a blend linear in ``m`` (linear in
+        ``log h``) is not (docs/prefilter.md, "Blending between levels").  At integer
+        ``m`` this is exactly that level's lookup.  A chain with :attr:`suns` adds
+        :meth:`sun_term` at the requested exponent or roughness, the one the blend
+        stands for (``suns=False``: the residual levels only)."""
         from ..sampling import sample
 
         d = np.asarray(dirs, dtype=np.float64)
@@ -246,7 +371,7 @@ class MipChain:
         d = d.reshape(-1, 3)
         m0 = np.floor(m).astype(np.int64)
         m1 = np.minimum(m0 + 1, self.num_levels - 1)
-        t = m - m0
+        t = self._level_weight(m - m0, m0, m1, exponent, roughness, lead)
         out = np.zeros((d.shape[0], self.levels[0].channels))
         for k in np.union1d(m0, m1[t > 0]):
             w = np.where(m0 == k, 1.0 - t, 0.0) + np.where((m1 == k) & (t > 0), t, 0.0)
