@@ -187,6 +187,8 @@ def _lookup_errors(em):
 # measured (uniform / within 12° of the sun; max, median):
 #   sky_sun 6×32²:   off 2.28 / 9.93, 3.6e-2 / 0.207;  on 0.386 / 0.939, 2.4e-2 / 1.6e-2
 #   3° sun ×1000:    off 4.94 / 7.77, 3.6e-2 / 0.212;  on 0.384 / 0.726, 2.4e-2 / 1.4e-2
+# (with the spread-matched level blend, test_chain_blend.py: the "on" maxima unchanged,
+# medians 1.97e-2 / 1.41e-2 and 2.06e-2 / 1.28e-2; "off" max 2.09 / 7.37 and 4.94 / 7.69)
 # What remains with the sun on is the residual's coarse levels (faces of 2² and 1² for
 # h ≤ 4.6, the linear blend across 2.2 octaves per level) and, at n ≳ 500, a lobe
 # narrower than a source texel, where the texel sum itself is a poor quadrature.  Bounds:
