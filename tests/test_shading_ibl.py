@@ -57,10 +57,17 @@ def test_constant_environment_closed_forms(constant_env, model, h):
     # quadrature of Y20 is not exactly 0: Ē is off by 4.1e-4 (measured, deterministic),
     # bound 6e-4 (1.5×: only that quadrature may move it)
     np.testing.assert_allclose(diff, np.broadcast_to(0.6 * cd * L, diff.shape), rtol=6e-4)
-    # brute prefilter, analytic normalisation (§4.1): the discrete kernel sum over a
-    # 16² cube source differs from 1 by its discretisation error (measured ≤ 2.77e-3 at
-    # h = 50; ≤ 7e-4 at the other h), bound 4e-3 (1.4×)
-    np.testing.assert_allclose(spec, np.broadcast_to(0.3 * cs * L, spec.shape), rtol=4e-3)
+    # brute prefilter, analytic normalisation (§4.1): the kernel sum over the 32×64
+    # lat-long source (every level filters the full-resolution input) differs from 1 by
+    # its discretisation error — per level 0 (n = 2048: discrete fallback), 8.0e-3
+    # (n = 362, lobe ≈ a texel; brute's auto rule keeps analytic below 1e-2), 4.0e-4,
+    # 4.0e-4, 8.1e-4 — and the lookup blends two levels.  Measured max relative error
+    # per (model, h); bound 1.3× (all below the 1e-2 contract)
+    measured = {("phong", 1.0): 7.2e-4, ("phong", 50.0): 4.0e-4, ("phong", 1000.0): 1.67e-3,
+                ("blinn_phong", 1.0): 7.2e-4, ("blinn_phong", 50.0): 4.0e-4,
+                ("blinn_phong", 1000.0): 6.62e-3}  # fmt: skip
+    np.testing.assert_allclose(spec, np.broadcast_to(0.3 * cs * L, spec.shape),
+                               rtol=1.3 * measured[model, h])  # fmt: skip
     lit = Material(model, tuple(cd), tuple(cs), 0.0, 0.6, 0.3, h, normalized=False)
     r2, _, _, _ = _sphere_view(env, lit, 16)
     spec2 = r2.layers["ibl_specular"].reshape(-1, 3)[hit]

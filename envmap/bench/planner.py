@@ -13,7 +13,7 @@ from typing import Any
 
 from ..metrics import rel_rmse_luminance
 from ..prefilter import prefilter_auto, prefilter_brute, prefilter_sh, prefilter_spatial
-from ..prefilter.mipchain import level_material_exponent, source_size_for
+from ..prefilter.mipchain import chain_source, level_material_exponent
 from .core import SECTIONS, Chart, Config, SectionResult, md_table
 from .prefilter import auto_choice, source_probe
 
@@ -33,13 +33,11 @@ FIXED = {
 
 def chain_plan(em, n0: int, levels: int) -> list[tuple[float, int, Any]]:
     """(Phong n, target size, source cube) per level, as ``build_mipchain`` picks them."""
-    out, cache = [], {}
+    src = chain_source(em, "auto", "cubemap")  # the full-resolution input, as the chain
+    out = []
     for m in range(levels):
         n = float(level_material_exponent(m, levels))
-        s = source_size_for(n, em.size)
-        if s not in cache:
-            cache[s] = em if s == em.size else em.to("cubemap", size=s, filter="area")
-        out.append((n, max(1, n0 >> m), cache[s]))
+        out.append((n, max(1, n0 >> m), src))
     return out
 
 

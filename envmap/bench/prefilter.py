@@ -2,12 +2,11 @@
 :data:`envmap.prefilter.PREFILTER_METHODS` (brute, sh, fis, spatial, auto), time vs error against
 ``brute`` from the full-resolution source, with the planner's choice marked.
 
-Each level is filtered from the cube map ``build_mipchain`` would use
-(:func:`envmap.prefilter.mipchain.source_size_for`: the input halved while the lobe
-HWHM still covers ≥ 4 texels), so the times are those of a real chain build; the
-reference is ``prefilter_brute`` of the *input* cube map at the level's exponent and
-size — the direct discrete integral (docs/conventions.md §4.1), so even ``brute`` on the
-reduced source has an error (the reduction's).
+Each level is filtered from the source ``build_mipchain`` uses
+(:func:`envmap.prefilter.mipchain.chain_source`: the full-resolution input cube), so
+the times are those of a real chain build; the reference is ``prefilter_brute`` of the
+same input at the level's exponent and size — the direct discrete integral
+(docs/conventions.md §4.1).
 """
 
 from __future__ import annotations
@@ -16,7 +15,7 @@ from typing import Any
 
 from ..metrics import rel_rmse_luminance
 from ..prefilter import PREFILTER_METHODS, get_lobe, prefilter_auto, prefilter_brute
-from ..prefilter.mipchain import level_material_exponent, source_size_for
+from ..prefilter.mipchain import chain_source, level_material_exponent
 from ..projections import get as _get_projection
 from .core import SECTIONS, Chart, Config, SectionResult, md_table
 
@@ -54,15 +53,11 @@ def prefilter_levels(
     """One row per (level, method): seconds, error vs brute, the planner's choice."""
     lob = get_lobe(lobe)
     rows = []
-    sources: dict[int, Any] = {}
     for m in range(levels):
         h = level_material_exponent(m, levels)
         n = float(lob.conv(h))
         size = max(1, n0 >> m)
-        s = source_size_for(n, em.size)
-        if s not in sources:
-            sources[s] = em if s == em.size else em.to("cubemap", size=s, filter="area")
-        src = sources[s]
+        src = chain_source(em, "brute", CUBE)  # every method: the full-resolution input
         ref = prefilter_brute(em, n, "cubemap", size)
         # the planner's choice, as prefilter_auto makes it (from its provenance)
         choice, cost = auto_choice(prefilter_auto(src, n, CUBE, size))
@@ -82,7 +77,7 @@ def prefilter_levels(
                     "material_exponent": h,
                     "phong_n": n,
                     "size": size,
-                    "source_size": s,
+                    "source_size": src.size,
                     "method": meth,
                     "time_s": t.median,
                     "runs": t.n,
