@@ -660,13 +660,24 @@ def test_python_block_runs(doc, line, code, inputs, tmp_path, monkeypatch, capsy
             assert all(np.isfinite(lv.pixels).all() for lv in v.levels), f"{where}: {k}"
 
 
+#: a relative path (``../x/y``) or a path into the machine's work folder
+_PATHLIKE = re.compile(r"(?:\.\./)+[\w.-][\w./-]*|/work/[\w./-]+")
+
+
 def test_docs_do_not_reach_outside_the_repository():
+    """A user clones only this repository: no README/docs path may resolve outside it
+    (relative paths are resolved from the document's folder; absolute paths into the
+    developers' work folder are refused outright)."""
     bad = []
     for path in DOCS:
         for i, text in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-            if "../shared" in text or "/work/shared" in text:
-                bad.append(f"{path.relative_to(REPO)}:{i}: {text.strip()}")
-    assert not bad, "docs refer to the developers' ../shared:\n" + "\n".join(bad)
+            for hit in _PATHLIKE.findall(text):
+                inside = not hit.startswith("/") and (path.parent / hit).resolve().is_relative_to(
+                    REPO.resolve()
+                )
+                if not inside:
+                    bad.append(f"{path.relative_to(REPO)}:{i}: {hit}")
+    assert not bad, "docs refer to paths outside the repository:\n" + "\n".join(bad)
 
 
 def test_info_json_keys_are_documented(inputs, capsys):
