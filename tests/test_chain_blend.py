@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 import pytest
+from full_res_reference import ggx_kernel, mean_radiance, phong_reference, rel_error, texels
 
 import envmap
 import probes_synth as ps
@@ -48,54 +49,17 @@ HALFWAY = (32.0, 8.0, 2.0)
 _TH = (np.arange(200000) + 0.5) / 200000 * (math.pi / 2)  # midpoint rule on [0, π/2]
 
 
-def _ggx_raw(c, alpha):
-    """Karis' split-sum kernel D(h)·max(c, 0)/4, (n·h)² = (1 + c)/2 (Karis 2013)."""
-    a2 = alpha * alpha
-    x = 0.5 * (1.0 + c)
-    return a2 / (math.pi * (x * (a2 - 1.0) + 1.0) ** 2) * np.maximum(c, 0.0) / 4.0
-
-
 def _moments(kernel):
     """(∫ k dω, ∫ (1 − cos θ) k dω) of a radial kernel on the upper hemisphere."""
     w = kernel(np.cos(_TH)) * np.sin(_TH) * 2 * math.pi * (math.pi / 2) / _TH.size
     return float(w.sum()), float(np.sum(w * (1.0 - np.cos(_TH))))
 
 
-def _texels(em):
-    px = em.pixels.reshape(-1, em.channels).astype(np.float64)
-    om = (em.solid_angle * em.valid).reshape(-1)
-    d = em.directions().reshape(-1, 3).astype(np.float64)
-    keep = om > 0
-    return px[keep], om[keep], d[keep]
-
-
-def _phong_reference(em, dirs, n):
-    """((n+1)/2π) Σ Ω L max(R·d, 0)^n over the texels of ``em``; one n per direction."""
-    px, om, d = _texels(em)
-    out = np.zeros((len(dirs), px.shape[1]))
-    for i in range(0, len(dirs), 512):
-        c = np.maximum(dirs[i : i + 512] @ d.T, 0.0)
-        nn = n[i : i + 512, None]
-        with np.errstate(divide="ignore"):
-            w = (nn + 1.0) / (2.0 * math.pi) * np.exp(nn * np.log(c)) * om
-        out[i : i + 512] = w @ px
-    return out
-
-
 def _ggx_reference(em, dirs, alpha):
     """Σ Ω L K_α(R·d) / ∫ K_α dω over the texels of ``em`` (one α for all)."""
-    px, om, d = _texels(em)
-    total = _moments(lambda c: _ggx_raw(c, alpha))[0]
-    return (_ggx_raw(dirs @ d.T, alpha) * om) @ px / total
-
-
-def _mean_radiance(em):
-    om = em.solid_angle * em.valid
-    return np.tensordot(om, em.pixels.astype(np.float64), axes=om.ndim) / (4.0 * math.pi)
-
-
-def _rel(got, ref, floor):
-    return (np.abs(got - ref) / np.maximum(ref, floor)).max(axis=1)
+    px, om, d = texels(em)
+    total = _moments(lambda c: ggx_kernel(c, alpha))[0]
+    return (ggx_kernel(dirs @ d.T, alpha) * om) @ px / total
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +100,7 @@ def test_ggx_weight_matches_band_one(r0, r1, r):
     def spread(rr):
         if rr == 0.0:
             return 0.0
-        m0, m1 = _moments(lambda c: _ggx_raw(c, rr * rr))
+        m0, m1 = _moments(lambda c: ggx_kernel(c, rr * rr))
         return m1 / m0
 
     blended = (1.0 - w) * spread(r0) + w * spread(r1)
@@ -181,7 +145,7 @@ def test_blend_vs_exact_filter_one_size(probes, name):
     em = probes[name]
     chain = _one_size_chain(em)
     d = em.directions().reshape(-1, 3).astype(np.float64)
-    floor = 1e-3 * _mean_radiance(em)
+    floor = 1e-3 * mean_radiance(em)
     # the exact property: at a level's exponent the lookup is that level's texels
     for m, n in enumerate(PHONG_N):
         np.testing.assert_array_equal(chain.lookup(d, n), sample(chain.levels[m], d))
@@ -193,10 +157,10 @@ def test_blend_vs_exact_filter_one_size(probes, name):
         if n == 2.0:  # w = 1/2 both ways between n = 4 and 1: (1/4 − 1/6)/(1/3 − 1/6)
             np.testing.assert_allclose(new, old, rtol=1e-6, atol=0)
             continue
-        ref = _phong_reference(em, d, np.full(len(d), n))
-        _print(f"{name} one size, n={n:g}", _rel(new, ref, floor), _rel(old, ref, floor))
-        e_new.append(_rel(new, ref, floor))
-        e_old.append(_rel(old, ref, floor))
+        ref = phong_reference(em, d, np.full(len(d), n))
+        _print(f"{name} one size, n={n:g}", rel_error(new, ref, floor), rel_error(old, ref, floor))
+        e_new.append(rel_error(new, ref, floor))
+        e_old.append(rel_error(old, ref, floor))
     e_new, e_old = np.concatenate(e_new), np.concatenate(e_old)
     _print(f"{name} one size, n = 32 and 8 pooled", e_new, e_old)
     _check(e_new, e_old, *ONE_SIZE[name])
@@ -234,14 +198,14 @@ def test_blend_vs_exact_filter_chain(probes, name, sun):
     d /= np.linalg.norm(d, axis=1)[:, None]
     m = rng.integers(0, 2, 2000)
     n = np.asarray(HALFWAY)[m]
-    ref = _phong_reference(em, d, n)
+    ref = phong_reference(em, d, n)
     new = chain.lookup(d, n).astype(np.float64)
     lo = np.asarray(PHONG_N)[m]
     hi = np.asarray(PHONG_N)[m + 1]
     old = (0.5 * (chain.lookup(d, lo, suns=False).astype(np.float64)
                   + chain.lookup(d, hi, suns=False)) + chain.sun_term(d, n))  # fmt: skip
-    floor = 1e-3 * _mean_radiance(em)
-    e_new, e_old = _rel(new, ref, floor), _rel(old, ref, floor)
+    floor = 1e-3 * mean_radiance(em)
+    e_new, e_old = rel_error(new, ref, floor), rel_error(old, ref, floor)
     _print(f"{name} chain sun={sun}", e_new, e_old)
     _check(e_new, e_old, *CHAIN[name, sun])
 
@@ -276,7 +240,7 @@ def test_ggx_blend_vs_exact_filter_one_size(probes, name):
     ns = tuple((2.0 / max(r**4, 1e-6) - 2.0) / 4.0 for r in GGX_R)
     chain = MipChain(tuple(lv), "ggx", ns, tuple(4 * x for x in ns), roughness=GGX_R)
     d = em.directions().reshape(-1, 3).astype(np.float64)
-    floor = 1e-3 * _mean_radiance(em)
+    floor = 1e-3 * mean_radiance(em)
     for k in range(3, M_GGX):
         np.testing.assert_array_equal(chain.lookup(d, roughness=GGX_R[k]), sample(lv[k], d))
     e_new, e_old = [], []
@@ -286,8 +250,8 @@ def test_ggx_blend_vs_exact_filter_one_size(probes, name):
         new = chain.lookup(d, roughness=r).astype(np.float64)
         old = 0.5 * (chain.lookup(d, roughness=GGX_R[k]).astype(np.float64)
                      + chain.lookup(d, roughness=GGX_R[k + 1]))  # fmt: skip
-        e_new.append(_rel(new, ref, floor))
-        e_old.append(_rel(old, ref, floor))
+        e_new.append(rel_error(new, ref, floor))
+        e_old.append(rel_error(old, ref, floor))
         _print(f"{name} ggx r={r:.3f}", e_new[-1], e_old[-1])
     e_new, e_old = np.concatenate(e_new), np.concatenate(e_old)
     _print(f"{name} ggx pooled", e_new, e_old)

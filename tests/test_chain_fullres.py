@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 import pytest
+from full_res_reference import ggx_kernel, mean_radiance, texels
 
 import envmap
 import probes_synth as ps
@@ -45,25 +46,12 @@ GLOSS = {"gloss_scale": 9.0, "gloss_bias": 0.0}  # h = 512, 64, 8, 1
 CUBE = get_projection("cubemap")
 
 
-def _mean_radiance(em):
-    om = em.solid_angle * em.valid
-    return np.tensordot(om, em.pixels.astype(np.float64), axes=om.ndim) / (4.0 * math.pi)
-
-
 @pytest.fixture(scope="module")
 def probe():
     sky = DaylightSky(tuple(SUN_DIR))
-    mean = _mean_radiance(ps.render_probe(Scene(sky=sky), "cubemap", 16, samples_per_axis=2))
+    mean = mean_radiance(ps.render_probe(Scene(sky=sky), "cubemap", 16, samples_per_axis=2))
     scene = Scene(sky=sky, sun=Sun.from_degrees(tuple(SUN_DIR), 2.0, tuple(1000.0 * mean)))
     return ps.render_probe(scene, "cubemap", SRC, samples_per_axis=2)
-
-
-def _texels(em):
-    px = em.pixels.reshape(-1, em.channels).astype(np.float64)
-    om = (em.solid_angle * em.valid).reshape(-1)
-    d = em.directions().reshape(-1, 3).astype(np.float64)
-    keep = om > 0
-    return d[keep], om[keep], px[keep]
 
 
 def _targets(size):
@@ -72,7 +60,7 @@ def _targets(size):
 
 def _phong_reference(em, n, size):
     """((n+1)/2π) Σ Ω L max(R·d, 0)^n at the texel centres of a 6 × size² cube."""
-    d, om, px = _texels(em)
+    px, om, d = texels(em)
     c = np.maximum(_targets(size) @ d.T, 0.0)
     with np.errstate(divide="ignore"):
         k = np.exp(n * np.log(c)) * om  # 0^n = 0 for n > 0
@@ -82,18 +70,12 @@ def _phong_reference(em, n, size):
     return norm * (k @ px)
 
 
-def _ggx_k(c, alpha):
-    a2 = alpha * alpha
-    x = 0.5 * (1.0 + c)
-    return a2 / (math.pi * (x * (a2 - 1.0) + 1.0) ** 2) * np.maximum(c, 0.0) / 4.0
-
-
 def _ggx_reference(em, alpha, size):
     """Σ Ω K_α L / ∫ K_α dω at the texel centres (the integral by 4·10⁵ midpoints in θ)."""
     th = (np.arange(400_000) + 0.5) / 400_000 * (math.pi / 2)
-    total = 2 * math.pi * np.sum(_ggx_k(np.cos(th), alpha) * np.sin(th)) * (math.pi / 2) / 4e5
-    d, om, px = _texels(em)
-    k = _ggx_k(np.clip(_targets(size) @ d.T, -1.0, 1.0), alpha) * om
+    total = 2 * math.pi * np.sum(ggx_kernel(np.cos(th), alpha) * np.sin(th)) * (math.pi / 2) / 4e5
+    px, om, d = texels(em)
+    k = ggx_kernel(np.clip(_targets(size) @ d.T, -1.0, 1.0), alpha) * om
     return (k @ px) / total
 
 
@@ -153,7 +135,7 @@ def phong_refs(probe):
 
 @pytest.mark.parametrize("method", sorted(PREFILTER_METHODS.names()))
 def test_phong_chain_levels_vs_full_resolution(method, probe, phong_refs):
-    floor = 1e-3 * _mean_radiance(probe)
+    floor = 1e-3 * mean_radiance(probe)
     chain = envmap.prefilter(probe, "phong", levels=LEVELS, size=SIZE, method=method, **GLOSS)
     assert chain.lobe_exponents == pytest.approx(PHONG_N)
     bounds = PHONG_BOUNDS[method]
@@ -199,7 +181,7 @@ GGX_OLD_FAILS = {"brute", "cube", "auto"}
 
 @pytest.mark.parametrize("method", sorted(GGX_METHODS.names()))
 def test_ggx_chain_levels_vs_full_resolution(method, probe, ggx_refs):
-    floor = 1e-3 * _mean_radiance(probe)
+    floor = 1e-3 * mean_radiance(probe)
     chain = envmap.prefilter(probe, "ggx", levels=LEVELS, size=SIZE, method=method)
     assert np.square(chain.roughness) == pytest.approx(GGX_ALPHA)
     print(f"\nggx {method}:")

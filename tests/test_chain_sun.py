@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 import pytest
+from full_res_reference import mean_radiance, phong_reference, rel_error
 
 import envmap
 import probes_synth as ps
@@ -53,32 +54,6 @@ def _cap_brute(axes, s, omega, kernel, n_t=600):
         c = np.cos(tt) * (s @ r) + np.sin(tt) * (np.cos(pp) * (a @ r) + np.sin(pp) * (b @ r))
         out.append(float(np.sum(kernel(c) * w)))
     return np.array(out)
-
-
-def _texel_reference(em, dirs, n):
-    """((n+1)/2π) Σ Ω L max(R·d, 0)^n over the texels of ``em``; one n per direction."""
-    px = em.pixels.reshape(-1, em.channels).astype(np.float64)
-    om = (em.solid_angle * em.valid).reshape(-1)
-    d = em.directions().reshape(-1, 3)
-    keep = om > 0
-    px, om, d = px[keep], om[keep], d[keep]
-    out = np.zeros((len(dirs), px.shape[1]))
-    for i in range(0, len(dirs), 256):
-        c = np.maximum(dirs[i : i + 256] @ d.T, 0.0)
-        nn = n[i : i + 256, None]
-        with np.errstate(divide="ignore"):
-            w = (nn + 1.0) / (2.0 * math.pi) * np.exp(nn * np.log(c)) * om
-        out[i : i + 256] = w @ px
-    return out
-
-
-def _mean_radiance(em):
-    om = em.solid_angle * em.valid
-    return np.tensordot(om, em.pixels.astype(np.float64), axes=om.ndim) / (4.0 * math.pi)
-
-
-def _rel(got, ref, floor):
-    return (np.abs(got - ref) / np.maximum(ref, floor)).max(axis=1)
 
 
 # ---- the cap quadrature -----------------------------------------------------------------
@@ -143,7 +118,7 @@ def sky_sun_cube():
 def sun1000_latlong():
     """A 3° sun at 1000 × the sky's mean radiance, 64 × 128 lat-long."""
     sky = DaylightSky(tuple(SUN_DIR))
-    mean = _mean_radiance(ps.render_probe(Scene(sky=sky), "latlong", 32, samples_per_axis=2))
+    mean = mean_radiance(ps.render_probe(Scene(sky=sky), "latlong", 32, samples_per_axis=2))
     scene = Scene(sky=sky, sun=Sun.from_degrees(tuple(SUN_DIR), 3.0, tuple(1000.0 * mean)))
     return ps.render_probe(scene, "latlong", 64, samples_per_axis=2)
 
@@ -168,7 +143,7 @@ def _samples(rng, count, level_h, near):
 def _lookup_errors(em):
     """{(sun, set): rel errors (2000,)} for chains of 6 levels at N0 = 32 whose level
     exponents span [1, 2048] (s = 11, b = 0: h = 2048, 445.7, 97.0, 21.1, 4.6, 1)."""
-    floor = 1e-3 * _mean_radiance(em)
+    floor = 1e-3 * mean_radiance(em)
     out = {}
     for sun in ("off", "on"):
         chain = envmap.prefilter(em, "phong", levels=6, size=32, gloss_scale=11.0,
@@ -176,9 +151,9 @@ def _lookup_errors(em):
         for near in (False, True):
             d, h = _samples(np.random.default_rng(7), 2000, np.array(chain.material_exponents),
                             near)  # fmt: skip
-            ref = _texel_reference(em, d, h)
+            ref = phong_reference(em, d, h)
             got = chain.lookup(d, h).astype(np.float64)
-            out[sun, "near sun" if near else "uniform"] = _rel(got, ref, floor)
+            out[sun, "near sun" if near else "uniform"] = rel_error(got, ref, floor)
     for k, e in out.items():
         print(f"  sun={k[0]:<3} {k[1]:<8} max {e.max():.3e}  median {np.median(e):.3e}")
     return out
@@ -218,7 +193,7 @@ def test_lookup_at_a_level_exponent_near_the_terminator(sun1000_latlong):
     between levels, so what is left is the level's bilinear read across the terminator
     (off) or the residual's and the disk model's error (on)."""
     em = sun1000_latlong
-    floor = 1e-3 * _mean_radiance(em)
+    floor = 1e-3 * mean_radiance(em)
     d = envmap.EnvMap(np.zeros((6, 32, 32, 1), np.float32), "cubemap").directions()
     d = d.reshape(-1, 3)
     d = d[d @ SUN_DIR > math.cos(math.radians(30.0))]
@@ -228,7 +203,7 @@ def test_lookup_at_a_level_exponent_near_the_terminator(sun1000_latlong):
                                  gloss_bias=0.0, sun=sun)  # fmt: skip
         assert chain.levels[3].size == 4
         h = np.full(len(d), chain.material_exponents[3])
-        res[sun] = _rel(chain.lookup(d, h).astype(float), _texel_reference(em, d, h), floor)
+        res[sun] = rel_error(chain.lookup(d, h).astype(float), phong_reference(em, d, h), floor)
     print(
         f"\nh = 21.1 within 30° of the sun ({len(d)} directions): off max "
         f"{res['off'].max():.3e}, on max {res['on'].max():.3e}"
@@ -386,7 +361,7 @@ def big_sun_scene():
     stays under the 0.02 sr of a compact sun."""
     sun_dir = np.array([0.2, 0.3, -0.93]) / np.linalg.norm([0.2, 0.3, -0.93])
     sky = DaylightSky(tuple(SUN_DIR))
-    mean = _mean_radiance(ps.render_probe(Scene(sky=sky), "latlong", 32, samples_per_axis=2))
+    mean = mean_radiance(ps.render_probe(Scene(sky=sky), "latlong", 32, samples_per_axis=2))
     scene = Scene(sky=sky, sun=Sun.from_degrees(tuple(sun_dir), 2.0, tuple(1000.0 * mean)))
     em = ps.render_probe(scene, "cubemap", 32, samples_per_axis=2)
     return scene, prepare_environment(em, chain_size=32)
