@@ -168,6 +168,46 @@ def blend_weight(
 
 
 @dataclass(frozen=True)
+class LookupParameter:
+    """How a chain of one lobe kind is looked up: the keyword a caller passes, the
+    per-level table the level blend weighs between, and the conversions of the
+    requested value to the blend's and to the sun kernel's parameter."""
+
+    keyword: str  #: ``exponent`` (material exponent h) or ``roughness`` (perceptual r)
+    table: Any  #: chain → per-level parameter (``(M,)``) of :func:`blend_weight`
+    blend: Any  #: (lobe, requested value) → :func:`blend_weight` parameter
+    sun: Any  #: (lobe, requested value) → :func:`~envmap.prefilter.sun.sun_lobe_integral` parameter
+
+
+def _phong_blend(lob, exponent) -> NDArray:
+    # as m(h): h ≤ 0 or NaN reads the last level, +inf the first (t = 0 there)
+    h = np.nan_to_num(np.asarray(exponent, dtype=np.float64), nan=0.0, posinf=1e300)
+    return np.asarray(lob.conv_fn(np.clip(h, 0.0, 1e300)), dtype=np.float64)
+
+
+def _clipped_roughness(lob, roughness) -> NDArray:
+    return np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
+
+
+#: lobe kind (:attr:`envmap.prefilter.lobes.Lobe.kind`) → :class:`LookupParameter`:
+#: Phong-type chains are read by the material exponent (blend and sun on the lobe's own
+#: ``n = conv(h)``), ``ggx`` chains by perceptual roughness (sun kernel on ``α = r²``)
+LOOKUP_PARAMETERS: Registry[LookupParameter] = Registry("lookup parameter")
+LOOKUP_PARAMETERS.add("phong", LookupParameter(
+    "exponent",
+    lambda chain: chain.lobe_exponents,
+    _phong_blend,
+    lambda lob, h: np.asarray(lob.conv(np.asarray(h, dtype=np.float64)), dtype=np.float64),
+))  # fmt: skip
+LOOKUP_PARAMETERS.add("ggx", LookupParameter(
+    "roughness",
+    lambda chain: chain.roughness,
+    _clipped_roughness,
+    lambda lob, r: np.square(_clipped_roughness(lob, r)),
+))  # fmt: skip
+
+
+@dataclass(frozen=True)
 class MipChain:
     """A prefiltered chain of environment maps (level 0 sharpest).
 
@@ -287,17 +327,12 @@ class MipChain:
         if (exponent is None) == (roughness is None):
             raise UsageError("sun_term needs exactly one of exponent and roughness")
         lob = get_lobe(self.lobe)
-        if lob.kind == "ggx":
-            if roughness is None:
-                raise UsageError("a ggx chain is looked up by roughness=")
-            kind = "ggx"
-            par = np.square(np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0))
-        else:
-            if exponent is None:
-                raise UsageError(f"a {self.lobe} chain is looked up by exponent=")
-            kind = "phong"
-            par = np.asarray(lob.conv(np.asarray(exponent, dtype=np.float64)), dtype=np.float64)
-        par = np.broadcast_to(par, lead)
+        how = LOOKUP_PARAMETERS.get(lob.kind)
+        value = {"exponent": exponent, "roughness": roughness}[how.keyword]
+        if value is None:
+            raise UsageError(f"a {self.lobe} chain is looked up by {how.keyword}=")
+        kind = lob.kind
+        par = np.broadcast_to(how.sun(lob, value), lead)
         nrm = None if normals is None else np.asarray(normals, dtype=np.float64)
         for sun in self.suns:
             w = sun_lobe_integral(d, sun.direction, sun.solid_angle, par, kind)
@@ -319,15 +354,10 @@ class MipChain:
         (the bracket itself is §3.5's ``m(h)`` or Filament's ``m(r)``), 0 where the
         fractional level ``t`` is 0 (an integer level is read alone, exactly)."""
         lob = get_lobe(self.lobe)
-        if lob.kind == "ggx":
-            par = np.clip(np.asarray(roughness, dtype=np.float64), 0.0, 1.0)
-            table = np.asarray(self.roughness, dtype=np.float64)
-        else:
-            # as m(h): h ≤ 0 or NaN reads the last level, +inf the first (t = 0 there)
-            h = np.nan_to_num(np.asarray(exponent, dtype=np.float64), nan=0.0, posinf=1e300)
-            par = np.asarray(lob.conv_fn(np.clip(h, 0.0, 1e300)), dtype=np.float64)
-            table = np.asarray(self.lobe_exponents, dtype=np.float64)
-        par = np.broadcast_to(par, lead).reshape(-1)
+        how = LOOKUP_PARAMETERS.get(lob.kind)
+        value = {"exponent": exponent, "roughness": roughness}[how.keyword]
+        par = np.broadcast_to(how.blend(lob, value), lead).reshape(-1)
+        table = np.asarray(how.table(self), dtype=np.float64)
         w = blend_weight(par, table[m0], table[m1], lob.kind)
         return np.where(t > 0, w, 0.0)
 
