@@ -23,6 +23,7 @@ import math
 import numpy as np
 import pytest
 from full_res_reference import mean_radiance, phong_reference, rel_error
+from sphere_view import orthographic_sphere
 
 import envmap
 import probes_synth as ps
@@ -343,14 +344,7 @@ def test_cli_sun_flag_and_info(sky_sun_cube, tmp_path, capsys):
 
 # ---- shading: the sun is counted once -------------------------------------------------------
 def _sphere(env, mat, n=24):
-    cam = Camera((0, 0, -5), (0, 0, 0), (0, 1, 0), n, n, "orthographic", ortho_height=2.0)
-    o, _ = cam.rays()
-    o = o.reshape(-1, 3)
-    x, y = o[:, 0], o[:, 1]
-    hit = x * x + y * y < 0.999
-    nrm = np.stack([x, y, -np.sqrt(np.maximum(1 - x * x - y * y, 0))], axis=1)[hit]
-    r = render(ShadingScene(cam, (Sphere((0, 0, 0), 1, "m"),), {"m": mat}, (), env),
-               background=False)  # fmt: skip
+    r, hit, nrm = orthographic_sphere(mat, n, env=env)
     return r.image.reshape(-1, 3)[hit].astype(float), nrm
 
 

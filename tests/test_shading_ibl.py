@@ -8,25 +8,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sphere_view import orthographic_sphere
 
 import envmap
 import probes_synth as ps
-from envmap.shading import Camera, Material, ShadingScene, Sphere, prepare_environment, render
+from envmap.shading import Material, prepare_environment
 
 N_PIX = 32  # orthographic view of a unit sphere: ~800 shaded pixels
 
 
 def _sphere_view(env, mat, n=N_PIX):
-    """Render a unit sphere orthographically along +Z; returns (image rows of hit
-    pixels (m, 3), their analytic normals (m, 3), the view vector E)."""
-    cam = Camera((0, 0, -5), (0, 0, 0), (0, 1, 0), n, n, "orthographic", ortho_height=2.0)
-    o, _ = cam.rays()
-    o = o.reshape(-1, 3)
-    x, y = o[:, 0], o[:, 1]
-    hit = x * x + y * y < 0.999
-    nrm = np.stack([x, y, -np.sqrt(np.maximum(1 - x * x - y * y, 0))], axis=1)[hit]
-    r = render(ShadingScene(cam, (Sphere((0, 0, 0), 1, "m"),), {"m": mat}, (), env),
-               background=False)  # fmt: skip
+    """Render a unit sphere orthographically along +Z; returns (the rendering, the hit
+    mask, the hit pixels' analytic normals (m, 3), the view vector E)."""
+    r, hit, nrm = orthographic_sphere(mat, n, env=env)
     return r, hit, nrm, np.array([0.0, 0.0, -1.0])
 
 

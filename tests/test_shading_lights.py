@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sphere_view import orthographic_sphere
 
 from envmap.errors import UsageError
 from envmap.shading import (
@@ -26,15 +27,7 @@ F32_RTOL = 2e-6  # float32 output of float64 shading
 
 
 def _sphere(mat, lights, n=24):
-    cam = Camera((0, 0, -5), (0, 0, 0), (0, 1, 0), n, n, "orthographic", ortho_height=2.0)
-    o, _ = cam.rays()
-    o = o.reshape(-1, 3)
-    x, y = o[:, 0], o[:, 1]
-    hit = x * x + y * y < 0.99
-    nrm = np.stack([x, y, -np.sqrt(np.maximum(1 - x * x - y * y, 0))], axis=1)[hit]
-    r = render(ShadingScene(cam, (Sphere((0, 0, 0), 1, "m"),), {"m": mat}, lights),
-               background=False)  # fmt: skip
-    return r, hit, nrm
+    return orthographic_sphere(mat, n, lights=lights, inside=0.99)
 
 
 @pytest.mark.parametrize("model", ["phong", "blinn_phong"])
