@@ -99,7 +99,8 @@ METHOD_CHOOSERS = (
 )
 
 #: the only spellings of a lobe's sharpness
-EXPONENT_NAMES = {"exponent", "exponents", "lobe_exponent", "lobe_exponents", "material_exponents"}
+EXPONENT_NAMES = {"exponent", "exponents", "lobe_exponent", "lobe_exponents", "material_exponents",
+                  "exponent_range"}  # (low, high) material exponents of a levels="auto" chain
 
 
 def _public_names(mod: types.ModuleType) -> list[str]:

@@ -461,8 +461,13 @@ def _check_prefilter(args, stdout, where):
 
     out = args.output.rstrip("/")
     chain = (load_mipchain_exr if out.lower().endswith(".exr") else load_mipchain)(out)
+    if args.levels == "auto":  # sizes by the lobe: the design's own, within its cap
+        assert chain.design is not None, f"{where}: no design recorded"
+        assert [lv.size for lv in chain.levels] == chain.design["sizes"], where
+        assert chain.design["predicted_error"] <= chain.design["tolerance"], where
+        return
     n0 = args.size if args.size is not None else envmap.load(args.input).size
-    levels = args.levels if args.levels is not None else int(math.log2(n0)) + 1
+    levels = int(args.levels) if args.levels is not None else int(math.log2(n0)) + 1
     assert chain.num_levels == levels, f"{where}: {chain.num_levels} levels, not {levels}"
     sizes = [lv.size for lv in chain.levels]
     assert sizes == [max(1, n0 >> m) for m in range(levels)], f"{where}: sizes {sizes}"

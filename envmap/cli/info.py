@@ -124,11 +124,14 @@ def describe_chain(chain) -> dict:  # type: ignore[no-untyped-def]
         "gloss_bias": chain.gloss_bias,
         "levels": levels,
         "suns": suns_to_json(chain),
+        "interpolation": chain.interpolation,
+        "blend": chain.blend,
+        "design": chain.design,
     }
 
 
 def _chain_text(chain, path: str) -> str:  # type: ignore[no-untyped-def]
-    from .prefilter import sun_lines
+    from .prefilter import design_lines, sun_lines
 
     head = (f"  mip chain    {chain.num_levels} levels  lobe {chain.lobe}  projection "
             f"{chain.projection.name}  channels {chain.levels[0].channels}")  # fmt: skip
@@ -143,6 +146,8 @@ def _chain_text(chain, path: str) -> str:  # type: ignore[no-untyped-def]
     suns = sun_lines(chain)
     none = ["  suns         none (filtered into the levels)"]
     lines += [f"  {s}" for s in suns] if suns else none
+    lines.append(f"  lookup       {chain.interpolation} reads, {chain.blend} exponent blend")
+    lines += [f"  {s}" for s in design_lines(chain)]
     return "\n".join(lines)
 
 

@@ -30,8 +30,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="LOBE",
         help="lobe (default phong): " + ", ".join(LOBES.names()),
     )
-    p.add_argument("--levels", type=int, help="number of levels (default log2(size) + 1)")
-    p.add_argument("--size", type=int, help="level-0 size (default the input's)")
+    p.add_argument(
+        "--levels",
+        metavar="N|auto",
+        help="number of levels (default log2(size) + 1: the fixed cmft-compatible chain), "
+        "or auto: the chain designed for --tolerance (exponent ladder and level sizes "
+        "chosen by the lobe, suns analytic)",
+    )
+    p.add_argument(
+        "--tolerance",
+        type=float,
+        metavar="T",
+        help="with --levels auto: largest relative lookup error asked for (default 1e-2)",
+    )
+    p.add_argument(
+        "--size",
+        type=int,
+        help="level-0 size (default the input's); with --levels auto the largest face size",
+    )
     p.add_argument(
         "--to",
         type=registry_choice(projections.PROJECTIONS),
@@ -52,9 +68,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--sun",
         type=registry_choice(SUN_MODES),
-        default=DEFAULT_SUN,
+        default=None,
         metavar="MODE",
-        help=f"analytic suns (default {DEFAULT_SUN}): auto splits compact suns out, filters "
+        help=f"analytic suns (default {DEFAULT_SUN}; auto with --levels auto): auto splits "
+        "compact suns out, filters "
         "the residual and stores the suns with the chain for exact lookups; on requires "
         "one; off filters the whole map",
     )
@@ -86,27 +103,55 @@ def sun_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
     return out
 
 
+def design_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
+    """What a ``levels=auto`` chain's design chose and predicts (none for a fixed chain)."""
+    d = chain.design
+    if not d:
+        return []
+    return [
+        f"design: tolerance {d['tolerance']:g}, exponent ratio {d['ratio']:.4g} between "
+        f"levels, {d['texels_per_hwhm']:g} texels per lobe HWHM, {d['interpolation']} reads, "
+        f"{d['blend']} exponent blend",
+        f"predicted lookup error {d['predicted_error']:.2g} (direction "
+        f"{d['predicted_direction']:.2g}, exponent {d['predicted_exponent']:.2g}, filtering "
+        f"{d['predicted_filter']:.2g}; suns exact to ~1e-4), {d['memory_bytes'] / 2**20:.1f} "
+        f"MiB, levels by {d['method']}",
+    ]
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
     from . import load_input
 
-    for name in ("levels", "size"):
-        v = getattr(args, name)
-        if v is not None and v < 1:
-            raise UsageError(f"--{name} must be ≥ 1, got {v}")
+    levels = args.levels
+    if levels is not None and levels != "auto":
+        try:
+            levels = int(levels)
+        except ValueError:
+            raise UsageError(f"--levels must be a whole number or auto, got {levels!r}") from None
+        if levels < 1:
+            raise UsageError(f"--levels must be ≥ 1, got {levels}")
+    if args.size is not None and args.size < 1:
+        raise UsageError(f"--size must be ≥ 1, got {args.size}")
+    if args.tolerance is not None:
+        if levels != "auto":
+            raise UsageError("--tolerance needs --levels auto (the fixed chain has no tolerance)")
+        if not 0.0 < args.tolerance <= 0.5:
+            raise UsageError(f"--tolerance must be in (0, 0.5], got {args.tolerance:g}")
     em = load_input(args)
     t0 = time.perf_counter()
     chain = build_mipchain(
         em,
         lobe=args.lobe,
-        levels=args.levels,
+        levels=levels,
         size=args.size,
         to=args.to,
         gloss_scale=args.gloss_scale,
         gloss_bias=args.gloss_bias,
         method=args.method,
         sun=args.sun,
+        tolerance=args.tolerance,
         show_progress=None,  # a bar per level on a terminal only
     )
     save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
@@ -118,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             else f"h = {chain.material_exponents[m]:.4g}  n = {chain.lobe_exponents[m]:.4g}"
         )
         print(f"  level {m}: {lv.projection.name}{list(lv.shape)}  {par}")
-    for line in sun_lines(chain):
+    for line in sun_lines(chain) + design_lines(chain):
         print(f"  {line}")
     print(
         f"{args.output}: {len(chain.levels)} levels ({args.lobe}, {args.method}, "

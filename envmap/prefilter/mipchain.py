@@ -38,6 +38,7 @@ from ..errors import InputFileError, OutputFileError, UsageError
 from ..lights import DirectionalLight
 from ..metrics import luminance
 from ..registry import Registry
+from .interp import LOOKUP_FILTERS
 from .lobes import get_lobe, phong_hwhm
 from .methods import GGX_METHODS, PREFILTER_METHODS
 from .sun import cap_radius, extract_suns, sun_lobe_integral
@@ -207,6 +208,49 @@ LOOKUP_PARAMETERS.add("ggx", LookupParameter(
 ))  # fmt: skip
 
 
+def _blend_linear(m, par, table, kind) -> tuple[NDArray, NDArray]:
+    """The two levels bracketing ``m``, weighted by :func:`blend_weight` (an integer
+    level alone)."""
+    last = len(table) - 1
+    m0 = np.clip(np.floor(m).astype(np.int64), 0, last)
+    m1 = np.minimum(m0 + 1, last)
+    w = np.where(m - m0 > 0, blend_weight(par, table[m0], table[m1], kind), 0.0)
+    return np.stack([m0, m1], axis=1), np.stack([1.0 - w, w], axis=1)
+
+
+def _blend_cubic(m, par, table, kind) -> tuple[NDArray, NDArray]:
+    """Four levels about ``m`` (``⌊m⌋ − 1 … ⌊m⌋ + 2``, shifted inside the chain),
+    weighted by Lagrange interpolation in the lobe spread ``v = 1 − â_1``
+    (:data:`BLEND_SPREADS`): exact for a prefiltered value that is a cubic in ``v``
+    (every band of a narrow lobe is ``â_l ≈ 1 − l(l+1)/2 · v + O(v²)``), so the
+    exponent interpolation error falls as the cube of the level spacing where the
+    two-level :func:`blend_weight` falls as its square.  An integer or clamped ``m``
+    reads that level alone."""
+    last = len(table) - 1
+    spread = BLEND_SPREADS.get(kind)
+    j0 = np.clip(np.floor(m).astype(np.int64) - 1, 0, last - 3)
+    idx = j0[:, None] + np.arange(4)[None, :]
+    vs = spread(table[idx])
+    v = spread(par)[:, None]
+    w = np.ones_like(vs)
+    for j in range(4):
+        for i in range(4):
+            if i != j:
+                w[:, j] *= (v[:, 0] - vs[:, i]) / (vs[:, j] - vs[:, i])
+    exact = (m == np.round(m)) | (m <= 0) | (m >= last)
+    one = np.clip(np.round(m).astype(np.int64), 0, last)
+    w = np.where(exact[:, None], (idx == one[:, None]).astype(np.float64), w)
+    return idx, w
+
+
+#: ``blend=`` of a chain: how a lookup between levels is interpolated in the exponent:
+#: name → ``(m (K,), lobe parameter (K,), per-level parameters (M,), kind) →
+#: (levels (K, S), weights (K, S))``
+EXPONENT_BLENDS: Registry = Registry("exponent blend")
+EXPONENT_BLENDS.add("linear", _blend_linear)
+EXPONENT_BLENDS.add("cubic", _blend_cubic)
+
+
 @dataclass(frozen=True)
 class MipChain:
     """A prefiltered chain of environment maps (level 0 sharpest).
@@ -235,6 +279,18 @@ class MipChain:
         the levels' own frame (the frame of :meth:`lookup`'s ``dirs``), each a uniform
         cap of ``solid_angle`` Ω and radiance ``irradiance()/Ω``; the levels hold the
         residual only and :meth:`lookup` adds the suns analytically.
+    interpolation : str
+        :data:`~envmap.prefilter.interp.LOOKUP_FILTERS` key: how :meth:`lookup` reads a
+        level between its texel centres by default (``bilinear``, what engines do;
+        ``catmull_rom`` for ``levels="auto"`` chains, whose level sizes assume it).
+    blend : str
+        :data:`EXPONENT_BLENDS` key: how :meth:`lookup` interpolates between levels in
+        the exponent — ``linear`` (two levels, :func:`blend_weight`) or ``cubic`` (four
+        levels, Lagrange in the lobe spread; ``levels="auto"`` chains).
+    design : dict, optional
+        What :func:`~envmap.prefilter.design.plan_chain` chose for a ``levels="auto"``
+        chain (tolerance, exponent ratio, texels per HWHM, predicted errors); JSON values,
+        written to the chain's files and shown by ``envmap info``.
     """
 
     levels: tuple[EnvMap, ...]
@@ -245,6 +301,9 @@ class MipChain:
     gloss_bias: float = 1.0
     roughness: tuple[float, ...] | None = None
     suns: tuple[DirectionalLight, ...] = ()
+    interpolation: str = "bilinear"
+    blend: str = "linear"
+    design: Any = None
 
     def __post_init__(self) -> None:
         k = len(self.levels)
@@ -269,6 +328,12 @@ class MipChain:
                 raise UsageError(f"a sun has {len(sun.color)} channels, the levels "
                                  f"{self.levels[0].channels}")  # fmt: skip
         object.__setattr__(self, "suns", suns)
+        LOOKUP_FILTERS.get(self.interpolation)
+        EXPONENT_BLENDS.get(self.blend)
+        if self.blend != "linear" and (self.roughness is not None or k < 4):
+            raise UsageError(f"blend={self.blend!r} needs a Phong-type chain of ≥ 4 levels")
+        if self.design is not None:
+            object.__setattr__(self, "design", json.loads(json.dumps(self.design)))
 
     @property
     def num_levels(self) -> int:
@@ -348,24 +413,22 @@ class MipChain:
 
         return roughness_level(roughness, self.num_levels)
 
-    def _level_weight(self, t, m0, m1, exponent, roughness, lead) -> NDArray:
-        """Weight of level ``m1`` in the blend with ``m0`` (flat ``(K,)``):
-        :func:`blend_weight` of the requested lobe parameter between the two levels'
-        (the bracket itself is §3.5's ``m(h)`` or Filament's ``m(r)``), 0 where the
-        fractional level ``t`` is 0 (an integer level is read alone, exactly)."""
+    def _stencil(self, m, exponent, roughness, lead) -> tuple[NDArray, NDArray]:
+        """Levels ``(K, S)`` and weights ``(K, S)`` that stand for the filter at the
+        requested exponent or roughness (fractional level ``m``, flat ``(K,)``):
+        :data:`EXPONENT_BLENDS` of :attr:`blend`."""
         lob = get_lobe(self.lobe)
         how = LOOKUP_PARAMETERS.get(lob.kind)
         value = {"exponent": exponent, "roughness": roughness}[how.keyword]
         par = np.broadcast_to(how.blend(lob, value), lead).reshape(-1)
         table = np.asarray(how.table(self), dtype=np.float64)
-        w = blend_weight(par, table[m0], table[m1], lob.kind)
-        return np.where(t > 0, w, 0.0)
+        return EXPONENT_BLENDS.get(self.blend)(m, par, table, lob.kind)
 
     def lookup(
         self,
         dirs: ArrayLike,
         exponent: ArrayLike | None = None,
-        filter: str = "bilinear",  # noqa: A002
+        filter: str | None = None,  # noqa: A002
         *,
         roughness: ArrayLike | None = None,
         suns: bool = True,
@@ -381,8 +444,6 @@ class MipChain:
         ``m`` this is exactly that level's lookup.  A chain with :attr:`suns` adds
         :meth:`sun_term` at the requested exponent or roughness, the one the blend
         stands for (``suns=False``: the residual levels only)."""
-        from ..sampling import sample
-
         d = np.asarray(dirs, dtype=np.float64)
         if d.shape[-1:] != (3,):
             raise UsageError(f"directions must have shape (..., 3), got {d.shape}")
@@ -399,16 +460,17 @@ class MipChain:
             lv = self.exponent_to_level(exponent)
         m = np.broadcast_to(np.asarray(lv), lead).reshape(-1)
         d = d.reshape(-1, 3)
-        m0 = np.floor(m).astype(np.int64)
-        m1 = np.minimum(m0 + 1, self.num_levels - 1)
-        t = self._level_weight(m - m0, m0, m1, exponent, roughness, lead)
+        idx, wts = self._stencil(m, exponent, roughness, lead)
+        read = LOOKUP_FILTERS.get(self.interpolation if filter is None else filter)
         out = np.zeros((d.shape[0], self.levels[0].channels))
-        for k in np.union1d(m0, m1[t > 0]):
-            w = np.where(m0 == k, 1.0 - t, 0.0) + np.where((m1 == k) & (t > 0), t, 0.0)
-            sel = w > 0
+        for k in np.unique(idx[wts != 0]):
+            w = np.where(idx == k, wts, 0.0).sum(axis=1)
+            sel = w != 0
             if np.any(sel):
-                val = sample(self.levels[int(k)], d[sel], filter).astype(np.float64)
+                val = read(self.levels[int(k)], d[sel]).astype(np.float64)
                 out[sel] += w[sel, None] * val
+        if self.blend != "linear" or (filter or self.interpolation) == "catmull_rom":
+            np.maximum(out, 0.0, out=out)  # both can undershoot; radiance is ≥ 0
         if self.suns and suns:
             par = np.broadcast_to(np.asarray(roughness if exponent is None else exponent,
                                              dtype=np.float64), lead).reshape(-1)  # fmt: skip
@@ -531,14 +593,16 @@ def _ggx_levels(m_count: int) -> tuple[list[float], list[float], list[float]]:
 def build_mipchain(
     em: EnvMap,
     lobe: str = "phong",
-    levels: int | None = None,
+    levels: int | str | None = None,
     size: int | None = None,
     to: str = "cubemap",
     gloss_scale: float = 10.0,
     gloss_bias: float = 1.0,
     method: str = "auto",
     *,
-    sun: str = DEFAULT_SUN,
+    sun: str | None = None,
+    tolerance: float | None = None,
+    exponent_range: tuple[float, float] | None = None,
     show_progress: bool | None = False,
 ) -> MipChain:
     """Prefilter ``em`` into a §3.5 mip chain.
@@ -550,10 +614,18 @@ def build_mipchain(
     lobe : str
         Lobe name (``phong``, ``phongbrdf``, ``blinn_phong``, ``blinnbrdf``, ``cosine``,
         ``ggx``).
-    levels : int, optional
-        ``M``; default ``floor(log2 N_0) + 1`` (down to one texel).
+    levels : int or "auto", optional
+        ``M``; default ``floor(log2 N_0) + 1`` (down to one texel) — the fixed,
+        cmft-compatible chain (sizes ``N_0 >> m``, material exponents of §3.5, read
+        bilinearly and blended between two levels, what engines do).  ``"auto"``: the
+        chain :func:`~envmap.prefilter.design.plan_chain` designs for ``tolerance``
+        (Phong-type lobes, cube-map levels): exponent ladder and per-level face sizes
+        chosen by the lobe, levels read by Catmull–Rom and blended cubically in the
+        exponent, suns analytic (``sun`` defaults to ``auto``), the choice and the
+        predicted error in :attr:`MipChain.design`.
     size : int, optional
-        ``N_0``; default the input's (:attr:`EnvMap.size`).
+        ``N_0``; default the input's (:attr:`EnvMap.size`).  With ``levels="auto"``:
+        the largest face size any level may have (default: none).
     to : str
         Projection of the levels.
     gloss_scale, gloss_bias : float
@@ -569,8 +641,14 @@ def build_mipchain(
         :mod:`envmap.prefilter.cubesym`) or ``auto`` (per level the cheapest of those
         predicted to meet 1e-3, :mod:`envmap.prefilter.planner`).  ``ggx`` supports
         ``brute``, ``fis``, ``cube`` and ``auto`` (:data:`GGX_METHODS`).
+    tolerance : float, optional
+        ``levels="auto"`` only: the largest relative lookup error asked for (default
+        :data:`~envmap.prefilter.design.DEFAULT_TOLERANCE`, 1e-2).
+    exponent_range : (float, float), optional
+        ``levels="auto"`` only: material exponents the levels span (default 1 … 2048).
     sun : str
-        :data:`SUN_MODES`: ``off`` (default, :data:`DEFAULT_SUN`) filters the whole map;
+        :data:`SUN_MODES`: ``off`` (default, :data:`DEFAULT_SUN`; ``auto`` with
+        ``levels="auto"``) filters the whole map;
         ``auto`` splits the compact suns out with
         :func:`~envmap.prefilter.sun.extract_suns` when there are any (a region of
         ≤ 0.02 sr above 1 % of the peak luminance with ≥ 1 % of the luminance flux,
@@ -601,6 +679,14 @@ def build_mipchain(
     """
     from ..progress import progress
 
+    if isinstance(levels, str):
+        if levels != "auto":
+            raise UsageError(f"levels must be an integer or 'auto', got {levels!r}")
+        return _build_auto(em, lobe, size, to, method, sun or "auto", tolerance,
+                           exponent_range, show_progress)  # fmt: skip
+    if tolerance is not None or exponent_range is not None:
+        raise UsageError("tolerance and exponent_range apply to levels='auto' only")
+    sun = DEFAULT_SUN if sun is None else sun
     lob = get_lobe(lobe)
     ggx = lob.kind == "ggx"
     registry = GGX_METHODS if ggx else PREFILTER_METHODS
@@ -640,6 +726,58 @@ def build_mipchain(
                     suns)  # fmt: skip
 
 
+def _level_cube(src: EnvMap, n: float, size: int) -> EnvMap:
+    from .cubesym import prefilter_cube
+
+    return prefilter_cube(src, n, size, eps=1e-6, normalization="analytic")
+
+
+def _level_tiled(src: EnvMap, n: float, size: int) -> EnvMap:
+    from .tiled import prefilter_tiled
+
+    return prefilter_tiled(src, n, "cubemap", size)
+
+
+#: how a ``levels="auto"`` chain filters a level (:attr:`ChainDesign.method`):
+#: name → ``(input, Phong n, face size) → level``; both exact to the lobe cut-off
+LEVEL_FILTERS: Registry = Registry("auto-chain level filter")
+LEVEL_FILTERS.add("cube", _level_cube)
+LEVEL_FILTERS.add("tiled", _level_tiled)
+
+
+def _build_auto(em, lobe, size, to, method, sun, tolerance, exponent_range, show_progress):
+    """``levels="auto"`` of :func:`build_mipchain`."""
+    from ..progress import progress
+    from . import design as dz
+
+    lob = get_lobe(lobe)
+    if projections.get(to).name != "cubemap":
+        raise UsageError(f"levels='auto' builds cube-map levels, not {to}")
+    if method != "auto":
+        raise UsageError("levels='auto' chooses each level's method itself (method='auto')")
+    tol = dz.DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    rng = dz.DEFAULT_EXPONENT_RANGE if exponent_range is None else tuple(exponent_range)
+    suns, res = SUN_MODES.get(sun)(em)
+    suns = tuple(_to_level_frame(res, s) for s in suns)
+    cube_in = res.projection.name == "cubemap"
+    plan = dz.plan_chain(
+        lob.name, tol, exponent_range=rng, source_texels=int(res.valid.sum()),
+        cube_source=cube_in, channels=res.channels, max_size=size,
+    )  # fmt: skip
+    out = []
+    m_count = len(plan.sizes)
+    bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
+    for m in bar:
+        n, n_face = plan.lobe_exponents[m], plan.sizes[m]
+        lv = LEVEL_FILTERS.get(plan.method)(res, n, n_face)
+        out.append(lv.add_provenance(
+            f"mip level {m}/{m_count} lobe={lob.name} h={plan.material_exponents[m]:.6g} "
+            f"(levels=auto, tolerance {tol:g}, predicted {plan.predicted_error:.2g})"))  # fmt: skip
+    return MipChain(tuple(out), lob.name, plan.lobe_exponents, plan.material_exponents,
+                    plan.gloss_scale, plan.gloss_bias, None, suns, interpolation=plan.interpolation,
+                    blend=plan.blend, design=plan.as_dict())  # fmt: skip
+
+
 # ---- suns in files --------------------------------------------------------------------
 def suns_to_json(chain: MipChain) -> list[dict[str, Any]]:
     """The chain's suns as JSON values: ``direction`` (levels' frame), ``solid_angle``
@@ -667,6 +805,29 @@ def suns_from_json(entries: Any) -> tuple[DirectionalLight, ...]:
         )  # fmt: skip
         for e in entries
     )
+
+
+def lookup_fields(chain: MipChain) -> dict[str, Any]:
+    """How the chain is read (:attr:`MipChain.interpolation`, :attr:`~MipChain.blend`)
+    and its ``levels="auto"`` design, for the files (left out where they are the fixed
+    chain's defaults, so old readers and old files agree)."""
+    out: dict[str, Any] = {}
+    if chain.interpolation != "bilinear":
+        out["interpolation"] = chain.interpolation
+    if chain.blend != "linear":
+        out["blend"] = chain.blend
+    if chain.design is not None:
+        out["design"] = chain.design
+    return out
+
+
+def lookup_fields_from(entries: dict[str, Any]) -> dict[str, Any]:
+    """Inverse of :func:`lookup_fields`: keyword arguments of :class:`MipChain`."""
+    return {
+        "interpolation": str(entries.get("interpolation", "bilinear")),
+        "blend": str(entries.get("blend", "linear")),
+        "design": entries.get("design"),
+    }
 
 
 # ---- files ----------------------------------------------------------------------------
@@ -707,6 +868,7 @@ def save_mipchain(
     }
     if chain.suns:
         manifest["suns"] = suns_to_json(chain)
+    manifest.update(lookup_fields(chain))
     tmp = man_path.with_name(MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, man_path)
@@ -732,6 +894,7 @@ def load_mipchain(folder: str | os.PathLike) -> MipChain:
             float(man["gloss_bias"]),
             tuple(float(e["roughness"]) for e in entries) if "roughness" in entries[0] else None,
             suns_from_json(man.get("suns")),
+            **lookup_fields_from(man),
         )
     except (OSError, KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, UsageError | InputFileError):

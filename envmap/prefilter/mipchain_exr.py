@@ -29,7 +29,7 @@ from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
 from ..hdr.atomic import _check_target, _one_line, _write_atomically
 from ..hdr.metadata import AttributeCarrier, _meta_to_store
-from .mipchain import MipChain, suns_from_json, suns_to_json
+from .mipchain import MipChain, lookup_fields, lookup_fields_from, suns_from_json, suns_to_json
 
 FORMAT = "envmap-mipchain-exr"
 VERSION = 1
@@ -167,6 +167,7 @@ def save_mipchain_exr(
             e["roughness"] = r
     if chain.suns:
         info["suns"] = suns_to_json(chain)
+    info.update(lookup_fields(chain))
     attrs = AttributeCarrier().embed({}, _meta_to_store(lv0, lay, "envmap"))
     attrs.update({ATTR: json.dumps(info, ensure_ascii=False), "envmap:lobe": chain.lobe})
     attrs.update({"envmap:gloss_scale": chain.gloss_scale, "envmap:gloss_bias": chain.gloss_bias})
@@ -286,6 +287,7 @@ def load_mipchain_exr(path: str | os.PathLike) -> MipChain:
                 if "roughness" in entries[0]
                 else None,
                 suns_from_json(info.get("suns")),
+                **lookup_fields_from(info),
             )
         except (KeyError, TypeError, ValueError, UsageError) as exc:
             raise _bad(p, _one_line(exc)) from None

@@ -132,10 +132,8 @@ def spatial_source(em: EnvMap, lobe_exponent: float, source_size: int | None = N
     s = auto_source_size(lobe_exponent) if source_size is None else int(source_size)
     if s < 1:
         raise UsageError(f"source_size must be ≥ 1, got {s}")
-    if source_size is None and s >= _equivalent_face_size(em):
-        return em
-    if em.projection.name == "cubemap" and s == em.shape[1]:
-        return em
+    if s == _equivalent_face_size(em) or (source_size is None and s > _equivalent_face_size(em)):
+        return em  # the input's own resolution: no reduction, no resampling
     if source_size is not None and s > _equivalent_face_size(em):
         raise UsageError(
             f"source_size {s} is finer than the input ({_equivalent_face_size(em)} per face)"

@@ -212,6 +212,8 @@ def prepare_environment(
     chain: Any = None,
     chain_size: int = 64,
     chain_method: str = "auto",
+    chain_levels: int | str | None = None,
+    chain_tolerance: float | None = None,
     split_sun: bool = True,
     scale: float = 1.0,
     irradiance: EnvMap | None = None,
@@ -229,6 +231,11 @@ def prepare_environment(
         :func:`envmap.prefilter.build_mipchain` (``phong`` lobe, cube faces of
         ``chain_size``, ``chain_method``) and, when a sun is split, carries it
         (:attr:`MipChain.suns`: the specular of the sun is the chain's cap integral).
+    chain_levels, chain_tolerance : optional
+        ``levels`` of the chain built (default the fixed chain down to 1 texel);
+        ``"auto"`` builds the chain designed for ``chain_tolerance``
+        (:mod:`envmap.prefilter.design`, face sizes set by each level's lobe;
+        ``chain_size`` is not used then).
     split_sun : bool
         Split a compact bright source out as a directional light first
         (:func:`envmap.prefilter.extract_sun`; nothing happens when there is none).
@@ -242,11 +249,14 @@ def prepare_environment(
     from ..prefilter.mipchain import SUN_MIN_FLUX_SHARE, _to_level_frame
     from ..prefilter.sun import extract_suns
 
+    opts: dict[str, Any] = {"levels": chain_levels, "size": chain_size}
+    if chain_levels == "auto":  # sizes by the lobe; chain_size is the fixed chain's N_0
+        opts.update(size=None, tolerance=chain_tolerance)
     if irradiance is not None:
         if not isinstance(irradiance, EnvMap):
             raise UsageError("irradiance must be an EnvMap storing Ē = E/π")
         if chain is None:
-            chain = build_mipchain(em, "phong", size=chain_size, method=chain_method)
+            chain = build_mipchain(em, "phong", method=chain_method, **opts)
         return Environment(em, None, irradiance, chain, None, float(scale))
 
     if not isinstance(em, EnvMap):
@@ -256,15 +266,13 @@ def prepare_environment(
         suns, residual = extract_suns(em, max_suns=1, min_flux_share=SUN_MIN_FLUX_SHARE,
                                       disk="peak")  # fmt: skip
         light = suns[0] if suns else None
-        chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method,
-                               sun="off")  # fmt: skip
+        chain = build_mipchain(residual, "phong", method=chain_method, sun="off", **opts)
         if light is not None:
             chain = replace(chain, suns=(_to_level_frame(residual, light),))
     else:
         light, residual = extract_sun(em) if split_sun else (None, em)
         if chain is None:
-            chain = build_mipchain(residual, "phong", size=chain_size, method=chain_method,
-                                   sun="off")  # fmt: skip
+            chain = build_mipchain(residual, "phong", method=chain_method, sun="off", **opts)
     sh = sh_project(residual, sh_order)
     sun = None if light is None else sun_to_light(light)
     return Environment(em, sh, None, chain, sun, float(scale))
