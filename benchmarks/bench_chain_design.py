@@ -1,0 +1,159 @@
+"""Lookup error against chain memory and build time: fixed chains vs ``levels="auto"``.
+
+Run::
+
+    OPENBLAS_NUM_THREADS=1 uv run python benchmarks/bench_chain_design.py
+    uv run python benchmarks/bench_chain_design.py --quick      # smoke test
+
+Source: the real ``esplanade`` probe (``tests/data/probes``, a sun at ~2.5e4, 67 % of
+the flux in 0.1 % of the texels) reduced to a ``--width`` × width/2 lat-long (area
+filter, negatives clamped), and its 6 × N² cube copy for the fixed chains (the
+cmft-compatible preset: ``levels = log2 N + 1``, §3.5's s = 10, b = 1, bilinear reads,
+two-level blend) at N = 32 … 256, without and with the analytic sun (``sun="auto"``),
+and ``levels="auto"`` chains at tolerances 1e-1 … 3e-3 (from the lat-long itself).
+
+Error: ``--lookups`` random directions × material exponents log-uniform in the fixed
+chain's range [2, 2048], ``|lookup − ref| / max(ref, 1e-3 × mean radiance)`` (largest
+channel), against the full-resolution integral over the map each chain was built from
+— the residual plus each sun's exact cap integral for chains with suns (the same
+measure as ``tests/test_chain_auto.py``).  Max and median per chain; memory is the
+levels' float32 bytes; build time wall and CPU (``time.process_time``), one run.
+Writes ``benchmarks/results/chain_design.json`` and ``docs/images/chain_design.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import command_line, machine_info, now_iso, write_json  # noqa: E402
+
+import envmap  # noqa: E402
+from envmap.prefilter.mipchain import SUN_MODES  # noqa: E402
+from envmap.prefilter.sun import sun_lobe_integral  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+LABELS = {"sun=off": "fixed, sun in levels", "sun=auto": "fixed, sun analytic",
+          "auto": 'levels="auto"'}  # fmt: skip
+
+
+def reference(em, dirs, h, chunk=256):
+    """((n+1)/2π) Σ Ω L max(R·d, 0)^n over ``em``'s texels (n = h for the Phong lobe)."""
+    px = em.pixels.reshape(-1, em.channels).astype(np.float64)
+    om = (em.solid_angle * em.valid).reshape(-1)
+    d = em.directions().reshape(-1, 3).astype(np.float64)
+    keep = om > 0
+    px, om, d = px[keep], om[keep], d[keep]
+    out = np.zeros((len(dirs), em.channels))
+    for i in range(0, len(dirs), chunk):
+        c = np.maximum(dirs[i : i + chunk] @ d.T, 0.0)
+        n = h[i : i + chunk, None]
+        with np.errstate(divide="ignore"):
+            out[i : i + chunk] = ((n + 1) / (2 * math.pi) * np.exp(n * np.log(c)) * om) @ px
+    return out
+
+
+def measure(name, build, src, dirs, h, floor):
+    t0, c0 = time.perf_counter(), time.process_time()
+    chain = build()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if chain.suns:
+        _, res = SUN_MODES.get("auto")(src)
+        ref = reference(res, dirs, h)
+        for s in chain.suns:
+            w = sun_lobe_integral(dirs, s.direction, s.solid_angle, h, "phong")
+            ref += w[:, None] * np.asarray(s.radiance)
+    else:
+        ref = reference(src, dirs, h)
+    got = chain.lookup(dirs, h).astype(np.float64)
+    err = (np.abs(got - ref) / np.maximum(ref, floor)).max(axis=1)
+    mem = sum(lv.pixels.nbytes for lv in chain.levels)
+    row = {"chain": name, "levels": chain.num_levels, "suns": len(chain.suns),
+           "memory_mib": mem / 2**20, "build_wall_s": wall, "build_cpu_s": cpu,
+           "max_error": float(err.max()), "median_error": float(np.median(err)),
+           "predicted_error": (chain.design or {}).get("predicted_error")}  # fmt: skip
+    print(f"{name:<24} {row['levels']:>3} lv {row['suns']} suns {row['memory_mib']:8.2f} MiB "
+          f"{wall:7.1f} s ({cpu:6.1f} s CPU)  max {row['max_error']:.2e}  median "
+          f"{row['median_error']:.2e}", flush=True)  # fmt: skip
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--width", type=int, default=128, help="lat-long width (default 128)")
+    ap.add_argument("--lookups", type=int, default=1000)
+    ap.add_argument("--quick", action="store_true", help="64-wide source, 200 lookups, 3 chains")
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+    width, count = (64, 200) if args.quick else (args.width, args.lookups)
+    em = envmap.load(ROOT / "tests/data/probes/esplanade.exr")
+    src = em.to("latlong", size=width // 2, filter="area")
+    src = src.with_pixels(np.maximum(src.pixels, 0.0))
+    om = src.solid_angle * src.valid
+    floor = (
+        1e-3
+        * float(np.max(np.tensordot(om, src.pixels.astype(np.float64), om.ndim)))
+        / (4 * math.pi)
+    )
+    rng = np.random.default_rng(5)
+    dirs = rng.normal(size=(count, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    h = np.exp(rng.uniform(math.log(2.0), math.log(2048.0), count))
+    rows = []
+    sizes = (32,) if args.quick else (32, 64, 128, 256)
+    for n0 in sizes:
+        cube = src.to("cubemap", size=n0, filter="area")
+        m = int(math.log2(n0)) + 1
+        for sun in ("off", "auto"):
+            rows.append(measure(f"fixed {n0}² sun={sun}", lambda c=cube, m=m, n=n0, s=sun:
+                                envmap.prefilter(c, "phong", levels=m, size=n, sun=s),
+                                cube, dirs, h, floor))  # fmt: skip
+    tols = (1e-1,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3)
+    for tol in tols:
+        rows.append(measure(f"auto T={tol:g}", lambda t=tol: envmap.prefilter(
+            src, "phong", levels="auto", tolerance=t, exponent_range=(2.0, 2048.0)),
+            src, dirs, h, floor))  # fmt: skip
+    out = {"when": now_iso(), "command": command_line(), "machine": machine_info(),
+           "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
+           "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,
+           "rows": rows}  # fmt: skip
+    write_json(ROOT / "benchmarks/results/chain_design.json", out)
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for key, ax, label in (("memory_mib", axes[0], "chain memory (MiB)"),
+                               ("build_cpu_s", axes[1], "build CPU time (s)")):  # fmt: skip
+            for kind, mark in (("sun=off", "o"), ("sun=auto", "s"), ("auto", "^")):
+                sel = [r for r in rows if (kind in r["chain"]) if kind != "auto"
+                       or r["chain"].startswith("auto")]  # fmt: skip
+                ax.loglog([r["max_error"] for r in sel], [r[key] for r in sel], mark + "-",
+                          label=LABELS[kind])
+                for r in sel:
+                    ax.annotate(r["chain"].split()[1], (r["max_error"], r[key]), fontsize=7)
+            ax.axvline(1e-2, color="grey", lw=0.5)
+            ax.set_xlabel("max relative lookup error")
+            ax.set_ylabel(label)
+            ax.grid(True, which="both", lw=0.3)
+        axes[0].legend(fontsize=8)
+        fig.suptitle(f"esplanade {width}×{width // 2}: {count} lookups, h log-uniform in [2, 2048]")
+        fig.tight_layout()
+        png = ROOT / "docs/images/chain_design.png"
+        png.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(png, dpi=80)
+        print(f"wrote {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
