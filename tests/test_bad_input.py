@@ -129,7 +129,7 @@ def test_corpus_in_one_batch(tmp_path):
         assert res[path].status == "ok", f"{path}: {res[path].error}"
         em = envmap.load(res[path].outputs[0])
         assert em.projection.name == "cubemap" and em.shape[:3] == (6, 4, 4)
-    assert not [p for p in out.iterdir() if ".tmp-" in p.name]
+    assert not [p for p in out.iterdir() if "tmp-" in p.name]
     assert "no such file" in res[str(tmp_path / "corpus" / "does_not_exist.exr")].error
     assert "exceeds the memory budget" in res[str(tmp_path / "corpus" / "huge_decl.pfm")].error
 

@@ -133,7 +133,7 @@ def test_prefilter_irradiance_preview_steps_match_the_library(tmp_path):
     chain = envmap.prefilter.load_mipchain(out / "probe0_mip")
     assert [lv.size for lv in chain.levels] == [8, 4, 2]
     assert len(rep.results[0].outputs) == 4  # 3 levels + manifest.json
-    assert not [p for p in out.iterdir() if ".tmp-" in p.name]
+    assert not [p for p in out.iterdir() if "tmp-" in p.name]
 
     irr = tmp_path / "ref_irr.exr"
     ref_json = tmp_path / "ref_sh.json"

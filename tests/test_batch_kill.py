@@ -105,7 +105,7 @@ def test_sigkill_mid_run_then_resume(corpus, tmp_path):
     assert run_batch(spec).exit_code == 0
     for name, data in ref.items():
         assert (out / name).read_bytes() == data
-    assert not [p for p in out.iterdir() if ".tmp-" in p.name]  # temporaries cleaned
+    assert not [p for p in out.iterdir() if "tmp-" in p.name]  # temporaries cleaned
     rep = json.loads((out / "envmap_batch_report.json").read_text())
     status = [f["status"] for f in rep["files"]]
     assert status.count("skipped") >= 1 and status.count("ok") >= 1  # it resumed

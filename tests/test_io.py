@@ -170,7 +170,7 @@ def test_failing_oiio_write_leaves_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(oiio.ImageOutput, "write_image", lambda self, *a, **k: False)
     with pytest.raises(OutputFileError, match=r"a\.tif: cannot write") as ei:
         io.write_image(tmp_path / "a.tif", smooth())
-    assert ".tmp-" not in str(ei.value)
+    assert "tmp-" not in str(ei.value)
     assert files(tmp_path) == []
 
 

@@ -15,13 +15,11 @@ from __future__ import annotations
 
 import contextlib
 import os
-import secrets
 import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..errors import OutputFileError
 from ..registry import Registry
 from .options import (
     Option,
@@ -79,20 +77,6 @@ def load_input(path: str, read: Mapping[str, Any]):
     return load(path, read.get("source"), **kw)
 
 
-def _replace_folder(tmp: str, final: str) -> None:
-    """Move a finished folder ``tmp`` to ``final``; an old ``final`` is moved aside
-    first and removed afterwards, so ``final`` is never a mix of old and new files."""
-    old = None
-    if os.path.lexists(final):
-        if not os.path.isdir(final) or os.path.islink(final):
-            raise OutputFileError(f"{final}: exists and is not a folder")
-        old = f"{os.path.dirname(final)}/.{os.path.basename(final)}.old-{secrets.token_hex(4)}"
-        os.rename(final, old)
-    os.rename(tmp, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
 # -------------------------------------------------------------------------------------
 # The steps
 # -------------------------------------------------------------------------------------
@@ -128,17 +112,9 @@ def _prefilter_run(src: str, out: str, o: Mapping[str, Any], read: Mapping[str, 
         sun=o["sun"],
     )
     if o["container"] == "exr":
-        return save_mipchain_exr(chain, out, layout=o["layout"], force=True)
-    # a folder of levels + manifest.json: built beside the output, then renamed whole
-    d, base = os.path.split(out)
-    tmp = os.path.join(d, f".{base}.tmp-{secrets.token_hex(4)}")
-    try:
-        files = save_mipchain(chain, tmp, layout=o["layout"], force=False)
-        _replace_folder(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return [os.path.join(out, os.path.relpath(f, tmp)) for f in files]
+        return save_mipchain_exr(chain, out, layout=o["layout"], force=True, input_paths=[src])
+    # a folder of levels + manifest.json, written as a unit (renamed into place)
+    return save_mipchain(chain, out, layout=o["layout"], force=True, input_paths=[src])
 
 
 def _irradiance_run(src: str, out: str, o: Mapping[str, Any], read: Mapping[str, Any]) -> list[str]:
@@ -293,13 +269,16 @@ STEPS.add(
 
 
 def remove_stale_temporaries(folder: str) -> int:
-    """Delete temporary files/folders an interrupted batch left in ``folder`` (names
-    ``.NAME.tmp-XXXXXXXX[.ext]`` of :mod:`envmap.hdr.atomic` and of folder outputs,
-    ``.NAME.old-XXXXXXXX``).  Call only while holding the output folder's lock."""
+    """Delete temporary files/folders an interrupted batch left in ``folder``: envmap's
+    (:func:`envmap.hdr.atomic.remove_stale_temporaries`, any owner) and the
+    ``.NAME.tmp-XXXXXXXX[.ext]`` / ``.NAME.old-XXXXXXXX`` names of earlier versions.
+    Call only while holding the output folder's lock."""
     import re
 
+    from ..hdr.atomic import remove_stale_temporaries as remove_dead
+
     pat = re.compile(r"^\..+\.(tmp|old)-[0-9a-f]{8}(\.[A-Za-z0-9]+)?$")
-    n = 0
+    n = remove_dead(folder, any_owner=True)  # under the lock: no live writer of ours
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder):
             if pat.match(entry.name):

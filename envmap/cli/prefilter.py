@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         show_progress=None,  # a bar per level on a terminal only
     )
     save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
-    files = save(chain, args.output, layout=args.layout, force=args.force)
+    files = save(chain, args.output, layout=args.layout, force=args.force, input_paths=[args.input])
     for m, lv in enumerate(chain.levels):
         par = (
             f"roughness = {chain.roughness[m]:.4g}"

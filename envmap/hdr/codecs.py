@@ -193,6 +193,7 @@ def _write_oiio(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -
     out = oiio.ImageOutput.create(path)
     if out is None:
         raise RuntimeError(_one_line(oiio.geterror()))
+    verify = out.format_name() in _VERIFIED_FORMATS
     try:
         ok = out.open(path, spec) and out.write_image(np.ascontiguousarray(px))
         err = out.geterror()
@@ -202,6 +203,32 @@ def _write_oiio(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -
             raise RuntimeError(_one_line(err or oiio.geterror() or "OpenImageIO write failed"))
     finally:
         del out  # OIIO flushes some files only when the output object is destroyed
+    if verify:
+        _verify_written(path, w, h)
+
+
+#: formats whose OIIO writers may report success for a file cut short by a failed
+#: write (OIIO 3.x's PNG writer ignores write errors): read back after writing
+_VERIFIED_FORMATS = ("png", "jpeg")
+
+
+def _verify_written(path: str, w: int, h: int) -> None:
+    """Decode the file just written; a truncated or unreadable one raises OSError."""
+    import errno
+
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        oiio.geterror()
+        raise OSError(errno.EIO, "the written file cannot be read back (incomplete write)")
+    try:
+        spec = inp.spec()
+        data = inp.read_image(0, 0, 0, spec.nchannels, "uint8")
+        bad = data is None or inp.geterror() or (spec.width, spec.height) != (w, h)
+    finally:
+        inp.close()
+    if bad:
+        raise OSError(errno.EIO, "the written file is incomplete (a write failed)")
 
 
 def _write_jpeg(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:

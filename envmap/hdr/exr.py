@@ -253,7 +253,7 @@ def mipmapped_job(plain: Any, latlong_environment: bool, compression: str | None
     """
     import contextlib
 
-    from .atomic import _temp_path
+    from .atomic import _temp_path, size_bounded
 
     def job(tmp: str) -> None:
         oiio = _oiio()
@@ -270,7 +270,12 @@ def mipmapped_job(plain: Any, latlong_environment: bool, compression: str | None
             with contextlib.suppress(OSError):
                 os.unlink(inter)
 
-    return job
+    plain_bound = getattr(plain, "size_bound", None)
+    if plain_bound is None:
+        return job
+    # the scanline intermediate and the tiled file (levels: at most 4/3 of level 0,
+    # tile headers and offsets) exist together
+    return size_bounded(job, int(plain_bound * (1 + 1.5)))
 
 
 __all__ = ["EXR_COMPRESSIONS", "mipmapped_job", "select_channels"]

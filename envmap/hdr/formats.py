@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import EnvmapError, InputFileError, UsageError
 from ..registry import Registry
-from .atomic import _check_target, _one_line, _write_atomically
+from .atomic import _check_target, _one_line, _write_atomically, size_bounded
 from .codecs import _encode_ldr, _read_oiio, _read_pfm, _write_jpeg, _write_oiio, _write_pfm
 from .exr import EXR_COMPRESSIONS, _write_exr
 from .metadata import AttributeCarrier, DescriptionCarrier, MetaCarrier, SidecarCarrier
@@ -98,6 +98,8 @@ class ImageFormat:
     compressions: tuple[str, ...] = ()  # names the compression= option accepts
     native_meta: tuple[str, ...] = ()  # meta keys also written as the format's own attribute
     magic: tuple[bytes, ...] = ()  # file starts checked before reading (where OIIO is lenient)
+    #: upper bound of file bytes per stored pixel byte (incompressible data, codec overhead)
+    size_factor: float = 1.1
 
     def compression(self, name: str | None) -> dict[str, Any]:
         """Write attributes for a ``compression`` option (``None``: the format's default).
@@ -215,6 +217,7 @@ FORMATS.add(
         _write_jpeg,
         (1, 3),
         (("compression", "jpeg:98"), ("jpeg:subsampling", "4:4:4")),
+        size_factor=2.0,  # quality 98, 4:4:4: noise can exceed the raw 8-bit size
     ),
     "jpg",
 )
@@ -381,9 +384,21 @@ def write_image(
     _write_atomically([(p, _writer_job(fmt, px, {**dict(attrs or {}), **comp}, st))])
 
 
+def size_bound(fmt: ImageFormat, px: NDArray, attrs: Mapping[str, Any]) -> int:
+    """Upper bound of the bytes ``fmt`` writes for stored pixels ``px`` ``(H, W, C)``:
+    ``size_factor`` × the pixel bytes, 16 bytes per row (offset tables, row headers) and
+    the attributes' text."""
+    meta = sum(len(str(k)) + len(str(v)) for k, v in attrs.items())
+    return int(px.nbytes * fmt.size_factor) + 16 * int(px.shape[0]) + 2 * meta
+
+
 def _writer_job(fmt: ImageFormat, px: NDArray, attrs: dict[str, Any], st: SampleType):
     settings = {**dict(fmt.write_attributes), **attrs}
-    return lambda tmp: fmt.writer(tmp, px, settings, st)
+
+    def job(tmp: str) -> None:
+        fmt.writer(tmp, px, settings, st)
+
+    return size_bounded(job, size_bound(fmt, px, settings))
 
 
 __all__ = [

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import UsageError
-from .atomic import _check_target, _write_atomically
+from .atomic import _check_target, _write_atomically, size_bounded
 from .exr import _exr_channels, _exr_header
 from .formats import _as_image, _stored, format_for_path
 
@@ -65,7 +65,8 @@ def write_parts(
         with OpenEXR.File(exr_parts) as f:
             f.write(tmp)
 
-    _write_atomically([(p, job)])
+    nbytes = sum(int(a.nbytes * 1.1) + 16 * a.shape[0] for _, _, ch in built for a in ch.values())
+    _write_atomically([(p, size_bounded(job, nbytes))])
 
 
 __all__ = ["write_parts"]

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import projections
 from ..envmap import EnvMap
-from ..errors import InputFileError, OutputFileError, UsageError
+from ..errors import InputFileError, UsageError
 from ..lights import DirectionalLight
 from ..metrics import luminance
 from ..registry import Registry
@@ -670,47 +670,80 @@ def suns_from_json(entries: Any) -> tuple[DirectionalLight, ...]:
 
 
 # ---- files ----------------------------------------------------------------------------
+def _chain_owns(name: str) -> bool:
+    """Whether ``name`` in a chain folder is a chain's (levels, manifest, their
+    temporaries from earlier versions): only such folders are replaced."""
+    import re
+
+    return (
+        name == MANIFEST
+        or re.fullmatch(
+            r"level_\d+\.exr|\.level_\d+\.(tmp-[0-9a-f]{8}|envmap-tmp-\d+-[0-9a-f]{8})\.exr"
+            r"|manifest\.json\.tmp",
+            name,
+        )
+        is not None
+    )
+
+
 def save_mipchain(
-    chain: MipChain, folder: str | os.PathLike, layout: str = "hstrip", force: bool = False
+    chain: MipChain,
+    folder: str | os.PathLike,
+    layout: str = "hstrip",
+    force: bool = False,
+    input_paths: Any = (),
 ) -> list[str]:
     """Write ``level_00.exr`` … (float EXR, cube maps in ``layout``) and ``manifest.json``.
 
-    Returns the files written (levels, then the manifest).  Existing files are only
-    overwritten with ``force``.
+    The folder is written as a unit (:func:`envmap.hdr.atomic._write_folder_atomically`):
+    everything goes into a temporary sibling folder that is renamed into place when
+    complete, so a reader never sees part of a chain.  Its parent folder must exist.
+    An existing chain is replaced only with ``force``; a folder holding anything but a
+    chain's files is never replaced, nor one that holds an input (``input_paths``).
+
+    Returns the files written (levels, then the manifest).
     """
     from .. import save
+    from ..hdr.atomic import _text_job, _write_folder_atomically
 
-    folder = Path(folder)
-    man_path = folder / MANIFEST
-    if man_path.exists() and not force:
-        raise OutputFileError(f"{man_path} exists (pass force=True to overwrite)")
-    folder.mkdir(parents=True, exist_ok=True)
     cube = chain.projection.image_ndim == 3
     lay = layout if cube else None
-    written, entries = [], []
-    for m, lv in enumerate(chain.levels):
-        name = f"level_{m:02d}.exr"
-        written += save(lv, folder / name, layout=lay, force=force, dtype="float")
-        entries.append({"file": name, "size": lv.size, "exponent": chain.lobe_exponents[m],
-                        "material_exponent": chain.material_exponents[m]})  # fmt: skip
-        if chain.roughness is not None:
-            entries[-1]["roughness"] = chain.roughness[m]
-    manifest: dict[str, Any] = {
-        "format": "envmap-mipchain",
-        "version": MANIFEST_VERSION,
-        "lobe": chain.lobe,
-        "projection": chain.projection.name,
-        "layout": lay,
-        "gloss_scale": chain.gloss_scale,
-        "gloss_bias": chain.gloss_bias,
-        "levels": entries,
-    }
-    if chain.suns:
-        manifest["suns"] = suns_to_json(chain)
-    tmp = man_path.with_name(MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, man_path)
-    return [str(p) for p in written] + [str(man_path)]
+
+    def fill(tmp: str) -> list[str]:
+        written, entries = [], []
+        for m, lv in enumerate(chain.levels):
+            name = f"level_{m:02d}.exr"
+            written += save(lv, Path(tmp) / name, layout=lay, dtype="float")
+            entries.append({"file": name, "size": lv.size, "exponent": chain.lobe_exponents[m],
+                            "material_exponent": chain.material_exponents[m]})  # fmt: skip
+            if chain.roughness is not None:
+                entries[-1]["roughness"] = chain.roughness[m]
+        manifest: dict[str, Any] = {
+            "format": "envmap-mipchain",
+            "version": MANIFEST_VERSION,
+            "lobe": chain.lobe,
+            "projection": chain.projection.name,
+            "layout": lay,
+            "gloss_scale": chain.gloss_scale,
+            "gloss_bias": chain.gloss_bias,
+            "levels": entries,
+        }
+        if chain.suns:
+            manifest["suns"] = suns_to_json(chain)
+        man_path = os.path.join(tmp, MANIFEST)
+        _text_job(json.dumps(manifest, indent=2) + "\n")(man_path)
+        return [str(p) for p in written] + [man_path]
+
+    nbytes = sum(int(lv.pixels.nbytes * 1.1) + 64 * 1024 for lv in chain.levels)
+    return _write_folder_atomically(
+        os.fspath(folder),
+        fill,
+        force=force,
+        inputs=[os.fspath(x) for x in input_paths],
+        owns=_chain_owns,
+        marker=MANIFEST,
+        nbytes=nbytes,
+    )
 
 
 def load_mipchain(folder: str | os.PathLike) -> MipChain:

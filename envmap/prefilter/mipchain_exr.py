@@ -27,7 +27,7 @@ from .. import layouts as _layouts
 from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
-from ..hdr.atomic import _check_target, _one_line, _write_atomically
+from ..hdr.atomic import _check_target, _one_line, _write_atomically, size_bounded
 from ..hdr.metadata import AttributeCarrier, _meta_to_store
 from .mipchain import MipChain, suns_from_json, suns_to_json
 
@@ -91,7 +91,11 @@ def _set_attr(spec: Any, name: str, value: Any) -> None:
 
 
 def save_mipchain_exr(
-    chain: MipChain, path: str | os.PathLike, layout: str = "hstrip", force: bool = False
+    chain: MipChain,
+    path: str | os.PathLike,
+    layout: str = "hstrip",
+    force: bool = False,
+    input_paths: Any = (),
 ) -> list[str]:
     """Write ``chain`` as one tiled, mip-mapped float OpenEXR (MIP level ``m`` = level ``m``).
 
@@ -104,6 +108,8 @@ def save_mipchain_exr(
         Cube layout of cube-map levels (ignored for other projections; not ``faces``).
     force : bool
         Overwrite an existing file.
+    input_paths : iterable of paths
+        Inputs that must never be overwritten (also through a symlink or hard link).
 
     Returns
     -------
@@ -116,7 +122,7 @@ def save_mipchain_exr(
         Not a ``.exr`` path, the ``faces`` layout, or level shapes that do not halve
         exactly as OpenEXR's mip levels do (cube maps: ``N_0`` not a power of two).
     OutputFileError
-        The file exists (without ``force``) or cannot be written.
+        The file exists (without ``force``), is an input, or cannot be written.
     """
     if not isinstance(chain, MipChain):
         raise UsageError(f"save_mipchain_exr needs a MipChain, got {type(chain).__name__}")
@@ -144,7 +150,7 @@ def save_mipchain_exr(
             )
     while len(images) < len(shapes):
         images.append(_halve(images[-1]))
-    _check_target(p, force, ())
+    _check_target(p, force, [os.fspath(x) for x in input_paths])
 
     lv0 = chain.levels[0]
     info = {
@@ -201,7 +207,12 @@ def save_mipchain_exr(
         finally:
             del out  # OIIO finishes some files only when the output object goes
 
-    _write_atomically([(p, write)])
+    # float pixels (zip keeps incompressible tiles raw), ~40 bytes per tile (offset and
+    # tile header), the attributes
+    tiles = sum(-(-im.shape[0] // TILE) * -(-im.shape[1] // TILE) for im in images)
+    nbytes = sum(int(im.nbytes * 1.1) for im in images) + 40 * tiles
+    nbytes += 2 * sum(len(str(k)) + len(str(v)) for k, v in attrs.items())
+    _write_atomically([(p, size_bounded(write, nbytes))])
     return [p]
 
 
