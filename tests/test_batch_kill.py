@@ -4,6 +4,7 @@ run's."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -83,6 +84,22 @@ def _check_absent_or_identical(out: Path, ref: dict[str, bytes]) -> int:
     return len(visible)
 
 
+def _rerun_inline(out: Path, root: Path, ref: dict[str, bytes]) -> None:
+    """Run the batch again in-process (same options, same manifest key): it finishes
+    the job with outputs identical to the clean run's and leaves no temporary."""
+    spec = BatchSpec.create(
+        "convert",
+        [str(root / "in" / "*.exr")],
+        str(out),
+        {"to": "cubemap", "size": "32", "filter": "area"},
+        jobs=0,
+    )
+    assert run_batch(spec).exit_code == 0
+    for name, data in ref.items():
+        assert (out / name).read_bytes() == data
+    assert not [p for p in out.iterdir() if "tmp-" in p.name]  # temporaries cleaned
+
+
 def test_sigkill_mid_run_then_resume(corpus, tmp_path):
     root, _, ref = corpus
     out = tmp_path / "out"
@@ -95,17 +112,7 @@ def test_sigkill_mid_run_then_resume(corpus, tmp_path):
     assert 1 <= n < N_INPUTS, f"{n} outputs: the kill did not land mid-run"
 
     # the next run (here in-process: same options, same manifest key) finishes the job
-    spec = BatchSpec.create(
-        "convert",
-        [str(root / "in" / "*.exr")],
-        str(out),
-        {"to": "cubemap", "size": "32", "filter": "area"},
-        jobs=0,
-    )
-    assert run_batch(spec).exit_code == 0
-    for name, data in ref.items():
-        assert (out / name).read_bytes() == data
-    assert not [p for p in out.iterdir() if "tmp-" in p.name]  # temporaries cleaned
+    _rerun_inline(out, root, ref)
     rep = json.loads((out / "envmap_batch_report.json").read_text())
     status = [f["status"] for f in rep["files"]]
     assert status.count("skipped") >= 1 and status.count("ok") >= 1  # it resumed
@@ -124,3 +131,43 @@ def test_ctrl_c_reports_interrupted(corpus, tmp_path):
     assert rep["summary"]["interrupted"] >= 1
     for p in out.glob("*_cubemap.exr"):
         assert p.read_bytes() == ref[p.name]
+
+
+def _session_members(sid: int) -> list[int]:
+    """Live (non-zombie) processes of session ``sid`` (from /proc)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":  # fields: state, ppid, pgrp, session
+            pids.append(int(d.name))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_killing_the_parent_ends_workers_and_helpers(corpus, tmp_path):
+    """kill -9 of the batch process alone (not its group): the forkserver, the resource
+    tracker and the workers exit too, so the caller's pipes reach EOF, and a rerun is
+    neither locked nor slowed."""
+    root, _, ref = corpus
+    out = tmp_path / "out"
+    proc = _start(out, root)
+    try:
+        _wait_for_first_record(proc, out)
+        os.kill(proc.pid, signal.SIGKILL)
+        # EOF on stdout/stderr = every process holding them is gone; measured ~0.1 s
+        # after the kill (workers watch the parent's pidfd), 20 s allows for a loaded box
+        proc.communicate(timeout=20)
+        t0 = time.monotonic()
+        while _session_members(proc.pid) and time.monotonic() - t0 < 20:
+            time.sleep(0.05)
+        assert _session_members(proc.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    # the rerun takes the lock at once and finishes the job
+    _rerun_inline(out, root, ref)

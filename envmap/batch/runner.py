@@ -174,18 +174,54 @@ def _mp_context():
     return ctx
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int) -> None:
     """Workers ignore SIGINT: on Ctrl-C (sent to the whole process group) the parent
-    alone decides, writes the report and stops them (no traceback from each worker)."""
+    alone decides, writes the report and stops them (no traceback from each worker).
+
+    Each worker also watches the batch process ``parent`` and exits at once when it is
+    gone (``kill -9`` of the parent).  A worker's parent is the forkserver, so the
+    parent-death signal would not do; it holds both ends of its job queue, so it would
+    wait for work forever, keeping the resource tracker — and the caller's stdout and
+    stderr — open.  A temporary file it leaves carries its pid and is removed by the
+    next run.
+    """
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
+
+
+def _exit_with(pid: int) -> None:
+    """Block until process ``pid`` ends, then end this process (exit code 1)."""
+    import select
+
+    try:
+        fd = os.pidfd_open(pid)  # readable when the process ends; immune to pid reuse
+    except ProcessLookupError:
+        os._exit(1)
+    except (AttributeError, OSError):  # no pidfd (not Linux ≥ 5.3): poll the pid
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])
+    else:
+        while True:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            except OSError:
+                pass
+            time.sleep(0.5)
+    os._exit(1)
 
 
 def _pool(n_workers: int, ctx: Any) -> Any:
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
+    return ProcessPoolExecutor(
+        max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    )
 
 
 def _crashed(job: Job) -> Result:
