@@ -190,3 +190,47 @@ def test_chain_folder_is_written_as_a_unit(tmp_path, monkeypatch):
     # the parent must exist (one rule with convert/preview)
     with pytest.raises(OutputFileError, match="does not exist"):
         save_mipchain(_chain(), tmp_path / "missing" / "chain")
+
+
+@pytest.fixture(scope="module")
+def cut_ultrahdr(tmp_path_factory) -> tuple[Path, Path]:
+    """An Ultra HDR JPEG (values up to 4) and the same file cut at 95 % (the gain map,
+    stored after the SDR base image, is lost; the base still decodes)."""
+    d = tmp_path_factory.mktemp("uhdr")
+    px = np.random.default_rng(3).random((32, 64, 3), dtype=np.float32) * 4
+    whole = d / "whole.jpg"
+    envmap.save(envmap.EnvMap(px, "latlong"), whole, dtype="half")
+    data = whole.read_bytes()
+    cut = d / "cut.jpg"
+    cut.write_bytes(data[: int(len(data) * 0.95)])
+    return whole, cut
+
+
+def test_a_cut_gain_map_fails_unless_ldr_fallback(cut_ultrahdr, caplog):
+    from envmap.errors import InputFileError
+    from envmap.hdr.gainmap import announced_hdr_payload
+
+    whole, cut = cut_ultrahdr
+    assert envmap.load(whole).pixels.max() > 2  # the gain map decodes: HDR values
+    assert announced_hdr_payload(str(cut)) == "an ISO 21496-1 gain map"
+    with pytest.raises(InputFileError, match=r"cut\.jpg: announces an ISO 21496-1 gain map"):
+        envmap.load(cut)
+    with caplog.at_level("WARNING", logger="envmap"):
+        base = envmap.load(cut, ldr_fallback=True)
+    assert base.pixels.max() <= 1.0  # the 8-bit sRGB base only
+    assert "gain map cannot be decoded" in caplog.text and "cut.jpg" in caplog.text
+    # a plain JPEG announces nothing
+    plain = cut.with_name("plain.jpg")
+    envmap.save(envmap.EnvMap(np.full((8, 16, 3), 0.5, np.float32), "latlong"), plain)
+    assert announced_hdr_payload(str(plain)) is None
+
+
+def test_cli_refuses_a_cut_gain_map(cut_ultrahdr, capsys):
+    from envmap.cli import main
+
+    _, cut = cut_ultrahdr
+    for cmd in (["info", str(cut)], ["sh", str(cut)]):
+        assert main(cmd) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("envmap: error: ") and "gain map" in err[0]
+    assert main(["info", str(cut), "--ldr-fallback"]) == 0

@@ -34,7 +34,7 @@ from .steps import STEPS, parse_options
 __all__ = ["REPORT_NAME", "BatchSpec", "default_jobs", "default_max_memory", "parse_memory"]
 
 REPORT_NAME = "envmap_batch_report.json"
-_READ_KEYS = ("source", "convention", "nonfinite", "negative", "max_pixels")
+_READ_KEYS = ("source", "convention", "nonfinite", "negative", "max_pixels", "ldr_fallback")
 _TOP_KEYS = (
     "step",
     "inputs",
@@ -135,7 +135,8 @@ class BatchSpec:
         The step's options, resolved (defaults filled in).
     read : mapping
         Read options: ``source`` (projection), ``convention``, ``nonfinite``,
-        ``negative``, ``max_pixels``; ``None`` values are not passed to the reader.
+        ``negative``, ``max_pixels``, ``ldr_fallback``; ``None`` values are not passed
+        to the reader.
     jobs : int
         Concurrent jobs (process-pool workers); 0 runs in this process.
     max_memory : int
@@ -207,6 +208,8 @@ class BatchSpec:
                 rd[k] = getattr(policy, reg).canonical(str(rd[k]))
         if rd["max_pixels"] is not None:
             rd["max_pixels"] = int(rd["max_pixels"])
+        if rd["ldr_fallback"] is not None:
+            rd["ldr_fallback"] = bool(rd["ldr_fallback"])
         files = expand_inputs([inputs] if isinstance(inputs, str) else list(inputs), base)
         if not files:
             raise UsageError(f"batch {st.name}: no input files match {list(inputs)}")

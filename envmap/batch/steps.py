@@ -71,7 +71,7 @@ def load_input(path: str, read: Mapping[str, Any]):
 
     kw = {
         k: read[k]
-        for k in ("convention", "nonfinite", "negative", "max_pixels")
+        for k in ("convention", "nonfinite", "negative", "max_pixels", "ldr_fallback")
         if read.get(k) is not None
     }
     return load(path, read.get("source"), **kw)

@@ -110,6 +110,12 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
         metavar="POLICY",
         help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
     )
+    p.add_argument(
+        "--ldr-fallback",
+        action="store_true",
+        help="an Ultra HDR JPEG whose gain map cannot be decoded (truncated, damaged): "
+        "read its SDR base image with a warning (default: exit 1)",
+    )
 
 
 def load_input(args: argparse.Namespace) -> EnvMap:
@@ -126,6 +132,7 @@ def load_input(args: argparse.Namespace) -> EnvMap:
         channels=getattr(args, "channels", None),
         nonfinite=getattr(args, "nonfinite", "error"),
         negative=getattr(args, "negative", "keep"),
+        ldr_fallback=getattr(args, "ldr_fallback", False),
     )
 
 

@@ -70,6 +70,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         + ", ".join(NEGATIVE_POLICIES.names()),
     )
     p.add_argument("--max-pixels", type=int, help="refuse inputs whose header declares more")
+    p.add_argument(
+        "--ldr-fallback",
+        action="store_true",
+        default=None,
+        help="read the SDR base of an Ultra HDR JPEG whose gain map cannot be decoded, "
+        "with a warning (default: the job fails)",
+    )
     seen: dict[str, list[tuple[str, object]]] = {}
     opts = {}
     for name, step in STEPS.items():
@@ -114,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
         "nonfinite": args.nonfinite,
         "negative": args.negative,
         "max_pixels": args.max_pixels,
+        "ldr_fallback": args.ldr_fallback,
     }
     report = os.path.abspath(args.report) if args.report else None
     if args.target.lower().endswith(".toml"):

@@ -114,6 +114,12 @@ def _read_oiio(
             oiio.BASETYPE.DOUBLE,
         )
         srgb = integer and inp.format_name() != "openexr"  # EXR integers are plain numbers
+        if integer and inp.format_name() == "jpeg":
+            from .gainmap import announced_hdr_payload
+
+            lost = announced_hdr_payload(path)  # announced, yet only the 8-bit base decoded
+            if lost is not None:
+                attrs["_envmap_payload_lost"] = lost
         alpha = idx.index(spec.alpha_channel) if spec.alpha_channel in idx else None
     finally:
         inp.close()

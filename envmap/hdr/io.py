@@ -132,7 +132,29 @@ _LOAD_OPTIONS = (
     "channels",
     "nonfinite",
     "negative",
+    "ldr_fallback",
 )
+
+
+def _check_payload(where: str, attrs: dict[str, Any], ldr_fallback: bool) -> None:
+    """Refuse (or, with ``ldr_fallback``, warn about) a file whose announced HDR payload
+    was not decoded (``_envmap_payload_lost``, set by the reader)."""
+    lost = attrs.get("_envmap_payload_lost")
+    if lost is None:
+        return
+    if not ldr_fallback:
+        raise InputFileError(
+            f"{where}: announces {lost} that cannot be decoded (the file is truncated or "
+            "damaged); pass --ldr-fallback (ldr_fallback=True) to read its SDR base image"
+        )
+    import logging
+
+    logging.getLogger("envmap").warning(
+        "%s: %s cannot be decoded; read the SDR base image only (values in [0, 1], the "
+        "HDR range is lost)",
+        where,
+        lost,
+    )
 
 
 def load(
@@ -146,6 +168,7 @@ def load(
     channels: str | Iterable[str] | None = None,
     nonfinite: str = "error",
     negative: str = "keep",
+    ldr_fallback: bool = False,
     **unknown: Any,
 ) -> EnvMap:
     """Read an environment map.
@@ -179,6 +202,11 @@ def load(
         (:mod:`envmap.hdr.policy`).
     negative : {'keep', 'clamp'}
         Negative values: keep (default) or clamp to 0 with a warning.
+    ldr_fallback : bool
+        A file that announces an HDR payload it does not deliver (an Ultra HDR JPEG
+        whose gain map is cut off or cannot be decoded,
+        :func:`envmap.hdr.gainmap.announced_hdr_payload`): read its SDR base image
+        with a warning naming what was lost, instead of raising (the default).
 
     Returns
     -------
@@ -223,6 +251,7 @@ def load(
     else:
         pixels, attrs = read_image(p, **read)
         where = p
+    _check_payload(where, attrs, ldr_fallback)
     fmeta = _file_meta(attrs, where) or _sidecar_meta(p) or {}
 
     # projection and layout: argument > envmap metadata > OpenEXR attribute > shape
