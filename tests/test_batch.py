@@ -306,7 +306,7 @@ def test_scheduler_bounds_memory_with_two_workers():
     assert n_small == 2
 
 
-def test_a_dying_worker_does_not_lose_jobs(tmp_path):
+def test_a_dying_worker_does_not_lose_jobs(tmp_path, caplog):
     """SIGKILL one pool worker mid-batch (as a crashing decoder or the OOM killer would):
     the jobs in flight are retried, every input still ends ok with the right bytes."""
     import multiprocessing
@@ -334,8 +334,10 @@ def test_a_dying_worker_does_not_lose_jobs(tmp_path):
             killed = workers[0].pid
             os.kill(killed, signal.SIGKILL)
         time.sleep(0.002)
-    t.join(timeout=120)
+    with caplog.at_level("WARNING", logger="envmap"):
+        t.join(timeout=120)
     assert killed is not None, "the batch ended before a worker could be killed"
+    assert "a worker process died" in caplog.text and "retrying" in caplog.text  # said
     rep = box["rep"]
     statuses = [r.status for r in rep.results]
     # a job the killed worker had finished (outputs and record written) but not yet
@@ -374,3 +376,20 @@ def test_prefilter_step_carries_the_sun_option(tmp_path):
     rep = run_batch(BatchSpec.create("prefilter", [src], str(off), opts_off, jobs=0))
     assert rep.exit_code == 0
     assert load_mipchain(off / "sunny_mip").suns == ()
+
+
+def test_folders_matching_the_inputs_are_named_not_dropped(tmp_path, caplog):
+    from envmap.batch.spec import expand_inputs
+
+    ins = make_inputs(tmp_path / "in", 2, h=8)
+    (tmp_path / "in" / "sub.exr").mkdir()
+    with caplog.at_level("WARNING", logger="envmap"):
+        got = expand_inputs([str(tmp_path / "in" / "*.exr")])
+    assert got == sorted(ins)
+    assert "leaving out 1 folder(s)" in caplog.text and "sub.exr" in caplog.text
+    # a folder named without a wildcard is kept: its job fails as "not a regular file"
+    sub = str(tmp_path / "in" / "sub.exr")
+    assert expand_inputs([sub]) == [sub]
+    rep = run_batch(BatchSpec.create("convert", [sub], str(tmp_path / "o"), {"to": "cubemap"},
+                                     jobs=0))  # fmt: skip
+    assert rep.results[0].status == "failed" and "not a regular file" in rep.results[0].error

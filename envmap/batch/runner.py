@@ -250,7 +250,7 @@ def _run_pool(
             for job in sched.admit(pending, lambda j: j.index in suspects):
                 running[ex.submit(execute, job)] = job
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            broken = False
+            broken, retried = False, []
             for fut in finished:
                 job = running.pop(fut)
                 sched.release(job)
@@ -263,7 +263,9 @@ def _run_pool(
                     else:
                         suspects.add(job.index)
                         pending.appendleft(job)
+                        retried.append(job)
             if broken:
+                _warn_retry(retried, running.values())
                 for job in list(running.values()):  # all in flight died with the pool
                     sched.release(job)
                     suspects.add(job.index)
@@ -277,6 +279,19 @@ def _run_pool(
         raise
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _warn_retry(died: list[Job], in_flight: Any) -> None:
+    """Say that a worker died and which jobs are retried (each alone, in a fresh pool)."""
+    import logging
+
+    names = [os.path.basename(j.input) for j in [*died, *in_flight]]
+    logging.getLogger("envmap").warning(
+        "batch: a worker process died (a crash or the OOM killer); retrying %d job(s) one "
+        "at a time: %s",
+        len(names),
+        ", ".join(names),
+    )
 
 
 def _kill_workers(ex: Any) -> None:

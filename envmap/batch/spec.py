@@ -103,19 +103,34 @@ def _has_magic(p: str) -> bool:
 
 def expand_inputs(patterns: Sequence[str], base: str = "") -> list[str]:
     """Sorted, de-duplicated files matching ``patterns``; a pattern without wildcards
-    is kept even when it does not exist (the job then fails with "no such file")."""
+    is kept even when it does not exist or is a folder (the job then fails with "no such
+    file" / "not a regular file").  Folders a wildcard matches are left out with a
+    logged warning naming them."""
     out: list[str] = []
     seen: set[str] = set()
+    folders: list[str] = []
     for pat in patterns:
         full = os.path.join(base, os.path.expanduser(str(pat))) if base else str(pat)
-        hits = sorted(glob.glob(full, recursive=True)) if _has_magic(full) else [full]
+        magic = _has_magic(full)
+        hits = sorted(glob.glob(full, recursive=True)) if magic else [full]
         for h in hits:
-            if os.path.isdir(h):
+            if magic and os.path.isdir(h):
+                folders.append(h)
                 continue
             key = os.path.normpath(os.path.abspath(h))
             if key not in seen:
                 seen.add(key)
                 out.append(h)
+    if folders:
+        import logging
+
+        more = f" and {len(folders) - 3} more" if len(folders) > 3 else ""
+        logging.getLogger("envmap").warning(
+            "batch: leaving out %d folder(s) the inputs match: %s%s",
+            len(folders),
+            ", ".join(folders[:3]),
+            more,
+        )
     return out
 
 

@@ -31,6 +31,7 @@ Inputs are never overwritten, existing outputs only with ``force=True``.
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -261,6 +262,13 @@ def _reader_for(path: str) -> Reader:
 # -------------------------------------------------------------------------------------
 def _check_readable(path: str) -> None:
     if not os.path.exists(path):
+        try:
+            os.stat(path)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise InputFileError(f"{path}: a loop of symbolic links") from None
+            if os.path.lexists(path):
+                raise InputFileError(f"{path}: a broken symbolic link") from None
         raise InputFileError(f"{path}: no such file")
     if not os.path.isfile(path):
         raise InputFileError(f"{path}: not a regular file")
@@ -312,6 +320,11 @@ def read_image(
         return _reader_for(p)(p, int(max_pixels), part, channels)
     except EnvmapError:
         raise
+    except UnicodeDecodeError:  # OIIO's text of a garbage header is not UTF-8
+        raise InputFileError(
+            f"{p}: cannot read: not a valid {os.path.splitext(p)[1][1:].upper() or 'image'} "
+            "file (its header holds malformed bytes)"
+        ) from None
     except (OSError, ValueError, RuntimeError, TypeError, IndexError, KeyError, OverflowError) as e:
         raise InputFileError(f"{p}: cannot read: {_one_line(e)}") from e
 
