@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import errno
 import os
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from bad_corpus import build_corpus
+from bad_corpus import latlong as _latlong
 
 import envmap
 from envmap.batch import BatchSpec, run_batch
@@ -20,78 +20,6 @@ from envmap.cli import main
 from envmap.hdr.io import write_image
 
 OPTS = {"to": "cubemap", "size": 4}
-
-
-def _png_chunk(t: bytes, d: bytes) -> bytes:
-    return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d))
-
-
-def _png_header(w: int, h: int) -> bytes:
-    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
-    return (
-        b"\x89PNG\r\n\x1a\n"
-        + _png_chunk(b"IHDR", ihdr)
-        + _png_chunk(b"IDAT", zlib.compress(b"\0" * 64))
-        + _png_chunk(b"IEND", b"")
-    )
-
-
-def _latlong(h: int = 8, c: int = 3, seed: int = 1) -> np.ndarray:
-    return np.random.default_rng(seed).random((h, 2 * h, c), dtype=np.float32)
-
-
-def build_corpus(d: Path) -> tuple[dict[str, str], list[str]]:
-    """Writes the corpus; returns ({bad file: what is wrong}, [odd but valid files])."""
-    d.mkdir()
-    good = {}
-    for ext in ("exr", "hdr", "png"):
-        p = d / f"valid.{ext}"
-        write_image(p, _latlong(16) * (1.0 if ext != "png" else 0.5))
-        good[ext] = p.read_bytes()
-    bad: dict[str, str] = {}
-
-    def put(name: str, data: bytes, why: str) -> None:
-        (d / name).write_bytes(data)
-        bad[str(d / name)] = why
-
-    for ext, data in good.items():
-        put(f"truncated_{ext}.{ext}", data[: len(data) * 3 // 5], f"truncated {ext}")
-        put(
-            f"garbage_header_{ext}.{ext}", data[:4] + bytes(range(256)) * 2, f"garbage {ext} header"
-        )
-        put(f"wrong_magic_{ext}.{ext}", b"XXXX" + data[4:], f"wrong {ext} magic")
-    put("empty.exr", b"", "0-byte file")
-    put("zero_size.png", _png_header(0, 0), "a 0 × 0 PNG")
-    put("huge_decl_png.png", _png_header(10**6, 10**6), "a PNG declaring 10⁶ × 10⁶")
-    put(
-        "huge_decl_hdr.hdr",
-        b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1000000 +X 1000000\n" + bytes(64),
-        "an HDR declaring 10⁶ × 10⁶",
-    )
-    put("huge_decl.pfm", b"PF\n1000000 1000000\n-1\n" + bytes(64), "a PFM declaring 10⁶ × 10⁶")
-    write_image(d / "one_by_one.exr", np.ones((1, 1, 3), np.float32))
-    bad[str(d / "one_by_one.exr")] = "1 × 1: square, projection ambiguous"
-    nan = _latlong(8)
-    nan[2, 3, 0], nan[4, 5, 1] = np.nan, np.inf
-    write_image(d / "nan_inf.exr", nan)
-    bad[str(d / "nan_inf.exr")] = "NaN and Inf texels (nonfinite='error')"
-    attrs = {"envmap:projection": "octahedral"}  # needs a square image
-    write_image(d / "wrong_aspect.exr", np.ones((8, 24, 3), np.float32), attrs)
-    bad[str(d / "wrong_aspect.exr")] = "3:1 image declared octahedral"
-    bad[str(d / "does_not_exist.exr")] = "no such file"
-
-    valid = []
-    neg = _latlong(8) - 0.5
-    for name, px, kw in (
-        ("negative.exr", neg, {}),
-        ("single_channel.exr", _latlong(8, 1), {}),
-        ("rgba.exr", _latlong(8, 4), {}),
-        ("sixteen_bit.png", _latlong(8) * 0.9, {"dtype": "uint16"}),
-        ("tiny_2x1.exr", _latlong(1), {}),
-    ):
-        write_image(d / name, px, **kw)
-        valid.append(str(d / name))
-    return bad, valid
 
 
 def _assert_one_line_error(msg: str | None, path: str) -> None:

@@ -98,6 +98,8 @@ def _text(info: dict, path: str, searched: bool) -> str:
         f"  non-finite   {info['nonfinite_count']}   negative {info['negative_count']}",
         f"  sun          {sun_line}",
     ]
+    if info.get("repaired_on_read"):
+        lines.append(f"  repaired     {info['repaired_on_read']}")
     return "\n".join(lines)
 
 
@@ -177,6 +179,14 @@ def run(args: argparse.Namespace) -> int:
     em = load_input(args)
     info = describe(em, sun=not args.no_sun)
     info["path"] = args.input
+    from ..hdr.exr_table import damaged_chunk_offsets
+
+    damage = damaged_chunk_offsets(args.input)
+    if damage is not None and damage[0]:
+        info["repaired_on_read"] = (
+            f"chunk table: {damage[0]} of {damage[1]} offsets invalid (zero or past the "
+            "end); OpenEXR rebuilt it by scanning the chunks"
+        )
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
