@@ -234,3 +234,33 @@ def test_cli_refuses_a_cut_gain_map(cut_ultrahdr, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("envmap: error: ") and "gain map" in err[0]
     assert main(["info", str(cut), "--ldr-fallback"]) == 0
+
+
+def test_a_huge_header_is_refused_before_reading(tmp_path, monkeypatch, capsys):
+    """A 32768 × 16384 float lat-long (6 GiB of pixels) declared by a 20-byte PFM header:
+    refused with the predicted memory and the way out, and envmap.load is never called.
+    The convert model (READ = 3 float32 copies of the input + 48 B per output texel)
+    predicts 3·2²⁹·3·4 + 48·6·64² B = 18.0 GiB for a 64² cube."""
+    import envmap.cli as cli
+    from envmap.cli import main
+
+    huge = tmp_path / "huge.pfm"
+    huge.write_bytes(b"PF\n32768 16384\n-1\n" + bytes(16))
+    monkeypatch.setattr(cli, "_available_memory", lambda: 16 * 2**30)
+
+    def no_read(*a, **k):
+        raise AssertionError("pixels read before the memory check")
+
+    monkeypatch.setattr(envmap, "load", no_read)
+    out = tmp_path / "o.exr"
+    assert main(["convert", str(huge), str(out), "--to", "cubemap", "--size", "64"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("envmap: error: ") and "\n" not in err
+    assert "needs about 18 GiB for convert" in err and "budget of 16 GiB" in err, err
+    assert "--max-memory" in err and not out.exists()
+    # --max-memory raises (or lowers) the budget: 20 GiB lets it through to the reader
+    monkeypatch.undo()
+    code = main(["convert", str(huge), str(out), "--to", "cubemap", "--size", "64",
+                 "--max-memory", "20GiB"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 1 and "needs about" not in err and "max_pixels" in err, err

@@ -95,10 +95,13 @@ def read_header(path: str) -> Header:
         return Header(w, h, 3 if head[:2] == b"PF" else 1, 4)
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(p)
+    try:
+        inp = oiio.ImageInput.open(p)
+        msg = "" if inp is not None else " ".join(str(oiio.geterror()).split())
+    except UnicodeDecodeError:  # OIIO's text of a garbage header is not UTF-8
+        inp, msg = None, "malformed bytes in the header"
     if inp is None:
-        msg = " ".join(str(oiio.geterror()).split()) or "unknown format"
-        raise InputFileError(f"{p}: cannot read the header: {msg}")
+        raise InputFileError(f"{p}: cannot read the header: {msg or 'unknown format'}")
     try:
         spec = inp.spec()
         return Header(

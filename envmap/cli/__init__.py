@@ -111,6 +111,12 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
         help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
     )
     p.add_argument(
+        "--max-memory",
+        metavar="SIZE",
+        help="refuse, before reading pixels, an input whose predicted memory (from its "
+        "header) exceeds SIZE, e.g. 8GiB (default: the memory available now)",
+    )
+    p.add_argument(
         "--ldr-fallback",
         action="store_true",
         help="an Ultra HDR JPEG whose gain map cannot be decoded (truncated, damaged): "
@@ -124,6 +130,7 @@ def load_input(args: argparse.Namespace) -> EnvMap:
     ``--negative``."""
     from .. import load
 
+    check_memory(args)
     return load(
         args.input,
         args.source,
@@ -134,6 +141,70 @@ def load_input(args: argparse.Namespace) -> EnvMap:
         negative=getattr(args, "negative", "keep"),
         ldr_fallback=getattr(args, "ldr_fallback", False),
     )
+
+
+#: the footprint model (:mod:`envmap.batch.footprint`) of each command, by the batch
+#: step it matches; commands not listed (info, prefilter, …) are held to the cost of
+#: reading the input: the prefilter model's per-input-texel constants were fitted up to
+#: 2048 × 1024 and predict 142 GiB for a 16384 × 8192 input, which is not measured
+_MEMORY_MODELS = {"convert": "convert", "preview": "preview", "irradiance": "irradiance",
+                  "sh": "irradiance"}  # fmt: skip
+
+
+def _available_memory() -> int:
+    """Bytes of memory available now (``MemAvailable``; else 75 % of physical memory)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    from ..batch.spec import default_max_memory
+
+    return default_max_memory()
+
+
+def check_memory(args: argparse.Namespace) -> None:
+    """Refuse the input of ``args`` when the memory its command is predicted to take
+    (:func:`envmap.batch.footprint.predict`, from the header alone) exceeds
+    ``--max-memory`` (default: the memory available now) — before any pixel is read.
+
+    Raises
+    ------
+    InputFileError
+        The prediction exceeds the budget (the message gives both and the way out).
+    """
+    from ..batch import footprint
+    from ..batch.spec import parse_memory
+    from ..hdr.metadata import FACE_TOKEN
+
+    if FACE_TOKEN in str(args.input):
+        return  # six face files: each is read (and checked by max_pixels) on its own
+    try:
+        head = footprint.read_header(args.input)
+    except EnvmapError:
+        return  # the reader gives its own, more precise, error
+    model = _MEMORY_MODELS.get(getattr(args, "command", None) or "")
+    opts = {"to": getattr(args, "to", None) or "cubemap", "size": getattr(args, "size", None),
+            "method": getattr(args, "method", None) or "auto"}  # fmt: skip
+    if model is None:
+        need = footprint.READ * head.texels * max(3, head.channels) * 4
+    else:
+        from ..batch.steps import STEPS
+
+        need = footprint.predict(STEPS.get(model), head, opts)
+    given = getattr(args, "max_memory", None)
+    budget = parse_memory(given) if given else _available_memory()
+    if need > budget:
+        gib = 2**30
+        raise InputFileError(
+            f"{args.input}: a {head.width}x{head.height} image needs about {need / gib:.3g} "
+            f"GiB for {args.command or 'reading'} (predicted from its header), over the "
+            f"memory budget of {budget / gib:.3g} GiB "
+            f"({'--max-memory' if given else 'the memory available now'}); pass "
+            "--max-memory SIZE to allow more, or lower --size"
+        )
 
 
 def add_output_options(
