@@ -264,3 +264,25 @@ def test_a_huge_header_is_refused_before_reading(tmp_path, monkeypatch, capsys):
                  "--max-memory", "20GiB"])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 1 and "needs about" not in err and "max_pixels" in err, err
+
+
+def test_prefilter_of_an_ultrahdr_jpeg_takes_the_exr_path(tmp_path):
+    """Issue 17 saw `prefilter` of a 1024 × 512 Ultra HDR JPEG run past 120 s (not
+    reproduced here: 1024 × 512, --levels 3 --size 16 took 8-15 s from JPEG and 4-12 s
+    from EXR on a loaded 2-core box, the same methods per level).  What the JPEG path must
+    give is the EXR path's chain: the decoded pixels written to a float EXR and filtered
+    from there produce the same levels bit for bit (same float32 input, same methods)."""
+    from envmap.cli import main
+
+    px = np.random.default_rng(5).random((32, 64, 3), dtype=np.float32) * 4
+    jpg, exr = tmp_path / "u.jpg", tmp_path / "u.exr"
+    envmap.save(envmap.EnvMap(px, "latlong"), jpg, dtype="half")
+    decoded = envmap.load(jpg)
+    assert decoded.pixels.dtype == np.float32 and decoded.pixels.max() > 2  # HDR decoded
+    envmap.save(decoded, exr, dtype="float")
+    args = ["--levels", "3", "--size", "8", "--sun", "off"]
+    assert main(["prefilter", str(jpg), str(tmp_path / "a.exr"), *args]) == 0
+    assert main(["prefilter", str(exr), str(tmp_path / "b.exr"), *args]) == 0
+    a, b = (envmap.prefilter.load_mipchain_exr(tmp_path / n) for n in ("a.exr", "b.exr"))
+    for la, lb in zip(a.levels, b.levels, strict=True):
+        assert np.array_equal(la.pixels, lb.pixels)
