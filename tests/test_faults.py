@@ -286,3 +286,23 @@ def test_prefilter_of_an_ultrahdr_jpeg_takes_the_exr_path(tmp_path):
     a, b = (envmap.prefilter.load_mipchain_exr(tmp_path / n) for n in ("a.exr", "b.exr"))
     for la, lb in zip(a.levels, b.levels, strict=True):
         assert np.array_equal(la.pixels, lb.pixels)
+
+
+def test_an_unwritable_output_folder_is_an_output_error(tmp_path, capsys):
+    """A folder nobody may write into (a read-only bind or mount, an immutable folder;
+    here a file's path used as a folder, which fails for root too): exit 1 and one line
+    naming the output, never an internal error."""
+    from envmap.cli import main
+
+    src = tmp_path / "in.exr"
+    envmap.save(envmap.EnvMap(np.ones((8, 16, 3), np.float32), "latlong"), src)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for argv in (["convert", str(src), f"{blocker}/o.exr", "--to", "cubemap", "--size", "4"],
+                 ["prefilter", str(src), f"{blocker}/chain", "--levels", "2", "--size", "4"],
+                 ["prefilter", str(src), f"{blocker}/c.exr", "--levels", "2", "--size", "4"],
+                 ["preview", str(src), f"{blocker}/p.png"]):  # fmt: skip
+        assert main(argv) == 1, argv
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("envmap: error: ") and "\n" not in err, err
+        assert "internal error" not in err and str(blocker) in err, err

@@ -144,9 +144,9 @@ def lock(out_dir: str) -> Iterator[None]:
         os.makedirs(os.path.join(d, "records"), exist_ok=True)
         fd = os.open(os.path.join(d, "lock"), os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as e:
-        raise OutputFileError(
-            f"{out_dir}: cannot create the output folder: {e.strerror or e}"
-        ) from None
+        what = "write into" if os.path.isdir(out_dir) else "create"
+        reason = e.strerror or e
+        raise OutputFileError(f"{out_dir}: cannot {what} the output folder: {reason}") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
