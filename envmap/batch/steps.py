@@ -270,7 +270,7 @@ STEPS.add(
 
 def remove_stale_temporaries(folder: str) -> int:
     """Delete temporary files/folders an interrupted batch left in ``folder``: envmap's
-    (:func:`envmap.hdr.atomic.remove_stale_temporaries`, any owner) and the
+    (:func:`envmap.hdr.atomic.remove_stale_temporaries`: of dead processes) and the
     ``.NAME.tmp-XXXXXXXX[.ext]`` / ``.NAME.old-XXXXXXXX`` names of earlier versions.
     Call only while holding the output folder's lock."""
     import re
@@ -278,7 +278,9 @@ def remove_stale_temporaries(folder: str) -> int:
     from ..hdr.atomic import remove_stale_temporaries as remove_dead
 
     pat = re.compile(r"^\..+\.(tmp|old)-[0-9a-f]{8}(\.[A-Za-z0-9]+)?$")
-    n = remove_dead(folder, any_owner=True)  # under the lock: no live writer of ours
+    # only those of dead processes: the lock keeps other batches out, not a single
+    # `envmap convert` writing into the same folder now
+    n = remove_dead(folder)
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder):
             if pat.match(entry.name):

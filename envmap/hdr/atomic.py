@@ -107,19 +107,18 @@ def _pid_alive(pid: int) -> bool:
         return True
 
 
-def remove_stale_temporaries(folder: str, any_owner: bool = False) -> int:
+def remove_stale_temporaries(folder: str) -> int:
     """Delete envmap's temporary files and folders in ``folder`` whose process is gone.
 
     Only names ``.NAME.envmap-tmp-PID-XXXXXXXX[.ext]`` whose ``PID`` is not a live
-    process (or, with ``any_owner``, any such name: for a caller that holds the folder's
-    lock) are removed; every other entry is left alone.  Returns how many were removed
-    (0 when the folder cannot be listed).
+    process (or a zombie) are removed; every other entry is left alone.  Returns how
+    many were removed (0 when the folder cannot be listed).
     """
     n = 0
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder or "."):
             m = _TEMP_RE.match(entry.name)
-            if m is None or (not any_owner and _pid_alive(int(m.group(1)))):
+            if m is None or _pid_alive(int(m.group(1))):
                 continue
             if entry.is_dir(follow_symlinks=False):
                 shutil.rmtree(entry.path, ignore_errors=True)
