@@ -89,10 +89,23 @@ def test_a_full_disk_refuses_the_write_before_writing(tmp_path, monkeypatch):
         st = os.statvfs_result((4096, 1, 100, 0, free, 10, 0, 0, 0, 255))
         return st
 
+    src = tmp_path / "in.exr"
+    envmap.save(em, src)
     monkeypatch.setattr(os, "statvfs", statvfs)
     with pytest.raises(OutputFileError, match=r"no space left .* 10000 free"):
         envmap.save(em, tmp_path / "o.exr")
-    assert list(tmp_path.iterdir()) == []
+    # a chain folder: the room of its parent (the folder itself does not exist yet)
+    with pytest.raises(OutputFileError, match=r"chain: cannot write: no space left"):
+        save_mipchain(_chain(), tmp_path / "chain")
+    # `prefilter --size`: refused before filtering (build_mipchain is never called)
+    import envmap.prefilter as pf
+    from envmap.cli import main
+
+    monkeypatch.setattr(pf, "build_mipchain", lambda *a, **k: pytest.fail("filtered"))
+    for out in ("c.exr", "chain"):
+        argv = ["prefilter", str(src), str(tmp_path / out), "--levels", "2", "--size", "4"]
+        assert main(argv) == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["in.exr"]
 
 
 def _dead_pid() -> int:

@@ -86,6 +86,28 @@ def sun_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
     return out
 
 
+def _check_room_early(args: argparse.Namespace) -> None:
+    """With ``--size`` given, refuse before filtering a chain that cannot fit: its bytes
+    are bounded by 4/3 of level 0 (each level a quarter of the one above) in float32
+    RGB(A), checked against the file-size limit and the free space like every write
+    (:func:`envmap.hdr.atomic._check_room`; the writers check again when writing)."""
+    import os
+
+    from .. import projections
+    from ..hdr.atomic import _check_room, size_bounded
+
+    if args.size is None:
+        return
+    texels = 1
+    for n in projections.get(args.to).shape(int(args.size)):
+        texels *= int(n)
+    levels = args.levels or 1
+    nbytes = int(texels * 4 * 4 * 4 / 3 * 1.1) + 64 * 1024 * levels
+    single = args.output.lower().endswith(".exr")  # else a folder: its parent's room
+    _check_room([(args.output.rstrip(os.sep), size_bounded(lambda _: None, nbytes))],
+                per_file=single)  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
@@ -95,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and v < 1:
             raise UsageError(f"--{name} must be ≥ 1, got {v}")
+    _check_room_early(args)
     em = load_input(args)
     t0 = time.perf_counter()
     chain = build_mipchain(

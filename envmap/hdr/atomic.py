@@ -296,7 +296,7 @@ def _write_folder_atomically(
     remove_stale_temporaries(parent)
     if nbytes is not None:
         # the files inside check the file-size limit one by one when written
-        room = [(os.path.join(final, marker), size_bounded(lambda _: None, nbytes))]
+        room = [(final, size_bounded(lambda _: None, nbytes))]  # the parent's free space
         _check_room(room, per_file=False)
     tmp = temp_name(final)
     try:
