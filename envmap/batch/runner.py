@@ -174,18 +174,54 @@ def _mp_context():
     return ctx
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int) -> None:
     """Workers ignore SIGINT: on Ctrl-C (sent to the whole process group) the parent
-    alone decides, writes the report and stops them (no traceback from each worker)."""
+    alone decides, writes the report and stops them (no traceback from each worker).
+
+    Each worker also watches the batch process ``parent`` and exits at once when it is
+    gone (``kill -9`` of the parent).  A worker's parent is the forkserver, so the
+    parent-death signal would not do; it holds both ends of its job queue, so it would
+    wait for work forever, keeping the resource tracker — and the caller's stdout and
+    stderr — open.  A temporary file it leaves carries its pid and is removed by the
+    next run.
+    """
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
+
+
+def _exit_with(pid: int) -> None:
+    """Block until process ``pid`` ends, then end this process (exit code 1)."""
+    import select
+
+    try:
+        fd = os.pidfd_open(pid)  # readable when the process ends; immune to pid reuse
+    except ProcessLookupError:
+        os._exit(1)
+    except (AttributeError, OSError):  # no pidfd (not Linux ≥ 5.3): poll the pid
+        fd = None
+    if fd is not None:
+        select.select([fd], [], [])
+    else:
+        while True:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            except OSError:
+                pass
+            time.sleep(0.5)
+    os._exit(1)
 
 
 def _pool(n_workers: int, ctx: Any) -> Any:
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
+    return ProcessPoolExecutor(
+        max_workers=n_workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    )
 
 
 def _crashed(job: Job) -> Result:
@@ -214,7 +250,7 @@ def _run_pool(
             for job in sched.admit(pending, lambda j: j.index in suspects):
                 running[ex.submit(execute, job)] = job
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
-            broken = False
+            broken, retried = False, []
             for fut in finished:
                 job = running.pop(fut)
                 sched.release(job)
@@ -227,7 +263,9 @@ def _run_pool(
                     else:
                         suspects.add(job.index)
                         pending.appendleft(job)
+                        retried.append(job)
             if broken:
+                _warn_retry(retried, running.values())
                 for job in list(running.values()):  # all in flight died with the pool
                     sched.release(job)
                     suspects.add(job.index)
@@ -241,6 +279,19 @@ def _run_pool(
         raise
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _warn_retry(died: list[Job], in_flight: Any) -> None:
+    """Say that a worker died and which jobs are retried (each alone, in a fresh pool)."""
+    import logging
+
+    names = [os.path.basename(j.input) for j in [*died, *in_flight]]
+    logging.getLogger("envmap").warning(
+        "batch: a worker process died (a crash or the OOM killer); retrying %d job(s) one "
+        "at a time: %s",
+        len(names),
+        ", ".join(names),
+    )
 
 
 def _kill_workers(ex: Any) -> None:

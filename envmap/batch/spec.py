@@ -34,7 +34,7 @@ from .steps import STEPS, parse_options
 __all__ = ["REPORT_NAME", "BatchSpec", "default_jobs", "default_max_memory", "parse_memory"]
 
 REPORT_NAME = "envmap_batch_report.json"
-_READ_KEYS = ("source", "convention", "nonfinite", "negative", "max_pixels")
+_READ_KEYS = ("source", "convention", "nonfinite", "negative", "max_pixels", "ldr_fallback")
 _TOP_KEYS = (
     "step",
     "inputs",
@@ -103,19 +103,34 @@ def _has_magic(p: str) -> bool:
 
 def expand_inputs(patterns: Sequence[str], base: str = "") -> list[str]:
     """Sorted, de-duplicated files matching ``patterns``; a pattern without wildcards
-    is kept even when it does not exist (the job then fails with "no such file")."""
+    is kept even when it does not exist or is a folder (the job then fails with "no such
+    file" / "not a regular file").  Folders a wildcard matches are left out with a
+    logged warning naming them."""
     out: list[str] = []
     seen: set[str] = set()
+    folders: list[str] = []
     for pat in patterns:
         full = os.path.join(base, os.path.expanduser(str(pat))) if base else str(pat)
-        hits = sorted(glob.glob(full, recursive=True)) if _has_magic(full) else [full]
+        magic = _has_magic(full)
+        hits = sorted(glob.glob(full, recursive=True)) if magic else [full]
         for h in hits:
-            if os.path.isdir(h):
+            if magic and os.path.isdir(h):
+                folders.append(h)
                 continue
             key = os.path.normpath(os.path.abspath(h))
             if key not in seen:
                 seen.add(key)
                 out.append(h)
+    if folders:
+        import logging
+
+        more = f" and {len(folders) - 3} more" if len(folders) > 3 else ""
+        logging.getLogger("envmap").warning(
+            "batch: leaving out %d folder(s) the inputs match: %s%s",
+            len(folders),
+            ", ".join(folders[:3]),
+            more,
+        )
     return out
 
 
@@ -135,7 +150,8 @@ class BatchSpec:
         The step's options, resolved (defaults filled in).
     read : mapping
         Read options: ``source`` (projection), ``convention``, ``nonfinite``,
-        ``negative``, ``max_pixels``; ``None`` values are not passed to the reader.
+        ``negative``, ``max_pixels``, ``ldr_fallback``; ``None`` values are not passed
+        to the reader.
     jobs : int
         Concurrent jobs (process-pool workers); 0 runs in this process.
     max_memory : int
@@ -207,6 +223,8 @@ class BatchSpec:
                 rd[k] = getattr(policy, reg).canonical(str(rd[k]))
         if rd["max_pixels"] is not None:
             rd["max_pixels"] = int(rd["max_pixels"])
+        if rd["ldr_fallback"] is not None:
+            rd["ldr_fallback"] = bool(rd["ldr_fallback"])
         files = expand_inputs([inputs] if isinstance(inputs, str) else list(inputs), base)
         if not files:
             raise UsageError(f"batch {st.name}: no input files match {list(inputs)}")

@@ -119,6 +119,28 @@ def design_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
     ]
 
 
+def _check_room_early(args: argparse.Namespace, levels: int | str | None) -> None:
+    """With ``--size`` given, refuse before filtering a chain that cannot fit: its bytes
+    are bounded by 4/3 of level 0 (each level a quarter of the one above) in float32
+    RGB(A), checked against the file-size limit and the free space like every write
+    (:func:`envmap.hdr.atomic._check_room`; the writers check again when writing)."""
+    import os
+
+    from .. import projections
+    from ..hdr.atomic import _check_room, size_bounded
+
+    if args.size is None or levels == "auto":  # auto: sizes by the lobe, checked on write
+        return
+    texels = 1
+    for n in projections.get(args.to).shape(int(args.size)):
+        texels *= int(n)
+    levels = levels or 1
+    nbytes = int(texels * 4 * 4 * 4 / 3 * 1.1) + 64 * 1024 * levels
+    single = args.output.lower().endswith(".exr")  # else a folder: its parent's room
+    _check_room([(args.output.rstrip(os.sep), size_bounded(lambda _: None, nbytes))],
+                per_file=single)  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
@@ -139,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--tolerance needs --levels auto (the fixed chain has no tolerance)")
         if not 0.0 < args.tolerance <= 0.5:
             raise UsageError(f"--tolerance must be in (0, 0.5], got {args.tolerance:g}")
+    _check_room_early(args, levels)
     em = load_input(args)
     t0 = time.perf_counter()
     chain = build_mipchain(
@@ -155,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
         show_progress=None,  # a bar per level on a terminal only
     )
     save = save_mipchain_exr if args.output.lower().endswith(".exr") else save_mipchain
-    files = save(chain, args.output, layout=args.layout, force=args.force)
+    files = save(chain, args.output, layout=args.layout, force=args.force, input_paths=[args.input])
     for m, lv in enumerate(chain.levels):
         par = (
             f"roughness = {chain.roughness[m]:.4g}"
