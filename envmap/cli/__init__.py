@@ -10,6 +10,7 @@ import argparse
 import importlib
 import logging
 import os
+import re
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -37,8 +38,20 @@ COMMANDS.add("bench", "envmap.cli.bench")
 COMMANDS.add("batch", "envmap.cli.batch")
 
 
+#: an argument that starts with '-' but is a number or a comma-separated list of numbers
+#: (``--rotate -90,0,0``, ``--position -1,0,0``, ``--exposure -2``): a value, not an option.
+#: argparse's own matcher takes only single numbers, so a vector with a leading minus
+#: failed with "expected one argument".
+_NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,\s*[-+]?[\d.eE+-]*)*$")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that raises instead of exiting, so main() owns the exit code."""
+    """argparse that raises instead of exiting, so main() owns the exit code, and that
+    reads a leading-minus number list as a value (:data:`_NEGATIVE_VALUE`)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise UsageError(f"{self.prog}: {message}")
@@ -58,14 +71,18 @@ def registry_choice(registry: Registry) -> object:
     return parse
 
 
-def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "error") -> None:
+def add_input_options(
+    p: argparse.ArgumentParser, nonfinite_default: str = "error", negative_default: str = "keep"
+) -> None:
     """``IN``, ``--from``, ``--input-convention``, ``--part``, ``--channels``,
     ``--nonfinite`` and ``--negative``: how every command reads a map (see
     :func:`load_input`).  ``nonfinite_default`` is ``error`` for every command that
-    computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them."""
+    computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them.
+    ``negative_default`` is ``clamp`` where negatives would reach a filtered or shaded
+    result (``prefilter``), ``keep`` where the values pass through (``convert``)."""
     from .. import projections
     from ..conventions import CONVENTIONS
-    from ..hdr.policy import NEGATIVE_POLICIES, NONFINITE_POLICIES
+    from ..hdr.policy import NONFINITE_POLICIES
 
     p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
     p.add_argument(
@@ -103,12 +120,21 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
         "and first positions), repair (fill with the solid-angle weighted mean of the "
         "neighbours) or keep",
     )
+    add_negative_option(p, negative_default)
+
+
+def add_negative_option(p: argparse.ArgumentParser, default: str, flag: str = "--negative") -> None:
+    """The ``--negative keep|clamp`` value policy option (:data:`NEGATIVE_POLICIES`)."""
+    from ..hdr.policy import NEGATIVE_POLICIES
+
     p.add_argument(
-        "--negative",
-        default="keep",
+        flag,
+        dest="negative",
+        default=default,
         type=registry_choice(NEGATIVE_POLICIES),
         metavar="POLICY",
-        help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
+        help=f"negative values in the input: keep or clamp (to 0, with a warning giving "
+        f"their count and the flux removed); default {default}",
     )
 
 
