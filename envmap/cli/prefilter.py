@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..prefilter.mipchain import DEFAULT_SUN, SUN_MODES
     from . import add_input_options, registry_choice
 
-    add_input_options(p)
+    add_input_options(p, negative_default="clamp")
     p.add_argument(
         "output",
         metavar="OUT",

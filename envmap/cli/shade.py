@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-layers", action="store_true", help="do not write per-term layers")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from . import add_negative_option
+
+    add_negative_option(p, "clamp")
 
 
 def _environment(args: argparse.Namespace):
@@ -49,7 +52,9 @@ def _environment(args: argparse.Namespace):
     if args.env is None:
         return None
     chain = load_chain(args.chain) if args.chain else None
-    return prepare_environment(load(args.env), chain=chain, split_sun=chain is None)
+    return prepare_environment(
+        load(args.env), chain=chain, split_sun=chain is None, negative=args.negative
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
     env = load(args.env) if args.env else None
     chain = load_chain(args.chain) if args.chain else None
-    scene, opts = load_shading_scene(args.scene, env=env, chain=chain)
+    scene, opts = load_shading_scene(args.scene, env=env, chain=chain, negative=args.negative)
     r = render(scene, terms=opts["terms"], background=opts["background"], shadows=opts["shadows"])
     layers = None if args.no_layers else dict(r.layers)
     written = write_rendering(

@@ -103,12 +103,45 @@ __all__ = [
 ]
 
 
+def prefilter(em, *args, negative: str = "clamp", **kwargs):  # type: ignore[no-untyped-def]
+    """``envmap.prefilter(em, lobe='phong', levels=M, size=N0, to='cubemap', ...,
+    negative='clamp')``: :func:`build_mipchain` after the negative value policy.
+
+    Parameters
+    ----------
+    em : EnvMap
+        Source radiance.
+    *args, **kwargs
+        Those of :func:`build_mipchain` (``lobe``, ``levels``, ``size``, ``to``,
+        ``gloss_scale``, ``gloss_bias``, ``method``, ``sun``, ``show_progress``).
+    negative : {'clamp', 'keep'}
+        Negative texels (ringing of lossy EXR compression around a sun) would be spread
+        by the lobe into every level; ``clamp`` (default) sets them to 0 first with a
+        warning giving their count and the flux removed
+        (:data:`envmap.hdr.policy.NEGATIVE_POLICIES`).
+
+    Returns
+    -------
+    MipChain
+    """
+    from ..hdr.policy import check_values
+
+    em = check_values(em, nonfinite="keep", negative=negative, where=_source_name(em))
+    return build_mipchain(em, *args, **kwargs)
+
+
+def _source_name(em) -> str:  # type: ignore[no-untyped-def]
+    """The file a map was read from (for message prefixes), else ''."""
+    src = getattr(em, "meta", {}).get("source") if hasattr(em, "meta") else None
+    return str(src) if isinstance(src, str) else ""
+
+
 class _CallablePackage(__import__("types").ModuleType):
-    """``envmap.prefilter(em, lobe=..., levels=M, size=N0, to=projection)`` is
-    :func:`build_mipchain` — the package stays importable as ``envmap.prefilter``."""
+    """``envmap.prefilter(em, ...)`` is :func:`prefilter` (build_mipchain after the
+    negative value policy) — the package stays importable as ``envmap.prefilter``."""
 
     def __call__(self, em, *args, **kwargs):  # type: ignore[no-untyped-def]
-        return build_mipchain(em, *args, **kwargs)
+        return prefilter(em, *args, **kwargs)
 
 
 __import__("sys").modules[__name__].__class__ = _CallablePackage

@@ -205,6 +205,12 @@ def sun_to_light(sun: DirectionalLight) -> DirectionalLight:
     return replace(sun, color=sun.color[:3], shadows=True)
 
 
+def _source_name(em: EnvMap) -> str:
+    """The file a map was read from (message prefix), else ''."""
+    src = em.meta.get("source")
+    return str(src) if isinstance(src, str) else ""
+
+
 def prepare_environment(
     em: EnvMap,
     *,
@@ -215,6 +221,7 @@ def prepare_environment(
     split_sun: bool = True,
     scale: float = 1.0,
     irradiance: EnvMap | None = None,
+    negative: str = "clamp",
 ) -> Environment:
     """An :class:`Environment` from a radiance map.
 
@@ -237,14 +244,25 @@ def prepare_environment(
     irradiance : EnvMap, optional
         A map storing Ē (§4.2, e.g. ``envmap irradiance`` output) used for diffuse
         lighting instead of SH; it must hold the whole map's light, so no sun is split.
+    negative : {'clamp', 'keep'}
+        Value policy for negative texels of ``em`` (and ``irradiance``) before any
+        lighting is derived (:data:`envmap.hdr.policy.NEGATIVE_POLICIES`): lossy EXR
+        ringing below zero around a sun would otherwise shade glossy surfaces with
+        negative radiance.  ``clamp`` (default) sets them to 0 with a warning giving
+        their count and the flux removed.
     """
+    from ..hdr.policy import check_values
     from ..prefilter import build_mipchain, extract_sun, sh_project
     from ..prefilter.mipchain import SUN_MIN_FLUX_SHARE, _to_level_frame
     from ..prefilter.sun import extract_suns
 
+    if isinstance(em, EnvMap):
+        em = check_values(em, nonfinite="keep", negative=negative, where=_source_name(em))
     if irradiance is not None:
         if not isinstance(irradiance, EnvMap):
             raise UsageError("irradiance must be an EnvMap storing Ē = E/π")
+        irradiance = check_values(irradiance, nonfinite="keep", negative=negative,
+                                  where=_source_name(irradiance))  # fmt: skip
         if chain is None:
             chain = build_mipchain(em, "phong", size=chain_size, method=chain_method)
         return Environment(em, None, irradiance, chain, None, float(scale))

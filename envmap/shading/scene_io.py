@@ -140,7 +140,7 @@ def _material(name: str, data: Any, where: str, base: Path) -> Any:
 
 
 def load_shading_scene(
-    path: str | Path, *, env: Any = None, chain: Any = None
+    path: str | Path, *, env: Any = None, chain: Any = None, negative: str = "clamp"
 ) -> tuple[Any, dict[str, Any]]:
     """Read a scene file.
 
@@ -151,6 +151,9 @@ def load_shading_scene(
         Overrides ``environment.probe`` (the CLI's ``--env``).
     chain : MipChain, optional
         Overrides ``environment.chain`` (``--chain``).
+    negative : {'clamp', 'keep'}
+        Value policy for negative texels of the environment (``--negative``; see
+        :func:`envmap.shading.prepare_environment`).
 
     Returns
     -------
@@ -203,7 +206,7 @@ def load_shading_scene(
             build_from_table(LIGHTS, "kind", lt, f"lights[{i}]")
             for i, lt in enumerate(data.get("lights", []))
         )
-        environment = _environment(data.get("environment"), base, env, chain)
+        environment = _environment(data.get("environment"), base, env, chain, negative)
         opts = dict(data.get("render", {}))
         bad = sorted(set(opts) - set(RENDER_KEYS))
         if bad:
@@ -220,7 +223,7 @@ def load_shading_scene(
                    "background": bool(opts.get("background", True))}  # fmt: skip
 
 
-def _environment(data: Any, base: Path, env: Any, chain: Any) -> Any:
+def _environment(data: Any, base: Path, env: Any, chain: Any, negative: str = "clamp") -> Any:
     from .ibl import prepare_environment
 
     if data is None and env is None:
@@ -256,6 +259,7 @@ def _environment(data: Any, base: Path, env: Any, chain: Any) -> Any:
             split_sun=bool(data.get("split_sun", chain is None)),
             scale=float(data.get("scale", 1.0)),
             irradiance=irr,
+            negative=negative,
         )
     except (UsageError, TypeError, ValueError) as e:
         raise InputFileError(f"environment: {' '.join(str(e).split())}") from None
