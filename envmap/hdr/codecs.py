@@ -123,6 +123,26 @@ def _read_oiio(
     return data, attrs
 
 
+def _read_jpeg(
+    path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    """JPEG: an Ultra HDR file decodes to its full-range HDR rendition
+    (:mod:`envmap.hdr.ultrahdr`: the gain map at weight 1, not a display's boost), any
+    other JPEG through OIIO (8-bit sRGB → linear)."""
+    from .ultrahdr import read_ultrahdr
+
+    if part not in (None, 0, "0"):
+        raise InputFileError(f"{path}: a JPEG file has one part, no part {part!r}")
+    got = read_ultrahdr(path, max_pixels)
+    if got is None:
+        return _read_oiio(path, max_pixels, part, channels)
+    px, attrs = got
+    names = list(attrs["_envmap_channels"])
+    idx = select_channels(names, channels, path)
+    attrs["_envmap_channels"] = tuple(names[i] for i in idx)
+    return np.ascontiguousarray(px[..., idx]), attrs
+
+
 def _read_pfm(
     path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
 ) -> tuple[NDArray[np.float32], dict[str, Any]]:

@@ -42,7 +42,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import EnvmapError, InputFileError, UsageError
 from ..registry import Registry
 from .atomic import _check_target, _one_line, _write_atomically
-from .codecs import _encode_ldr, _read_oiio, _read_pfm, _write_jpeg, _write_oiio, _write_pfm
+from .codecs import (
+    _encode_ldr,
+    _read_jpeg,
+    _read_oiio,
+    _read_pfm,
+    _write_jpeg,
+    _write_oiio,
+    _write_pfm,
+)
 from .exr import EXR_COMPRESSIONS, _write_exr
 from .metadata import AttributeCarrier, DescriptionCarrier, MetaCarrier, SidecarCarrier
 
@@ -211,7 +219,7 @@ FORMATS.add(
         (".jpg", ".jpeg"),
         ("uint8", "half"),
         SidecarCarrier(),
-        _read_oiio,
+        _read_jpeg,
         _write_jpeg,
         (1, 3),
         (("compression", "jpeg:98"), ("jpeg:subsampling", "4:4:4")),
