@@ -169,8 +169,9 @@ def test_flux_round_trip(mid, render_cached):
     """lat-long → X → lat-long at default settings keeps ∫L dω: measured ≤ 1.0e-3
     (mirror ball; octahedral 9.4e-4, others ≤ 3.6e-4), bound 1.3e-3."""
     src = render_cached("probe", "latlong", 128, 8)
-    there = envmap.convert(src, mid)  # default: bilinear, automatic size
-    back = envmap.convert(there, "latlong", size=src.size)
+    # bilinear (the default until issue 16, now one option away), automatic size
+    there = envmap.convert(src, mid, filter="bilinear")
+    back = envmap.convert(there, "latlong", size=src.size, filter="bilinear")
     err = metrics.flux_error(back, src)
     print(f"\nflux round trip via {mid}{list(there.shape)}: {err}")
     assert np.all(err <= 1.3e-3)
@@ -300,9 +301,10 @@ def test_second_call_uses_cached_maps():
     from envmap.sampling import MAP_CACHE
 
     em = EnvMap(np.ones((32, 64, 3), np.float32), "latlong")
-    envmap.convert(em, "octahedral", size=30)
+    envmap.convert(em, "octahedral", size=30, filter="bilinear")  # one point map
     hits = MAP_CACHE.hits
-    envmap.convert(em.with_pixels(np.zeros((32, 64, 3))), "octahedral", size=30)
+    envmap.convert(em.with_pixels(np.zeros((32, 64, 3))), "octahedral", size=30,
+                   filter="bilinear")  # fmt: skip
     assert MAP_CACHE.hits == hits + 1
 
 

@@ -208,7 +208,7 @@ STEPS.add(
         (
             Option("to", _PROJ, None, "target projection", required=True),
             Option("size", _int_ge1, None, "target height (cube: face size)"),
-            Option("filter", _registry_name("envmap.sampling", "FILTERS"), "bilinear", "filter"),
+            Option("filter", _registry_name("envmap.sampling", "FILTERS"), "area", "filter"),
             Option("rotate", _rotation, None, "YAW,PITCH,ROLL in degrees"),
             Option("layout", _LAYOUT, None, "cube layout of the output (not faces)"),
             Option("convention", _CONV, None, "convention of the output files"),

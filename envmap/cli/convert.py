@@ -21,10 +21,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--filter",
-        default="bilinear",
+        default="area",
         type=registry_choice(FILTERS),
         metavar="FILTER",
-        help="resampling filter (default %(default)s): " + ", ".join(FILTERS.names()),
+        help="resampling filter (default %(default)s: keeps the flux of a compact sun; "
+        "--filter bilinear is faster but can change a sunny probe's flux by ~10 %%): "
+        + ", ".join(FILTERS.names()),
     )
     p.add_argument(
         "--rotate",

@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..envmap import EnvMap
+from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
 from .atlas import build_atlas, remap
@@ -130,10 +131,17 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
 
 
 def _levels_needed(src: Projection, src_shape: Shape) -> int:
+    """Levels :func:`mip_pyramid` can build: halve while both sides are even and the
+    projection accepts the half shape (an octahedral 206² halves to 103², which it
+    rejects: counting that level made ``area`` read a missing pyramid level)."""
     n = 1
-    h, w = src_shape[-2:]
+    lead, (h, w) = tuple(src_shape[:-2]), src_shape[-2:]
     while h % 2 == 0 and w % 2 == 0 and min(h, w) >= 2:
         h, w = h // 2, w // 2
+        try:
+            src.check_shape(lead + (h, w))
+        except UsageError:
+            break
         n += 1
     return n
 

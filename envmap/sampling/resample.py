@@ -67,7 +67,7 @@ def convert(
     em: EnvMap,
     to: str | Projection,
     size: int | None = None,
-    filter: str | _filters.Filter = "bilinear",  # noqa: A002 - public API name
+    filter: str | _filters.Filter = "area",  # noqa: A002 - public API name
     rotation: Any = None,
     *,
     transform: ArrayLike | None = None,
@@ -86,8 +86,11 @@ def convert(
         Target height in texels (lat-long and dual paraboloid are ``size × 2·size``,
         a cube face ``size × size``, disks and octahedral ``size × size``).  Default:
         :func:`auto_size` (logged, and recorded in the provenance).
-    filter : {'nearest', 'bilinear', 'bicubic', 'area'}
-        Reconstruction filter (see :data:`envmap.sampling.filters.FILTERS`).  ``area``
+    filter : {'area', 'nearest', 'bilinear', 'bicubic'}
+        Reconstruction filter (see :data:`envmap.sampling.filters.FILTERS`), default
+        ``area``: it keeps the flux of HDR probes with a compact sun (point filters
+        change it by up to 11 %, e.g. esplanade lat-long → mirror ball × 1.115 with
+        ``bilinear``, docs/projections.md); ``bilinear`` is the faster point filter.  ``area``
         antialiases: ``k × k`` stratified samples per target texel with ``k =
         ceil(sqrt(footprint ratio))`` capped at ``max_samples`` (so ≤ 16 samples),
         each read trilinearly from a solid-angle weighted mip pyramid of the source at
