@@ -92,3 +92,7 @@ class Registry(Generic[T]):
 
     def __len__(self) -> int:
         return len(self._items)
+
+    def __repr__(self) -> str:
+        """``Registry('filter': area, nearest, …)``: the kind and canonical names."""
+        return f"Registry({self.kind!r}: {', '.join(self._items)})"

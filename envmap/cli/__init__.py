@@ -185,11 +185,19 @@ def add_output_options(
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
-def registry_epilog() -> str:
+def registry_epilog(p: argparse.ArgumentParser | None = None) -> str:
+    """The projection and filter lists, for a subcommand only those its options take
+    (``--from``/``--to``: projections, ``--filter``: filters); none for ``bench``."""
     from .. import projections
     from ..sampling import FILTERS
 
-    return f"projections: {', '.join(projections.names())}\nfilters: {', '.join(FILTERS.names())}"
+    opts = None if p is None else set(p._option_string_actions)
+    lines = []
+    if opts is None or opts & {"--from", "--to"}:
+        lines.append(f"projections: {', '.join(projections.names())}")
+    if opts is None or "--filter" in opts:
+        lines.append(f"filters: {', '.join(FILTERS.names())}")
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,10 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
             name,
             help=mod.HELP,
             description=mod.HELP,
-            epilog=registry_epilog(),
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         mod.add_arguments(p)
+        p.epilog = registry_epilog(p) or None
         p.set_defaults(_run=mod.run)
     return parser
 

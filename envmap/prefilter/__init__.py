@@ -144,4 +144,31 @@ class _CallablePackage(__import__("types").ModuleType):
         return prefilter(em, *args, **kwargs)
 
 
+def _call_signature():  # type: ignore[no-untyped-def]
+    """``build_mipchain``'s signature plus ``negative='clamp'`` (keyword-only)."""
+    import inspect
+
+    sig = inspect.signature(build_mipchain)
+    params = list(sig.parameters.values())
+    params.insert(
+        next(i for i, p in enumerate(params) if p.kind is p.KEYWORD_ONLY),
+        inspect.Parameter("negative", inspect.Parameter.KEYWORD_ONLY, default="clamp"),
+    )
+    return sig.replace(parameters=params)
+
+
+def _package_doc() -> str:
+    """The package docstring led by the callable's signature and parameters, so that
+    ``help(envmap.prefilter)`` shows how to call it before the package contents."""
+    import inspect
+
+    call = f"envmap.prefilter{__signature__}"
+    return (f"{call}\n\n{inspect.cleandoc(prefilter.__doc__ or '')}\n\n"
+            f"Package contents\n----------------\n{__doc__}")  # fmt: skip
+
+
+#: ``inspect.signature(envmap.prefilter)`` (the module object is the callable)
+__signature__ = _call_signature()
+prefilter.__signature__ = __signature__  # type: ignore[attr-defined]
+__doc__ = _package_doc()
 __import__("sys").modules[__name__].__class__ = _CallablePackage
