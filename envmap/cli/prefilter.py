@@ -86,6 +86,29 @@ def sun_lines(chain) -> list[str]:  # type: ignore[no-untyped-def]
     return out
 
 
+def _levels_within(levels: int | None, n0: int, where: str) -> int | None:
+    """``levels`` capped at ``floor(log2 n0) + 1`` (the last level 1×1), with a warning
+    when it asked for more: further levels would all be 1×1 copies of the last."""
+    import logging
+    import math
+
+    top = int(math.floor(math.log2(n0))) + 1
+    if levels is None or levels <= top:
+        return levels
+    logging.getLogger("envmap").warning(
+        "%s: --levels %d at level-0 size %d: level %d is already 1×1 and levels %d–%d "
+        "would repeat it; writing %d levels",
+        where,
+        levels,
+        n0,
+        top - 1,
+        top,
+        levels - 1,
+        top,
+    )
+    return top
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
@@ -96,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         if v is not None and v < 1:
             raise UsageError(f"--{name} must be ≥ 1, got {v}")
     em = load_input(args)
+    args.levels = _levels_within(args.levels, args.size or em.size, args.input)
     t0 = time.perf_counter()
     chain = build_mipchain(
         em,

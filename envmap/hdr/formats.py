@@ -31,6 +31,7 @@ Inputs are never overwritten, existing outputs only with ``force=True``.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from ..errors import EnvmapError, InputFileError, UsageError
 from ..registry import Registry
 from .atomic import _check_target, _one_line, _write_atomically
 from .codecs import (
+    _alpha_index,
     _encode_ldr,
     _read_jpeg,
     _read_oiio,
@@ -321,6 +323,28 @@ def read_image(
         raise InputFileError(f"{p}: cannot read: {_one_line(e)}") from e
 
 
+log = logging.getLogger("envmap")
+
+
+def _warn_clipped(px: NDArray, fmt: ImageFormat, st: SampleType, path: str) -> None:
+    """Warn when colour values above 1 are about to clip in an integer (sRGB) file,
+    with the share of colour values affected (alpha is not counted)."""
+    a = _alpha_index(px.shape[-1])
+    colour = np.asarray(px)[..., [i for i in range(px.shape[-1]) if i != a]]
+    over = int(np.count_nonzero(colour > 1.0))
+    if over:
+        log.warning(
+            "%s: %d of %d colour values (%.2f%%) are above 1 and clip to white in this "
+            "%s %s file; write .exr or .hdr to keep them, or tone-map first",
+            path,
+            over,
+            colour.size,
+            100.0 * over / colour.size,
+            st.name,
+            fmt.name,
+        )
+
+
 def _as_image(pixels: ArrayLike) -> NDArray:
     a = np.asarray(pixels)
     if a.ndim == 2:
@@ -335,6 +359,7 @@ def _as_image(pixels: ArrayLike) -> NDArray:
 def _stored(px: NDArray, fmt: ImageFormat, st: SampleType, path: str) -> NDArray:
     fmt.check_channels(px.shape[-1], path)
     if st.integer:
+        _warn_clipped(px, fmt, st, path)
         return _encode_ldr(px, st)
     if np.dtype(st.numpy).kind == "u":  # plain unsigned integers
         top = float(np.iinfo(st.numpy).max)
