@@ -761,3 +761,29 @@ def test_default_ggx_chain_matches_brute_force():
         # lobe's last 1e-4 of mass, which next to the bright sun is worth ~5e-4 of the
         # value; bound = the planner's 1e-3 target (1.7× margin)
         assert err <= 1e-3, f"level {m} (r = {r:.4g}): {err:.3g} off the brute-force integral"
+
+
+# ---- the TOML examples -----------------------------------------------------------------
+def _toml_blocks() -> list[tuple[str, int, str]]:
+    return [
+        (path.relative_to(REPO).as_posix(), start, "\n".join(body))
+        for path in DOCS
+        for lang, start, body in fenced_blocks(path)
+        if lang == "toml"
+    ]
+
+
+@pytest.mark.parametrize("doc, line, text", _toml_blocks(), ids=lambda v: str(v)[:40])
+def test_toml_block_parses_and_a_synth_scene_loads(doc, line, text, tmp_path):
+    """Every ``toml`` block is valid TOML; a probes_synth scene (sky/objects, no camera:
+    the ``envmap shade`` format has one) loads through ``probes_synth.load_scene`` as
+    written — docs/probes_synth.md once wrote ``kind = "box"`` where the loader wants
+    ``shape``."""
+    tomllib = pytest.importorskip("tomllib")
+    data = tomllib.loads(text)
+    assert data, f"{doc}:{line}: empty TOML block"
+    if "objects" in data and "camera" not in data:
+        f = tmp_path / "scene.toml"
+        f.write_text(text, encoding="utf-8")
+        scene = ps.load_scene(f)
+        assert len(scene.objects) == len(data["objects"]), f"{doc}:{line}"
