@@ -29,6 +29,10 @@ from ..registry import Registry
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 TMIN = 1e-9
+#: distance (scene units, unit directions) within which a ray's origin counts as on an
+#: ``inside`` box's face plane (:func:`box_t`): 10× the probes_synth tracer's normal
+#: offset of 1e-7·(1 + |p|) at |p| ≤ 9
+EDGE_EPS = 1e-5
 
 
 class Hit(NamedTuple):
@@ -126,14 +130,24 @@ def box_t(
     o: F64, d: F64, bmin: F64, bmax: F64, inside: NDArray[np.bool_], tmin: float = TMIN
 ) -> F64:
     """Distances ``(n, m)`` to ``m`` axis-aligned boxes (slab method); an ``inside`` box
-    is hit only on its inner faces (at the exit distance)."""
+    is hit only on its inner faces (at the exit distance).
+
+    A ray that starts on an ``inside`` box's boundary (within :data:`EDGE_EPS` of a
+    face plane) and leaves through that face is blocked at once (distance ``2·tmin``):
+    a shading point on one wall, offset along that wall's normal only, still lies on an
+    adjacent wall's plane at the edge where they meet, and its exit distance there is
+    ≤ ``tmin`` — counting that as no hit let the sun's shadow ray out of a closed room
+    and drew a bright line along the room's edges in a traced mirror sphere (issue 16).
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / d
         t1 = (bmin[None] - o[:, None]) * inv[:, None]
         t2 = (bmax[None] - o[:, None]) * inv[:, None]
     tnear = np.fmax.reduce(np.fmin(t1, t2), axis=2)
     tfar = np.fmin.reduce(np.fmax(t1, t2), axis=2)
-    t = np.where(inside[None] | (tnear <= tmin), tfar, tnear)
+    inner = inside[None]
+    t = np.where(inner | (tnear <= tmin), tfar, tnear)
+    t = np.where(inner & (tfar <= tmin) & (tfar > -EDGE_EPS), 2.0 * tmin, t)
     return np.where((tnear <= tfar) & (t > tmin), t, np.inf)
 
 
