@@ -32,7 +32,6 @@ def describe(em, *, sun: bool = True) -> dict:
     st = statistics(em, sun=sun)
     om = em.solid_angle * em.valid
     lum = st["luminance"]
-    raw = st["dynamic_range"]["stops_raw"]
     return {
         "path": em.meta.get("source"),
         "projection": em.projection.name,
@@ -43,6 +42,7 @@ def describe(em, *, sun: bool = True) -> dict:
         "layout": em.meta.get("layout"),
         "convention": em.meta.get("convention", "envmap"),
         "colorspace": em.colorspace,
+        "chromaticities": _chromaticities(em),
         "luminance": {
             "min": lum["min"] if lum["min"] is not None else 0.0,
             "max": lum["max"] if lum["max"] is not None else 0.0,
@@ -50,7 +50,6 @@ def describe(em, *, sun: bool = True) -> dict:
             "percentiles": lum["percentiles"],
             "weights": lum["weights"],
         },
-        "dynamic_range_stops": raw if raw is not None else 0.0,
         "dynamic_range": st["dynamic_range"],
         "channel_mean": st["mean"],
         "channel_min": st["min"],
@@ -66,6 +65,30 @@ def describe(em, *, sun: bool = True) -> dict:
     }
 
 
+def _chromaticities(em) -> list[float] | None:  # type: ignore[no-untyped-def]
+    """The map's chromaticities (Rx, Ry, Gx, Gy, Bx, By, Wx, Wy): the file's, else those of
+    its named colour space."""
+    from ..errors import UsageError
+    from ..hdr.colour import colour_space_of
+
+    try:
+        return [round(float(v), 6) for v in colour_space_of(em).chromaticities]
+    except UsageError:  # a colour space name envmap does not know: no chromaticities
+        return None
+
+
+def _colour_note(ch: list[float] | None) -> str:
+    """`` (white x, y; values as stored, not converted)`` for a space that is not linear
+    Rec. 709, so a D50 file does not read as Rec. 709."""
+    from ..hdr.colour import COLOUR_SPACES
+
+    if ch is None or ch == [round(v, 6) for v in COLOUR_SPACES.get("lin_rec709").chromaticities]:
+        return ""
+    return (f"  (chromaticities R {ch[0]:.4f},{ch[1]:.4f}  G {ch[2]:.4f},{ch[3]:.4f}  "
+            f"B {ch[4]:.4f},{ch[5]:.4f}  white {ch[6]:.4f},{ch[7]:.4f}: values as stored, "
+            "not converted; luminance uses these primaries)")  # fmt: skip
+
+
 def _text(info: dict, path: str, searched: bool) -> str:
     lum = info["luminance"]
     pct = "  ".join(
@@ -73,6 +96,7 @@ def _text(info: dict, path: str, searched: bool) -> str:
     )
     dr = info["dynamic_range"]
     robust = f"{dr['stops']:.2f} stops (p0.1…p99.9)" if dr["stops"] is not None else "-"
+    raw = dr["stops_raw"] if dr["stops_raw"] is not None else 0.0
     sun = info["sun"]
     if sun is None:
         sun_line = "none found (no compact region with ≥ 10 % of the flux)" if searched else "-"
@@ -87,11 +111,11 @@ def _text(info: dict, path: str, searched: bool) -> str:
         f"  projection   {info['projection']}  shape {info['shape']}  "
         f"channels {info['channels']}  dtype {info['dtype']}",
         f"  convention   {info['convention']}  layout {info['layout'] or '-'}  "
-        f"colorspace {info['colorspace']}",
+        f"colorspace {info['colorspace']}{_colour_note(info['chromaticities'])}",
         f"  luminance    min {lum['min']:.4g}  max {lum['max']:.4g}  "
         f"mean (Ω-weighted) {lum['mean_solid_angle_weighted']:.4g}",
         f"  percentiles  {pct}  (by solid angle)",
-        f"  dyn. range   {robust}, raw {info['dynamic_range_stops']:.2f} stops",
+        f"  dyn. range   {robust}, raw {raw:.2f} stops",
         f"  ΣΩ           {info['solid_angle_sum_sr']:.9g} sr "
         f"({info['solid_angle_sum_over_4pi']:.9f} × 4π)",
         f"  flux         {', '.join(f'{f:.6g}' for f in info['flux'])}",

@@ -40,6 +40,7 @@ from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
 from .atomic import _check_target, _text_job, _write_atomically
+from .colour import colour_space_from_chromaticities
 from .exr import mipmapped_job
 from .formats import (
     DEFAULT_MAX_PIXELS,
@@ -293,6 +294,11 @@ def load(
         meta["chromaticities"] = _decode_meta({"chromaticities": attrs["chromaticities"]}, where)[
             "chromaticities"
         ]
+    if "chromaticities" in meta and "colorspace" not in fmeta:
+        # the file's chromaticities name the space (a registered one, else 'custom'), not
+        # OIIO's default guess: a Blender EXR with a D50 white is not lin_rec709.  The
+        # values are carried as stored; colour_space_of / convert_colour_space use them
+        meta["colorspace"] = colour_space_from_chromaticities(meta["chromaticities"]).name
     raw = EnvMap(data, proj, meta)
     # NaN/Inf are reported at the file's positions, and repaired before a resampling
     # convention could spread them (after an exact one, where the wrap rule applies)
