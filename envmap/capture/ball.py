@@ -27,6 +27,11 @@ __all__ = ["BallNotFoundError", "Circle", "crop_ball", "find_ball", "parse_circl
 
 #: Hough detection runs on an image whose longer side is at most this (pixels)
 DETECT_MAX_SIDE = 1024
+#: :func:`find_ball` refuses a circle whose :func:`rim_support` is below this: the
+#: rendered test balls (smeared rim, photographer) measure ≥ 0.908, clean ones 1.0; the
+#: circles Hough finds in crops of the real probes of tests/data measure 0.06–0.52, one
+#: around a diffuse sphere of the probes_synth room 0.65 (tests/test_ball_refusal.py)
+MIN_RIM_SUPPORT = 0.7
 
 
 class BallNotFoundError(InputFileError):
@@ -172,6 +177,29 @@ def refine_circle(grey: NDArray[np.float32], c: Circle, band: float = 0.12) -> C
     return c
 
 
+def rim_support(grey: NDArray[np.float32], c: Circle, tol: float = 0.02) -> float:
+    """The share of 360 radial rays whose strongest log-luminance step within
+    ``[0.85 r, 1.15 r]`` lies within ``max(1.5 px, tol · r)`` of the circle: near 1 for a
+    ball's silhouette, about the tolerance band's share of the search band (≈ 0.13) for a
+    circle through unrelated edges."""
+    cv2 = _cv2()
+    g = cv2.GaussianBlur(grey, (0, 0), 1.0)
+    phi = np.linspace(0.0, 2.0 * np.pi, 360, endpoint=False)
+    rho = np.arange(0.85 * c.r, 1.15 * c.r, 0.25)
+    xs = c.cx + np.cos(phi)[:, None] * rho[None, :]
+    ys = c.cy + np.sin(phi)[:, None] * rho[None, :]
+    prof = cv2.remap(g, (xs - 0.5).astype(np.float32), (ys - 0.5).astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)  # fmt: skip
+    inside = (xs >= 0) & (xs <= g.shape[1]) & (ys >= 0) & (ys <= g.shape[0])
+    d = np.abs(np.diff(prof.astype(np.float64), axis=1)) * (inside[:, 1:] & inside[:, :-1])
+    seen = d.max(axis=1) > 0  # rays (partly) inside the photo with any step
+    if not seen.any():
+        return 0.0
+    r_step = rho[0] + 0.25 * (np.argmax(d, axis=1) + 0.5)
+    near = np.abs(r_step - c.r) <= max(1.5, tol * c.r)
+    return float(np.mean(near[seen]))
+
+
 def find_ball(
     pixels: ArrayLike,
     *,
@@ -198,7 +226,8 @@ def find_ball(
     Raises
     ------
     BallNotFoundError
-        No circle in the radius range.
+        No circle in the radius range, or the best one is not a ball's silhouette
+        (its :func:`rim_support` is below :data:`MIN_RIM_SUPPORT`).
     """
     grey = _log_grey(pixels)
     h, w = grey.shape
@@ -210,7 +239,15 @@ def find_ball(
             f"no ball (circle of radius {lo:.0f}–{hi:.0f} px) found; pass --circle CX,CY,R"
         )
     c = cands[0]
-    return refine_circle(grey, c) if refine else c
+    fine = refine_circle(grey, c)
+    score = rim_support(grey, fine)
+    if score < MIN_RIM_SUPPORT:
+        raise BallNotFoundError(
+            f"no ball found: the best circle ({fine}) has a silhouette edge on only "
+            f"{score:.0%} of its rim (a ball: ≥ {MIN_RIM_SUPPORT:.0%}); if the photo "
+            "shows one, pass --circle CX,CY,R"
+        )
+    return fine if refine else c
 
 
 def crop_ball(
