@@ -54,7 +54,47 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{self.prog}: {_did_you_mean(message)}")
+
+
+_INVALID_CHOICE = re.compile(r"invalid choice: '([^']*)' \(choose from (.*)\)$")
+
+
+def _did_you_mean(message: str) -> str:
+    """argparse's "invalid choice" (a subcommand) with the closest choice suggested."""
+    import difflib
+
+    m = _INVALID_CHOICE.search(message)
+    if m is None:
+        return message
+    choices = re.findall(r"'([^']*)'", m.group(2))
+    close = difflib.get_close_matches(m.group(1), choices, n=1)
+    return f"{message}; did you mean {close[0]!r}?" if close else message
+
+
+#: the library's hints in API words → CLI words, applied to every error the CLI prints
+#: (the library names keyword arguments, the CLI names options)
+CLI_WORDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
+    (re.compile(a), b)
+    for a, b in (
+        (r"pass projection= \(CLI: (--from [^)]*)\)", r"pass \1"),
+        (r"pass projection=", "pass --from NAME"),
+        (r"use --force \(force=True\)", "use --force"),
+        (r"\(pass force=True to overwrite\)", "(use --force to overwrite)"),
+        (r"pass layout=", "pass --layout LAYOUT"),
+        (r"pass convention=", "pass --input-convention NAME"),
+        (r"pass channels=", "pass --channels"),
+        (r"\bsun='(\w+)'", r"--sun \1"),
+        (r" \((?:nonfinite|negative)='\w+'\)", ""),
+    )
+)
+
+
+def cli_words(message: str) -> str:
+    """``message`` with the API spellings of :data:`CLI_WORDS` replaced by options."""
+    for pattern, repl in CLI_WORDS:
+        message = pattern.sub(repl, message)
+    return message
 
 
 def registry_choice(registry: Registry) -> object:
@@ -275,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _say(e: object) -> None:
-    msg = " ".join(str(e).split()) or type(e).__name__
+    msg = cli_words(" ".join(str(e).split())) or type(e).__name__
     print(f"envmap: error: {msg}", file=sys.stderr)
 
 

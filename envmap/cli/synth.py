@@ -56,9 +56,15 @@ def load_any_scene(spec: str):
     if spec in scene_names():
         return get_scene(spec)
     if not os.path.exists(spec):
+        import difflib
+
         from ..errors import UsageError
 
-        raise UsageError(f"{spec}: not a built-in scene ({', '.join(scene_names())}) nor a file")
+        close = difflib.get_close_matches(spec, scene_names(), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise UsageError(
+            f"{spec}: not a built-in scene ({', '.join(scene_names())}) nor a file{hint}"
+        )
     try:
         return load_scene(spec)
     except OSError as e:
