@@ -54,6 +54,7 @@ from .formats import (
     read_image,
     write_image,
 )
+from .inferred import warn_if_unlike
 from .metadata import (
     FACE_TOKEN,
     META_PREFIX,
@@ -227,7 +228,7 @@ def load(
     fmeta = _file_meta(attrs, where) or _sidecar_meta(p) or {}
 
     # projection and layout: argument > envmap metadata > OpenEXR attribute > shape
-    shape_layout = None
+    shape_layout, by_shape = None, False
     if faces_mode:
         proj_name = "cubemap"
     elif proj_arg is not None:
@@ -238,6 +239,7 @@ def load(
         proj_name = _TEXTURE_FORMATS[str(attrs["textureformat"])]
     else:
         proj_name, shape_layout = _infer_from_shape(p, pixels.shape[:2])
+        by_shape = True
     proj = projections.get(proj_name)
 
     # convention: argument > envmap metadata > file attributes
@@ -285,6 +287,7 @@ def load(
             proj.check_shape(pixels.shape[:2])
         except UsageError as e:
             raise InputFileError(f"{p}: not a {proj.name} image: {e}") from None
+    warn_if_unlike(where, pixels, proj.name, lay, by_shape)
 
     meta: dict[str, Any] = {"colorspace": fmeta.get("colorspace", "lin_rec709")}
     for k in ("chromaticities", "world_from_probe", "scale", "provenance"):
