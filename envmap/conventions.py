@@ -9,7 +9,9 @@ before writing.
 =========  =====================================================================
 preset     meaning (docs/conventions.md §1.3, §2.2.2)
 =========  =====================================================================
-envmap     envmap itself (identity)
+envmap     envmap itself (identity); cube layout images show each face as seen from the
+           centre (``envmap.layouts.CUBE_VIEWS`` ``inside``)
+gl         envmap's, with cube layout images holding the OpenGL-table faces literally
 openexr    OpenEXR ``LatLongMap`` / ``CubeMap``: sample-border texel positions
            ``i/(W−1)``, ``j/(H−1)``; cube faces stacked top → bottom (+X −X +Y −Y +Z −Z),
            each a non-mirrored view from the centre (±X, ±Z flipped left↔right and ±Y
@@ -348,12 +350,17 @@ class Convention:
     honours_sampleborder : bool
         Whether :meth:`for_file` switches to sample-border grids for a file that says
         ``oiio:sampleborder = 1`` (the ``oiio`` preset).
+    cube_view : str
+        :data:`envmap.layouts.CUBE_VIEWS` of its cube layout images: ``inside`` for
+        envmap (the view from the centre), ``gl`` where the rules' face tables already
+        give the file's faces (openexr, lh) and for the literal ``gl`` preset.
     """
 
     name: str
     description: str
     rules: tuple[tuple[str, Rule], ...]
     honours_sampleborder: bool = False
+    cube_view: str = "gl"
 
     def rule(self, projection: str) -> Rule:
         """The rule for a projection name.
@@ -446,11 +453,26 @@ CONVENTIONS.add(
     "envmap",
     Convention(
         "envmap",
-        "envmap's own convention (texel centres, docs/conventions.md §1–2)",
+        "envmap's own convention (texel centres, docs/conventions.md §1–2); cube layout "
+        "images show the faces as seen from the centre",
         (("*", Identity()),),
+        cube_view="inside",
     ),
     "default",
     "internal",
+)
+CONVENTIONS.add(
+    "gl",
+    Convention(
+        "gl",
+        "envmap's, but cube layout images hold the faces as the OpenGL table stores them "
+        "(mirrored from the centre: envmap's crosses and strips before issue 16, cmgen "
+        "--no-mirror, cmgen's --extract face files)",
+        (("*", Identity()),),
+        cube_view="gl",
+    ),
+    "opengl",
+    "literal",
 )
 CONVENTIONS.add(
     "openexr",

@@ -15,9 +15,16 @@ faces     6 images  one ``N × N`` image per face (``faces_to_image`` returns th
                     ``(6, N, N, C)`` stack itself)
 ========  ========  ===========================================================
 
-Unused cells are 0.  Faces are placed exactly as the cube map stores them (``s`` right,
-``t`` down) unless a cell states a rotation.  Layouts are only used at I/O time; inside
-envmap a cube map is always ``(6, N, N, C)``.
+Unused cells are 0.  A layout image shows the faces in a **view**
+(:data:`CUBE_VIEWS`, docs/conventions.md §2.2.1): by default ``inside``, each face as
+seen from the centre (not mirrored, the lat-long's orientation: the cross's middle face
+is +Z with −X to its right), which is what HDRShop, cmft, CubeMapGen, Unity and three.js
+exchange and what Filament's ``cmgen`` reads by default; ``gl`` places the faces exactly
+as the cube map stores them (the OpenGL table, mirrored from the centre; ``cmgen
+--no-mirror``).  In a slot table above, "+X" etc. name the slots; in the ``inside`` view
+slot +X holds envmap's −X face and slot −X its +X face, every face flipped left↔right
+(a left-handed tool's labels, ``x → −x``).  Layouts are only used at I/O time; inside
+envmap a cube map is always ``(6, N, N, C)`` in the OpenGL table.
 """
 
 from __future__ import annotations
@@ -152,7 +159,44 @@ def _rot(face: NDArray, rot180: bool) -> NDArray:
     return face[::-1, ::-1] if rot180 else face
 
 
-def faces_to_image(faces: ArrayLike, layout: str | CubeLayout) -> NDArray:
+@dataclass(frozen=True)
+class CubeView:
+    """How a layout shows the faces: slot ``g`` holds envmap face ``source[g]``,
+    flipped left↔right if ``flip``.  Each view is its own inverse (``source`` an
+    involution), so the same table cuts the faces out again."""
+
+    name: str
+    description: str
+    source: tuple[int, ...]
+    flip: bool
+
+    def apply(self, faces: NDArray) -> NDArray:
+        """``(6, N, N, C)`` faces → the slot stack (or back: the view is an involution)."""
+        out = faces[list(self.source)]
+        return out[:, :, ::-1] if self.flip else out
+
+
+#: the views of cube layout images (docs/conventions.md §2.2.1)
+CUBE_VIEWS: Registry[CubeView] = Registry("cube view")
+CUBE_VIEWS.add(
+    "inside",
+    CubeView("inside", "each face as seen from the centre (HDRShop, cmft, cmgen's default, "
+             "Unity, three.js)", (1, 0, 2, 3, 4, 5), True),  # fmt: skip
+    "centre",
+    "unmirrored",
+)
+CUBE_VIEWS.add(
+    "gl",
+    CubeView("gl", "the faces as the OpenGL table stores them (mirrored from the centre; "
+             "cmgen --no-mirror)", (0, 1, 2, 3, 4, 5), False),  # fmt: skip
+    "opengl",
+    "literal",
+)
+
+
+def faces_to_image(
+    faces: ArrayLike, layout: str | CubeLayout, view: str = "inside"
+) -> NDArray:
     """Assemble six cube faces into one image.
 
     Parameters
@@ -161,12 +205,15 @@ def faces_to_image(faces: ArrayLike, layout: str | CubeLayout) -> NDArray:
         Faces +X, −X, +Y, −Y, +Z, −Z (any dtype; kept).
     layout : str or CubeLayout
         A registered layout name (see :func:`names`).
+    view : str
+        :data:`CUBE_VIEWS`: ``inside`` (default, the view from the centre) or ``gl``
+        (the faces as stored).
 
     Returns
     -------
     ndarray, shape (rows·N, cols·N, C)
-        The layout image, unused cells 0.  For ``faces`` the ``(6, N, N, C)`` stack
-        itself (a copy).
+        The layout image, unused cells 0.  For ``faces`` the ``(6, N, N, C)`` stack of
+        the six images (a copy).
 
     Raises
     ------
@@ -177,6 +224,7 @@ def faces_to_image(faces: ArrayLike, layout: str | CubeLayout) -> NDArray:
     f = np.asarray(faces)
     if f.ndim != 4 or f.shape[0] != 6 or f.shape[1] != f.shape[2] or f.shape[1] < 1:
         raise UsageError(f"cube faces must have shape (6, N, N, C), got {f.shape}")
+    f = CUBE_VIEWS.get(view).apply(f)
     if lay.separate:
         return f.copy()
     n = f.shape[1]
@@ -186,7 +234,9 @@ def faces_to_image(faces: ArrayLike, layout: str | CubeLayout) -> NDArray:
     return out
 
 
-def image_to_faces(img: ArrayLike, layout: str | CubeLayout) -> NDArray:
+def image_to_faces(
+    img: ArrayLike, layout: str | CubeLayout, view: str = "inside"
+) -> NDArray:
     """Cut the six cube faces out of a layout image (inverse of :func:`faces_to_image`).
 
     Parameters
@@ -194,6 +244,8 @@ def image_to_faces(img: ArrayLike, layout: str | CubeLayout) -> NDArray:
     img : array_like, shape (H, W, C) or (H, W)
         The layout image (``faces``: the ``(6, N, N, C)`` stack).
     layout : str or CubeLayout
+    view : str
+        :data:`CUBE_VIEWS` the image shows its faces in (default ``inside``).
 
     Returns
     -------
@@ -212,7 +264,7 @@ def image_to_faces(img: ArrayLike, layout: str | CubeLayout) -> NDArray:
             a = a[..., None]
         if a.ndim != 4 or a.shape[0] != 6 or a.shape[1] != a.shape[2]:
             raise UsageError(f"layout 'faces' needs a (6, N, N, C) stack, got shape {a.shape}")
-        return a.copy()
+        return np.ascontiguousarray(CUBE_VIEWS.get(view).apply(a))
     if a.ndim == 2:
         a = a[..., None]
     n = lay.face_size(a.shape) if a.ndim == 3 else None
@@ -225,7 +277,7 @@ def image_to_faces(img: ArrayLike, layout: str | CubeLayout) -> NDArray:
     out = np.empty((6, n, n, a.shape[2]), dtype=a.dtype)
     for c in lay.cells:
         out[c.face] = _rot(a[c.row * n : (c.row + 1) * n, c.col * n : (c.col + 1) * n], c.rot180)
-    return out
+    return np.ascontiguousarray(CUBE_VIEWS.get(view).apply(out))
 
 
 def detect_layout(shape: tuple[int, ...]) -> str | None:

@@ -61,7 +61,9 @@ def test_layout_hstrip_writes_exactly_6n_by_n(probe_file, tmp_path, capsys, ext)
     assert px.shape[:2] == (16, 96)
     # texel-centre content equal to the API's conversion, face by face
     api = envmap.convert(envmap.load(str(probe_file)), "cubemap", size=16)
-    ref = np.concatenate(list(api.pixels[..., :3]), axis=1)
+    # the strip shows the faces as seen from the centre: slots +X −X +Y −Y +Z −Z hold
+    # faces −X +X +Y −Y +Z −Z flipped left↔right (docs/conventions.md §2.2.1)
+    ref = np.concatenate([api.pixels[f, :, ::-1, :3] for f in (1, 0, 2, 3, 4, 5)], axis=1)
     # float formats exact; RGBE's shared exponent: ≤ 1 % of the pixel's largest channel;
     # 8-bit sRGB: ≤ 0.02 absolute on [0, 1] (half a code step is ≤ 0.0078 after decoding)
     tol = {"exr": 1e-6, "tif": 1e-6, "hdr": 0.01, "png": 0.02}[ext]

@@ -150,8 +150,10 @@ def test_irradiance_cubemap_matches_ramamoorthi_hanrahan(poly_latlong, tmp_path,
     code, _, err = run(["irradiance", poly_latlong, out, "--to", "cubemap", "--size", n], capsys)
     assert code == 0, err
     px, _ = read_image(str(out))
-    assert px.shape == (n, 6 * n, 3)  # default layout hstrip: faces 0..5 left to right
-    faces = np.stack([px[:, f * n : (f + 1) * n] for f in range(6)]).astype(np.float64)
+    assert px.shape == (n, 6 * n, 3)  # default layout hstrip, seen from the centre:
+    # slots +X −X +Y −Y +Z −Z hold faces −X +X +Y −Y +Z −Z flipped left↔right
+    faces = np.stack([px[:, s * n : (s + 1) * n][:, ::-1] for s in (1, 0, 2, 3, 4, 5)])
+    faces = faces.astype(np.float64)
     exact = poly_irradiance_exact(cube_face_dirs(n))
     # measured max |error| 6.8e-4 (the SH projection's quadrature error, see the test
     # above, times Â_l/π ≤ 1) against values 0.74 … 4.75; bound 3e-3 (4×), while
@@ -179,8 +181,12 @@ def test_demo_probe_flux_and_orientation(tmp_path, capsys):
     cube, _ = read_image(str(out / "probe_cubemap.exr"))
     n = cube.shape[0] // 3
     assert cube.shape == (3 * n, 4 * n, 3)  # hcross
-    cell = {0: (2, 1), 1: (0, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (3, 1)}  # face → (col, row)
-    faces = np.stack([cube[r * n : (r + 1) * n, c * n : (c + 1) * n] for c, r in cell.values()])
+    # the cross as seen from the centre (docs/conventions.md §2.2.1): face → (col, row),
+    # +X left and −X right of +Z, every face flipped left↔right
+    cell = {0: (0, 1), 1: (2, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (3, 1)}
+    faces = np.stack(
+        [cube[r * n : (r + 1) * n, c * n : (c + 1) * n][:, ::-1] for c, r in cell.values()]
+    )
     flux_cube = np.einsum("ij,fijc->c", cube_face_omega(n), faces[..., :3].astype(np.float64))
     # measured 0.2e-3 … 1.2e-3 (area-filtered resampling of the 32×64 probe onto 6×20²);
     # bound 5e-3 (4×)

@@ -414,8 +414,15 @@ def test_hstrip_is_exactly_the_faces(tmp_path):
     io.save(EnvMap(faces, "cubemap"), tmp_path / "s.exr")  # hstrip is the default
     img, _ = io.read_image(tmp_path / "s.exr")
     assert img.shape == (n, 6 * n, 3)
+    # the view from the centre (docs/conventions.md §2.2.1): slots +X −X +Y −Y +Z −Z hold
+    # faces −X +X +Y −Y +Z −Z, each flipped left↔right
+    for slot, f in enumerate((1, 0, 2, 3, 4, 5)):
+        assert np.array_equal(img[:, slot * n : (slot + 1) * n], faces[f][:, ::-1])
+    io.save(EnvMap(faces, "cubemap"), tmp_path / "g.exr", convention="gl")  # literal
+    img, _ = io.read_image(tmp_path / "g.exr")
     for f in range(6):
         assert np.array_equal(img[:, f * n : (f + 1) * n], faces[f])
+    assert np.array_equal(io.load(tmp_path / "g.exr").pixels, faces)  # its metadata says gl
 
 
 def test_faces_pattern(tmp_path):
@@ -428,7 +435,9 @@ def test_faces_pattern(tmp_path):
     back = io.load(tmp_path / "sky_{face}.exr")
     assert back.meta["layout"] == "faces" and back.meta["provenance"] == ("x",)
     assert np.array_equal(back.pixels, cube.pixels)
-    assert np.array_equal(io.read_image(tmp_path / "sky_nz.exr")[0], cube.pixels[5])
+    # inside view: file nz is face −Z flipped left↔right, file px face −X flipped
+    assert np.array_equal(io.read_image(tmp_path / "sky_nz.exr")[0], cube.pixels[5][:, ::-1])
+    assert np.array_equal(io.read_image(tmp_path / "sky_px.exr")[0], cube.pixels[1][:, ::-1])
     os.remove(tmp_path / "sky_py.exr")
     with pytest.raises(InputFileError, match="sky_py.exr"):
         io.load(tmp_path / "sky_{face}.exr")

@@ -38,16 +38,17 @@ def test_round_trip_exact(name):
 
 def test_faces_layout_is_the_stack():
     faces = random_faces()
-    assert np.array_equal(layouts.faces_to_image(faces, "faces"), faces)
-    assert np.array_equal(layouts.image_to_faces(faces, "faces"), faces)
+    assert np.array_equal(layouts.faces_to_image(faces, "faces", view="gl"), faces)
+    assert np.array_equal(layouts.image_to_faces(faces, "faces", view="gl"), faces)
 
 
 @pytest.mark.parametrize("name", SINGLE)
 def test_cell_placement_and_unused_cells(name):
-    """Each face (value = face index + 1) lands in its table cell; unused cells are 0."""
+    """Each face (value = face index + 1) lands in its table cell (the literal ``gl``
+    view); unused cells are 0."""
     n = 4
     faces = np.broadcast_to(np.arange(1, 7, dtype=np.float32)[:, None, None, None], (6, n, n, 1))
-    img = layouts.faces_to_image(faces, name)[..., 0]
+    img = layouts.faces_to_image(faces, name, view="gl")[..., 0]
     rows, cols = SIZES[name]
     want = np.zeros((rows, cols))
     for f, (c, r) in CELLS[name].items():
@@ -59,11 +60,12 @@ def test_cell_placement_and_unused_cells(name):
 
 @pytest.mark.parametrize("name", SINGLE)
 def test_orientation_of_cells(name):
-    """Faces are copied as stored (s right, t down); only the vcross −Z is turned 180°."""
+    """In the ``gl`` view faces are copied as stored (s right, t down); only the vcross
+    −Z is turned 180°."""
     n = 3
     ramp = np.arange(n * n, dtype=np.float32).reshape(n, n)
     faces = np.stack([ramp + 100 * f for f in range(6)])[..., None]
-    img = layouts.faces_to_image(faces, name)[..., 0]
+    img = layouts.faces_to_image(faces, name, view="gl")[..., 0]
     for f, (c, r) in CELLS[name].items():
         cell = img[r * n : (r + 1) * n, c * n : (c + 1) * n]
         expect = faces[f, ..., 0]
@@ -135,3 +137,16 @@ def test_unrotated_back_face_in_vcross_jumps():
 def test_strips_are_not_seamless():
     _, across = _edge_angles("hstrip")
     assert across.max() > 45
+
+
+@pytest.mark.parametrize("name", [*SINGLE, "faces"])
+def test_inside_view_swaps_the_x_slots_and_flips_every_face(name):
+    """The default ``inside`` view, written out by hand: slot +X holds face −X and slot
+    −X face +X, every face flipped left↔right, then the ``gl`` placement."""
+    n = 3
+    ramp = np.arange(n * n, dtype=np.float32).reshape(n, n)
+    faces = np.stack([ramp + 100 * f for f in range(6)])[..., None]
+    by_hand = np.stack([faces[g][:, ::-1] for g in (1, 0, 2, 3, 4, 5)])
+    img = layouts.faces_to_image(faces, name)
+    assert np.array_equal(img, layouts.faces_to_image(by_hand, name, view="gl"))
+    assert np.array_equal(layouts.image_to_faces(img, name), faces)  # and back

@@ -64,8 +64,9 @@ def test_preview_cube_is_a_cross(tmp_path, capsys):
     assert run(["preview", path, out, "--tonemap", "clamp"], capsys)[0] == 0
     codes = _codes(out)
     assert codes.shape == (3 * n, 4 * n, 3)  # hcross 4N × 3N
-    # hcross cells (column, row): +Y (1,0); −X (0,1) +Z (1,1) +X (2,1) −Z (3,1); −Y (1,2)
-    cells = {2: (1, 0), 1: (0, 1), 4: (1, 1), 0: (2, 1), 5: (3, 1), 3: (1, 2)}
+    # hcross seen from the centre (docs/conventions.md §2.2.1), cells (column, row):
+    # +Y (1,0); +X (0,1) +Z (1,1) −X (2,1) −Z (3,1); −Y (1,2) — −X right of +Z
+    cells = {2: (1, 0), 0: (0, 1), 4: (1, 1), 1: (2, 1), 5: (3, 1), 3: (1, 2)}
     for f, (c, r) in cells.items():
         block = codes[r * n : (r + 1) * n, c * n : (c + 1) * n]
         assert np.all(block == to_srgb8(0.1 * (f + 1))), f

@@ -275,7 +275,7 @@ def load(
                 f"hstrip 6:1, vstrip 1:6); pass layout="
             )
         try:
-            data = _layouts.image_to_faces(pixels, lay)
+            data = _layouts.image_to_faces(pixels, lay, view=conv.cube_view)
         except UsageError as e:
             raise InputFileError(f"{p}: {e}") from None
     else:
@@ -402,12 +402,13 @@ def save(
             attrs[k] = em.meta[k]
     meta = _meta_to_store(em, lay, conv.name)
     if lay == "faces":
+        stack = _layouts.faces_to_image(file_em.pixels, "faces", view=conv.cube_view)
         images = [
-            (p.replace(FACE_TOKEN, n), file_em.pixels[f], {**meta, "face": n})
+            (p.replace(FACE_TOKEN, n), stack[f], {**meta, "face": n})
             for f, n in enumerate(_layouts.FACE_FILE_NAMES)
         ]
     elif multi_face:
-        images = [(p, _layouts.faces_to_image(file_em.pixels, lay), meta)]
+        images = [(p, _layouts.faces_to_image(file_em.pixels, lay, view=conv.cube_view), meta)]
     else:
         images = [(p, file_em.pixels, meta)]
 
