@@ -205,8 +205,12 @@ def test_demo_probe_flux_and_orientation(tmp_path, capsys):
     np.testing.assert_allclose(faces[0, m, m], (1.0, 0.1, 0.1), atol=2e-2)
     np.testing.assert_allclose(faces[1, m, m], (0.1, 1.0, 0.1), atol=2e-2)
     shaded, _ = read_image(str(out / "shaded.exr"))
-    assert shaded.shape[:2] == (160, 320) and np.all(np.isfinite(shaded))
+    assert shaded.shape[:2] == (240, 480) and np.all(np.isfinite(shaded))
     assert (out / "contact_sheet.png").stat().st_size > 0
+    # the chain the demo shades with is written (issue 16: it said so and wrote none),
+    # and reads back with the levels the shading used
+    chain = envmap.prefilter.load_mipchain(str(out / "chain"))
+    assert chain.num_levels >= 2 and chain.levels[0].projection.name == "cubemap"
 
 
 # --------------------------------------------------------------------------------------

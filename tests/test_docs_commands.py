@@ -512,6 +512,11 @@ def _check_demo(args, stdout, where):
     assert len(maps) >= 5 and (d / "contact_sheet.png").is_file(), f"{where}: {maps}"
     for p in maps:
         _finite_map(str(p), where)
+    # the chain the demo says it writes (issue 16: it used to write none), and figures
+    manifest = json.loads((d / "chain" / "manifest.json").read_text())
+    assert len(manifest["levels"]) >= 2, f"{where}: {manifest}"
+    for name in ("shaded.png", "envmap_vs_raytrace.png"):
+        assert (d / name).is_file(), f"{where}: {name} missing"
 
 
 def _check_bench(args, stdout, where):

@@ -1,4 +1,7 @@
-"""``envmap demo``: the main job on an embedded default probe."""
+"""``envmap demo``: the main job on the probe shipped with envmap (a real CC0 sun probe,
+``envmap/data/esplanade_256x128.exr``) or on a probes_synth scene: every projection, a
+contact sheet, a prefiltered chain, three shaded spheres and the ray-traced vs
+environment-mapped mirror sphere, with labelled figures."""
 
 from __future__ import annotations
 
@@ -7,24 +10,29 @@ import os
 import time
 
 HELP = (
-    "render a synthetic probe (a probes_synth scene, default the room), convert it to "
-    "every projection and write the maps and a contact sheet to demo_out/"
+    "showcase on the real probe shipped with envmap (or a probes_synth scene): every "
+    "projection, a contact sheet, a prefiltered chain, shaded spheres and a mirror sphere "
+    "ray traced vs environment mapped, written to demo_out/"
 )
+
+#: the probe shipped with the package (CC0, envmap/data/README.md)
+DEFAULT_PROBE = "esplanade_256x128.exr"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", help="output folder (default %(default)s)")
     p.add_argument(
         "--scene",
-        default="room",
-        help="probes_synth scene name or file, or 'patches' for the analytic sky + sun + "
-        "coloured patches (default %(default)s)",
+        default=None,
+        help="render this probes_synth scene (name or file, or 'patches' for the analytic "
+        "sky + sun + coloured patches) instead of the shipped real probe; the mirror-sphere "
+        "figure uses it too (default: the room)",
     )
     p.add_argument(
         "--size",
         type=int,
         default=128,
-        help="lat-long height of the rendered probe (default %(default)s)",
+        help="lat-long height of the probe (default %(default)s)",
     )
     p.add_argument("--filter", default="area", help="conversion filter (default %(default)s)")
 
@@ -82,15 +90,30 @@ def contact_sheet(maps: dict, height: int = 200):
     return sheet
 
 
+def _label(img, texts, height: int = 22):
+    """``img`` (float RGB in [0, 1]) with a dark bar above it holding ``texts`` (a string,
+    or one string per equal-width column)."""
+    import cv2
+    import numpy as np
+
+    texts = [texts] if isinstance(texts, str) else list(texts)
+    bar = np.zeros((height, img.shape[1], 3), np.uint8)
+    step = img.shape[1] // len(texts)
+    for k, text in enumerate(texts):
+        cv2.putText(bar, text, (k * step + 4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+                    (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
+    return np.concatenate([bar.astype(np.float32) / 255.0, img.astype(np.float32)], axis=0)
+
+
 def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
-    """Mirror sphere ray traced vs environment mapped at growing offsets: a figure
-    (rows: offsets 0, 0.25, 0.5, 1; columns: traced, mapped, |difference| × 4; +3 EV,
-    Reinhard) and the error table."""
+    """Mirror sphere ray traced vs environment mapped at growing offsets: a labelled
+    figure (rows: offsets 0, 0.25, 0.5, 1 with their errors; columns: traced, mapped,
+    |difference| × 4; +3 EV, Reinhard) and the error table."""
     import numpy as np
 
     from probes_synth.compare import envmap_vs_raytrace
 
-    from ..metrics import srgb_decode
+    from ..metrics import srgb_decode, srgb_encode
 
     res = envmap_vs_raytrace(
         scene, (0.0, 0.25, 0.5, 1.0), radius=0.1, image_size=128, pixel_samples_per_axis=2
@@ -101,17 +124,26 @@ def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
     rows = []
     for c in res:
         tiles = [8.0 * c.traced, 8.0 * c.mapped, 32.0 * np.abs(c.traced - c.mapped)]  # +3 EV
-        rows.append(np.concatenate([np.clip(t / (1 + t), 0, 1) for t in tiles], axis=1))
+        # 2× (nearest) so that the labels fit the 128-pixel tiles
+        tiles = [np.repeat(np.repeat(srgb_encode(np.clip(t / (1 + t), 0, 1)), 2, 0), 2, 1)
+                 for t in tiles]  # fmt: skip
+        row = np.concatenate(tiles, axis=1)
+        rows.append(_label(row, [f"offset {c.offset:.2f}", "", f"rel. RMSE {c.rel_rmse:.3f}"]))
+    head = np.zeros((0, rows[0].shape[1], 3), np.float32)
+    rows.insert(0, _label(head, ["ray traced", "environment mapped", "|difference| x 4"]))
     fig = np.concatenate(rows, axis=0).astype(np.float32)
     path = os.path.join(out_dir, "envmap_vs_raytrace.png")
-    # tiles are display values already (Reinhard); store them as they are
+    # tiles are display values already (sRGB-encoded Reinhard); store them as they are
     write_image(path, srgb_decode(fig).astype(np.float32), force=True)
 
 
 def _shaded_demo(probe, out_dir: str) -> None:
-    """Prefilter the probe (sun split, order-2 SH, Phong chain) and shade three spheres
-    (Phong, Blinn–Phong, normalised Phong) on a floor under it plus a point light;
-    writes ``shaded.exr`` (+ layers) and ``shaded.png``."""
+    """Prefilter the probe (sun split, order-2 SH, Phong chain), write the chain to
+    ``chain/`` (level_NN.exr + manifest.json) and shade three spheres (Phong,
+    Blinn–Phong, normalised Phong) on a floor under it plus a point light, 480 × 240
+    with 2 × 2 rays per pixel; writes ``shaded.exr`` (+ layers) and a labelled
+    ``shaded.png``."""
+    from ..prefilter import save_mipchain
     from ..shading import (
         Camera,
         Material,
@@ -126,6 +158,8 @@ def _shaded_demo(probe, out_dir: str) -> None:
 
     t = time.perf_counter()
     env = prepare_environment(probe, chain_size=32)
+    chain_dir = os.path.join(out_dir, "chain")
+    save_mipchain(env.chain, chain_dir, force=True)
     mats = {
         "phong": Material("phong", (0.8, 0.25, 0.2), k_D=0.6, k_S=0.4, exponent=50),
         "blinn": Material("blinn_phong", (0.2, 0.5, 0.8), k_D=0.6, k_S=0.4, exponent=200),
@@ -138,17 +172,29 @@ def _shaded_demo(probe, out_dir: str) -> None:
         Sphere((-1.3, 0.0, 0.0), 0.6, "norm"),
         Plane((0, -0.6, 0), (0, 1, 0), 1.0, "floor"),
     )
-    cam = Camera((0.0, 0.8, -4.0), (0.0, -0.1, 0.0), width=320, height=160, fov_deg=40)
+    cam = Camera((0.0, 0.8, -4.0), (0.0, -0.1, 0.0), width=480, height=240, fov_deg=40,
+                 samples_per_axis=2)  # fmt: skip
     scene = ShadingScene(cam, shapes, mats, (PointLight((2, 3, -2), (6, 6, 6)),), env)
     r = render(scene)
     path = os.path.join(out_dir, "shaded.exr")
-    write_rendering(r.image, path, layers=dict(r.layers),
-                    preview=os.path.join(out_dir, "shaded.png"), force=True)  # fmt: skip
+    png = os.path.join(out_dir, "shaded.png")
+    write_rendering(r.image, path, layers=dict(r.layers), preview=png, force=True)
+    _label_png(png, ["Phong h=50 kD=.6 kS=.4", "Blinn-Phong h=200", "norm. Phong h=200 kS=.6"])
     sun = "a sun split out" if env.sun is not None else "no sun"
+    print(f"  prefiltered chain: {env.chain.num_levels} levels → {chain_dir}/ (manifest.json)")
     print(
-        f"  shaded 3 spheres under the probe (SH + {env.chain.num_levels}-level chain, "
-        f"{sun}) → {path} ({time.perf_counter() - t:.2f} s)"
+        f"  shaded 3 spheres under the probe (SH + chain, {sun}), {cam.width}×{cam.height}, "
+        f"2×2 rays per pixel → {path} ({time.perf_counter() - t:.2f} s)"
     )
+
+
+def _label_png(path: str, text) -> None:  # type: ignore[no-untyped-def]
+    """Put a label bar above an 8-bit preview in place (atomically)."""
+    from ..hdr.io import read_image, write_image
+    from ..metrics import srgb_decode, srgb_encode
+
+    img, _ = read_image(path)
+    write_image(path, srgb_decode(_label(srgb_encode(img[..., :3]), text)), force=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -167,14 +213,24 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     from .synth import load_any_scene
 
-    if args.scene == "patches":
+    if args.scene is None:
+        from importlib.resources import files
+
+        from .. import load
+
+        src = files("envmap") / "data" / DEFAULT_PROBE
+        probe = convert(load(str(src)), "latlong", size=args.size, filter="area")
+        what = f"the shipped real probe {DEFAULT_PROBE} (CC0)"
+    elif args.scene == "patches":
         probe = ps.render(ps.DEFAULT_PROBE, "latlong", args.size, samples_per_axis=4)
+        what = "the analytic 'patches' probe"
     else:
         probe = ps.render_probe(
             load_any_scene(args.scene), "latlong", args.size, samples_per_axis=2
         )
+        what = f"the {args.scene!r} probe"
     dt = time.perf_counter() - t0
-    print(f"rendered the {args.scene!r} probe, lat-long {probe.shape} ({dt:.2f} s)")
+    print(f"read {what}, lat-long {probe.shape} ({dt:.2f} s)")
     maps = {"latlong": probe}
     for name in projections.names():
         if name == "latlong":
@@ -191,8 +247,8 @@ def run(args: argparse.Namespace) -> int:
     for name, em in maps.items():
         path = os.path.join(args.out, f"probe_{name}.exr")
         save(em, path, force=True, layout="hcross" if em.projection.image_ndim == 3 else None)
-    if args.scene != "patches":
-        _envmap_vs_raytrace_figure(load_any_scene(args.scene), args.out, write_image)
+    if args.scene != "patches":  # a scene with near geometry: the room by default
+        _envmap_vs_raytrace_figure(load_any_scene(args.scene or "room"), args.out, write_image)
     _shaded_demo(probe, args.out)
     sheet = contact_sheet(maps)
     sheet_path = os.path.join(args.out, "contact_sheet.png")
