@@ -67,6 +67,17 @@ def to_markdown(record: dict[str, Any], sections: list[SectionResult], charts: l
     return "\n".join(out) + "\n"
 
 
+def _log_ticks(ax) -> None:  # type: ignore[no-untyped-def]
+    """Labelled ticks at 1, 2 and 5 × each power of ten on both log axes (matplotlib
+    labels only the powers, which leaves an axis spanning less than a decade bare)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=30))
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        axis.set_minor_formatter(NullFormatter())
+
+
 def _draw(chart: Chart, path: str) -> None:
     import matplotlib
 
@@ -83,7 +94,12 @@ def _draw(chart: Chart, path: str) -> None:
             continue
         xs, ys = [p[0] for p in good], [p[1] for p in good]
         style = markers[i % len(markers)] + ("-" if chart.lines else "")
-        ax.plot(xs, ys, style, label=label, ms=5, alpha=0.85, color=colours[i % len(colours)])
+        line = ax.plot(xs, ys, style, label=label, ms=5, alpha=0.85,
+                       color=colours[i % len(colours)])  # fmt: skip
+        for x, y, t in good:  # each point's own label (e.g. its exponent h)
+            if t:
+                ax.annotate(t, (x, y), textcoords="offset points", xytext=(3, 3), fontsize=6,
+                            color=line[0].get_color(), alpha=0.9)  # fmt: skip
         allpts += list(zip(xs, ys, strict=True))
     for x, y in chart.marked:
         ax.plot([x], [y], "o", ms=12, mfc="none", mec="k", mew=1.5)
@@ -102,6 +118,7 @@ def _draw(chart: Chart, path: str) -> None:
             )
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _log_ticks(ax)
     ax.set_xlabel(chart.xlabel)
     ax.set_ylabel(chart.ylabel)
     ax.set_title(chart.title, fontsize=10)
