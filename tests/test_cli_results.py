@@ -241,6 +241,18 @@ def tile_centre(img, row, col, size):
     return img[y - 1 : y + 1, x - 1 : x + 1].reshape(-1, 3).mean(axis=0)
 
 
+def unlabelled(img, name):
+    """The figure without its label bars: 22 rows on top (the column labels) and, with
+    row labels, 8 + 7 × (longest label) columns at the left; checks that they are there."""
+    from envmap.shading.figures import FIGURE_LABELS
+
+    cols, rows = FIGURE_LABELS[name]
+    left = 8 + 7 * max(len(r) for r in rows) if rows else 0
+    bars = np.concatenate([img[:22].reshape(-1, 3), img[:, :left].reshape(-1, 3)])
+    assert bars.max() > 128 and np.median(bars) == 0  # white text on black bars
+    return img[22:, left:]
+
+
 def test_shade_gallery_values(tmp_path, capsys):
     from envmap.shading.figures import FIGURES
 
@@ -257,7 +269,7 @@ def test_shade_gallery_values(tmp_path, capsys):
     # phong_grid: rows k_S = 0, 0.5, 1; columns k_D = 0, 0.5, 1.  Under a constant sky
     # L every direction sees L: diffuse k_D·C_D·Ē = k_D·C_D·L, energy-normalised
     # specular k_S·C_S·P_n = k_S·L (C_S = 1), ambient off under IBL.
-    img = png_rgb(gal / "phong_grid_env.png")
+    img = unlabelled(png_rgb(gal / "phong_grid_env.png"), "phong_grid")
     assert img.shape == (3 * size, 3 * size, 3)
     for r, k_s in enumerate((0.0, 0.5, 1.0)):
         for c, k_d in enumerate((0.0, 0.5, 1.0)):
@@ -268,7 +280,7 @@ def test_shade_gallery_values(tmp_path, capsys):
     assert np.all(img[0, 0] == 0)  # background off: the corner between spheres is black
     # plain figure (course lighting): the k_S = k_D = 0 sphere shows only the ambient
     # term C_A·C_D·k_A = 0.2·C_D·0.5, the same at every pixel of the sphere
-    plain = png_rgb(gal / "phong_grid.png")
+    plain = unlabelled(png_rgb(gal / "phong_grid.png"), "phong_grid")
     np.testing.assert_allclose(tile_centre(plain, 0, 0, size), srgb8(narkowicz(0.1 * c_d)),
                                atol=1.5)  # fmt: skip
     # … and the lit k_D = 1 sphere is brighter than that

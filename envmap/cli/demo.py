@@ -90,19 +90,11 @@ def contact_sheet(maps: dict, height: int = 200):
     return sheet
 
 
-def _label(img, texts, height: int = 22):
-    """``img`` (float RGB in [0, 1]) with a dark bar above it holding ``texts`` (a string,
-    or one string per equal-width column)."""
-    import cv2
-    import numpy as np
+def _label(img, texts):  # type: ignore[no-untyped-def]
+    """``img`` with a bar of column labels above it (:func:`envmap.shading.output.label_image`)."""
+    from ..shading.output import label_image
 
-    texts = [texts] if isinstance(texts, str) else list(texts)
-    bar = np.zeros((height, img.shape[1], 3), np.uint8)
-    step = img.shape[1] // len(texts)
-    for k, text in enumerate(texts):
-        cv2.putText(bar, text, (k * step + 4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
-                    (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
-    return np.concatenate([bar.astype(np.float32) / 255.0, img.astype(np.float32)], axis=0)
+    return label_image(img, texts)
 
 
 def _envmap_vs_raytrace_figure(scene, out_dir: str, write_image) -> None:
@@ -154,7 +146,7 @@ def _shaded_demo(probe, out_dir: str) -> None:
         prepare_environment,
         render,
     )
-    from ..shading.output import write_rendering
+    from ..shading.output import label_preview, write_rendering
 
     t = time.perf_counter()
     env = prepare_environment(probe, chain_size=32)
@@ -179,22 +171,13 @@ def _shaded_demo(probe, out_dir: str) -> None:
     path = os.path.join(out_dir, "shaded.exr")
     png = os.path.join(out_dir, "shaded.png")
     write_rendering(r.image, path, layers=dict(r.layers), preview=png, force=True)
-    _label_png(png, ["Phong h=50 kD=.6 kS=.4", "Blinn-Phong h=200", "norm. Phong h=200 kS=.6"])
+    label_preview(png, ["Phong h=50 kD=.6 kS=.4", "Blinn-Phong h=200", "norm. Phong h=200 kS=.6"])
     sun = "a sun split out" if env.sun is not None else "no sun"
     print(f"  prefiltered chain: {env.chain.num_levels} levels → {chain_dir}/ (manifest.json)")
     print(
         f"  shaded 3 spheres under the probe (SH + chain, {sun}), {cam.width}×{cam.height}, "
         f"2×2 rays per pixel → {path} ({time.perf_counter() - t:.2f} s)"
     )
-
-
-def _label_png(path: str, text) -> None:  # type: ignore[no-untyped-def]
-    """Put a label bar above an 8-bit preview in place (atomically)."""
-    from ..hdr.io import read_image, write_image
-    from ..metrics import srgb_decode, srgb_encode
-
-    img, _ = read_image(path)
-    write_image(path, srgb_decode(_label(srgb_encode(img[..., :3]), text)), force=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -72,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("give either SCENE or --figure, not both")
         if not (args.output or args.preview):
             raise UsageError("--figure needs -o OUT.exr and/or --preview OUT.png")
-        from ..shading.figures import figure
+        from ..shading.figures import figure, figure_labels
+        from ..shading.output import label_preview
 
         img = figure(args.figure, _environment(args), args.size)
         written = write_rendering(
@@ -83,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
             force=args.force,
             inputs=inputs,
         )
+        if args.preview:
+            label_preview(args.preview, *figure_labels(args.figure))
         print(
             f"figure {args.figure}: {img.shape[1]}×{img.shape[0]} → {', '.join(written)}"
             f" ({time.perf_counter() - t0:.2f} s)"
@@ -122,8 +125,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _gallery(args: argparse.Namespace, t0: float) -> int:
-    from ..shading.figures import FIGURES, figure
-    from ..shading.output import write_rendering
+    from ..shading.figures import FIGURES, figure, figure_labels
+    from ..shading.output import label_preview, write_rendering
 
     os.makedirs(args.gallery, exist_ok=True)
     env = _environment(args)
@@ -136,6 +139,7 @@ def _gallery(args: argparse.Namespace, t0: float) -> int:
             img = figure(name, e, args.size)
             path = os.path.join(args.gallery, f"{name}{suffix}.png")
             write_rendering(img, None, preview=path, exposure=args.exposure, force=True)
+            label_preview(path, *figure_labels(name))
             n += 1
     print(f"wrote {n} figures to {args.gallery} ({time.perf_counter() - t0:.2f} s)")
     return 0

@@ -110,3 +110,21 @@ def envmap_vs_raytrace(env=None, size: int = 128) -> F32:
 def figure(name: str, env=None, size: int = 128) -> F32:
     """Render the figure ``name`` (:data:`FIGURES`)."""
     return FIGURES.get(name)(env, size)
+
+
+#: figure name → (column labels, row labels) drawn on its preview
+#: (:func:`envmap.shading.output.label_preview`)
+FIGURE_LABELS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "phong_grid": (("k_D = 0", "k_D = 0.5", "k_D = 1"), ("k_S = 0", "k_S = 0.5", "k_S = 1")),
+    "shininess": (("h = 2", "h = 8", "h = 32", "h = 128", "h = 512"), ()),
+    "phong_vs_blinn": (("Phong h = 50", "Blinn-Phong h = 50", "Blinn-Phong h = 200"), ()),
+    "envmap_vs_raytrace": (
+        ("ray traced", "environment mapped", "|difference| x 4"),
+        ("offset 0", "offset 0.25", "offset 0.5", "offset 1"),
+    ),
+}
+
+
+def figure_labels(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(columns, rows)`` labels of figure ``name`` (empty for an unlabelled one)."""
+    return FIGURE_LABELS.get(FIGURES.canonical(name), ((), ()))

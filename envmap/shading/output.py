@@ -65,3 +65,41 @@ def write_rendering(
         jobs.append((p, _writer_job(fmt, data, {}, st)))
     _write_atomically(jobs)
     return [p for p, _ in items]
+
+
+def label_image(img: NDArray, columns=(), rows=(), height: int = 22) -> NDArray:  # type: ignore[no-untyped-def]
+    """A display image ``(H, W, 3)`` (values in [0, 1], any encoding) with a dark bar of
+    ``columns`` labels above it (one per equal-width column, or one string across) and,
+    if ``rows`` are given, a bar of row labels at its left (one per equal-height row).
+    White text, OpenCV's Hershey simplex font."""
+    import cv2
+
+    cols = [columns] if isinstance(columns, str) else list(columns)
+    img = np.asarray(img, dtype=np.float32)[..., :3]
+    if rows:
+        width = 8 + 7 * max(len(r) for r in rows)
+        left = np.zeros((img.shape[0], width, 3), np.uint8)
+        step = img.shape[0] / len(rows)
+        for k, text in enumerate(rows):
+            y = int((k + 0.5) * step) + 4
+            cv2.putText(left, text, (4, y), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255),
+                        1, cv2.LINE_AA)  # fmt: skip
+        img = np.concatenate([left.astype(np.float32) / 255.0, img], axis=1)
+    bar = np.zeros((height, img.shape[1], 3), np.uint8)
+    if cols:
+        x0 = width if rows else 0
+        step = (img.shape[1] - x0) / len(cols)
+        for k, text in enumerate(cols):
+            cv2.putText(bar, text, (int(x0 + k * step) + 4, height - 7), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.42, (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
+    return np.concatenate([bar.astype(np.float32) / 255.0, img], axis=0)
+
+
+def label_preview(path: str, columns=(), rows=()) -> None:  # type: ignore[no-untyped-def]
+    """Add :func:`label_image` bars to an 8-bit preview file in place (atomically)."""
+    from ..hdr.io import read_image, write_image
+    from ..metrics import srgb_decode, srgb_encode
+
+    img, _ = read_image(path)
+    out = label_image(srgb_encode(np.clip(img[..., :3], 0.0, 1.0)), columns, rows)
+    write_image(path, srgb_decode(out).astype(np.float32), force=True)
