@@ -792,3 +792,39 @@ def test_toml_block_parses_and_a_synth_scene_loads(doc, line, text, tmp_path):
         f.write_text(text, encoding="utf-8")
         scene = ps.load_scene(f)
         assert len(scene.objects) == len(data["objects"]), f"{doc}:{line}"
+
+
+_IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def test_doc_images_are_committed_files():
+    """Every image a README/docs page shows (``![alt](path)``) is a file of the
+    repository, so a lone clone renders it (docs/shading.md once linked git-ignored
+    gallery images)."""
+    import subprocess
+
+    try:
+        tracked = set(
+            subprocess.run(
+                ["git", "ls-files"],
+                cwd=REPO,
+                capture_output=True,
+                text=True,
+                check=True,
+                timeout=60,
+            ).stdout.split()  # fmt: skip
+        )
+    except (OSError, subprocess.SubprocessError):
+        tracked = None  # not a git checkout (an sdist): existence is all there is
+    bad = []
+    for path in DOCS:
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            for target in _IMAGE.findall(line):
+                if "://" in target:
+                    continue
+                f = (path.parent / target).resolve()
+                rel = f.relative_to(REPO.resolve()).as_posix() if f.is_relative_to(REPO) else None
+                ok = f.is_file() and (tracked is None or rel in tracked)
+                if not ok:
+                    bad.append(f"{path.relative_to(REPO)}:{i}: {target}")
+    assert not bad, "images not in the repository:\n" + "\n".join(bad)

@@ -119,7 +119,7 @@ FIGURE_LABELS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "shininess": (("h = 2", "h = 8", "h = 32", "h = 128", "h = 512"), ()),
     "phong_vs_blinn": (("Phong h = 50", "Blinn-Phong h = 50", "Blinn-Phong h = 200"), ()),
     "envmap_vs_raytrace": (
-        ("ray traced", "environment mapped", "|difference| x 4"),
+        ("ray traced", "env. mapped", "|diff| x 4"),
         ("offset 0", "offset 0.25", "offset 0.5", "offset 1"),
     ),
 }
