@@ -28,7 +28,7 @@ for _mod in ORDER:
     importlib.import_module(f".{_mod}", __name__)
 
 #: run modes: name → (scale, repeats, quick)
-MODES = {"full": (1.0, 5, False), "quick": (0.5, 5, True), "tiny": (0.125, 1, True)}
+MODES = {"full": (1.0, 5, False), "quick": (0.5, 3, True), "tiny": (0.125, 1, True)}
 
 
 def run_suite(
