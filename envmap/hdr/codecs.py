@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from ..errors import InputFileError
 from .atomic import _one_line
 from .exr import _WRITTEN_NAMES, _find_part, _read_channels, select_channels
+from .limits import _check_size
 
 if TYPE_CHECKING:
     from .formats import SampleType
@@ -68,13 +69,6 @@ def _decode_ldr(px: NDArray[np.float32], alpha: int | None) -> NDArray[np.float3
 # -------------------------------------------------------------------------------------
 # Readers
 # -------------------------------------------------------------------------------------
-def _check_size(path: str, w: int, h: int, max_pixels: int) -> None:
-    if w * h > max_pixels:
-        raise InputFileError(
-            f"{path}: a {w}x{h} image has {w * h} pixels, more than max_pixels={max_pixels}"
-        )
-
-
 def _read_oiio(
     path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
 ) -> tuple[NDArray[np.float32], dict[str, Any]]:

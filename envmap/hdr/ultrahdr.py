@@ -262,7 +262,7 @@ def read_ultrahdr(path: str, max_pixels: int) -> tuple[NDArray[np.float32], dict
         profile, is converted) and attributes: the gain-map metadata (``ultrahdr:*``).
     """
     from ..metrics import srgb_decode
-    from .codecs import _check_size
+    from .limits import _check_size
 
     with open(path, "rb") as f:
         data = f.read()
