@@ -113,3 +113,23 @@ def test_cmgen_reads_the_default_cross_like_the_latlong(layout, tmp_path):
     # (2 × 2 texel means of the 32² faces at cmgen's 16²: measured ≤ 0.04; bound 0.1)
     mean = cube.pixels[..., :3].reshape(6, 16, 2, 16, 2, 3).mean(axis=(2, 4))
     assert np.abs(ref[..., :3] - mean).max() < 0.1
+
+
+def test_a_cross_written_before_cube_views_reads_as_literal_faces(tmp_path):
+    """Files envmap wrote before this change carry convention 'envmap' and no
+    ``cube_view``: their layout images hold the faces literally, so they read as ``gl``;
+    files written now record ``cube_view = inside`` and read back unchanged."""
+    oiio = pytest.importorskip("OpenImageIO")
+    faces = np.random.default_rng(0).random((6, 4, 4, 3)).astype(np.float32)
+    img = envmap.layouts.faces_to_image(faces, "hcross", view="gl")  # the old placement
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], 3, "float")
+    for k, v in (("projection", "cubemap"), ("layout", "hcross"), ("convention", "envmap")):
+        spec.attribute(f"envmap:{k}", v)
+    out = oiio.ImageOutput.create(str(tmp_path / "old.exr"))
+    out.open(str(tmp_path / "old.exr"), spec)
+    out.write_image(img)
+    out.close()
+    np.testing.assert_array_equal(envmap.load(tmp_path / "old.exr").pixels, faces)
+    envmap.save(EnvMap(faces, "cubemap"), tmp_path / "new.exr", layout="hcross")
+    np.testing.assert_array_equal(envmap.load(tmp_path / "new.exr").pixels, faces)
+    assert not np.array_equal(read_image(tmp_path / "new.exr")[0], img)  # not literal

@@ -250,6 +250,11 @@ def load(
         conv_name = _conventions.detect(attrs)
         if not _conventions.get(conv_name).applies_to(proj.name):
             conv_name = "envmap"
+    if (proj.image_ndim == 3 and conv_arg is None and fmeta.get("convention") == "envmap"
+            and "cube_view" not in fmeta):  # fmt: skip
+        # written by envmap before cube views existed (issue 16): its layout images hold
+        # the faces literally, which is the gl convention now
+        conv_name = "gl"
     conv = _conventions.get(conv_name).for_file(attrs)
     conv.rule(proj.name)  # UsageError if the convention does not cover this projection
     if proj.name == "latlong" and conv_arg is None and str(attrs.get("oiio:updirection")) == "z":
@@ -400,7 +405,7 @@ def save(
     for k in fmt.native_meta:  # e.g. OpenEXR's own chromaticities attribute
         if em.meta.get(k) is not None:
             attrs[k] = em.meta[k]
-    meta = _meta_to_store(em, lay, conv.name)
+    meta = _meta_to_store(em, lay, conv.name, conv.cube_view)
     if lay == "faces":
         stack = _layouts.faces_to_image(file_em.pixels, "faces", view=conv.cube_view)
         images = [

@@ -41,6 +41,7 @@ PERSISTED_META = (
     "world_from_probe",
     "scale",
     "provenance",
+    "cube_view",
 )
 
 
@@ -172,12 +173,17 @@ def _sidecar_meta(path: str) -> dict[str, Any] | None:
     return _decode_meta(obj["envmap"], side)
 
 
-def _meta_to_store(em: EnvMap, layout: str | None, convention: str) -> dict[str, Any]:
-    """The metadata written with ``em`` (keys of :data:`PERSISTED_META` that are set)."""
+def _meta_to_store(
+    em: EnvMap, layout: str | None, convention: str, cube_view: str | None = None
+) -> dict[str, Any]:
+    """The metadata written with ``em`` (keys of :data:`PERSISTED_META` that are set;
+    ``cube_view`` for a cube map in a layout: :data:`envmap.layouts.CUBE_VIEWS`, which
+    tells files written before the views existed — literal faces — from later ones)."""
     values = {
         "projection": em.projection.name,
         "layout": layout,
         "convention": convention,
+        "cube_view": cube_view if em.projection.image_ndim == 3 else None,
         "colorspace": em.colorspace,
         **{
             k: em.meta.get(k) for k in ("chromaticities", "world_from_probe", "scale", "provenance")

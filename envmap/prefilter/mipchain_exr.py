@@ -167,7 +167,8 @@ def save_mipchain_exr(
             e["roughness"] = r
     if chain.suns:
         info["suns"] = suns_to_json(chain)
-    attrs = AttributeCarrier().embed({}, _meta_to_store(lv0, lay, "envmap"))
+    stored = _meta_to_store(lv0, lay, "envmap", "inside" if lay else None)
+    attrs = AttributeCarrier().embed({}, stored)
     attrs.update({ATTR: json.dumps(info, ensure_ascii=False), "envmap:lobe": chain.lobe})
     attrs.update({"envmap:gloss_scale": chain.gloss_scale, "envmap:gloss_bias": chain.gloss_bias})
 
