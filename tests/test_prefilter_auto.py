@@ -74,7 +74,10 @@ def test_auto_latlong_chain_on_real_probes(name):
     the input itself), s = 4 so that every lobe spans ≥ 4 texels: within 1e-3 of brute
     (measured ≤ 6.7e-4, the sh method's band criterion, on the esplanade's sun)."""
     path = PROBES / f"{name}.exr"
-    src = envmap.load(path, "latlong").to("latlong", size=64, filter="area")
+    # negative DWAB ringing clamped on read: envmap.prefilter clamps it by default
+    # (issue 16), so the brute reference must see the same non-negative map (with the
+    # ringing kept on one side only the esplanade's levels differed by 3.1e-2)
+    src = envmap.load(path, "latlong", negative="clamp").to("latlong", size=64, filter="area")
     chain = envmap.prefilter(src, levels=4, size=16, to="latlong", method="auto", gloss_scale=4.0)
     assert max(_levels_vs_brute(src, chain, "latlong")) <= 1e-3
 
