@@ -180,23 +180,29 @@ class CubeView:
 CUBE_VIEWS: Registry[CubeView] = Registry("cube view")
 CUBE_VIEWS.add(
     "inside",
-    CubeView("inside", "each face as seen from the centre (HDRShop, cmft, cmgen's default, "
-             "Unity, three.js)", (1, 0, 2, 3, 4, 5), True),  # fmt: skip
+    CubeView(
+        "inside",
+        "each face as seen from the centre (HDRShop, cmft, cmgen's default, Unity, three.js)",
+        (1, 0, 2, 3, 4, 5),
+        True,
+    ),
     "centre",
     "unmirrored",
 )
 CUBE_VIEWS.add(
     "gl",
-    CubeView("gl", "the faces as the OpenGL table stores them (mirrored from the centre; "
-             "cmgen --no-mirror)", (0, 1, 2, 3, 4, 5), False),  # fmt: skip
+    CubeView(
+        "gl",
+        "the faces as the OpenGL table stores them (mirrored from the centre; cmgen --no-mirror)",
+        (0, 1, 2, 3, 4, 5),
+        False,
+    ),
     "opengl",
     "literal",
 )
 
 
-def faces_to_image(
-    faces: ArrayLike, layout: str | CubeLayout, view: str = "inside"
-) -> NDArray:
+def faces_to_image(faces: ArrayLike, layout: str | CubeLayout, view: str = "inside") -> NDArray:
     """Assemble six cube faces into one image.
 
     Parameters
@@ -234,9 +240,7 @@ def faces_to_image(
     return out
 
 
-def image_to_faces(
-    img: ArrayLike, layout: str | CubeLayout, view: str = "inside"
-) -> NDArray:
+def image_to_faces(img: ArrayLike, layout: str | CubeLayout, view: str = "inside") -> NDArray:
     """Cut the six cube faces out of a layout image (inverse of :func:`faces_to_image`).
 
     Parameters
