@@ -150,8 +150,10 @@ def test_irradiance_cubemap_matches_ramamoorthi_hanrahan(poly_latlong, tmp_path,
     code, _, err = run(["irradiance", poly_latlong, out, "--to", "cubemap", "--size", n], capsys)
     assert code == 0, err
     px, _ = read_image(str(out))
-    assert px.shape == (n, 6 * n, 3)  # default layout hstrip: faces 0..5 left to right
-    faces = np.stack([px[:, f * n : (f + 1) * n] for f in range(6)]).astype(np.float64)
+    assert px.shape == (n, 6 * n, 3)  # default layout hstrip, seen from the centre:
+    # slots +X −X +Y −Y +Z −Z hold faces −X +X +Y −Y +Z −Z flipped left↔right
+    faces = np.stack([px[:, s * n : (s + 1) * n][:, ::-1] for s in (1, 0, 2, 3, 4, 5)])
+    faces = faces.astype(np.float64)
     exact = poly_irradiance_exact(cube_face_dirs(n))
     # measured max |error| 6.8e-4 (the SH projection's quadrature error, see the test
     # above, times Â_l/π ≤ 1) against values 0.74 … 4.75; bound 3e-3 (4×), while
@@ -179,8 +181,12 @@ def test_demo_probe_flux_and_orientation(tmp_path, capsys):
     cube, _ = read_image(str(out / "probe_cubemap.exr"))
     n = cube.shape[0] // 3
     assert cube.shape == (3 * n, 4 * n, 3)  # hcross
-    cell = {0: (2, 1), 1: (0, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (3, 1)}  # face → (col, row)
-    faces = np.stack([cube[r * n : (r + 1) * n, c * n : (c + 1) * n] for c, r in cell.values()])
+    # the cross as seen from the centre (docs/conventions.md §2.2.1): face → (col, row),
+    # +X left and −X right of +Z, every face flipped left↔right
+    cell = {0: (0, 1), 1: (2, 1), 2: (1, 0), 3: (1, 2), 4: (1, 1), 5: (3, 1)}
+    faces = np.stack(
+        [cube[r * n : (r + 1) * n, c * n : (c + 1) * n][:, ::-1] for c, r in cell.values()]
+    )
     flux_cube = np.einsum("ij,fijc->c", cube_face_omega(n), faces[..., :3].astype(np.float64))
     # measured 0.2e-3 … 1.2e-3 (area-filtered resampling of the 32×64 probe onto 6×20²);
     # bound 5e-3 (4×)
@@ -199,8 +205,12 @@ def test_demo_probe_flux_and_orientation(tmp_path, capsys):
     np.testing.assert_allclose(faces[0, m, m], (1.0, 0.1, 0.1), atol=2e-2)
     np.testing.assert_allclose(faces[1, m, m], (0.1, 1.0, 0.1), atol=2e-2)
     shaded, _ = read_image(str(out / "shaded.exr"))
-    assert shaded.shape[:2] == (160, 320) and np.all(np.isfinite(shaded))
+    assert shaded.shape[:2] == (240, 480) and np.all(np.isfinite(shaded))
     assert (out / "contact_sheet.png").stat().st_size > 0
+    # the chain the demo shades with is written (issue 16: it said so and wrote none),
+    # and reads back with the levels the shading used
+    chain = envmap.prefilter.load_mipchain(str(out / "chain"))
+    assert chain.num_levels >= 2 and chain.levels[0].projection.name == "cubemap"
 
 
 # --------------------------------------------------------------------------------------
@@ -231,6 +241,18 @@ def tile_centre(img, row, col, size):
     return img[y - 1 : y + 1, x - 1 : x + 1].reshape(-1, 3).mean(axis=0)
 
 
+def unlabelled(img, name):
+    """The figure without its label bars: 22 rows on top (the column labels) and, with
+    row labels, 8 + 7 × (longest label) columns at the left; checks that they are there."""
+    from envmap.shading.figures import FIGURE_LABELS
+
+    cols, rows = FIGURE_LABELS[name]
+    left = 8 + 7 * max(len(r) for r in rows) if rows else 0
+    bars = np.concatenate([img[:22].reshape(-1, 3), img[:, :left].reshape(-1, 3)])
+    assert bars.max() > 128 and np.median(bars) == 0  # white text on black bars
+    return img[22:, left:]
+
+
 def test_shade_gallery_values(tmp_path, capsys):
     from envmap.shading.figures import FIGURES
 
@@ -247,7 +269,7 @@ def test_shade_gallery_values(tmp_path, capsys):
     # phong_grid: rows k_S = 0, 0.5, 1; columns k_D = 0, 0.5, 1.  Under a constant sky
     # L every direction sees L: diffuse k_D·C_D·Ē = k_D·C_D·L, energy-normalised
     # specular k_S·C_S·P_n = k_S·L (C_S = 1), ambient off under IBL.
-    img = png_rgb(gal / "phong_grid_env.png")
+    img = unlabelled(png_rgb(gal / "phong_grid_env.png"), "phong_grid")
     assert img.shape == (3 * size, 3 * size, 3)
     for r, k_s in enumerate((0.0, 0.5, 1.0)):
         for c, k_d in enumerate((0.0, 0.5, 1.0)):
@@ -258,7 +280,7 @@ def test_shade_gallery_values(tmp_path, capsys):
     assert np.all(img[0, 0] == 0)  # background off: the corner between spheres is black
     # plain figure (course lighting): the k_S = k_D = 0 sphere shows only the ambient
     # term C_A·C_D·k_A = 0.2·C_D·0.5, the same at every pixel of the sphere
-    plain = png_rgb(gal / "phong_grid.png")
+    plain = unlabelled(png_rgb(gal / "phong_grid.png"), "phong_grid")
     np.testing.assert_allclose(tile_centre(plain, 0, 0, size), srgb8(narkowicz(0.1 * c_d)),
                                atol=1.5)  # fmt: skip
     # … and the lit k_D = 1 sphere is brighter than that

@@ -517,6 +517,11 @@ def _check_demo(args, stdout, where):
     assert len(maps) >= 5 and (d / "contact_sheet.png").is_file(), f"{where}: {maps}"
     for p in maps:
         _finite_map(str(p), where)
+    # the chain the demo says it writes (issue 16: it used to write none), and figures
+    manifest = json.loads((d / "chain" / "manifest.json").read_text())
+    assert len(manifest["levels"]) >= 2, f"{where}: {manifest}"
+    for name in ("shaded.png", "envmap_vs_raytrace.png"):
+        assert (d / name).is_file(), f"{where}: {name} missing"
 
 
 def _check_bench(args, stdout, where):
@@ -766,3 +771,65 @@ def test_default_ggx_chain_matches_brute_force():
         # lobe's last 1e-4 of mass, which next to the bright sun is worth ~5e-4 of the
         # value; bound = the planner's 1e-3 target (1.7× margin)
         assert err <= 1e-3, f"level {m} (r = {r:.4g}): {err:.3g} off the brute-force integral"
+
+
+# ---- the TOML examples -----------------------------------------------------------------
+def _toml_blocks() -> list[tuple[str, int, str]]:
+    return [
+        (path.relative_to(REPO).as_posix(), start, "\n".join(body))
+        for path in DOCS
+        for lang, start, body in fenced_blocks(path)
+        if lang == "toml"
+    ]
+
+
+@pytest.mark.parametrize("doc, line, text", _toml_blocks(), ids=lambda v: str(v)[:40])
+def test_toml_block_parses_and_a_synth_scene_loads(doc, line, text, tmp_path):
+    """Every ``toml`` block is valid TOML; a probes_synth scene (sky/objects, no camera:
+    the ``envmap shade`` format has one) loads through ``probes_synth.load_scene`` as
+    written — docs/probes_synth.md once wrote ``kind = "box"`` where the loader wants
+    ``shape``."""
+    tomllib = pytest.importorskip("tomllib")
+    data = tomllib.loads(text)
+    assert data, f"{doc}:{line}: empty TOML block"
+    if "objects" in data and "camera" not in data:
+        f = tmp_path / "scene.toml"
+        f.write_text(text, encoding="utf-8")
+        scene = ps.load_scene(f)
+        assert len(scene.objects) == len(data["objects"]), f"{doc}:{line}"
+
+
+_IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def test_doc_images_are_committed_files():
+    """Every image a README/docs page shows (``![alt](path)``) is a file of the
+    repository, so a lone clone renders it (docs/shading.md once linked git-ignored
+    gallery images)."""
+    import subprocess
+
+    try:
+        tracked = set(
+            subprocess.run(
+                ["git", "ls-files"],
+                cwd=REPO,
+                capture_output=True,
+                text=True,
+                check=True,
+                timeout=60,
+            ).stdout.split()  # fmt: skip
+        )
+    except (OSError, subprocess.SubprocessError):
+        tracked = None  # not a git checkout (an sdist): existence is all there is
+    bad = []
+    for path in DOCS:
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            for target in _IMAGE.findall(line):
+                if "://" in target:
+                    continue
+                f = (path.parent / target).resolve()
+                rel = f.relative_to(REPO.resolve()).as_posix() if f.is_relative_to(REPO) else None
+                ok = f.is_file() and (tracked is None or rel in tracked)
+                if not ok:
+                    bad.append(f"{path.relative_to(REPO)}:{i}: {target}")
+    assert not bad, "images not in the repository:\n" + "\n".join(bad)

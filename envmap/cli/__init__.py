@@ -10,6 +10,7 @@ import argparse
 import importlib
 import logging
 import os
+import re
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -37,11 +38,63 @@ COMMANDS.add("bench", "envmap.cli.bench")
 COMMANDS.add("batch", "envmap.cli.batch")
 
 
+#: an argument that starts with '-' but is a number or a comma-separated list of numbers
+#: (``--rotate -90,0,0``, ``--position -1,0,0``, ``--exposure -2``): a value, not an option.
+#: argparse's own matcher takes only single numbers, so a vector with a leading minus
+#: failed with "expected one argument".
+_NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,\s*[-+]?[\d.eE+-]*)*$")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that raises instead of exiting, so main() owns the exit code."""
+    """argparse that raises instead of exiting, so main() owns the exit code, and that
+    reads a leading-minus number list as a value (:data:`_NEGATIVE_VALUE`)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{self.prog}: {_did_you_mean(message)}")
+
+
+_INVALID_CHOICE = re.compile(r"invalid choice: '([^']*)' \(choose from (.*)\)$")
+
+
+def _did_you_mean(message: str) -> str:
+    """argparse's "invalid choice" (a subcommand) with the closest choice suggested."""
+    import difflib
+
+    m = _INVALID_CHOICE.search(message)
+    if m is None:
+        return message
+    choices = re.findall(r"'([^']*)'", m.group(2))
+    close = difflib.get_close_matches(m.group(1), choices, n=1)
+    return f"{message}; did you mean {close[0]!r}?" if close else message
+
+
+#: the library's hints in API words → CLI words, applied to every error the CLI prints
+#: (the library names keyword arguments, the CLI names options)
+CLI_WORDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
+    (re.compile(a), b)
+    for a, b in (
+        (r"pass projection= \(CLI: (--from [^)]*)\)", r"pass \1"),
+        (r"pass projection=", "pass --from NAME"),
+        (r"use --force \(force=True\)", "use --force"),
+        (r"\(pass force=True to overwrite\)", "(use --force to overwrite)"),
+        (r"pass layout=", "pass --layout LAYOUT"),
+        (r"pass convention=", "pass --input-convention NAME"),
+        (r"pass channels=", "pass --channels"),
+        (r"\bsun='(\w+)'", r"--sun \1"),
+        (r" \((?:nonfinite|negative)='\w+'\)", ""),
+    )
+)
+
+
+def cli_words(message: str) -> str:
+    """``message`` with the API spellings of :data:`CLI_WORDS` replaced by options."""
+    for pattern, repl in CLI_WORDS:
+        message = pattern.sub(repl, message)
+    return message
 
 
 def registry_choice(registry: Registry) -> object:
@@ -58,14 +111,18 @@ def registry_choice(registry: Registry) -> object:
     return parse
 
 
-def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "error") -> None:
+def add_input_options(
+    p: argparse.ArgumentParser, nonfinite_default: str = "error", negative_default: str = "keep"
+) -> None:
     """``IN``, ``--from``, ``--input-convention``, ``--part``, ``--channels``,
     ``--nonfinite`` and ``--negative``: how every command reads a map (see
     :func:`load_input`).  ``nonfinite_default`` is ``error`` for every command that
-    computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them."""
+    computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them.
+    ``negative_default`` is ``clamp`` where negatives would reach a filtered or shaded
+    result (``prefilter``), ``keep`` where the values pass through (``convert``)."""
     from .. import projections
     from ..conventions import CONVENTIONS
-    from ..hdr.policy import NEGATIVE_POLICIES, NONFINITE_POLICIES
+    from ..hdr.policy import NONFINITE_POLICIES
 
     p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
     p.add_argument(
@@ -103,12 +160,21 @@ def add_input_options(p: argparse.ArgumentParser, nonfinite_default: str = "erro
         "and first positions), repair (fill with the solid-angle weighted mean of the "
         "neighbours) or keep",
     )
+    add_negative_option(p, negative_default)
+
+
+def add_negative_option(p: argparse.ArgumentParser, default: str, flag: str = "--negative") -> None:
+    """The ``--negative keep|clamp`` value policy option (:data:`NEGATIVE_POLICIES`)."""
+    from ..hdr.policy import NEGATIVE_POLICIES
+
     p.add_argument(
-        "--negative",
-        default="keep",
+        flag,
+        dest="negative",
+        default=default,
         type=registry_choice(NEGATIVE_POLICIES),
         metavar="POLICY",
-        help="negative values in the input: keep (default) or clamp (to 0, with a warning)",
+        help=f"negative values in the input: keep or clamp (to 0, with a warning giving "
+        f"their count and the flux removed); default {default}",
     )
     p.add_argument(
         "--max-memory",
@@ -237,11 +303,19 @@ def add_output_options(
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
 
-def registry_epilog() -> str:
+def registry_epilog(p: argparse.ArgumentParser | None = None) -> str:
+    """The projection and filter lists, for a subcommand only those its options take
+    (``--from``/``--to``: projections, ``--filter``: filters); none for ``bench``."""
     from .. import projections
     from ..sampling import FILTERS
 
-    return f"projections: {', '.join(projections.names())}\nfilters: {', '.join(FILTERS.names())}"
+    opts = None if p is None else set(p._option_string_actions)
+    lines = []
+    if opts is None or opts & {"--from", "--to"}:
+        lines.append(f"projections: {', '.join(projections.names())}")
+    if opts is None or "--filter" in opts:
+        lines.append(f"filters: {', '.join(FILTERS.names())}")
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -263,10 +337,10 @@ def build_parser() -> argparse.ArgumentParser:
             name,
             help=mod.HELP,
             description=mod.HELP,
-            epilog=registry_epilog(),
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         mod.add_arguments(p)
+        p.epilog = registry_epilog(p) or None
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -319,7 +393,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _say(e: object) -> None:
-    msg = " ".join(str(e).split()) or type(e).__name__
+    msg = cli_words(" ".join(str(e).split())) or type(e).__name__
     print(f"envmap: error: {msg}", file=sys.stderr)
 
 

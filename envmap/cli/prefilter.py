@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..prefilter.mipchain import DEFAULT_SUN, SUN_MODES
     from . import add_input_options, registry_choice
 
-    add_input_options(p)
+    add_input_options(p, negative_default="clamp")
     p.add_argument(
         "output",
         metavar="OUT",
@@ -141,6 +141,29 @@ def _check_room_early(args: argparse.Namespace, levels: int | str | None) -> Non
                 per_file=single)  # fmt: skip
 
 
+def _levels_within(levels: int | None, n0: int, where: str) -> int | None:
+    """``levels`` capped at ``floor(log2 n0) + 1`` (the last level 1×1), with a warning
+    when it asked for more: further levels would all be 1×1 copies of the last."""
+    import logging
+    import math
+
+    top = int(math.floor(math.log2(n0))) + 1
+    if levels is None or levels <= top:
+        return levels
+    logging.getLogger("envmap").warning(
+        "%s: --levels %d at level-0 size %d: level %d is already 1×1 and levels %d–%d "
+        "would repeat it; writing %d levels",
+        where,
+        levels,
+        n0,
+        top - 1,
+        top,
+        levels - 1,
+        top,
+    )
+    return top
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..prefilter import build_mipchain, save_mipchain, save_mipchain_exr
@@ -163,6 +186,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--tolerance must be in (0, 0.5], got {args.tolerance:g}")
     _check_room_early(args, levels)
     em = load_input(args)
+    if levels != "auto":
+        levels = _levels_within(levels, args.size or em.size, args.input)
     t0 = time.perf_counter()
     chain = build_mipchain(
         em,

@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-layers", action="store_true", help="do not write per-term layers")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from . import add_negative_option
+
+    add_negative_option(p, "clamp")
 
 
 def _environment(args: argparse.Namespace):
@@ -49,7 +52,9 @@ def _environment(args: argparse.Namespace):
     if args.env is None:
         return None
     chain = load_chain(args.chain) if args.chain else None
-    return prepare_environment(load(args.env), chain=chain, split_sun=chain is None)
+    return prepare_environment(
+        load(args.env), chain=chain, split_sun=chain is None, negative=args.negative
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("give either SCENE or --figure, not both")
         if not (args.output or args.preview):
             raise UsageError("--figure needs -o OUT.exr and/or --preview OUT.png")
-        from ..shading.figures import figure
+        from ..shading.figures import figure, figure_labels
+        from ..shading.output import label_preview
 
         img = figure(args.figure, _environment(args), args.size)
         written = write_rendering(
@@ -78,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
             force=args.force,
             inputs=inputs,
         )
+        if args.preview:
+            label_preview(args.preview, *figure_labels(args.figure))
         print(
             f"figure {args.figure}: {img.shape[1]}×{img.shape[0]} → {', '.join(written)}"
             f" ({time.perf_counter() - t0:.2f} s)"
@@ -93,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
     env = load(args.env) if args.env else None
     chain = load_chain(args.chain) if args.chain else None
-    scene, opts = load_shading_scene(args.scene, env=env, chain=chain)
+    scene, opts = load_shading_scene(args.scene, env=env, chain=chain, negative=args.negative)
     r = render(scene, terms=opts["terms"], background=opts["background"], shadows=opts["shadows"])
     layers = None if args.no_layers else dict(r.layers)
     written = write_rendering(
@@ -117,8 +125,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _gallery(args: argparse.Namespace, t0: float) -> int:
-    from ..shading.figures import FIGURES, figure
-    from ..shading.output import write_rendering
+    from ..shading.figures import FIGURES, figure, figure_labels
+    from ..shading.output import label_preview, write_rendering
 
     os.makedirs(args.gallery, exist_ok=True)
     env = _environment(args)
@@ -131,6 +139,7 @@ def _gallery(args: argparse.Namespace, t0: float) -> int:
             img = figure(name, e, args.size)
             path = os.path.join(args.gallery, f"{name}{suffix}.png")
             write_rendering(img, None, preview=path, exposure=args.exposure, force=True)
+            label_preview(path, *figure_labels(name))
             n += 1
     print(f"wrote {n} figures to {args.gallery} ({time.perf_counter() - t0:.2f} s)")
     return 0

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from ..errors import InputFileError
 from .atomic import _one_line
 from .exr import _WRITTEN_NAMES, _find_part, _read_channels, select_channels
+from .limits import _check_size
 
 if TYPE_CHECKING:
     from .formats import SampleType
@@ -68,13 +69,6 @@ def _decode_ldr(px: NDArray[np.float32], alpha: int | None) -> NDArray[np.float3
 # -------------------------------------------------------------------------------------
 # Readers
 # -------------------------------------------------------------------------------------
-def _check_size(path: str, w: int, h: int, max_pixels: int) -> None:
-    if w * h > max_pixels:
-        raise InputFileError(
-            f"{path}: a {w}x{h} image has {w * h} pixels, more than max_pixels={max_pixels}"
-        )
-
-
 def _read_oiio(
     path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
 ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -127,6 +121,26 @@ def _read_oiio(
     if srgb and not (cs.startswith("lin") or "linear" in cs):
         data = _decode_ldr(data, alpha)
     return data, attrs
+
+
+def _read_jpeg(
+    path: str, max_pixels: int, part: int | str | None = None, channels: Any = None
+) -> tuple[NDArray[np.float32], dict[str, Any]]:
+    """JPEG: an Ultra HDR file decodes to its full-range HDR rendition
+    (:mod:`envmap.hdr.ultrahdr`: the gain map at weight 1, not a display's boost), any
+    other JPEG through OIIO (8-bit sRGB → linear)."""
+    from .ultrahdr import read_ultrahdr
+
+    if part not in (None, 0, "0"):
+        raise InputFileError(f"{path}: a JPEG file has one part, no part {part!r}")
+    got = read_ultrahdr(path, max_pixels)
+    if got is None:
+        return _read_oiio(path, max_pixels, part, channels)
+    px, attrs = got
+    names = list(attrs["_envmap_channels"])
+    idx = select_channels(names, channels, path)
+    attrs["_envmap_channels"] = tuple(names[i] for i in idx)
+    return np.ascontiguousarray(px[..., idx]), attrs
 
 
 def _read_pfm(

@@ -40,6 +40,7 @@ from .. import projections
 from ..envmap import EnvMap
 from ..errors import InputFileError, UsageError
 from .atomic import _check_target, _text_job, _write_atomically
+from .colour import colour_space_from_chromaticities
 from .exr import mipmapped_job
 from .formats import (
     DEFAULT_MAX_PIXELS,
@@ -53,6 +54,7 @@ from .formats import (
     read_image,
     write_image,
 )
+from .inferred import warn_if_unlike
 from .metadata import (
     FACE_TOKEN,
     META_PREFIX,
@@ -255,7 +257,7 @@ def load(
     fmeta = _file_meta(attrs, where) or _sidecar_meta(p) or {}
 
     # projection and layout: argument > envmap metadata > OpenEXR attribute > shape
-    shape_layout = None
+    shape_layout, by_shape = None, False
     if faces_mode:
         proj_name = "cubemap"
     elif proj_arg is not None:
@@ -266,6 +268,7 @@ def load(
         proj_name = _TEXTURE_FORMATS[str(attrs["textureformat"])]
     else:
         proj_name, shape_layout = _infer_from_shape(p, pixels.shape[:2])
+        by_shape = True
     proj = projections.get(proj_name)
 
     # convention: argument > envmap metadata > file attributes
@@ -276,6 +279,11 @@ def load(
         conv_name = _conventions.detect(attrs)
         if not _conventions.get(conv_name).applies_to(proj.name):
             conv_name = "envmap"
+    if (proj.image_ndim == 3 and conv_arg is None and fmeta.get("convention") == "envmap"
+            and "cube_view" not in fmeta):  # fmt: skip
+        # written by envmap before cube views existed (issue 16): its layout images hold
+        # the faces literally, which is the gl convention now
+        conv_name = "gl"
     conv = _conventions.get(conv_name).for_file(attrs)
     conv.rule(proj.name)  # UsageError if the convention does not cover this projection
     if proj.name == "latlong" and conv_arg is None and str(attrs.get("oiio:updirection")) == "z":
@@ -301,7 +309,7 @@ def load(
                 f"hstrip 6:1, vstrip 1:6); pass layout="
             )
         try:
-            data = _layouts.image_to_faces(pixels, lay)
+            data = _layouts.image_to_faces(pixels, lay, view=conv.cube_view)
         except UsageError as e:
             raise InputFileError(f"{p}: {e}") from None
     else:
@@ -313,6 +321,7 @@ def load(
             proj.check_shape(pixels.shape[:2])
         except UsageError as e:
             raise InputFileError(f"{p}: not a {proj.name} image: {e}") from None
+    warn_if_unlike(where, pixels, proj.name, lay, by_shape)
 
     meta: dict[str, Any] = {"colorspace": fmeta.get("colorspace", "lin_rec709")}
     for k in ("chromaticities", "world_from_probe", "scale", "provenance"):
@@ -322,6 +331,11 @@ def load(
         meta["chromaticities"] = _decode_meta({"chromaticities": attrs["chromaticities"]}, where)[
             "chromaticities"
         ]
+    if "chromaticities" in meta and "colorspace" not in fmeta:
+        # the file's chromaticities name the space (a registered one, else 'custom'), not
+        # OIIO's default guess: a Blender EXR with a D50 white is not lin_rec709.  The
+        # values are carried as stored; colour_space_of / convert_colour_space use them
+        meta["colorspace"] = colour_space_from_chromaticities(meta["chromaticities"]).name
     raw = EnvMap(data, proj, meta)
     # NaN/Inf are reported at the file's positions, and repaired before a resampling
     # convention could spread them (after an exact one, where the wrap rule applies)
@@ -420,14 +434,15 @@ def save(
     for k in fmt.native_meta:  # e.g. OpenEXR's own chromaticities attribute
         if em.meta.get(k) is not None:
             attrs[k] = em.meta[k]
-    meta = _meta_to_store(em, lay, conv.name)
+    meta = _meta_to_store(em, lay, conv.name, conv.cube_view)
     if lay == "faces":
+        stack = _layouts.faces_to_image(file_em.pixels, "faces", view=conv.cube_view)
         images = [
-            (p.replace(FACE_TOKEN, n), file_em.pixels[f], {**meta, "face": n})
+            (p.replace(FACE_TOKEN, n), stack[f], {**meta, "face": n})
             for f, n in enumerate(_layouts.FACE_FILE_NAMES)
         ]
     elif multi_face:
-        images = [(p, _layouts.faces_to_image(file_em.pixels, lay), meta)]
+        images = [(p, _layouts.faces_to_image(file_em.pixels, lay, view=conv.cube_view), meta)]
     else:
         images = [(p, file_em.pixels, meta)]
 
