@@ -49,6 +49,7 @@ _SUBPACKAGES = (
     "batch",
     "bench",
     "progress",
+    "export",
 )
 #: curated functions of those subpackages: name → (module, attribute)
 _FUNCTIONS = {
@@ -80,6 +81,7 @@ __all__ = [
     "UsageError",
     "__version__",
     "convert",
+    "export",
     "load",
     "metrics",
     "prefilter",

@@ -160,6 +160,10 @@ def _load_chain(path: str):  # type: ignore[no-untyped-def]
 
             raise InputFileError(f"{path}: a folder without {MANIFEST} (not a mip chain)")
         return load_mipchain(path)
+    from ..export import is_exported, read_chain
+
+    if is_exported(path):  # a KTX2 / DDS / KTX1 cube written by envmap export
+        return read_chain(path)
     return load_mipchain_exr(path) if is_mipchain_exr(path) else None
 
 
@@ -168,10 +172,16 @@ def run(args: argparse.Namespace) -> int:
 
     chain = _load_chain(args.input)
     if chain is not None:
+        from ..export import describe_file, is_exported
+
+        ibl = describe_file(args.input) if is_exported(args.input) else None
         if args.json:
-            print(json.dumps({"path": args.input, **describe_chain(chain)}, indent=2))
+            extra = {"export": ibl} if ibl else {}
+            print(json.dumps({"path": args.input, **describe_chain(chain), **extra}, indent=2))
         else:
             print(_chain_text(chain, args.input))
+            for k, v in (ibl or {}).items():
+                print(f"  {k:<12} {v if v is not None else 'unknown (not in the file)'}")
         return 0
 
     em = load_input(args)

@@ -220,6 +220,27 @@ FORMATS.add(
 )
 
 
+def _read_ibl_cube(path: str, max_pixels: int, part: Any, channels: Any):
+    # KTX2 / DDS / KTX1 cubes written by envmap.export: level ``part`` (default 0)
+    from ..export import read_for_load
+
+    return read_for_load(path, max_pixels, part, channels)
+
+
+def _write_ibl_cube(path: str, px: NDArray, attrs: dict[str, Any], st: SampleType) -> None:
+    raise UsageError(f"{path}: cube textures with mip levels are written by envmap.export "
+                     "(CLI: envmap export), not by save")  # fmt: skip
+
+
+for _name, _desc, _ext, _magic in (
+    ("ktx2", "KTX 2.0 cube map (envmap.export)", ".ktx2", b"\xabKTX 20"),
+    ("dds", "DirectDraw Surface DX10 cube map (envmap.export)", ".dds", b"DDS "),
+    ("ktx1", "KTX 1.1 cube map (envmap.export)", ".ktx", b"\xabKTX 11"),
+):
+    FORMATS.add(_name, ImageFormat(_name, _desc, (_ext,), ("half", "float"), AttributeCarrier(),
+                                   _read_ibl_cube, _write_ibl_cube, magic=(_magic,)))  # fmt: skip
+
+
 def format_for_path(path: str) -> ImageFormat:
     """The format of a path, from its extension.
 

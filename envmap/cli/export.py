@@ -1,0 +1,96 @@
+"""``envmap export IN OUT --format F``: an engine-ready IBL file (docs/export.md)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+HELP = (
+    "write a prefiltered chain as one file a renderer loads: KTX2, DDS, KTX1 (cmgen), a "
+    "Filament or three.js folder, or glTF EXT_lights_image_based"
+)
+
+
+def _levels(value: str) -> int | str:
+    if value == "auto":
+        return value
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--levels must be auto or an integer, got {value!r}"
+        ) from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--levels must be ≥ 1, got {n}")
+    return n
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..export import ENCODINGS, EXPORT_FORMATS
+    from ..prefilter import GGX_METHODS
+    from . import add_input_options, registry_choice
+
+    add_input_options(p)
+    p.add_argument("output", metavar="OUT", help="output file (.ktx2 .dds .ktx .gltf) or folder")
+    p.add_argument(
+        "--format",
+        type=registry_choice(EXPORT_FORMATS),
+        metavar="FORMAT",
+        help="target (default from OUT's extension): " + ", ".join(EXPORT_FORMATS.names()),
+    )
+    p.add_argument(
+        "--lobe",
+        metavar="LOBE",
+        help="lobe of the chain built from a probe (default ggx): phong, blinn_phong or "
+        "ggx, as the format can name it",
+    )
+    p.add_argument("--size", type=int, help="level-0 face size (default the input's)")
+    p.add_argument("--levels", type=_levels, help="number of levels: auto (default) or N")
+    p.add_argument(
+        "--encoding",
+        type=registry_choice(ENCODINGS),
+        metavar="ENCODING",
+        help="texel encoding (default the format's first): " + ", ".join(ENCODINGS.names()),
+    )
+    p.add_argument(
+        "--irradiance",
+        choices=("sh", "cube"),
+        default="sh",
+        help="diffuse term: order-2 SH (default) or also an irradiance cube",
+    )
+    p.add_argument("--zstd", action="store_true", help="KTX2: Zstandard supercompression")
+    p.add_argument(
+        "--method",
+        type=registry_choice(GGX_METHODS),
+        default="auto",
+        metavar="METHOD",
+        help="filter method of a chain built from a probe (default auto)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import UsageError
+    from ..export import export, format_for, is_exported, read_chain
+    from ..prefilter import get_lobe
+    from . import load_input
+    from .info import _load_chain
+
+    if args.size is not None and args.size < 1:
+        raise UsageError(f"--size must be ≥ 1, got {args.size}")
+    fmt = format_for(args.output, args.format)
+    lobe = get_lobe(args.lobe).name if args.lobe else None
+    enc = args.encoding or fmt.encodings[0]
+    fmt.check(enc, args.irradiance, args.size)  # usage errors before reading or filtering
+    fmt.mapping(lobe or fmt.default_lobe)
+    src = read_chain(args.input) if is_exported(args.input) else _load_chain(args.input)
+    if src is None:
+        src = load_input(args)
+    t0 = time.perf_counter()
+    files = export(src, args.output, fmt.name, lobe=lobe, size=args.size, levels=args.levels,
+                   encoding=enc, irradiance=args.irradiance,
+                   supercompression="zstd" if args.zstd else "none", method=args.method,
+                   force=args.force)  # fmt: skip
+    print(f"{args.output}: {fmt.name} ({enc}), {len(files)} file"
+          f"{'' if len(files) == 1 else 's'} in {time.perf_counter() - t0:.2f} s")  # fmt: skip
+    return 0

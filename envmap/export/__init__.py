@@ -1,0 +1,374 @@
+"""Engine-ready image-based lighting: one file (or folder) a renderer loads.
+
+``envmap.export(chain_or_map, path, format=...)`` writes a prefiltered mip chain as a
+KTX2, DDS or KTX1 cube map with every level, a Filament (cmgen-style) folder, a glTF
+``EXT_lights_image_based`` light or a three.js folder, with the diffuse term as SH (or
+an irradiance cube) and, in the file's own metadata where the format has room, the
+orientation, lobe, level mapping and encoding range (:mod:`envmap.export.targets`).
+:func:`read_chain` reads KTX2, DDS and KTX1 cubes back (``envmap.load`` reads one level
+of them, ``part=`` the level).  docs/export.md has the details.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from ..envmap import EnvMap
+from ..errors import InputFileError, OutputFileError, UsageError
+from .encodings import ENCODINGS, Encoding
+from .targets import EXPORT_FORMATS, MAPPING_TEXT, ExportFormat, format_for
+
+#: cube face size of an exported irradiance cube (``irradiance='cube'``; E/π, order-2 SH)
+IRRADIANCE_CUBE_SIZE = 32
+
+
+def _linear_ggx_chain(em: EnvMap, levels: int, size: int, method: str):
+    """A GGX chain whose level ``m`` has roughness ``m/(M − 1)`` (EXT_lights_image_based),
+    each level filtered from the full-resolution source by :data:`GGX_METHODS`."""
+    from .. import projections
+    from ..prefilter.methods import GGX_METHODS
+    from ..prefilter.mipchain import MipChain, chain_source
+
+    run = GGX_METHODS.get(method)
+    cube = projections.get("cubemap")
+    src = chain_source(em, GGX_METHODS.canonical(method), cube)
+    rough = [m / (levels - 1) if levels > 1 else 0.0 for m in range(levels)]
+    out = []
+    for m, r in enumerate(rough):
+        n = max(1, size >> m)
+        lv = em.to("cubemap", size=n, filter="area") if r == 0 else run(src, r, cube, n)
+        out.append(lv.add_provenance(f"mip level {m}/{levels} lobe=ggx r={r:.4g} (linear)"))
+    blinn = [2.0 / max(r * r, 1e-3) ** 2 - 2.0 for r in rough]
+    return MipChain(tuple(out), "ggx", tuple(b / 4 for b in blinn), tuple(blinn),
+                    roughness=tuple(rough))  # fmt: skip
+
+
+def build_chain(
+    em: EnvMap,
+    fmt: ExportFormat,
+    lobe: str | None = None,
+    size: int | None = None,
+    levels: int | str | None = None,
+    method: str = "auto",
+):
+    """The chain ``fmt`` holds, from a map: :func:`envmap.prefilter.build_mipchain`
+    (cube levels), or for ``gltf-ibl`` GGX levels at linear roughness, default down to
+    16² (the extension asks for a lowest mip "say, 16×16" at roughness 1)."""
+    from ..prefilter import build_mipchain, get_lobe
+
+    lob = get_lobe(lobe or fmt.default_lobe).name
+    key = fmt.mapping(lob)
+    n0 = int(size if size is not None else em.size)
+    # levels='auto' is passed on as None (build_mipchain's default, the full chain)
+    m = None if levels in (None, "auto") else int(levels)
+    if key == "linear":
+        m = m or max(1, int(math.log2(max(1, n0))) - 3)
+        return _linear_ggx_chain(em, m, n0, method)
+    return build_mipchain(em, lobe=lob, levels=m, size=n0, to="cubemap", method=method)
+
+
+def sh_json(source: EnvMap) -> dict[str, Any]:
+    """Order-2 SH of ``source`` in every form the targets use: ``coefficients``
+    (radiance ``L_lm``, envmap basis §4.3), ``irradiance_coefficients``
+    (``Â_l L_lm``: ``E(n) = Σ E_lm Y_lm(n)``, without the 1/π), ``threejs`` (27 floats for
+    ``SphericalHarmonics3.fromArray``) and ``filament`` (cmgen ``--sh-shader``: ``Ē = E/π``
+    pre-scaled)."""
+    from ..prefilter import irradiance_band_factors, sh_project, sh_to_json
+
+    sh = sh_project(source, 2)
+    out = sh_to_json(sh)
+    a = np.repeat(irradiance_band_factors(2), [1, 3, 5])
+    out["irradiance_coefficients"] = [[float(v) for v in row] for row in sh.coeffs * a[:, None]]
+    out["irradiance"] = "E(n) = Σ_k irradiance_coefficients_k Y_k(n), no 1/π; Ē = E/π"
+    return out
+
+
+def _check_chain(chain, fmt: ExportFormat) -> None:
+    if chain.projection.name != "cubemap":
+        raise UsageError(f"{fmt.name} holds cube maps; the chain is {chain.projection.name}")
+    n0 = chain.levels[0].size
+    for m, lv in enumerate(chain.levels):
+        if lv.size != max(1, n0 >> m):
+            raise UsageError(f"{fmt.name}: level {m} is {lv.size}², a mip chain needs "
+                             f"{max(1, n0 >> m)}²")  # fmt: skip
+    if fmt.power_of_two and n0 & (n0 - 1):
+        raise UsageError(f"{fmt.name} needs a power-of-two face size, the chain has {n0}")
+    key = fmt.mapping(chain.lobe)
+    if key == "linear":
+        want = [m / (chain.num_levels - 1) if chain.num_levels > 1 else 0.0
+                for m in range(chain.num_levels)]  # fmt: skip
+        if chain.roughness is None or not np.allclose(chain.roughness, want, atol=1e-6):
+            raise UsageError(f"{fmt.name} needs levels at roughness m/(M − 1); this ggx chain "
+                             "uses Filament's mapping (export the probe instead)")  # fmt: skip
+    elif key == "filament" and chain.roughness is None:
+        raise UsageError(f"{fmt.name} needs a ggx chain, got {chain.lobe}")
+
+
+def export(
+    chain_or_map: Any,
+    path: str | os.PathLike,
+    format: str | None = None,  # noqa: A002
+    *,
+    lobe: str | None = None,
+    size: int | None = None,
+    levels: int | str | None = None,
+    encoding: str | None = None,
+    irradiance: str = "sh",
+    supercompression: str = "none",
+    method: str = "auto",
+    sh_source: EnvMap | None = None,
+    force: bool = False,
+) -> list[str]:
+    """Write an engine-ready IBL file (or folder).
+
+    Parameters
+    ----------
+    chain_or_map : MipChain or EnvMap
+        A cube-map :class:`~envmap.prefilter.MipChain`, or a map of any projection,
+        prefiltered first (``lobe``, ``size``, ``levels``, ``method``).
+    path : str or path-like
+        Output file (``.ktx2``, ``.dds``, ``.ktx``, ``.gltf``) or folder (``filament``,
+        ``threejs``).
+    format : str, optional
+        :data:`EXPORT_FORMATS` name; default from the extension.
+    lobe : str, optional
+        Lobe of a chain built here (default ``ggx``); must be one the format can name.
+    size, levels : int, optional
+        Level-0 face size and number of levels (``levels='auto'``: the full chain).
+    encoding : str, optional
+        :data:`ENCODINGS` name; default the format's first (``rgba16f``; glTF ``rgbd``).
+    irradiance : {'sh', 'cube'}
+        The diffuse term: order-2 SH (always stored where the format has room) and, for
+        ``cube``, an extra ``OUT_irradiance`` cube (32², Ē = E/π) in the same format.
+    supercompression : {'none', 'zstd'}
+        KTX2 (and the three.js KTX2) only.
+    sh_source : EnvMap, optional
+        Map the SH are projected from (default the input map, or the chain's level 0).
+    force : bool
+        Overwrite existing outputs.
+
+    Returns
+    -------
+    list of str
+        Files written.
+
+    Raises
+    ------
+    UsageError
+        An encoding, lobe, level mapping, irradiance form or size the format cannot
+        hold (checked before anything is built or written).
+    OutputFileError
+        An existing output without ``force``; a failed write (nothing is left behind).
+    """
+    from ..hdr.atomic import _check_target, _write_atomically
+    from ..prefilter import MipChain
+
+    p = os.fspath(path)
+    fmt = format_for(p, format)
+    enc = ENCODINGS.get(encoding).name if encoding is not None else fmt.encodings[0]
+    if irradiance not in ("sh", "cube"):
+        raise UsageError(f"irradiance must be sh or cube, got {irradiance!r}")
+    if supercompression != "none" and fmt.name not in ("ktx2", "threejs"):
+        raise UsageError(f"{fmt.name} has no supercompression (KTX2 only)")
+    fmt.check(enc, irradiance, size)
+    if isinstance(chain_or_map, MipChain):
+        if lobe is not None and chain_or_map.lobe != lobe:
+            raise UsageError(f"the chain's lobe is {chain_or_map.lobe}, not {lobe}")
+        chain = chain_or_map
+        src = sh_source or chain.levels[0]
+    elif isinstance(chain_or_map, EnvMap):
+        fmt.mapping(lobe or fmt.default_lobe)
+        chain = build_chain(chain_or_map, fmt, lobe, size, levels, method)
+        src = sh_source or chain_or_map
+    else:
+        raise UsageError(f"export needs a MipChain or an EnvMap, got {type(chain_or_map).__name__}")
+    _check_chain(chain, fmt)
+    from .targets import ibl_meta
+
+    meta = ibl_meta(chain, fmt, enc, sh_json(src), irradiance)
+    jobs = fmt.write(chain, p, enc, meta, {"supercompression": supercompression})
+    if irradiance == "cube":
+        from ..prefilter import SH, sh_irradiance_map
+        from ..prefilter import MipChain as _MC
+
+        sh = SH(np.asarray(meta["sh"]["coefficients"]), 2)
+        irr = sh_irradiance_map(sh, "cubemap", IRRADIANCE_CUBE_SIZE)
+        one = _MC((irr,), chain.lobe, (0.0,), (0.0,), roughness=None if chain.roughness is None
+                  else (1.0,))  # fmt: skip
+        stem, ext = os.path.splitext(p)
+        imeta = {**meta, "irradiance": "cube: Ē = E/π (diffuse radiance, albedo 1), order-2 SH",
+                 "levels": 1, "size": IRRADIANCE_CUBE_SIZE}  # fmt: skip
+        jobs += fmt.write(one, f"{stem}_irradiance{ext}", enc, imeta,
+                          {"supercompression": supercompression})  # fmt: skip
+    folder = os.path.dirname(os.path.abspath(jobs[0][0]))
+    made = None
+    if not os.path.isdir(folder) and fmt.extension == "":
+        if os.path.exists(folder):
+            raise OutputFileError(f"{folder}: exists and is not a folder")
+        parent = os.path.dirname(folder)
+        if not os.path.isdir(parent):
+            raise OutputFileError(f"{p}: directory {parent} does not exist")
+        made = folder
+    for target, _ in jobs:
+        if made is None or os.path.dirname(os.path.abspath(target)) != made:
+            _check_target(target, force, [])
+        elif os.path.lexists(target) and not force:
+            raise OutputFileError(f"{target} exists; use --force (force=True) to overwrite it")
+    if made:
+        os.mkdir(made)
+    try:
+        _write_atomically(jobs)
+    except BaseException:
+        if made:
+            import contextlib
+
+            with contextlib.suppress(OSError):
+                os.rmdir(made)
+        raise
+    return [t for t, _ in jobs]
+
+
+# ---- reading back ----------------------------------------------------------------------
+_READERS = {".ktx2": "ktx2", ".dds": "dds", ".ktx": "ktx1"}
+
+
+def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str, Any]:
+    """Decode a KTX2, DDS or KTX1 cube written by :func:`export`: ``levels`` (list of
+    ``(6, N_m, N_m, 3)`` float32 envmap faces), ``encoding``, ``meta``, ``container``."""
+    p = os.fspath(path)
+    kind = _READERS.get(os.path.splitext(p)[1].lower())
+    try:
+        with open(p, "rb") as f:
+            buf = f.read()
+    except OSError as e:
+        raise InputFileError(f"{p}: cannot read: {e.strerror or e}") from None
+    if kind is None:
+        kind = {b"\xabKTX 20": "ktx2", b"\xabKTX 11": "ktx1"}.get(buf[:7], "dds")
+    if kind == "ktx2":
+        from .ktx2 import decode_ktx2
+
+        out = decode_ktx2(buf, p)
+    elif kind == "dds":
+        from .dds import decode_dds
+
+        out = {**decode_dds(buf, p, encoding), "meta": {}}
+    else:
+        from .ktx1 import decode_ktx1
+
+        out = {**decode_ktx1(buf, p, encoding), "meta": {}}
+    return {**out, "container": kind}
+
+
+def read_chain(path: str | os.PathLike, encoding: str | None = None):
+    """A :class:`~envmap.prefilter.MipChain` from an exported KTX2 (with its lobe and
+    per-level parameters from the ``envmap:ibl`` key) or DDS/KTX1 cube (lobe unknown:
+    read as a ``ggx`` chain with Filament's roughness per level)."""
+    from ..prefilter import MipChain
+    from ..prefilter.ggx import level_roughness
+
+    got = read_cube(path, encoding)
+    lv = tuple(EnvMap(f, "cubemap") for f in got["levels"])
+    meta = got["meta"]
+    m = len(lv)
+    if meta.get("lobe"):
+        rough = meta.get("roughness")
+        return MipChain(lv, meta["lobe"], tuple(meta["lobe_exponents"]),
+                        tuple(meta["material_exponents"]), meta["gloss_scale"],
+                        meta["gloss_bias"], None if rough is None else tuple(rough))  # fmt: skip
+    rough = tuple(float(level_roughness(k, m)) for k in range(m))
+    blinn = [2.0 / max(r * r, 1e-3) ** 2 - 2.0 for r in rough]
+    return MipChain(lv, "ggx", tuple(b / 4 for b in blinn), tuple(blinn), roughness=rough)
+
+
+def read_for_load(path: str, max_pixels: int, part: Any, channels: Any):
+    """:data:`envmap.hdr.formats.FORMATS` reader of KTX2/DDS/KTX1 cubes: level ``part``
+    (int, default 0) as an ``hstrip`` image ``(N, 6N, 3)`` of envmap faces, with the
+    envmap metadata attributes (cubemap, hstrip) and the file's IBL description."""
+    from ..layouts import faces_to_image
+
+    got = read_cube(path)
+    k = 0 if part is None else int(part)
+    if not 0 <= k < len(got["levels"]):
+        raise InputFileError(f"{path}: has levels 0 … {len(got['levels']) - 1}, not {part}")
+    if channels is not None:
+        raise UsageError(f"{path}: channels= does not apply to {got['container']} cubes")
+    faces = got["levels"][k]
+    if faces.size > max_pixels * 3:
+        raise InputFileError(f"{path}: level {k} has more than {max_pixels} pixels")
+    fmt = EXPORT_FORMATS.get(got["container"])
+    attrs = {
+        "envmap:projection": "cubemap",
+        "envmap:layout": "hstrip",
+        "envmap:convention": "envmap",
+        "ibl:container": got["container"],
+        "ibl:encoding": got["encoding"],
+        "ibl:levels": len(got["levels"]),
+        "ibl:level": k,
+        "ibl:orientation": fmt.orientation,
+    }
+    for key in ("lobe", "mapping", "range", "irradiance"):
+        if got["meta"].get(key) is not None:
+            attrs[f"ibl:{key}"] = str(got["meta"][key])
+    return faces_to_image(faces, "hstrip").astype(np.float32), attrs
+
+
+class _CallablePackage(__import__("types").ModuleType):
+    """``envmap.export(chain_or_map, path, format=...)`` is :func:`export`; the package
+    stays importable as ``envmap.export``."""
+
+    def __call__(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return export(*args, **kwargs)
+
+
+__import__("sys").modules[__name__].__class__ = _CallablePackage
+
+__all__ = [
+    "describe_file",
+    "format_for",
+    "is_exported",
+    "ENCODINGS",
+    "EXPORT_FORMATS",
+    "MAPPING_TEXT",
+    "Encoding",
+    "ExportFormat",
+    "build_chain",
+    "export",
+    "read_chain",
+    "read_cube",
+    "sh_json",
+]
+
+
+def describe_file(path: str | os.PathLike) -> dict[str, Any]:
+    """What an exported KTX2/DDS/KTX1 cube says about itself (``envmap info``):
+    container, encoding and its range, levels, face size, orientation convention, lobe
+    and level mapping (from the KTX2 ``envmap:ibl`` key; DDS has no metadata block, so
+    its lobe is reported unknown; KTX1 holds Filament's GGX)."""
+    got = read_cube(path)
+    fmt = EXPORT_FORMATS.get(got["container"])
+    meta = got["meta"]
+    enc = ENCODINGS.get(got["encoding"])
+    out = {
+        "container": got["container"],
+        "encoding": enc.name,
+        "range": meta.get("range", enc.range) or "none (float encoding)",
+        "levels": len(got["levels"]),
+        "size": int(got["levels"][0].shape[1]),
+        "orientation": fmt.orientation,
+        "lobe": meta.get("lobe"),
+        "mapping": meta.get("mapping"),
+        "irradiance": meta.get("irradiance"),
+        "sh": "sh" in got.get("keyvalues", {}) or bool(meta.get("sh")),
+    }
+    if got["container"] == "ktx1":
+        out["lobe"], out["mapping"] = "ggx", MAPPING_TEXT["filament"]
+    return out
+
+
+def is_exported(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a KTX2, DDS or KTX1 file (by extension)."""
+    return os.path.splitext(os.fspath(path))[1].lower() in _READERS and os.path.isfile(path)
