@@ -71,15 +71,38 @@ def build_chain(
     return build_mipchain(em, lobe=lob, levels=m, size=n0, to="cubemap", method=method)
 
 
+#: cube sources larger than this are reduced to it before the SH projection
+SH_CUBE_SIZE = 32
+
+
+def sh_reduced(em: EnvMap) -> EnvMap:
+    """The map the export's SH are projected from: a cube map of face size
+    ``N > 32`` (``N`` a multiple of 32) is reduced to 6×32² by solid-angle weighted
+    block means (each block keeps its flux ``Σ Ω L`` and its exact solid angle), so the
+    projection costs 6·32² basis evaluations instead of 6N².  On dawn.exr at 6×256²
+    the order-2 coefficients move by 4.6e-4 of the largest (1.1e-4 at 64², 4.7e-3 at
+    16²); every other map is used as it is (a lat-long has a separable projection)."""
+    n = em.size
+    if em.projection.name != "cubemap" or n <= SH_CUBE_SIZE or n % SH_CUBE_SIZE:
+        return em
+    k, b = SH_CUBE_SIZE, n // SH_CUBE_SIZE
+    om = em.solid_angle.reshape(6, k, b, k, b)
+    flux = (em.pixels.astype(np.float64).reshape(6, k, b, k, b, -1) * om[..., None]).sum(
+        axis=(2, 4)
+    )
+    return EnvMap((flux / om.sum(axis=(2, 4))[..., None]).astype(np.float32), "cubemap",
+                  em.meta)  # fmt: skip
+
+
 def sh_json(source: EnvMap) -> dict[str, Any]:
     """Order-2 SH of ``source`` in every form the targets use: ``coefficients``
     (radiance ``L_lm``, envmap basis §4.3), ``irradiance_coefficients``
     (``Â_l L_lm``: ``E(n) = Σ E_lm Y_lm(n)``, without the 1/π), ``threejs`` (27 floats for
     ``SphericalHarmonics3.fromArray``) and ``filament`` (cmgen ``--sh-shader``: ``Ē = E/π``
-    pre-scaled)."""
+    pre-scaled); a large cube source is reduced first (:func:`sh_reduced`)."""
     from ..prefilter import irradiance_band_factors, sh_project, sh_to_json
 
-    sh = sh_project(source, 2)
+    sh = sh_project(sh_reduced(source), 2)
     out = sh_to_json(sh)
     a = np.repeat(irradiance_band_factors(2), [1, 3, 5])
     out["irradiance_coefficients"] = [[float(v) for v in row] for row in sh.coeffs * a[:, None]]

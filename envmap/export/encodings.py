@@ -67,19 +67,24 @@ class Encoding:
 
     def to_bytes(self, rgb: ArrayLike) -> NDArray[np.uint8]:
         """Linear ``(..., C)`` radiance (C = 1, 3 or 4: RGB taken, grey repeated) →
-        ``(..., texel_bytes)`` uint8, little-endian."""
-        return self.encode(_rgb(rgb), self.range or 1.0)
+        ``(..., texel_bytes)`` uint8, little-endian (float encodings convert float32
+        directly; the packed ones compute in float64)."""
+        dtype = np.float32 if self.vk_format in (97, 109) else np.float64
+        return self.encode(_rgb(rgb, dtype), self.range or 1.0)
 
     def from_bytes(self, raw: ArrayLike) -> NDArray[np.float32]:
         """``(..., texel_bytes)`` uint8 → linear RGB ``(..., 3)`` float32."""
         return self.decode(np.asarray(raw, dtype=np.uint8), self.range or 1.0)
 
 
-def _rgb(x: ArrayLike) -> NDArray[np.float64]:
-    a = np.asarray(x, dtype=np.float64)
+def _rgb(x: ArrayLike, dtype: type = np.float64) -> NDArray:
+    a = np.asarray(x, dtype=dtype)
     if a.shape[-1] == 1:
         a = np.repeat(a, 3, axis=-1)
-    return np.nan_to_num(a[..., :3], nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
+    a = a[..., :3]
+    if np.all(np.isfinite(a)):
+        return a
+    return np.nan_to_num(a, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
 
 
 def _as_bytes(a: NDArray) -> NDArray[np.uint8]:
@@ -88,9 +93,11 @@ def _as_bytes(a: NDArray) -> NDArray[np.uint8]:
 
 
 def _float_encoder(dtype: str):
-    def enc(rgb: NDArray[np.float64], _r: float) -> NDArray[np.uint8]:
+    def enc(rgb: NDArray, _r: float) -> NDArray[np.uint8]:
         out = np.ones(rgb.shape[:-1] + (4,), dtype=dtype)
-        out[..., :3] = np.clip(rgb, -np.finfo(dtype).max, np.finfo(dtype).max)
+        top = np.finfo(dtype).max
+        with np.errstate(over="ignore"):  # beyond the half range: clipped to ±65504
+            out[..., :3] = rgb if dtype == "float32" else np.clip(rgb, -top, top)
         return _as_bytes(out)
 
     def dec(raw: NDArray[np.uint8], _r: float) -> NDArray[np.float32]:

@@ -187,7 +187,8 @@ def _png_job(rgba: np.ndarray) -> Callable[[str], None]:
     def write(tmp: str) -> None:
         import cv2
 
-        ok = cv2.imwrite(tmp, np.ascontiguousarray(rgba[..., [2, 1, 0, 3]]))
+        bgra = np.ascontiguousarray(rgba[..., [2, 1, 0, 3]])
+        ok = cv2.imwrite(tmp, bgra, [cv2.IMWRITE_PNG_COMPRESSION, 1])
         if not ok:
             raise OSError("OpenCV could not write the PNG")
 
@@ -236,7 +237,8 @@ def _write_threejs(chain, path, encoding, meta, extras):
     from .ktx2 import encode_ktx2
 
     d, stem = _folder(path)
-    lat = chain.levels[0].to("latlong", size=max(1, chain.levels[0].size * 2), filter="area")
+    # level 0 as a lat-long of height 2N (more texels than the cube: bilinear magnifies)
+    lat = chain.levels[0].to("latlong", size=max(1, chain.levels[0].size * 2), filter="bilinear")
     px = np.asarray(lat.pixels)[..., :3]
     jobs = []
     for ext, dtype in ((".hdr", "float"), (".exr", "half")):

@@ -1,0 +1,141 @@
+"""Benchmark of ``envmap.export``: a 6×256² 9-level chain to every format, and the error
+of each texel encoding per level on a real probe.
+
+Run::
+
+    uv run python benchmarks/bench_export.py            # 6×256², 9 levels, median of 5
+    uv run python benchmarks/bench_export.py --quick    # 6×64², 7 levels, median of 3
+
+The chain's levels are the real probe ``tests/data/probes/dawn.exr`` resampled to the
+cube (``filter='area'``) at ``256 >> m``, with Filament's roughness per level (linear
+roughness for ``gltf-ibl``): export does not look at how the levels were filtered, and
+building them with a prefilter would only add a constant.  Each timed call is the whole
+``envmap.export`` (SH projection of level 0, encoding, container, atomic write to a
+temporary folder, ``force=True``).  Target (issue 14): ≤ 0.2 s per format beyond
+building the chain.
+
+Second table: per level, the relative error ``max |dec − L| / L`` (over texels with
+``L ≥ 1e-3`` of the level's peak, luminance) and the solid-angle weighted relative RMSE
+of what ``envmap.load`` reads back from a KTX2 of each encoding, and the share of texels
+clipped at the encoding's range (RGBM: 8, RGBD: 255).  Output: tables and
+``<out>/bench_export.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from common import machine_info, machine_summary, median_time, now_iso, write_json  # noqa: E402
+
+import envmap  # noqa: E402
+from envmap.prefilter import MipChain  # noqa: E402
+
+TARGET_S = 0.2
+PROBE = Path(__file__).resolve().parent.parent / "tests" / "data" / "probes" / "dawn.exr"
+JOBS = [  # (format, encoding, extra options, output name)
+    ("ktx2", "rgba16f", {}, "ibl.ktx2"),
+    ("ktx2", "rgba16f", {"supercompression": "zstd"}, "ibl_zstd.ktx2"),
+    ("ktx2", "rgb9e5", {}, "ibl_e5.ktx2"),
+    ("ktx2", "rgbm", {}, "ibl_rgbm.ktx2"),
+    ("dds", "rgba16f", {}, "ibl.dds"),
+    ("dds", "rgba32f", {}, "ibl32.dds"),
+    ("ktx1", "rgba16f", {}, "ibl.ktx"),
+    ("filament", "rgba16f", {}, "filament"),
+    ("gltf-ibl", "rgbd", {}, "ibl.gltf"),
+    ("threejs", "rgba16f", {}, "threejs"),
+]
+
+
+def chain_of(em: envmap.EnvMap, n0: int, levels: int, linear: bool) -> MipChain:
+    lv = tuple(em.to("cubemap", size=max(1, n0 >> m), filter="area") for m in range(levels))
+    if linear:
+        r = tuple(m / (levels - 1) for m in range(levels))
+    else:
+        r = tuple(1 - math.sqrt(1 - m / (levels - 1)) for m in range(levels))
+    return MipChain(lv, "ggx", (1.0,) * levels, (1.0,) * levels, roughness=r)
+
+
+def encoding_errors(chain: MipChain, folder: Path) -> list[dict]:
+    from envmap.metrics import luminance
+
+    rows = []
+    for enc in ("rgba16f", "rgba32f", "rgb9e5", "rgbm", "rgbd"):
+        out = folder / f"err_{enc}.ktx2"
+        envmap.export(chain, out, encoding=enc, force=True)
+        rng = envmap.export.ENCODINGS.get(enc).range
+        per = []
+        for m, ref in enumerate(chain.levels):
+            got = envmap.load(out, part=m).pixels.astype(np.float64)
+            r = ref.pixels.astype(np.float64)
+            lum = luminance(r)
+            keep = lum >= 1e-3 * lum.max()
+            rel = np.abs(luminance(got) - lum)[keep] / lum[keep]
+            w = ref.solid_angle * keep
+            rmse = math.sqrt(np.sum(w * (luminance(got) - lum) ** 2) / np.sum(w * lum**2))
+            clipped = float(np.mean(r.max(axis=-1) > rng)) if rng else 0.0
+            per.append({"level": m, "max_rel": float(rel.max()), "rel_rmse": rmse,
+                        "clipped_share": clipped})  # fmt: skip
+        rows.append({"encoding": enc, "range": rng, "levels": per})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--out", default="bench_out")
+    a = ap.parse_args(argv)
+    n0, levels = (64, 7) if a.quick else (256, 9)
+    reps = a.repeats or (3 if a.quick else 5)
+    em = envmap.load(PROBE)
+    chains = {False: chain_of(em, n0, levels, False), True: chain_of(em, n0, levels, True)}
+    info = machine_info()
+    print(machine_summary(info))
+    print(f"chain 6×{n0}², {levels} levels (dawn.exr, area-resampled levels), median of {reps}")
+    print(f"{'format':>9s} {'encoding':>9s} {'extra':>6s} {'ms':>8s} {'MiB':>7s}  target")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for fmt, enc, extra, name in JOBS:
+            chain = chains[fmt == "gltf-ibl"]
+            out = folder / name
+
+            def job(chain=chain, out=out, fmt=fmt, enc=enc, extra=extra):
+                return envmap.export(chain, out, fmt, encoding=enc, force=True, **extra)
+
+            t = median_time(job, repeats=reps)
+            files = job()
+            mib = sum(Path(f).stat().st_size for f in files) / 2**20
+            mark = "PASS" if t.median <= TARGET_S else "MISS"
+            tag = "zstd" if extra else ""
+            print(f"{fmt:>9s} {enc:>9s} {tag:>6s} {t.median_ms:8.1f} {mib:7.2f}  {mark}")
+            ok = t.median <= TARGET_S
+            rows.append({"format": fmt, "encoding": enc, "extra": extra, "time": t.as_dict(),
+                         "mib": mib, "files": len(files), "pass": ok})  # fmt: skip
+        errs = encoding_errors(chains[False], folder)
+    print("\nencoding error per level (KTX2 → envmap.load; luminance, texels ≥ 1e-3 of peak)")
+    print(f"{'encoding':>9s} " + " ".join(f"{'L' + str(m):>17s}" for m in range(levels)))
+    for r in errs:
+        cells = [f"{p['max_rel']:.1e}/{p['rel_rmse']:.1e}" for p in r["levels"]]
+        print(f"{r['encoding']:>9s} " + " ".join(f"{c:>17s}" for c in cells))
+    clip = {r["encoding"]: r["levels"][0]["clipped_share"] for r in errs if r["range"]}
+    print("level-0 texels above the range: " + ", ".join(f"{k} {v:.2%}" for k, v in clip.items()))
+    path = write_json(Path(a.out) / "bench_export.json", {
+        "when": now_iso(), "machine": info, "size": n0, "levels": levels,
+        "repeats": reps, "target_s": TARGET_S, "exports": rows, "encoding_errors": errs,
+    })  # fmt: skip
+    print(f"wrote {path}")
+    return 0 if all(r["pass"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
