@@ -329,15 +329,69 @@ def test_ktx1_cmgen_form_and_filament_folder(tmp_path):
     assert sh.shape == (9, 3)
     np.testing.assert_allclose(sh[0], c, rtol=1e-6)
     assert np.max(np.abs(sh[1:])) < 1e-6
-    (size0,) = struct.unpack_from("<I", b, end)
-    assert size0 == 8 * 8 * 8  # imageSize: one face of level 0
-    face0 = np.frombuffer(b, "<f2", count=8 * 8 * 4, offset=end + 4).reshape(8, 8, 4)
-    assert half_rel(face0[..., :3].astype(np.float64), field(gl_face_dirs(8)[0])) <= 2.0**-11
+    # every level: imageSize (bytes of one face) then the six faces, GL cube rules (Filament
+    # samples its IBL cube at the world direction; half rounding ≤ 2⁻¹¹ relative)
+    p = end
+    for m in range(4):
+        n = 8 >> m
+        (size,) = struct.unpack_from("<I", b, p)
+        assert size == n * n * 8
+        lv = np.frombuffer(b, "<f2", count=6 * n * n * 4, offset=p + 4).reshape(6, n, n, 4)
+        assert half_rel(lv[..., :3].astype(np.float64), field(gl_face_dirs(n))) <= 2.0**-11
+        p += 4 + 6 * size  # faces of ≥ 4 bytes need no padding
+    assert p == len(b)
     files = envmap.export(chain, tmp_path / "studio", format="filament", sh_source=const)
     names = sorted(os.path.basename(f) for f in files)
     assert names == ["sh.txt", "studio_ibl.ktx", "studio_skybox.ktx"]
+    assert (tmp_path / "studio" / "studio_ibl.ktx").read_bytes() == b  # the same cube
+    sky = (tmp_path / "studio" / "studio_skybox.ktx").read_bytes()
+    assert struct.unpack_from("<13I", sky, 12)[6:12] == (8, 8, 0, 0, 6, 1)  # level 0 only
     assert (tmp_path / "studio" / "sh.txt").read_text() == kv["sh"] + ("" if kv["sh"].endswith(
         "\n") else "\n")  # fmt: skip
+
+
+def threejs_equirect_dirs(h: int, w: int) -> np.ndarray:
+    """Directions of the texel centres of an equirect image as three.js samples it
+    (``equirectUv``: ``u = atan2(z, x)/2π + 1/2``, ``v = asin(y)/π + 1/2``; RGBELoader and
+    EXRLoader put the file's first row at v = 1)."""
+    phi = ((np.arange(w) + 0.5) / w - 0.5) * 2 * math.pi  # atan2(z, x)
+    el = (0.5 - (np.arange(h) + 0.5) / h) * math.pi  # row 0 at the top
+    p, e = np.meshgrid(phi, el)
+    return np.stack([np.cos(e) * np.cos(p), np.sin(e), np.cos(e) * np.sin(p)], axis=-1)
+
+
+def test_threejs_orientation_every_file(tmp_path):
+    """Each three.js file read the way three.js reads it shows the labelled field at the
+    three.js direction: the .hdr/.exr at ``equirectUv``, the KTX2 (through ktx-parse)
+    with three.js's cube lookup at ``(−x, y, z)`` (``flipEnvMap = −1`` for CubeTexture);
+    and envmap.load of the KTX2 and the EXR gives envmap's orientation back."""
+    oiio = pytest.importorskip("OpenImageIO")
+    chain = labelled_chain(32, 2)
+    envmap.export(chain, tmp_path / "env", format="threejs", encoding="rgba32f")
+    d = tmp_path / "env"
+    # bilinear from 32² cube texels of a field linear in d (not in texel coordinates),
+    # then the file's rounding: measured max 0.0165 (hdr: RGBE, 8-bit mantissa of the
+    # largest channel ≤ 3.12) and 0.0018 (exr: half); a missing quarter turn measured
+    # 1.44, a mirror 2.0, so both bounds keep wide margins either way
+    for name, tol in (("env.hdr", 0.03), ("env.exr", 0.005)):
+        img = oiio.ImageInput.open(str(d / name))
+        px = img.read_image(0, 0, 0, 3, "float").astype(np.float64)
+        img.close()
+        want = field(threejs_equirect_dirs(*px.shape[:2]))
+        assert np.max(np.abs(px - want)) < tol, name
+    got = ktx_parse(d / "env.ktx2")
+    for m, level in enumerate(got["levels"]):
+        n = 32 >> m
+        vals = np.frombuffer(base64.b64decode(level["data"]), "<f4").reshape(6, n, n, 4)
+        c = gl_face_dirs(n)  # texel directions by the GL cube rules …
+        # … sampled by three.js world direction (−c_x, c_y, c_z): float32, exact
+        np.testing.assert_allclose(vals[..., :3], field(c * [-1.0, 1.0, 1.0]), rtol=2e-7)
+    for m in range(2):
+        back = envmap.load(d / "env.ktx2", part=m).pixels
+        np.testing.assert_array_equal(back, chain.levels[m].pixels)  # rgba32f: exact
+    exr = envmap.load(d / "env.exr")  # the blender convention attribute turns it back
+    want = field(exr.directions())
+    assert exr.projection.name == "latlong" and np.max(np.abs(exr.pixels - want)) < 0.005
 
 
 def test_threejs_folder(tmp_path):
@@ -385,6 +439,42 @@ def test_bad_usage_exit_2_nothing_written(tmp_path, probe_file, capsys, args, ms
     assert set(os.listdir(tmp_path)) == before
 
 
+def test_levels_auto_and_chain_options(tmp_path, probe_file, capsys):
+    """``--levels auto`` goes to the prefilter's level planner where it has one; without
+    it, one line and exit 2 before anything is written.  A chain with size=/levels=
+    (which build chains) is refused, not silently kept."""
+    from envmap.export import planner_levels
+
+    rc = main(["export", str(probe_file), str(tmp_path / "a.ktx2"), "--levels", "auto"])
+    err = capsys.readouterr().err
+    if planner_levels():
+        assert rc == 0, err
+    else:
+        assert rc == 2 and "level planner" in err and len(err.strip().splitlines()) == 1
+        assert not (tmp_path / "a.ktx2").exists()
+    with pytest.raises(envmap.UsageError, match="build a chain from a map"):
+        envmap.export(labelled_chain(8, 2), tmp_path / "b.ktx2", size=4)
+    assert not (tmp_path / "b.ktx2").exists()
+
+
+def test_cli_reports_ldr_error_per_level(tmp_path, probe_file, capsys):
+    """The RGBM error is printed per level and stored in the KTX2 (``envmap info``); the
+    bound is RGBM's quantisation on this field (see test_rgbd_and_rgbm_error_per_level)."""
+    out = tmp_path / "ldr.ktx2"
+    rc = main(["export", str(probe_file), str(out), "--encoding", "rgbm", "--size", "8",
+               "--levels", "3"])  # fmt: skip
+    text = capsys.readouterr().out
+    assert rc == 0 and "rgbm (range 8) luminance error per level" in text
+    per = text.split("rel. RMSE: ")[1].split(";")[0].split()
+    assert len(per) == 3 and all(0 < float(x) < 7.0e-3 for x in per)
+    meta = envmap.export.describe_file(out)
+    # the printed values have two significant digits: ≤ 5 % apart from the stored ones
+    want = [float(x) for x in per]
+    assert [r["rel_rmse"] for r in meta["encoding_error"]] == pytest.approx(want, rel=0.05)
+    assert main(["info", str(out)]) == 0
+    assert "rel. RMSE per level" in capsys.readouterr().out
+
+
 def test_chain_with_a_lobe_the_format_cannot_name(tmp_path):
     with pytest.raises(envmap.UsageError, match="cannot name a phong chain"):
         envmap.export(labelled_chain(8, 2, lobe="phong"), tmp_path / "x.ktx")
@@ -403,4 +493,4 @@ def test_cli_export_probe_and_info(tmp_path, probe_file, capsys):
     assert main(["info", str(out)]) == 0
     text = capsys.readouterr().out
     assert "OpenGL/Vulkan cube-map rules" in text and "cmft gloss" in text
-    assert "lobe         phong" in text
+    assert "lobe           phong" in text

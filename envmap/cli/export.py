@@ -45,7 +45,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "ggx, as the format can name it",
     )
     p.add_argument("--size", type=int, help="level-0 face size (default the input's)")
-    p.add_argument("--levels", type=_levels, help="number of levels: auto (default) or N")
+    p.add_argument(
+        "--levels",
+        type=_levels,
+        help="number of levels N, or auto (the prefilter's level planner, where this version "
+        "has one); default the full chain (gltf-ibl: down to 16²)",
+    )
     p.add_argument(
         "--encoding",
         type=registry_choice(ENCODINGS),
@@ -71,7 +76,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
-    from ..export import export, format_for, is_exported, read_chain
+    from ..export import ENCODINGS, build_chain, encoding_error, export, format_for
     from ..prefilter import get_lobe
     from . import load_input
     from .info import _load_chain
@@ -83,14 +88,27 @@ def run(args: argparse.Namespace) -> int:
     enc = args.encoding or fmt.encodings[0]
     fmt.check(enc, args.irradiance, args.size)  # usage errors before reading or filtering
     fmt.mapping(lobe or fmt.default_lobe)
-    src = read_chain(args.input) if is_exported(args.input) else _load_chain(args.input)
-    if src is None:
-        src = load_input(args)
+    chain = _load_chain(args.input)  # a chain folder / mip-mapped EXR / exported cube
+    sh_source, opts = None, {"size": args.size, "levels": args.levels, "method": args.method}
     t0 = time.perf_counter()
-    files = export(src, args.output, fmt.name, lobe=lobe, size=args.size, levels=args.levels,
-                   encoding=enc, irradiance=args.irradiance,
-                   supercompression="zstd" if args.zstd else "none", method=args.method,
-                   force=args.force)  # fmt: skip
-    print(f"{args.output}: {fmt.name} ({enc}), {len(files)} file"
-          f"{'' if len(files) == 1 else 's'} in {time.perf_counter() - t0:.2f} s")  # fmt: skip
+    if chain is None:  # a probe: prefilter it here (timed apart from the export)
+        sh_source = load_input(args)
+        chain = build_chain(sh_source, fmt, lobe, **opts)
+        opts = {}  # (given with a chain, export refuses them: they build chains)
+    t1 = time.perf_counter()
+    files = export(chain, args.output, fmt.name, lobe=lobe, encoding=enc,
+                   irradiance=args.irradiance, sh_source=sh_source,
+                   supercompression="zstd" if args.zstd else "none", force=args.force,
+                   **opts)  # fmt: skip
+    t2 = time.perf_counter()
+    built = f"chain built in {t1 - t0:.2f} s, " if sh_source is not None else ""
+    print(f"{args.output}: {fmt.name} ({enc}), {chain.num_levels} levels of "
+          f"{chain.levels[0].size}², {len(files)} file{'' if len(files) == 1 else 's'}; "
+          f"{built}written in {t2 - t1:.2f} s")  # fmt: skip
+    e = ENCODINGS.get(enc)
+    if e.ldr:
+        errs = encoding_error(chain, enc)
+        print(f"  {enc} (range {e.range:g}) luminance error per level, rel. RMSE: "
+              + " ".join(f"{r['rel_rmse']:.1e}" for r in errs)
+              + f"; clipped at level 0: {errs[0]['clipped']:.2%}")  # fmt: skip
     return 0

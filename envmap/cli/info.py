@@ -181,7 +181,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(_chain_text(chain, args.input))
             for k, v in (ibl or {}).items():
-                print(f"  {k:<12} {v if v is not None else 'unknown (not in the file)'}")
+                if k == "encoding_error" and v:  # per level: rel. RMSE of luminance
+                    v = "rel. RMSE per level " + " ".join(f"{r['rel_rmse']:.1e}" for r in v)
+                print(f"  {k:<14} {v if v is not None else 'unknown (not in the file)'}")
         return 0
 
     em = load_input(args)

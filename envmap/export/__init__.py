@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from ..envmap import EnvMap
-from ..errors import InputFileError, OutputFileError, UsageError
+from ..errors import OutputFileError, UsageError
 from .encodings import ENCODINGS, Encoding
+from .readback import is_exported, read_cube
 from .targets import EXPORT_FORMATS, MAPPING_TEXT, ExportFormat, format_for
 
 #: cube face size of an exported irradiance cube (``irradiance='cube'``; E/π, order-2 SH)
@@ -63,12 +64,25 @@ def build_chain(
     lob = get_lobe(lobe or fmt.default_lobe).name
     key = fmt.mapping(lob)
     n0 = int(size if size is not None else em.size)
-    # levels='auto' is passed on as None (build_mipchain's default, the full chain)
-    m = None if levels in (None, "auto") else int(levels)
-    if key == "linear":
-        m = m or max(1, int(math.log2(max(1, n0))) - 3)
+    if key == "linear":  # the extension's own rule: levels down to 16² (auto or default)
+        m = max(1, int(math.log2(max(1, n0))) - 3) if levels in (None, "auto") else int(levels)
         return _linear_ggx_chain(em, m, n0, method)
-    return build_mipchain(em, lobe=lob, levels=m, size=n0, to="cubemap", method=method)
+    if levels == "auto" and not planner_levels():
+        raise UsageError("levels='auto' (--levels auto) needs envmap.prefilter's level "
+                         "planner, which this version lacks; give a number of levels, or "
+                         "none for the full chain")  # fmt: skip
+    return build_mipchain(em, lobe=lob, levels=levels, size=n0, to="cubemap", method=method)
+
+
+def planner_levels() -> bool:
+    """Whether :func:`envmap.prefilter.build_mipchain` takes ``levels='auto'`` (its
+    annotation names ``str`` once the level planner is in), so that export passes it on."""
+    import inspect
+
+    from ..prefilter import build_mipchain
+
+    ann = str(inspect.signature(build_mipchain).parameters["levels"].annotation)
+    return "str" in ann or "Literal" in ann
 
 
 #: cube sources larger than this are reduced to it before the SH projection
@@ -108,6 +122,36 @@ def sh_json(source: EnvMap) -> dict[str, Any]:
     out["irradiance_coefficients"] = [[float(v) for v in row] for row in sh.coeffs * a[:, None]]
     out["irradiance"] = "E(n) = Σ_k irradiance_coefficients_k Y_k(n), no 1/π; Ē = E/π"
     return out
+
+
+#: texels below this share of a level's peak luminance are left out of ``max_rel``
+ERROR_FLOOR = 1e-3
+
+
+def level_error(got: EnvMap, ref: EnvMap, r_max: float | None = None) -> dict[str, float]:
+    """What an encoding kept of one level: ``rel_rmse`` (solid-angle weighted relative
+    RMSE of luminance, docs/conventions.md §6), ``max_rel`` (``max |ΔY|/Y`` over texels
+    with ``Y ≥`` :data:`ERROR_FLOOR` of the level's peak) and ``clipped`` (share of texels
+    whose largest channel exceeds ``r_max``; 0 without a range)."""
+    from ..metrics import luminance, rel_rmse_luminance
+
+    r = np.asarray(ref.pixels, dtype=np.float64)
+    y, yg = luminance(r), luminance(np.asarray(got.pixels, dtype=np.float64))
+    keep = y >= ERROR_FLOOR * y.max() if y.max() > 0 else np.zeros(y.shape, bool)
+    rel = np.abs(yg - y)[keep] / y[keep]
+    return {
+        "rel_rmse": rel_rmse_luminance(got, ref) if y.max() > 0 else 0.0,
+        "max_rel": float(rel.max()) if rel.size else 0.0,
+        "clipped": float(np.mean(r[..., :3].max(axis=-1) > r_max)) if r_max else 0.0,
+    }
+
+
+def encoding_error(chain, encoding: str) -> list[dict[str, float]]:
+    """:func:`level_error` of every level of ``chain`` encoded with ``encoding`` and
+    decoded again (what a reader of the exported file gets), level 0 first."""
+    enc = ENCODINGS.get(encoding)
+    return [level_error(lv.with_pixels(enc.from_bytes(enc.to_bytes(lv.pixels))), lv, enc.range)
+            for lv in chain.levels]  # fmt: skip
 
 
 def _check_chain(chain, fmt: ExportFormat) -> None:
@@ -161,7 +205,9 @@ def export(
     lobe : str, optional
         Lobe of a chain built here (default ``ggx``); must be one the format can name.
     size, levels : int, optional
-        Level-0 face size and number of levels (``levels='auto'``: the full chain).
+        Level-0 face size and number of levels of a chain built here (default: the map's
+        size, the full chain down to 1²; ``gltf-ibl``: down to 16²).  ``levels='auto'``
+        is passed to the prefilter's level planner where it has one, else a UsageError.
     encoding : str, optional
         :data:`ENCODINGS` name; default the format's first (``rgba16f``; glTF ``rgbd``).
     irradiance : {'sh', 'cube'}
@@ -199,6 +245,10 @@ def export(
         raise UsageError(f"{fmt.name} has no supercompression (KTX2 only)")
     fmt.check(enc, irradiance, size)
     if isinstance(chain_or_map, MipChain):
+        if size is not None or levels is not None or method != "auto":
+            raise UsageError("size=, levels= and method= build a chain from a map; this "
+                             f"chain already has {chain_or_map.num_levels} levels of "
+                             f"{chain_or_map.levels[0].size}²")  # fmt: skip
         if lobe is not None and chain_or_map.lobe != lobe:
             raise UsageError(f"the chain's lobe is {chain_or_map.lobe}, not {lobe}")
         chain = chain_or_map
@@ -213,6 +263,8 @@ def export(
     from .targets import ibl_meta
 
     meta = ibl_meta(chain, fmt, enc, sh_json(src), irradiance)
+    if ENCODINGS.get(enc).ldr:  # stated in the file (KTX2, glTF, three.js JSON) and by the CLI
+        meta["encoding_error"] = encoding_error(chain, enc)
     jobs = fmt.write(chain, p, enc, meta, {"supercompression": supercompression})
     if irradiance == "cube":
         from ..prefilter import SH, sh_irradiance_map
@@ -255,37 +307,7 @@ def export(
     return [t for t, _ in jobs]
 
 
-# ---- reading back ----------------------------------------------------------------------
-_READERS = {".ktx2": "ktx2", ".dds": "dds", ".ktx": "ktx1"}
-
-
-def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str, Any]:
-    """Decode a KTX2, DDS or KTX1 cube written by :func:`export`: ``levels`` (list of
-    ``(6, N_m, N_m, 3)`` float32 envmap faces), ``encoding``, ``meta``, ``container``."""
-    p = os.fspath(path)
-    kind = _READERS.get(os.path.splitext(p)[1].lower())
-    try:
-        with open(p, "rb") as f:
-            buf = f.read()
-    except OSError as e:
-        raise InputFileError(f"{p}: cannot read: {e.strerror or e}") from None
-    if kind is None:
-        kind = {b"\xabKTX 20": "ktx2", b"\xabKTX 11": "ktx1"}.get(buf[:7], "dds")
-    if kind == "ktx2":
-        from .ktx2 import decode_ktx2
-
-        out = decode_ktx2(buf, p)
-    elif kind == "dds":
-        from .dds import decode_dds
-
-        out = {**decode_dds(buf, p, encoding), "meta": {}}
-    else:
-        from .ktx1 import decode_ktx1
-
-        out = {**decode_ktx1(buf, p, encoding), "meta": {}}
-    return {**out, "container": kind}
-
-
+# ---- reading back (read_cube, is_exported: envmap.export.readback) ------------------
 def read_chain(path: str | os.PathLike, encoding: str | None = None):
     """A :class:`~envmap.prefilter.MipChain` from an exported KTX2 (with its lobe and
     per-level parameters from the ``envmap:ibl`` key) or DDS/KTX1 cube (lobe unknown:
@@ -305,38 +327,6 @@ def read_chain(path: str | os.PathLike, encoding: str | None = None):
     rough = tuple(float(level_roughness(k, m)) for k in range(m))
     blinn = [2.0 / max(r * r, 1e-3) ** 2 - 2.0 for r in rough]
     return MipChain(lv, "ggx", tuple(b / 4 for b in blinn), tuple(blinn), roughness=rough)
-
-
-def read_for_load(path: str, max_pixels: int, part: Any, channels: Any):
-    """:data:`envmap.hdr.formats.FORMATS` reader of KTX2/DDS/KTX1 cubes: level ``part``
-    (int, default 0) as an ``hstrip`` image ``(N, 6N, 3)`` of envmap faces, with the
-    envmap metadata attributes (cubemap, hstrip) and the file's IBL description."""
-    from ..layouts import faces_to_image
-
-    got = read_cube(path)
-    k = 0 if part is None else int(part)
-    if not 0 <= k < len(got["levels"]):
-        raise InputFileError(f"{path}: has levels 0 … {len(got['levels']) - 1}, not {part}")
-    if channels is not None:
-        raise UsageError(f"{path}: channels= does not apply to {got['container']} cubes")
-    faces = got["levels"][k]
-    if faces.size > max_pixels * 3:
-        raise InputFileError(f"{path}: level {k} has more than {max_pixels} pixels")
-    fmt = EXPORT_FORMATS.get(got["container"])
-    attrs = {
-        "envmap:projection": "cubemap",
-        "envmap:layout": "hstrip",
-        "envmap:convention": "envmap",
-        "ibl:container": got["container"],
-        "ibl:encoding": got["encoding"],
-        "ibl:levels": len(got["levels"]),
-        "ibl:level": k,
-        "ibl:orientation": fmt.orientation,
-    }
-    for key in ("lobe", "mapping", "range", "irradiance"):
-        if got["meta"].get(key) is not None:
-            attrs[f"ibl:{key}"] = str(got["meta"][key])
-    return faces_to_image(faces, "hstrip").astype(np.float32), attrs
 
 
 class _CallablePackage(__import__("types").ModuleType):
@@ -359,7 +349,9 @@ __all__ = [
     "Encoding",
     "ExportFormat",
     "build_chain",
+    "encoding_error",
     "export",
+    "level_error",
     "read_chain",
     "read_cube",
     "sh_json",
@@ -372,7 +364,7 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
     and level mapping (from the KTX2 ``envmap:ibl`` key; DDS has no metadata block, so
     its lobe is reported unknown; KTX1 holds Filament's GGX)."""
     got = read_cube(path)
-    fmt = EXPORT_FORMATS.get(got["container"])
+    fmt = EXPORT_FORMATS.get(got["meta"].get("format") or got["container"])
     meta = got["meta"]
     enc = ENCODINGS.get(got["encoding"])
     out = {
@@ -386,12 +378,8 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         "mapping": meta.get("mapping"),
         "irradiance": meta.get("irradiance"),
         "sh": "sh" in got.get("keyvalues", {}) or bool(meta.get("sh")),
+        "encoding_error": meta.get("encoding_error"),
     }
     if got["container"] == "ktx1":
         out["lobe"], out["mapping"] = "ggx", MAPPING_TEXT["filament"]
     return out
-
-
-def is_exported(path: str | os.PathLike) -> bool:
-    """Whether ``path`` names a KTX2, DDS or KTX1 file (by extension)."""
-    return os.path.splitext(os.fspath(path))[1].lower() in _READERS and os.path.isfile(path)

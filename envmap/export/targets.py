@@ -28,7 +28,6 @@ read at ``lod = (M − 1)·r(2 − r)``; *linear* — ``r = m/(M − 1)``
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,14 +38,7 @@ import numpy as np
 from ..errors import UsageError
 from ..registry import Registry
 from .encodings import ENCODINGS
-
-ORIENT_GL = ("OpenGL/Vulkan cube-map rules (right-handed world, +Y up): faces +X −X +Y −Y "
-             "+Z −Z, texel row 0 at t = 0 — envmap's own faces "
-             "(docs/conventions.md §2.2)")  # fmt: skip
-ORIENT_DX = ("Direct3D cube-map rules in a left-handed world z_D3D = −z_envmap "
-             "(docs/conventions.md §1.3.1, preset lh): ±Z swapped, every face flipped")  # fmt: skip
-ORIENT_GLTF = ("glTF: +Y up, +Z forward (the same frame as envmap); faces in OpenGL cube "
-               "order and rules, as for KTX")  # fmt: skip
+from .orientation import ORIENT_DX, ORIENT_GL, ORIENT_GLTF, ORIENT_THREEJS, faces_mirror_x
 
 MAPPING_TEXT = {
     "cmft": "cmft gloss: level m of M has glossiness g = 1 − m/(M − 1), material exponent "
@@ -237,22 +229,26 @@ def _write_threejs(chain, path, encoding, meta, extras):
     from .ktx2 import encode_ktx2
 
     d, stem = _folder(path)
-    # level 0 as a lat-long of height 2N (more texels than the cube: bilinear magnifies)
+    # level 0 as a lat-long of height 2N (more texels than the cube: bilinear magnifies),
+    # rolled a quarter turn to three.js's equirect u = atan2(z, x)/2π + 1/2 (W = 8N)
     lat = chain.levels[0].to("latlong", size=max(1, chain.levels[0].size * 2), filter="bilinear")
-    px = np.asarray(lat.pixels)[..., :3]
+    # (the same quarter turn as Blender's equirect: the ``blender`` convention, exact here)
+    from ..conventions import CONVENTIONS
+
+    px = np.asarray(CONVENTIONS.get("blender").from_internal(lat).pixels)[..., :3]
     jobs = []
     for ext, dtype in ((".hdr", "float"), (".exr", "half")):
         p = os.path.join(d, stem + ext)
         fmt = format_for_path(p)
         st = fmt.sample_type(dtype)
-        attrs = (
-            {"oiio:updirection": "y", META_PREFIX + "projection": "latlong"}
-            if ext == ".exr"
-            else {}
-        )
+        # EXR: PIZ (EXRLoader reads it; 1.6× faster to write than zip, same size here) and
+        # the convention, so that envmap.load turns it back to envmap's orientation
+        attrs = {"compression": "piz", "oiio:updirection": "y",
+                 META_PREFIX + "projection": "latlong",
+                 META_PREFIX + "convention": "blender"} if ext == ".exr" else {}  # fmt: skip
         jobs.append((p, _writer_job(fmt, _stored(_as_image(px), fmt, st, p), attrs, st)))
-    k2 = encode_ktx2(_faces(chain), encoding, meta, extras.get("supercompression", "none"),
-                     meta["writer"])  # fmt: skip
+    k2 = encode_ktx2([faces_mirror_x(f) for f in _faces(chain)], encoding, meta,
+                     extras.get("supercompression", "none"), meta["writer"])  # fmt: skip
     jobs.append((os.path.join(d, stem + ".ktx2"), _bytes_job(k2)))
     probe = {
         "SphericalHarmonics3": meta["sh"]["threejs"] if meta.get("sh") else [0.0] * 27,
@@ -291,7 +287,7 @@ EXPORT_FORMATS.add("gltf-ibl", ExportFormat(
 EXPORT_FORMATS.add("threejs", ExportFormat(
     "threejs", "three.js folder: NAME.hdr (RGBELoader), NAME.exr (EXRLoader), NAME.ktx2 "
     "(KTX2Loader), NAME_lightprobe.json (SphericalHarmonics3)", "", _FLOATS,
-    (("ggx", "filament"),), ORIENT_GL, _write_threejs, irradiance=("sh",)))  # fmt: skip
+    (("ggx", "filament"),), ORIENT_THREEJS, _write_threejs, irradiance=("sh",)))  # fmt: skip
 
 
 def format_for(path: str, format: str | None) -> ExportFormat:  # noqa: A002
@@ -307,6 +303,3 @@ def format_for(path: str, format: str | None) -> ExportFormat:  # noqa: A002
         f"{path}: cannot tell the export format from {ext or 'no extension'!r}; "
         f"pass format= (CLI --format): {', '.join(EXPORT_FORMATS.names())}"
     )
-
-
-_ = math

@@ -222,7 +222,7 @@ FORMATS.add(
 
 def _read_ibl_cube(path: str, max_pixels: int, part: Any, channels: Any):
     # KTX2 / DDS / KTX1 cubes written by envmap.export: level ``part`` (default 0)
-    from ..export import read_for_load
+    from ..export.readback import read_for_load
 
     return read_for_load(path, max_pixels, part, channels)
 
