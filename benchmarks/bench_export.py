@@ -11,13 +11,18 @@ cube (``filter='area'``) at ``256 >> m``, with Filament's roughness per level (l
 roughness for ``gltf-ibl``): export does not look at how the levels were filtered, and
 building them with a prefilter would only add a constant.  Each timed call is the whole
 ``envmap.export`` (SH projection of level 0, encoding, container, atomic write to a
-temporary folder, ``force=True``).  Target (issue 14): ≤ 0.2 s per format beyond
-building the chain.
+fresh folder each call: the usual case, a new file; replacing existing files costs more
+on ext4, whose rename over a file flushes it first).  Target (issue 14): ≤ 0.2 s per
+format beyond building the chain.  Baseline in the same run: ``raw`` — the chain's
+levels converted to RGBA half floats and written as one file (the bytes an RGBA16F
+container holds, with no header, SH or metadata): each format's time is also quoted as
+a multiple of it.
 
-Second table: per level, the relative error ``max |dec − L| / L`` (over texels with
-``L ≥ 1e-3`` of the level's peak, luminance) and the solid-angle weighted relative RMSE
-of what ``envmap.load`` reads back from a KTX2 of each encoding, and the share of texels
-clipped at the encoding's range (RGBM: 8, RGBD: 255).  Output: tables and
+Second table: per level, the relative error ``max |ΔY| / Y`` of luminance (over texels
+with ``Y ≥ 1e-3`` of the level's peak) and the solid-angle weighted relative RMSE of
+what ``envmap.load`` reads back from a KTX2 of each encoding
+(:func:`envmap.export.level_error`), and the share of texels clipped at the encoding's
+range (RGBM: 8, RGBD: 255).  Output: tables and
 ``<out>/bench_export.json``.
 """
 
@@ -65,25 +70,15 @@ def chain_of(em: envmap.EnvMap, n0: int, levels: int, linear: bool) -> MipChain:
 
 
 def encoding_errors(chain: MipChain, folder: Path) -> list[dict]:
-    from envmap.metrics import luminance
-
+    """Per encoding and level, :func:`envmap.export.level_error` of what envmap.load
+    reads back from a KTX2 of that encoding (the whole file round trip)."""
     rows = []
     for enc in ("rgba16f", "rgba32f", "rgb9e5", "rgbm", "rgbd"):
         out = folder / f"err_{enc}.ktx2"
         envmap.export(chain, out, encoding=enc, force=True)
         rng = envmap.export.ENCODINGS.get(enc).range
-        per = []
-        for m, ref in enumerate(chain.levels):
-            got = envmap.load(out, part=m).pixels.astype(np.float64)
-            r = ref.pixels.astype(np.float64)
-            lum = luminance(r)
-            keep = lum >= 1e-3 * lum.max()
-            rel = np.abs(luminance(got) - lum)[keep] / lum[keep]
-            w = ref.solid_angle * keep
-            rmse = math.sqrt(np.sum(w * (luminance(got) - lum) ** 2) / np.sum(w * lum**2))
-            clipped = float(np.mean(r.max(axis=-1) > rng)) if rng else 0.0
-            per.append({"level": m, "max_rel": float(rel.max()), "rel_rmse": rmse,
-                        "clipped_share": clipped})  # fmt: skip
+        per = [{"level": m, **envmap.export.level_error(envmap.load(out, part=m), ref, rng)}
+               for m, ref in enumerate(chain.levels)]  # fmt: skip
         rows.append({"encoding": enc, "range": rng, "levels": per})
     return rows
 
@@ -101,37 +96,55 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     print(machine_summary(info))
     print(f"chain 6×{n0}², {levels} levels (dawn.exr, area-resampled levels), median of {reps}")
-    print(f"{'format':>9s} {'encoding':>9s} {'extra':>6s} {'ms':>8s} {'MiB':>7s}  target")
+    print(f"{'format':>9s} {'encoding':>9s} {'extra':>6s} {'ms':>8s} {'MiB':>7s}  ratio     target")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        fresh = iter(range(10**6))
+
+        def new_dir() -> Path:
+            d = folder / f"run{next(fresh)}"
+            d.mkdir()
+            return d
+
+        def raw(d: Path, chain=chains[False]) -> None:
+            data = b"".join(np.concatenate([lv.pixels, np.ones_like(lv.pixels[..., :1])],
+                                           axis=-1).astype("<f2").tobytes()
+                            for lv in chain.levels)  # fmt: skip
+            (d / "raw.bin").write_bytes(data)
+
+        base = median_time(raw, repeats=reps, setup=new_dir)
+        print(f"{'raw':>9s} {'rgba16f':>9s} {'':>6s} {base.median_ms:8.1f}"
+              f" {'':>7s}  (baseline: half floats to one file)")  # fmt: skip
         for fmt, enc, extra, name in JOBS:
             chain = chains[fmt == "gltf-ibl"]
-            out = folder / name
 
-            def job(chain=chain, out=out, fmt=fmt, enc=enc, extra=extra):
-                return envmap.export(chain, out, fmt, encoding=enc, force=True, **extra)
+            def job(d: Path, chain=chain, fmt=fmt, enc=enc, extra=extra, name=name):
+                return envmap.export(chain, d / name, fmt, encoding=enc, **extra)
 
-            t = median_time(job, repeats=reps)
-            files = job()
+            t = median_time(job, repeats=reps, setup=new_dir)
+            files = job(new_dir())
             mib = sum(Path(f).stat().st_size for f in files) / 2**20
-            mark = "PASS" if t.median <= TARGET_S else "MISS"
-            tag = "zstd" if extra else ""
-            print(f"{fmt:>9s} {enc:>9s} {tag:>6s} {t.median_ms:8.1f} {mib:7.2f}  {mark}")
             ok = t.median <= TARGET_S
+            tag = "zstd" if extra else ""
+            ratio = t.median / base.median
+            print(f"{fmt:>9s} {enc:>9s} {tag:>6s} {t.median_ms:8.1f} {mib:7.2f}  "
+                  f"{ratio:5.1f}× raw  {'PASS' if ok else 'MISS'}")  # fmt: skip
             rows.append({"format": fmt, "encoding": enc, "extra": extra, "time": t.as_dict(),
-                         "mib": mib, "files": len(files), "pass": ok})  # fmt: skip
+                         "ratio_raw": ratio, "mib": mib, "files": len(files),
+                         "pass": ok})  # fmt: skip
         errs = encoding_errors(chains[False], folder)
     print("\nencoding error per level (KTX2 → envmap.load; luminance, texels ≥ 1e-3 of peak)")
     print(f"{'encoding':>9s} " + " ".join(f"{'L' + str(m):>17s}" for m in range(levels)))
     for r in errs:
         cells = [f"{p['max_rel']:.1e}/{p['rel_rmse']:.1e}" for p in r["levels"]]
         print(f"{r['encoding']:>9s} " + " ".join(f"{c:>17s}" for c in cells))
-    clip = {r["encoding"]: r["levels"][0]["clipped_share"] for r in errs if r["range"]}
+    clip = {r["encoding"]: r["levels"][0]["clipped"] for r in errs if r["range"]}
     print("level-0 texels above the range: " + ", ".join(f"{k} {v:.2%}" for k, v in clip.items()))
     path = write_json(Path(a.out) / "bench_export.json", {
         "when": now_iso(), "machine": info, "size": n0, "levels": levels,
-        "repeats": reps, "target_s": TARGET_S, "exports": rows, "encoding_errors": errs,
+        "repeats": reps, "target_s": TARGET_S, "baseline_raw": base.as_dict(), "exports": rows,
+        "results": rows, "encoding_errors": errs,
     })  # fmt: skip
     print(f"wrote {path}")
     return 0 if all(r["pass"] for r in rows) else 1

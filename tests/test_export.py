@@ -96,6 +96,30 @@ def decode_e5b9g9r9(words: np.ndarray) -> np.ndarray:
     return m * np.exp2(e - 24)[..., None]
 
 
+def test_rgb9e5_words_match_the_extension_algorithm():
+    """envmap's packer (frexp, float32) gives the same words as the algorithm of
+    EXT_texture_shared_exponent written out here in float64 with log2, on random
+    radiance over 10 decades and on the edge values (0, powers of two, the maximum,
+    values that round up to the next exponent)."""
+    from envmap.export.encodings import encode_rgb9e5
+
+    rng = np.random.default_rng(7)
+    c = (10.0 ** rng.uniform(-6, 4, (2000, 3))).astype(np.float32)
+    edge = np.array([[0, 0, 0], [1, 0.5, 0.25], [2**-16, 0, 1], [65408, 1, 0],
+                     [1e9, 3, 0], [511.75, 0, 0], [0.99951172, 0.1, 0]], np.float32)  # fmt: skip
+    c = np.concatenate([c, edge]).astype(np.float64)
+    n, b = 9, 15
+    mx = np.clip(c, 0, (511 / 512) * 2.0**16).max(axis=1)
+    with np.errstate(divide="ignore"):
+        ep = np.maximum(-b - 1, np.floor(np.log2(mx))) + 1 + b
+    ep = np.where(np.floor(mx / 2.0 ** (ep - b - n) + 0.5) == 2**n, ep + 1, ep)
+    m = np.floor(np.clip(c, 0, None) / 2.0 ** (ep - b - n)[:, None] + 0.5)
+    m = np.minimum(m, 511).astype(np.uint32)
+    want = m[:, 0] | m[:, 1] << 9 | m[:, 2] << 18 | ep.astype(np.uint32) << 27
+    got = encode_rgb9e5(c.astype(np.float32)).view("<u4")[:, 0]
+    np.testing.assert_array_equal(got, want)
+
+
 @pytest.mark.parametrize(
     ("encoding", "zstd", "vk", "texel", "tol"),
     [

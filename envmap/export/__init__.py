@@ -19,7 +19,7 @@ import numpy as np
 
 from ..envmap import EnvMap
 from ..errors import OutputFileError, UsageError
-from .encodings import ENCODINGS, Encoding
+from .encodings import ENCODINGS, Encoding, max3
 from .readback import is_exported, read_cube
 from .targets import EXPORT_FORMATS, MAPPING_TEXT, ExportFormat, format_for
 
@@ -130,28 +130,37 @@ ERROR_FLOOR = 1e-3
 
 def level_error(got: EnvMap, ref: EnvMap, r_max: float | None = None) -> dict[str, float]:
     """What an encoding kept of one level: ``rel_rmse`` (solid-angle weighted relative
-    RMSE of luminance, docs/conventions.md §6), ``max_rel`` (``max |ΔY|/Y`` over texels
-    with ``Y ≥`` :data:`ERROR_FLOOR` of the level's peak) and ``clipped`` (share of texels
-    whose largest channel exceeds ``r_max``; 0 without a range)."""
-    from ..metrics import luminance, rel_rmse_luminance
+    RMSE of luminance, docs/conventions.md §6, as :func:`envmap.metrics.rel_rmse`),
+    ``max_rel`` (``max |ΔY|/Y`` over texels with ``Y ≥`` :data:`ERROR_FLOOR` of the
+    level's peak) and ``clipped`` (share of texels whose largest channel exceeds
+    ``r_max``; 0 without a range)."""
+    from ..metrics import REC709_Y
 
-    r = np.asarray(ref.pixels, dtype=np.float64)
-    y, yg = luminance(r), luminance(np.asarray(got.pixels, dtype=np.float64))
+    def lum(px: np.ndarray) -> np.ndarray:  # float32 texels, no BLAS call (tiny last axis)
+        p = np.asarray(px, dtype=np.float32)
+        return sum(np.float32(k) * p[..., c] for c, k in enumerate(REC709_Y))
+
+    r = np.asarray(ref.pixels, dtype=np.float32)[..., :3]
+    y, yg = lum(r), lum(got.pixels)
     keep = y >= ERROR_FLOOR * y.max() if y.max() > 0 else np.zeros(y.shape, bool)
     rel = np.abs(yg - y)[keep] / y[keep]
+    w = ref.solid_angle  # sqrt(Σ Ω ΔY² / Σ Ω Y²), summed in float64
+    num, den = np.sum(w * (yg - y).astype(np.float64) ** 2), np.sum(w * y.astype(np.float64) ** 2)
     return {
-        "rel_rmse": rel_rmse_luminance(got, ref) if y.max() > 0 else 0.0,
+        "rel_rmse": float(np.sqrt(num / den)) if den > 0 else 0.0,
         "max_rel": float(rel.max()) if rel.size else 0.0,
-        "clipped": float(np.mean(r[..., :3].max(axis=-1) > r_max)) if r_max else 0.0,
+        "clipped": float(np.mean(max3(r) > r_max)) if r_max else 0.0,
     }
 
 
-def encoding_error(chain, encoding: str) -> list[dict[str, float]]:
+def encoding_error(chain, encoding: str, raw: list | None = None) -> list[dict[str, float]]:
     """:func:`level_error` of every level of ``chain`` encoded with ``encoding`` and
-    decoded again (what a reader of the exported file gets), level 0 first."""
+    decoded again (what a reader of the exported file gets), level 0 first; ``raw``: the
+    levels' texels if already encoded."""
     enc = ENCODINGS.get(encoding)
-    return [level_error(lv.with_pixels(enc.from_bytes(enc.to_bytes(lv.pixels))), lv, enc.range)
-            for lv in chain.levels]  # fmt: skip
+    raw = raw if raw is not None else [enc.to_bytes(lv.pixels) for lv in chain.levels]
+    return [level_error(lv.with_pixels(enc.from_bytes(b)), lv, enc.range)
+            for lv, b in zip(chain.levels, raw, strict=True)]  # fmt: skip
 
 
 def _check_chain(chain, fmt: ExportFormat) -> None:
@@ -263,9 +272,11 @@ def export(
     from .targets import ibl_meta
 
     meta = ibl_meta(chain, fmt, enc, sh_json(src), irradiance)
-    if ENCODINGS.get(enc).ldr:  # stated in the file (KTX2, glTF, three.js JSON) and by the CLI
-        meta["encoding_error"] = encoding_error(chain, enc)
-    jobs = fmt.write(chain, p, enc, meta, {"supercompression": supercompression})
+    e = ENCODINGS.get(enc)
+    raw = [e.to_bytes(lv.pixels) for lv in chain.levels]  # once, for every file written
+    if e.ldr:  # stated in the file (KTX2, glTF, three.js JSON) and by the CLI
+        meta["encoding_error"] = encoding_error(chain, enc, raw)
+    jobs = fmt.write(chain, raw, p, enc, meta, {"supercompression": supercompression})
     if irradiance == "cube":
         from ..prefilter import SH, sh_irradiance_map
         from ..prefilter import MipChain as _MC
@@ -277,7 +288,10 @@ def export(
         stem, ext = os.path.splitext(p)
         imeta = {**meta, "irradiance": "cube: Ē = E/π (diffuse radiance, albedo 1), order-2 SH",
                  "levels": 1, "size": IRRADIANCE_CUBE_SIZE}  # fmt: skip
-        jobs += fmt.write(one, f"{stem}_irradiance{ext}", enc, imeta,
+        iraw = [e.to_bytes(irr.pixels)]
+        if e.ldr:
+            imeta["encoding_error"] = encoding_error(one, enc, iraw)
+        jobs += fmt.write(one, iraw, f"{stem}_irradiance{ext}", enc, imeta,
                           {"supercompression": supercompression})  # fmt: skip
     folder = os.path.dirname(os.path.abspath(jobs[0][0]))
     made = None

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputFileError
-from .encodings import ENCODINGS, by_code
+from .encodings import ENCODINGS, by_code, encoded
 
 MAGIC = b"DDS "
 DDSD = 0x1 | 0x2 | 0x4 | 0x8 | 0x1000 | 0x20000  # CAPS HEIGHT WIDTH PITCH PIXELFORMAT MIPMAPCOUNT
@@ -66,7 +66,7 @@ def encode_dds(faces: list[NDArray], encoding: str = "rgba16f") -> bytes:
     envmap faces, level 0 first); :data:`ENCODINGS` name ``encoding``."""
     enc = ENCODINGS.get(encoding)
     n0, m_count = faces[0].shape[1], len(faces)
-    data = [enc.to_bytes(faces_to_lh(f)) for f in faces]  # (6, n, n, B) each
+    data = [faces_to_lh(encoded(enc, f)) for f in faces]  # (6, n, n, B) each
     pf = struct.pack("<2I4s5I", 32, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
     hdr = struct.pack("<7I", 124, DDSD, n0, n0, n0 * enc.texel_bytes, 0, m_count)
     hdr += b"\0" * 44 + pf + struct.pack("<5I", DDSCAPS, DDSCAPS2_CUBE_ALL, 0, 0, 0)

@@ -67,10 +67,9 @@ class Encoding:
 
     def to_bytes(self, rgb: ArrayLike) -> NDArray[np.uint8]:
         """Linear ``(..., C)`` radiance (C = 1, 3 or 4: RGB taken, grey repeated) →
-        ``(..., texel_bytes)`` uint8, little-endian (float encodings convert float32
-        directly; the packed ones compute in float64)."""
-        dtype = np.float32 if self.vk_format in (97, 109) else np.float64
-        return self.encode(_rgb(rgb, dtype), self.range or 1.0)
+        ``(..., texel_bytes)`` uint8, little-endian (computed in float32: the
+        packings round to 8 or 9 bits, far coarser than float32's 24)."""
+        return self.encode(_rgb(rgb, np.float32), self.range or 1.0)
 
     def from_bytes(self, raw: ArrayLike) -> NDArray[np.float32]:
         """``(..., texel_bytes)`` uint8 → linear RGB ``(..., 3)`` float32."""
@@ -88,7 +87,7 @@ def _rgb(x: ArrayLike, dtype: type = np.float64) -> NDArray:
 
 
 def _as_bytes(a: NDArray) -> NDArray[np.uint8]:
-    a = np.ascontiguousarray(a.astype(a.dtype.newbyteorder("<")))
+    a = np.ascontiguousarray(a.astype(a.dtype.newbyteorder("<"), copy=False))
     return a.view(np.uint8).reshape(a.shape[:-1] + (a.shape[-1] * a.dtype.itemsize,))
 
 
@@ -107,56 +106,73 @@ def _float_encoder(dtype: str):
     return enc, dec
 
 
-def encode_rgb9e5(rgb: NDArray[np.float64], _r: float = 1.0) -> NDArray[np.uint8]:
+def max3(c: NDArray) -> NDArray:
+    """Largest of the three channels of ``(..., 3)`` (two ``maximum`` passes: numpy's
+    reduction over a length-3 last axis is ~10× slower)."""
+    return np.maximum(np.maximum(c[..., 0], c[..., 1]), c[..., 2])
+
+
+def _texels(q: NDArray, last: NDArray) -> NDArray[np.uint8]:
+    """``(..., 4)`` uint8 texels from three rounded channels and a fourth code."""
+    out = np.empty(q.shape[:-1] + (4,), dtype=np.uint8)
+    out[..., :3] = q
+    out[..., 3] = last
+    return out
+
+
+def encode_rgb9e5(rgb: NDArray, _r: float = 1.0) -> NDArray[np.uint8]:
     """Pack ``(..., 3)`` into ``E5B9G9R9`` words (EXT_texture_shared_exponent, §
     "RGB9E5"): clamp to [0, max], shared exponent from the largest channel, round the
-    mantissas to nearest, bump the exponent when the largest rounds to 2⁹."""
+    mantissas to nearest, bump the exponent when the largest rounds to 2⁹.  The exponent
+    comes from ``frexp`` and every scaling is by a power of two, so float32 input is
+    packed exactly (no ``log2`` rounding at powers of two)."""
     n, bias = RGB9E5_N, RGB9E5_BIAS
     c = np.clip(rgb, 0.0, RGB9E5_MAX)
-    mx = np.max(c, axis=-1)
-    with np.errstate(divide="ignore"):
-        e = np.maximum(-bias - 1, np.floor(np.log2(np.maximum(mx, 1e-300)))) + 1 + bias
-    ms = np.floor(mx / np.exp2(e - bias - n) + 0.5)
+    mx = max3(c)
+    k = np.frexp(mx)[1]  # mx = f·2^k, f ∈ [½, 1): ⌊log2 mx⌋ = k − 1
+    e = np.where(mx > 0, np.maximum(-bias - 1, k - 1), -bias - 1) + 1 + bias
+    ms = np.floor(np.ldexp(mx, n + bias - e) + 0.5)
     e = np.where(ms >= 2**n, e + 1, e)
-    m = np.floor(c / np.exp2(e - bias - n)[..., None] + 0.5).astype(np.uint32)
-    m = np.minimum(m, 2**n - 1)
+    scale = np.ldexp(np.ones_like(mx), n + bias - e)  # 2^(24 − e) ∈ [2⁻⁷, 2²⁴]: exact
+    m = np.floor(c * scale[..., None] + 0.5).astype(np.uint32)
+    np.minimum(m, 2**n - 1, out=m)
     word = m[..., 0] | (m[..., 1] << 9) | (m[..., 2] << 18) | (e.astype(np.uint32) << 27)
-    return _as_bytes(word[..., None].astype(np.uint32))
+    return _as_bytes(word[..., None])
 
 
 def decode_rgb9e5(raw: NDArray[np.uint8], _r: float = 1.0) -> NDArray[np.float32]:
     w = np.ascontiguousarray(raw).view("<u4")[..., 0]
-    scale = np.exp2((w >> 27).astype(np.float64) - RGB9E5_BIAS - RGB9E5_N)
-    m = np.stack([(w >> s) & 0x1FF for s in (0, 9, 18)], axis=-1).astype(np.float64)
-    return (m * scale[..., None]).astype(np.float32)
+    m = np.stack([(w >> s) & 0x1FF for s in (0, 9, 18)], axis=-1).astype(np.float32)
+    scale = np.ldexp(np.float32(1.0), (w >> 27).astype(np.int32) - RGB9E5_BIAS - RGB9E5_N)
+    return m * scale[..., None]
 
 
-def encode_rgbm(rgb: NDArray[np.float64], r_max: float) -> NDArray[np.uint8]:
+def encode_rgbm(rgb: NDArray, r_max: float) -> NDArray[np.uint8]:
     """``M = ⌈255 · max(rgb)/R_max⌉`` (≥ 1), ``rgb = round(255 · L / (M/255 · R_max))``."""
-    c = np.clip(rgb / r_max, 0.0, 1.0)
-    m = np.clip(np.ceil(np.max(c, axis=-1) * 255.0 - 1e-9), 1.0, 255.0)
-    q = np.clip(np.round(c * 255.0 * 255.0 / m[..., None]), 0, 255)
-    return np.concatenate([q, m[..., None]], axis=-1).astype(np.uint8)
+    c = np.clip(rgb * np.float32(1.0 / r_max), 0.0, 1.0)
+    m = np.clip(np.ceil(max3(c) * np.float32(255.0)), 1.0, 255.0)
+    q = np.clip(np.rint(c * (np.float32(255.0 * 255.0) / m)[..., None]), 0, 255)
+    return _texels(q, m)
 
 
 def decode_rgbm(raw: NDArray[np.uint8], r_max: float) -> NDArray[np.float32]:
-    q = raw.astype(np.float64)
-    return (q[..., :3] / 255.0 * (q[..., 3:] / 255.0) * r_max).astype(np.float32)
+    q = raw.astype(np.float32)
+    return q[..., :3] * (q[..., 3:] * np.float32(r_max / 255.0**2))  # (..., 3) float32
 
 
-def encode_rgbd(rgb: NDArray[np.float64], r_max: float) -> NDArray[np.uint8]:
+def encode_rgbd(rgb: NDArray, r_max: float) -> NDArray[np.uint8]:
     """``D = clamp(⌊R_max / max(rgb)⌋, 1, 255)``, ``rgb = round(255 · L · D/255)``."""
-    c = np.clip(rgb, 0.0, None)
-    mx = np.max(c, axis=-1)
+    c = np.maximum(rgb, 0.0)
+    mx = max3(c)
     with np.errstate(divide="ignore"):
-        d = np.clip(np.floor(r_max / np.maximum(mx, 1e-30)), 1.0, 255.0)
-    q = np.clip(np.round(c * d[..., None]), 0, 255)
-    return np.concatenate([q, d[..., None]], axis=-1).astype(np.uint8)
+        d = np.clip(np.floor(np.float32(r_max) / mx), 1.0, 255.0)
+    q = np.clip(np.rint(c * d[..., None]), 0, 255)
+    return _texels(q, d)
 
 
 def decode_rgbd(raw: NDArray[np.uint8], _r: float) -> NDArray[np.float32]:
-    q = raw.astype(np.float64)
-    return (q[..., :3] / q[..., 3:]).astype(np.float32)
+    q = raw.astype(np.float32)
+    return q[..., :3] / q[..., 3:]
 
 
 _F32_M1, _F32_P1 = 0xBF800000, 0x3F800000  # −1.0f, 1.0f: float samples' lower/upper
@@ -202,6 +218,16 @@ ENCODINGS.add("rgbd", Encoding(
     (GL_UNSIGNED_BYTE, GL_RGBA, GL_RGBA8, GL_RGBA), encode_rgbd, decode_rgbd, _U8_DFD,
     range=255.0, ldr=True,
 ))  # fmt: skip
+
+
+def encoded(enc: Encoding, level: ArrayLike) -> NDArray[np.uint8]:
+    """``level`` as ``enc``'s texel bytes: float radiance ``(..., C)`` is encoded, uint8
+    texels ``(..., texel_bytes)`` (already encoded, e.g. by :func:`envmap.export.export`
+    once for every container it writes) pass through."""
+    a = np.asarray(level)
+    if a.dtype == np.uint8 and a.shape[-1] == enc.texel_bytes:
+        return a
+    return enc.to_bytes(a)
 
 
 def by_code(field: str, code: int) -> Encoding | None:

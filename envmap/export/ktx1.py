@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputFileError
-from .encodings import ENCODINGS
+from .encodings import ENCODINGS, encoded
 
 IDENTIFIER = b"\xabKTX 11\xbb\r\n\x1a\n"
 ENDIAN = 0x04030201
@@ -52,7 +52,7 @@ def encode_ktx1(
                                     gl_base, n0, n0, 0, 0, 6, len(faces), len(kv))  # fmt: skip
     body = []
     for f in faces:
-        b = enc.to_bytes(f)
+        b = encoded(enc, f)
         face_bytes = b[0].nbytes
         body.append(struct.pack("<I", face_bytes))
         for k in range(6):

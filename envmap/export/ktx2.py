@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputFileError, UsageError
-from .encodings import ENCODINGS, Encoding, by_code
+from .encodings import ENCODINGS, Encoding, by_code, encoded
 
 IDENTIFIER = b"\xabKTX 20\xbb\r\n\x1a\n"
 SUPERCOMPRESSION = {"none": 0, "zstd": 2}
@@ -96,7 +96,7 @@ def encode_ktx2(
         raise UsageError(f"KTX2 supercompression {supercompression!r} (valid: none, zstd)")
     scheme = SUPERCOMPRESSION[supercompression]
     n0 = faces[0].shape[1]
-    raw = [enc.to_bytes(f).tobytes() for f in faces]
+    raw = [encoded(enc, f).tobytes() for f in faces]
     if scheme == 2:
         import zstandard
 

@@ -58,6 +58,8 @@ class ExportFormat:
     encodings: tuple[str, ...]
     lobes: tuple[tuple[str, str], ...]  #: (lobe name, :data:`MAPPING_TEXT` key)
     orientation: str
+    #: ``write(chain, raw, path, encoding, meta, extras)`` → ``[(file, job)]``; ``raw``:
+    #: the levels' encoded texels, ``(6, N_m, N_m, texel_bytes)`` uint8 each
     write: Callable[..., list[tuple[str, Callable[[str], None]]]]
     power_of_two: bool = False
     irradiance: tuple[str, ...] = ("sh", "cube")
@@ -112,10 +114,6 @@ def ibl_meta(chain, fmt: ExportFormat, encoding: str, sh_json: dict | None,
     }
 
 
-def _faces(chain) -> list[np.ndarray]:
-    return [np.asarray(lv.pixels) for lv in chain.levels]
-
-
 def _bytes_job(data: bytes) -> Callable[[str], None]:
     def write(tmp: str) -> None:
         with open(tmp, "wb") as f:
@@ -128,17 +126,17 @@ def _text_job(text: str) -> Callable[[str], None]:
     return _bytes_job(text.encode("utf-8"))
 
 
-def _write_ktx2(chain, path, encoding, meta, extras):
+def _write_ktx2(chain, raw, path, encoding, meta, extras):
     from .ktx2 import encode_ktx2
 
     sc = extras.get("supercompression", "none")
-    return [(path, _bytes_job(encode_ktx2(_faces(chain), encoding, meta, sc, meta["writer"])))]
+    return [(path, _bytes_job(encode_ktx2(raw, encoding, meta, sc, meta["writer"])))]
 
 
-def _write_dds(chain, path, encoding, meta, extras):
+def _write_dds(chain, raw, path, encoding, meta, extras):
     from .dds import encode_dds
 
-    return [(path, _bytes_job(encode_dds(_faces(chain), encoding)))]
+    return [(path, _bytes_job(encode_dds(raw, encoding)))]
 
 
 def _filament_sh(meta) -> str:
@@ -147,11 +145,11 @@ def _filament_sh(meta) -> str:
     return sh_text(meta["sh"]["filament"]) if meta.get("sh") else ""
 
 
-def _write_ktx1(chain, path, encoding, meta, extras):
+def _write_ktx1(chain, raw, path, encoding, meta, extras):
     from .ktx1 import encode_ktx1
 
     kv = {"sh": _filament_sh(meta)} if meta.get("sh") else {}
-    return [(path, _bytes_job(encode_ktx1(_faces(chain), encoding, kv)))]
+    return [(path, _bytes_job(encode_ktx1(raw, encoding, kv)))]
 
 
 def _folder(path: str) -> tuple[str, str]:
@@ -159,16 +157,16 @@ def _folder(path: str) -> tuple[str, str]:
     return os.path.normpath(path), stem
 
 
-def _write_filament(chain, path, encoding, meta, extras):
+def _write_filament(chain, raw, path, encoding, meta, extras):
     from .ktx1 import encode_ktx1
 
     d, stem = _folder(path)
     sh = _filament_sh(meta)
     jobs = [
         (os.path.join(d, f"{stem}_ibl.ktx"),
-         _bytes_job(encode_ktx1(_faces(chain), encoding, {"sh": sh} if sh else {}))),
+         _bytes_job(encode_ktx1(raw, encoding, {"sh": sh} if sh else {}))),
         (os.path.join(d, f"{stem}_skybox.ktx"),
-         _bytes_job(encode_ktx1(_faces(chain)[:1], encoding))),
+         _bytes_job(encode_ktx1(raw[:1], encoding))),
     ]  # fmt: skip
     if sh:
         jobs.append((os.path.join(d, "sh.txt"), _text_job(sh)))
@@ -187,14 +185,12 @@ def _png_job(rgba: np.ndarray) -> Callable[[str], None]:
     return write
 
 
-def _write_gltf(chain, path, encoding, meta, extras):
-    enc = ENCODINGS.get(encoding)
+def _write_gltf(chain, raw_levels, path, encoding, meta, extras):
     d = os.path.dirname(os.path.abspath(path))
     stem = os.path.splitext(os.path.basename(path))[0]
     faces = ("px", "nx", "py", "ny", "pz", "nz")
     images, spec, jobs = [], [], []
-    for m, lv in enumerate(_faces(chain)):
-        raw = enc.to_bytes(lv)
+    for m, raw in enumerate(raw_levels):
         row = []
         for f in range(6):
             name = f"{stem}_specular_{m:02d}_{faces[f]}.png"
@@ -223,7 +219,7 @@ def _write_gltf(chain, path, encoding, meta, extras):
     return jobs
 
 
-def _write_threejs(chain, path, encoding, meta, extras):
+def _write_threejs(chain, raw, path, encoding, meta, extras):
     from ..hdr.formats import _as_image, _stored, _writer_job, format_for_path
     from ..hdr.metadata import META_PREFIX
     from .ktx2 import encode_ktx2
@@ -247,7 +243,7 @@ def _write_threejs(chain, path, encoding, meta, extras):
                  META_PREFIX + "projection": "latlong",
                  META_PREFIX + "convention": "blender"} if ext == ".exr" else {}  # fmt: skip
         jobs.append((p, _writer_job(fmt, _stored(_as_image(px), fmt, st, p), attrs, st)))
-    k2 = encode_ktx2([faces_mirror_x(f) for f in _faces(chain)], encoding, meta,
+    k2 = encode_ktx2([faces_mirror_x(f) for f in raw], encoding, meta,
                      extras.get("supercompression", "none"), meta["writer"])  # fmt: skip
     jobs.append((os.path.join(d, stem + ".ktx2"), _bytes_job(k2)))
     probe = {
