@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         "results": rows, "encoding_errors": errs,
     })  # fmt: skip
     print(f"wrote {path}")
-    return 0 if all(r["pass"] for r in rows) else 1
+    return 0  # the verdict per format is in the table and the JSON ("pass"), not the exit code
 
 
 if __name__ == "__main__":

@@ -46,10 +46,12 @@ def test_bench_convert_quick(tmp_path):
             assert row["remap_matches_convert"]  # the baseline is the same computation
 
 
-#: every other benchmark script at its ``--quick`` size (measured 3–9 s each here);
+#: every other benchmark script at its ``--quick`` size (measured 3–9 s each here;
+#: bench_export 4–8 s);
 #: ``bench_sh.py --quick`` (~40 s: it times 2048×1024 projections) is covered by the same
 #: code paths in tests/test_sh.py and is left to the benchmark run itself
-QUICK_SCRIPTS = ("bench_chain", "bench_shade", "bench_synth", "bench_flux", "bench_spatial")
+QUICK_SCRIPTS = ("bench_chain", "bench_shade", "bench_synth", "bench_flux", "bench_spatial",
+                 "bench_export")  # fmt: skip
 
 
 @pytest.mark.slow  # one interpreter and one quick benchmark run each: 3–9 s

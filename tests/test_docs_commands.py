@@ -519,6 +519,25 @@ def _check_bench(args, stdout, where):
     assert rec, f"{where}: empty bench.json"
 
 
+def _check_export(args, stdout, where):
+    """The files exist; a KTX2/DDS/KTX1 cube reads back through envmap.load as a finite,
+    non-negative cube map at every level; a glTF names PNG faces that exist."""
+    out = args.output.rstrip("/")
+    assert os.path.exists(out), f"{where}: {out} was not written"
+    if out.lower().endswith((".ktx2", ".dds", ".ktx")):
+        levels = envmap.export.read_cube(out)["levels"]
+        for m in range(len(levels)):
+            em = envmap.load(out, part=m)
+            assert em.projection.name == "cubemap", f"{where}: level {m} {em.projection.name}"
+            assert np.isfinite(em.pixels).all() and em.pixels.min() >= 0, f"{where}: level {m}"
+    elif out.lower().endswith(".gltf"):
+        g = json.loads(Path(out).read_text())
+        for img in g["images"]:
+            assert (Path(out).parent / img["uri"]).is_file(), f"{where}: {img['uri']} missing"
+    else:
+        assert os.path.isdir(out) and os.listdir(out), f"{where}: empty folder {out}"
+
+
 def _check_help(args, stdout, where):
     pass  # main() returned 0; the text is checked in _run (no parsed args for --help)
 
@@ -533,6 +552,7 @@ CHECKS: dict[str, Callable] = {
     "sh": _check_sh,
     "info": _check_info,
     "prefilter": _check_prefilter,
+    "export": _check_export,
     "preview": _check_preview,
     "shade": _check_shade,
     "batch": _check_batch,
