@@ -289,6 +289,22 @@ def test_rgbd_and_rgbm_error_per_level(tmp_path):
         assert max(errs) < bound and min(errs) > 0  # lossy, and bounded
 
 
+def test_export_sh_against_the_closed_form():
+    """The SH every target carries, against the closed form of the labelled field
+    ``L = c + A d``: ``L_00 = 2√π c``, ``L_1m = √(4π/3) A_:,j`` (j = y, z, x for
+    m = −1, 0, 1 in envmap's basis, §4.3), ``l = 2`` zero.  A 32² cube is projected as
+    it is; a 128² one is first reduced to 6×32² by flux-preserving block means."""
+    s = math.sqrt(4 * math.pi / 3)
+    want = np.zeros((9, 3))
+    want[0] = 2 * math.sqrt(math.pi) * BASE
+    want[1:4] = (A[:, [1, 2, 0]] * s).T  # rows k = 1, 2, 3: the y, z, x columns of A
+    # measured: 8.5e-9 (32², texel quadrature of a linear field, float32 texels) and
+    # 3.8e-4 (128², the block means evaluated at the 32² texel centres); L_00 ≈ 7.1
+    for n, tol in ((32, 1e-7), (128, 1e-3)):
+        got = np.array(envmap.export.sh_json(labelled_chain(n, 2).levels[0])["coefficients"])
+        assert np.max(np.abs(got - want)) < tol, n
+
+
 # ---- glTF EXT_lights_image_based, KTX1 / Filament, three.js -----------------------------
 def constant_chain(c: float, n0: int = 16, levels: int = 2) -> MipChain:
     lv = tuple(EnvMap(np.full((6, n0 >> m, n0 >> m, 3), c, np.float32), "cubemap")
