@@ -383,7 +383,11 @@ def test_ktx1_cmgen_form_and_filament_folder(tmp_path):
     files = envmap.export(chain, tmp_path / "studio", format="filament", sh_source=const)
     names = sorted(os.path.basename(f) for f in files)
     assert names == ["sh.txt", "studio_ibl.ktx", "studio_skybox.ktx"]
-    assert (tmp_path / "studio" / "studio_ibl.ktx").read_bytes() == b  # the same cube
+    ibl = (tmp_path / "studio" / "studio_ibl.ktx").read_bytes()  # the same cube and SH
+    assert ibl[-(len(b) - end) :] == b[end:] and kv["sh"] in ibl.decode("latin-1")
+    # envmap's description rides in key envmap:ibl (Filament reads only 'sh')
+    meta = json.loads(kv["envmap:ibl"])
+    assert meta["format"] == "ktx1" and meta["roughness"] == pytest.approx(chain.roughness)
     sky = (tmp_path / "studio" / "studio_skybox.ktx").read_bytes()
     assert struct.unpack_from("<13I", sky, 12)[6:12] == (8, 8, 0, 0, 6, 1)  # level 0 only
     assert (tmp_path / "studio" / "sh.txt").read_text() == kv["sh"] + ("" if kv["sh"].endswith(

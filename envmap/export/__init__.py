@@ -397,6 +397,6 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
         "sh": "sh" in got.get("keyvalues", {}) or bool(meta.get("sh")),
         "encoding_error": meta.get("encoding_error"),
     }
-    if got["container"] == "ktx1":
+    if got["container"] == "ktx1" and not meta:  # another cmgen-style file: Filament's GGX
         out["lobe"], out["mapping"] = "ggx", MAPPING_TEXT["filament"]
     return out

@@ -5,6 +5,7 @@ registry can use it without importing the export package's writers."""
 
 from __future__ import annotations
 
+import json
 import os
 from typing import Any
 
@@ -40,8 +41,13 @@ def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str,
         out = {**decode_dds(buf, p, encoding), "meta": {}}
     else:
         from .ktx1 import decode_ktx1
+        from .ktx2 import META_KEY
 
-        out = {**decode_ktx1(buf, p, encoding), "meta": {}}
+        out = decode_ktx1(buf, p, encoding)
+        try:
+            out["meta"] = json.loads(out["keyvalues"].get(META_KEY, "{}"))
+        except ValueError as e:
+            raise InputFileError(f"{p}: key {META_KEY} is not JSON ({e})") from None
     return {**out, "container": kind}
 
 

@@ -145,11 +145,19 @@ def _filament_sh(meta) -> str:
     return sh_text(meta["sh"]["filament"]) if meta.get("sh") else ""
 
 
+def _ktx1_keys(meta) -> dict[str, str]:
+    """KTX1 key/values: cmgen's ``sh`` and envmap's description (the KTX2 key
+    ``envmap:ibl``, JSON; Filament's ``Ktx1Bundle`` reads ``sh`` and ignores the rest)."""
+    from .ktx2 import META_KEY
+
+    kv = {"sh": _filament_sh(meta)} if meta.get("sh") else {}
+    return {**kv, META_KEY: json.dumps(meta, sort_keys=True)}
+
+
 def _write_ktx1(chain, raw, path, encoding, meta, extras):
     from .ktx1 import encode_ktx1
 
-    kv = {"sh": _filament_sh(meta)} if meta.get("sh") else {}
-    return [(path, _bytes_job(encode_ktx1(raw, encoding, kv)))]
+    return [(path, _bytes_job(encode_ktx1(raw, encoding, _ktx1_keys(meta))))]
 
 
 def _folder(path: str) -> tuple[str, str]:
@@ -164,7 +172,7 @@ def _write_filament(chain, raw, path, encoding, meta, extras):
     sh = _filament_sh(meta)
     jobs = [
         (os.path.join(d, f"{stem}_ibl.ktx"),
-         _bytes_job(encode_ktx1(raw, encoding, {"sh": sh} if sh else {}))),
+         _bytes_job(encode_ktx1(raw, encoding, _ktx1_keys(meta)))),
         (os.path.join(d, f"{stem}_skybox.ktx"),
          _bytes_job(encode_ktx1(raw[:1], encoding))),
     ]  # fmt: skip
