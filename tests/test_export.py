@@ -252,6 +252,24 @@ def test_dds_rgbm_read_by_oiio(tmp_path):
             assert np.all(np.abs(dec - want) <= q[..., 3:] * 8.0 / 255**2 / 2 + 1e-12)
 
 
+def test_dds_tag_names_encoding_and_lobe(tmp_path):
+    """RGBM and RGBD share R8G8B8A8_UNORM: envmap's tag in ``dwReserved1`` says which
+    (and the lobe and gloss), so a DDS reads back right without being told, and its
+    chain has the cmft gloss exponents ``2^(s·g + b)`` again; nvddsinfo still accepts
+    the header (test above)."""
+    chain = labelled_chain(8, 4, lobe="phong")
+    out = tmp_path / "ibl.dds"
+    envmap.export(chain, out, encoding="rgbd")
+    assert out.read_bytes()[32:36] == b"envm"
+    back = envmap.export.read_chain(out)
+    assert back.lobe == "phong" and back.material_exponents == pytest.approx(
+        [2.0 ** (10 * (1 - m / 3) + 1) for m in range(4)], rel=1e-12)  # fmt: skip
+    for m in range(4):  # RGBD bound of test_rgbd_and_rgbm_error_per_level
+        assert half_rel(back.levels[m].pixels, chain.levels[m].pixels) < 7.0e-3
+    info = envmap.export.describe_file(out)
+    assert (info["encoding"], info["lobe"]) == ("rgbd", "phong") and "cmft" in info["mapping"]
+
+
 # ---- round trip through envmap.load -----------------------------------------------------
 @pytest.mark.parametrize(
     ("name", "encoding", "rtol"),

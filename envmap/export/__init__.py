@@ -326,24 +326,30 @@ def export(
 
 # ---- reading back (read_cube, is_exported: envmap.export.readback) ------------------
 def read_chain(path: str | os.PathLike, encoding: str | None = None):
-    """A :class:`~envmap.prefilter.MipChain` from an exported KTX2 (with its lobe and
-    per-level parameters from the ``envmap:ibl`` key) or DDS/KTX1 cube (lobe unknown:
-    read as a ``ggx`` chain with Filament's roughness per level)."""
-    from ..prefilter import MipChain
-    from ..prefilter.ggx import level_roughness
+    """A :class:`~envmap.prefilter.MipChain` from an exported cube: KTX2/KTX1 with the
+    lobe and per-level parameters of their ``envmap:ibl`` key; an envmap DDS with the
+    lobe and gloss of its header tag (the level parameters follow from the mapping the
+    export requires: cmft gloss, or Filament's roughness for ``ggx``); any other file
+    as a ``ggx`` chain with Filament's roughness per level (cmgen's)."""
+    from ..prefilter import MipChain, get_lobe
+    from ..prefilter.mipchain import _ggx_levels, level_material_exponent
 
     got = read_cube(path, encoding)
     lv = tuple(EnvMap(f, "cubemap") for f in got["levels"])
     meta = got["meta"]
     m = len(lv)
-    if meta.get("lobe"):
+    if "lobe_exponents" in meta:
         rough = meta.get("roughness")
         return MipChain(lv, meta["lobe"], tuple(meta["lobe_exponents"]),
                         tuple(meta["material_exponents"]), meta["gloss_scale"],
                         meta["gloss_bias"], None if rough is None else tuple(rough))  # fmt: skip
-    rough = tuple(float(level_roughness(k, m)) for k in range(m))
-    blinn = [2.0 / max(r * r, 1e-3) ** 2 - 2.0 for r in rough]
-    return MipChain(lv, "ggx", tuple(b / 4 for b in blinn), tuple(blinn), roughness=rough)
+    lob = get_lobe(meta.get("lobe") or "ggx")
+    if lob.kind == "ggx":
+        rough, ns, h = _ggx_levels(m)
+        return MipChain(lv, lob.name, tuple(ns), tuple(h), roughness=tuple(rough))
+    s, b = meta["gloss_scale"], meta["gloss_bias"]
+    h = [level_material_exponent(k, m, s, b) for k in range(m)]
+    return MipChain(lv, lob.name, tuple(float(lob.conv(x)) for x in h), tuple(h), s, b)
 
 
 class _CallablePackage(__import__("types").ModuleType):
@@ -399,4 +405,6 @@ def describe_file(path: str | os.PathLike) -> dict[str, Any]:
     }
     if got["container"] == "ktx1" and not meta:  # another cmgen-style file: Filament's GGX
         out["lobe"], out["mapping"] = "ggx", MAPPING_TEXT["filament"]
+    elif out["lobe"] and not out["mapping"]:  # a DDS's tag names the lobe only
+        out["mapping"] = MAPPING_TEXT[fmt.mapping(out["lobe"])]
     return out

@@ -61,15 +61,27 @@ def faces_from_lh(level: NDArray) -> NDArray:
     return np.stack(out)
 
 
-def encode_dds(faces: list[NDArray], encoding: str = "rgba16f") -> bytes:
+#: envmap's tag in the first 32 of the 44 bytes of ``dwReserved1`` ("unused" for
+#: Direct3D; writers put their signature there, NVTT at bytes 36–43): magic, encoding
+#: (8 bytes), lobe (12 bytes, ASCII, NUL-padded), cmft gloss scale and bias (float32) —
+#: what a DDS cannot otherwise say (RGBM and RGBD share R8G8B8A8_UNORM)
+TAG = struct.Struct("<4s8s12s2f")
+TAG_MAGIC = b"envm"
+
+
+def encode_dds(faces: list[NDArray], encoding: str = "rgba16f",
+               lobe: str = "", gloss: tuple[float, float] = (0.0, 0.0)) -> bytes:  # fmt: skip
     """The bytes of a DDS cube map of the levels ``faces`` (each ``(6, N_m, N_m, C)``,
-    envmap faces, level 0 first); :data:`ENCODINGS` name ``encoding``."""
+    envmap faces, level 0 first); :data:`ENCODINGS` name ``encoding``; ``lobe`` and
+    ``gloss`` (scale, bias) go into the :data:`TAG`."""
     enc = ENCODINGS.get(encoding)
     n0, m_count = faces[0].shape[1], len(faces)
     data = [faces_to_lh(encoded(enc, f)) for f in faces]  # (6, n, n, B) each
     pf = struct.pack("<2I4s5I", 32, DDPF_FOURCC, b"DX10", 0, 0, 0, 0, 0)
     hdr = struct.pack("<7I", 124, DDSD, n0, n0, n0 * enc.texel_bytes, 0, m_count)
-    hdr += b"\0" * 44 + pf + struct.pack("<5I", DDSCAPS, DDSCAPS2_CUBE_ALL, 0, 0, 0)
+    tag = TAG.pack(TAG_MAGIC, enc.name.encode(), lobe.encode(), *gloss)
+    hdr += tag + b"\0" * (44 - len(tag)) + pf
+    hdr += struct.pack("<5I", DDSCAPS, DDSCAPS2_CUBE_ALL, 0, 0, 0)
     dx10 = struct.pack("<5I", enc.dxgi_format, D3D10_RESOURCE_DIMENSION_TEXTURE2D,
                        DDS_RESOURCE_MISC_TEXTURECUBE, 1, 0)  # fmt: skip
     body = b"".join(data[m][f].tobytes() for f in range(6) for m in range(m_count))
@@ -78,8 +90,10 @@ def encode_dds(faces: list[NDArray], encoding: str = "rgba16f") -> bytes:
 
 def decode_dds(buf: bytes, where: str = "DDS", encoding: str | None = None) -> dict[str, Any]:
     """Parse a DX10 DDS cube map of an :data:`ENCODINGS` format → ``levels`` (list of
-    ``(6, N_m, N_m, 3)`` float32 **envmap** faces) and ``encoding``.  The LDR packings
-    share DXGI code 28 (R8G8B8A8_UNORM): ``encoding`` names which one (default rgbm)."""
+    ``(6, N_m, N_m, 3)`` float32 **envmap** faces), ``encoding`` and ``tag`` (envmap's
+    :data:`TAG`: encoding, lobe, gloss scale and bias; {} in other writers' files).  The
+    LDR packings share DXGI code 28 (R8G8B8A8_UNORM): the tag, else ``encoding``, names
+    which one (default rgbm)."""
 
     def bad(msg: str) -> InputFileError:
         return InputFileError(f"{where}: not a readable DDS cube map: {msg}")
@@ -94,6 +108,13 @@ def decode_dds(buf: bytes, where: str = "DDS", encoding: str | None = None) -> d
     dxgi, _dim, misc, arr, _m2 = struct.unpack_from("<5I", buf, 128)
     if not (misc & DDS_RESOURCE_MISC_TEXTURECUBE or caps2 & 0x200) or w != h or arr != 1:
         raise bad(f"not one square cube map ({w}x{h}, {arr} array elements)")
+    magic, tenc, tlobe, g_scale, g_bias = TAG.unpack_from(buf, 32)
+    meta: dict[str, Any] = {}
+    if magic == TAG_MAGIC:  # written by envmap
+        tenc, tlobe = tenc.rstrip(b"\0").decode("ascii", "replace"), tlobe.rstrip(b"\0")
+        meta = {"encoding": tenc, "lobe": tlobe.decode("ascii", "replace") or None,
+                "gloss_scale": g_scale, "gloss_bias": g_bias}  # fmt: skip
+        encoding = encoding or (tenc if tenc in ENCODINGS.names() else None)
     enc = ENCODINGS.get(encoding) if encoding else by_code("dxgi_format", dxgi)
     if enc is None or enc.dxgi_format != dxgi:
         raise bad(f"DXGI format {dxgi} is not one of envmap's encodings")
@@ -111,4 +132,4 @@ def decode_dds(buf: bytes, where: str = "DDS", encoding: str | None = None) -> d
             lh[m].append(raw.reshape(n, n, enc.texel_bytes))
             p += k
     levels = [faces_from_lh(enc.from_bytes(np.stack(lv))) for lv in lh]
-    return {"levels": levels, "encoding": enc.name}
+    return {"levels": levels, "encoding": enc.name, "tag": meta}

@@ -38,7 +38,8 @@ def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str,
     elif kind == "dds":
         from .dds import decode_dds
 
-        out = {**decode_dds(buf, p, encoding), "meta": {}}
+        out = decode_dds(buf, p, encoding)
+        out["meta"] = out.pop("tag")  # envmap's header tag: encoding, lobe, gloss
     else:
         from .ktx1 import decode_ktx1
         from .ktx2 import META_KEY

@@ -136,7 +136,8 @@ def _write_ktx2(chain, raw, path, encoding, meta, extras):
 def _write_dds(chain, raw, path, encoding, meta, extras):
     from .dds import encode_dds
 
-    return [(path, _bytes_job(encode_dds(raw, encoding)))]
+    gloss = (chain.gloss_scale or 0.0, chain.gloss_bias or 0.0)
+    return [(path, _bytes_job(encode_dds(raw, encoding, chain.lobe, gloss)))]
 
 
 def _filament_sh(meta) -> str:
