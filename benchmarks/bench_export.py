@@ -4,7 +4,7 @@ of each texel encoding per level on a real probe.
 Run::
 
     uv run python benchmarks/bench_export.py            # 6×256², 9 levels, median of 5
-    uv run python benchmarks/bench_export.py --quick    # 6×64², 7 levels, median of 3
+    uv run python benchmarks/bench_export.py --quick    # 6×32², 6 levels, median of 2
 
 The chain's levels are the real probe ``tests/data/probes/dawn.exr`` resampled to the
 cube (``filter='area'``) at ``256 >> m``, with Filament's roughness per level (linear
@@ -92,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--out", default="bench_out")
     a = ap.parse_args(argv)
-    n0, levels = (64, 7) if a.quick else (256, 9)
-    reps = a.repeats or (3 if a.quick else 5)
+    n0, levels = (32, 6) if a.quick else (256, 9)
+    reps = a.repeats or (2 if a.quick else 5)
     em = envmap.load(PROBE)
     chains = {False: chain_of(em, n0, levels, False), True: chain_of(em, n0, levels, True)}
     info = machine_info()

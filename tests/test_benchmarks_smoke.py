@@ -47,7 +47,7 @@ def test_bench_convert_quick(tmp_path):
 
 
 #: every other benchmark script at its ``--quick`` size (measured 3–9 s each here;
-#: bench_export 4–8 s);
+#: bench_export 3 s CPU, 10–12 s wall at load 10);
 #: ``bench_sh.py --quick`` (~40 s: it times 2048×1024 projections) is covered by the same
 #: code paths in tests/test_sh.py and is left to the benchmark run itself
 QUICK_SCRIPTS = ("bench_chain", "bench_shade", "bench_synth", "bench_flux", "bench_spatial",
