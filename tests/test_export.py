@@ -537,6 +537,15 @@ def test_cli_reports_ldr_error_per_level(tmp_path, probe_file, capsys):
     assert "rel. RMSE per level" in capsys.readouterr().out
 
 
+def test_never_overwrites_the_input(tmp_path, capsys):
+    out = tmp_path / "a.ktx2"
+    envmap.export(labelled_chain(8, 2), out)
+    before = out.read_bytes()
+    rc = main(["export", str(out), str(out), "--force", "--encoding", "rgba32f"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "refusing to overwrite the input" in err and out.read_bytes() == before
+
+
 def test_chain_with_a_lobe_the_format_cannot_name(tmp_path):
     with pytest.raises(envmap.UsageError, match="cannot name a phong chain"):
         envmap.export(labelled_chain(8, 2, lobe="phong"), tmp_path / "x.ktx")

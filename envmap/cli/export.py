@@ -74,6 +74,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
 
 
+def _refuse_input_as_output(inp: str, out: str) -> None:
+    """Never overwrite the input (even with --force): OUT is IN, or a folder holding it."""
+    import os
+
+    from ..errors import OutputFileError
+    from ..hdr.atomic import _same_file
+
+    a, b = os.path.abspath(inp), os.path.abspath(out.rstrip("/\\") or out)
+    if _same_file(inp, out) or a.startswith(b + os.sep):
+        raise OutputFileError(f"{out}: refusing to overwrite the input {inp}")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import UsageError
     from ..export import ENCODINGS, build_chain, encoding_error, export, format_for
@@ -88,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     enc = args.encoding or fmt.encodings[0]
     fmt.check(enc, args.irradiance, args.size)  # usage errors before reading or filtering
     fmt.mapping(lobe or fmt.default_lobe)
+    _refuse_input_as_output(args.input, args.output)
     chain = _load_chain(args.input)  # a chain folder / mip-mapped EXR / exported cube
     sh_source, opts = None, {"size": args.size, "levels": args.levels, "method": args.method}
     t0 = time.perf_counter()

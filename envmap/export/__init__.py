@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..envmap import EnvMap
-from ..errors import OutputFileError, UsageError
+from ..errors import InputFileError, OutputFileError, UsageError
 from .encodings import ENCODINGS, Encoding, max3
 from .readback import is_exported, read_cube
 from .targets import EXPORT_FORMATS, MAPPING_TEXT, ExportFormat, format_for
@@ -338,18 +338,21 @@ def read_chain(path: str | os.PathLike, encoding: str | None = None):
     lv = tuple(EnvMap(f, "cubemap") for f in got["levels"])
     meta = got["meta"]
     m = len(lv)
-    if "lobe_exponents" in meta:
-        rough = meta.get("roughness")
-        return MipChain(lv, meta["lobe"], tuple(meta["lobe_exponents"]),
-                        tuple(meta["material_exponents"]), meta["gloss_scale"],
-                        meta["gloss_bias"], None if rough is None else tuple(rough))  # fmt: skip
-    lob = get_lobe(meta.get("lobe") or "ggx")
-    if lob.kind == "ggx":
-        rough, ns, h = _ggx_levels(m)
-        return MipChain(lv, lob.name, tuple(ns), tuple(h), roughness=tuple(rough))
-    s, b = meta["gloss_scale"], meta["gloss_bias"]
-    h = [level_material_exponent(k, m, s, b) for k in range(m)]
-    return MipChain(lv, lob.name, tuple(float(lob.conv(x)) for x in h), tuple(h), s, b)
+    try:
+        if "lobe_exponents" in meta:
+            r = meta.get("roughness")
+            return MipChain(lv, meta["lobe"], tuple(meta["lobe_exponents"]),
+                            tuple(meta["material_exponents"]), meta["gloss_scale"],
+                            meta["gloss_bias"], None if r is None else tuple(r))  # fmt: skip
+        lob = get_lobe(meta.get("lobe") or "ggx")
+        if lob.kind == "ggx":
+            rough, ns, h = _ggx_levels(m)
+            return MipChain(lv, lob.name, tuple(ns), tuple(h), roughness=tuple(rough))
+        s, b = meta["gloss_scale"], meta["gloss_bias"]
+        h = [level_material_exponent(k, m, s, b) for k in range(m)]
+        return MipChain(lv, lob.name, tuple(float(lob.conv(x)) for x in h), tuple(h), s, b)
+    except (KeyError, TypeError, ValueError) as e:  # a damaged description
+        raise InputFileError(f"{path}: its IBL description does not make a chain ({e})") from None
 
 
 class _CallablePackage(__import__("types").ModuleType):
