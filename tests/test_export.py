@@ -537,6 +537,26 @@ def test_cli_reports_ldr_error_per_level(tmp_path, probe_file, capsys):
     assert "rel. RMSE per level" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("name", ["a.ktx2", "a.dds", "a.ktx"])
+def test_damaged_files_are_one_line_input_errors(tmp_path, name):
+    """Truncated files and size fields pointing past the end: InputFileError (exit 1 in
+    the CLI), never a traceback, from envmap.load and from read_chain."""
+    p = tmp_path / name
+    envmap.export(labelled_chain(8, 3), p)
+    good = p.read_bytes()
+    damaged = [good[: len(good) // 2], good[:100]]
+    big = bytearray(good)
+    # KTX2: level 0's byteLength; DDS: the mip count; KTX1: level 0's imageSize
+    at = {"a.ktx2": 80 + 8, "a.dds": 28, "a.ktx": 64 + struct.unpack_from("<I", good, 60)[0]}
+    struct.pack_into("<I", big, at[name], 10**9)
+    damaged.append(bytes(big))
+    for data in damaged:
+        p.write_bytes(data)
+        for read in (envmap.load, envmap.export.read_chain):
+            with pytest.raises(envmap.InputFileError):
+                read(p)
+
+
 def test_never_overwrites_the_input(tmp_path, capsys):
     out = tmp_path / "a.ktx2"
     envmap.export(labelled_chain(8, 2), out)

@@ -119,6 +119,8 @@ def decode_dds(buf: bytes, where: str = "DDS", encoding: str | None = None) -> d
     if enc is None or enc.dxgi_format != dxgi:
         raise bad(f"DXGI format {dxgi} is not one of envmap's encodings")
     m_count = max(1, m_count)
+    if m_count > max(1, w).bit_length():  # more levels than halvings down to 1²
+        raise bad(f"{m_count} mip levels for a {w}² face (at most {max(1, w).bit_length()})")
     sizes = [max(1, w >> m) for m in range(m_count)]
     per_face = sum(n * n * enc.texel_bytes for n in sizes)
     if len(buf) < 148 + 6 * per_face:

@@ -90,6 +90,8 @@ def decode_ktx1(buf: bytes, where: str = "KTX1", encoding: str | None = None) ->
         p += 4 + n + (-n % 4)
     p = end
     levels = []
+    if max(1, m_count) > max(1, w).bit_length():  # more levels than halvings down to 1²
+        raise bad(f"{m_count} mip levels for a {w}² face (at most {max(1, w).bit_length()})")
     for m in range(max(1, m_count)):
         n = max(1, w >> m)
         (size,) = struct.unpack_from("<I", buf, p)

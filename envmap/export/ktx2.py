@@ -181,6 +181,8 @@ def decode_ktx2(buf: bytes, where: str = "KTX2") -> dict[str, Any]:
     dctx = None
     levels = []
     m_count = max(1, m_count)
+    if m_count > max(1, w).bit_length():  # more levels than halvings down to 1²
+        raise bad(f"{m_count} levels for a {w}² face (at most {max(1, w).bit_length()})")
     for m in range(m_count):
         off, length, ulen = struct.unpack_from("<3Q", buf, 80 + 24 * m)
         chunk = buf[off : off + length]

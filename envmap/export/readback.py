@@ -11,24 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputFileError, UsageError
+from ..errors import EnvmapError, InputFileError, UsageError
 from .orientation import ORIENTATIONS, faces_mirror_x
 
 _READERS = {".ktx2": "ktx2", ".dds": "dds", ".ktx": "ktx1"}
 
 
-def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str, Any]:
-    """Decode a KTX2, DDS or KTX1 cube written by :func:`export`: ``levels`` (list of
-    ``(6, N_m, N_m, 3)`` float32 envmap faces), ``encoding``, ``meta``, ``container``."""
-    p = os.fspath(path)
-    kind = _READERS.get(os.path.splitext(p)[1].lower())
-    try:
-        with open(p, "rb") as f:
-            buf = f.read()
-    except OSError as e:
-        raise InputFileError(f"{p}: cannot read: {e.strerror or e}") from None
-    if kind is None:
-        kind = {b"\xabKTX 20": "ktx2", b"\xabKTX 11": "ktx1"}.get(buf[:7], "dds")
+def _decode(kind: str, buf: bytes, p: str, encoding: str | None) -> dict[str, Any]:
     if kind == "ktx2":
         from .ktx2 import decode_ktx2
 
@@ -49,6 +38,30 @@ def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str,
             out["meta"] = json.loads(out["keyvalues"].get(META_KEY, "{}"))
         except ValueError as e:
             raise InputFileError(f"{p}: key {META_KEY} is not JSON ({e})") from None
+    if not isinstance(out["meta"], dict):
+        raise InputFileError(f"{p}: its IBL description is not a JSON object")
+    return out
+
+
+def read_cube(path: str | os.PathLike, encoding: str | None = None) -> dict[str, Any]:
+    """Decode a KTX2, DDS or KTX1 cube written by :func:`export`: ``levels`` (list of
+    ``(6, N_m, N_m, 3)`` float32 envmap faces), ``encoding``, ``meta``, ``container``."""
+    p = os.fspath(path)
+    kind = _READERS.get(os.path.splitext(p)[1].lower())
+    try:
+        with open(p, "rb") as f:
+            buf = f.read()
+    except OSError as e:
+        raise InputFileError(f"{p}: cannot read: {e.strerror or e}") from None
+    if kind is None:
+        kind = {b"\xabKTX 20": "ktx2", b"\xabKTX 11": "ktx1"}.get(buf[:7], "dds")
+    try:
+        out = _decode(kind, buf, p, encoding)
+    except EnvmapError:
+        raise
+    except Exception as e:  # noqa: BLE001 - a damaged file: a field pointing past the end …
+        msg = " ".join(str(e).split()) or type(e).__name__
+        raise InputFileError(f"{p}: not a readable {kind} cube map: {msg}") from None
     return {**out, "container": kind}
 
 
