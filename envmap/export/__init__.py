@@ -378,6 +378,7 @@ __all__ = [
     "encoding_error",
     "export",
     "level_error",
+    "planner_levels",
     "read_chain",
     "read_cube",
     "sh_json",
