@@ -36,6 +36,7 @@ COMMANDS.add("ball", "envmap.cli.ball")
 COMMANDS.add("shade", "envmap.cli.shade")
 COMMANDS.add("bench", "envmap.cli.bench")
 COMMANDS.add("batch", "envmap.cli.batch")
+COMMANDS.add("export", "envmap.cli.export")
 
 
 #: an argument that starts with '-' but is a number or a comma-separated list of numbers

@@ -191,6 +191,10 @@ def _load_chain(path: str):  # type: ignore[no-untyped-def]
 
             raise InputFileError(f"{path}: a folder without {MANIFEST} (not a mip chain)")
         return load_mipchain(path)
+    from ..export import is_exported, read_chain
+
+    if is_exported(path):  # a KTX2 / DDS / KTX1 cube written by envmap export
+        return read_chain(path)
     return load_mipchain_exr(path) if is_mipchain_exr(path) else None
 
 
@@ -199,10 +203,18 @@ def run(args: argparse.Namespace) -> int:
 
     chain = _load_chain(args.input)
     if chain is not None:
+        from ..export import describe_file, is_exported
+
+        ibl = describe_file(args.input) if is_exported(args.input) else None
         if args.json:
-            print(json.dumps({"path": args.input, **describe_chain(chain)}, indent=2))
+            extra = {"export": ibl} if ibl else {}
+            print(json.dumps({"path": args.input, **describe_chain(chain), **extra}, indent=2))
         else:
             print(_chain_text(chain, args.input))
+            for k, v in (ibl or {}).items():
+                if k == "encoding_error" and v:  # per level: rel. RMSE of luminance
+                    v = "rel. RMSE per level " + " ".join(f"{r['rel_rmse']:.1e}" for r in v)
+                print(f"  {k:<14} {v if v is not None else 'unknown (not in the file)'}")
         return 0
 
     em = load_input(args)
