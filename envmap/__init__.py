@@ -18,6 +18,9 @@ from . import projections
 from .envmap import EnvMap
 from .errors import EnvmapError, InputFileError, OutputFileError, UsageError
 from .sampling import FILTERS, convert, sample
+from .view.reprs import envmap_repr_png as _envmap_repr_png
+
+EnvMap._repr_png_ = _envmap_repr_png  # notebook display (envmap/view/reprs.py says why here)
 
 __version__ = "0.1.0"
 

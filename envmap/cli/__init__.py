@@ -35,6 +35,7 @@ COMMANDS.add("ball", "envmap.cli.ball")
 COMMANDS.add("shade", "envmap.cli.shade")
 COMMANDS.add("bench", "envmap.cli.bench")
 COMMANDS.add("batch", "envmap.cli.batch")
+COMMANDS.add("view", "envmap.cli.view")
 
 
 class _Parser(argparse.ArgumentParser):

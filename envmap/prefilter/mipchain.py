@@ -416,6 +416,12 @@ class MipChain:
             out += self.sun_term(d, **{key: par})
         return out.astype(np.float32).reshape(lead + (out.shape[-1],))
 
+    def _repr_html_(self) -> str:
+        """Notebook display: the level strip (:func:`envmap.view.notebook.mipchain_repr_html`)."""
+        from ..view.notebook import mipchain_repr_html
+
+        return mipchain_repr_html(self)
+
 
 # ---- building -------------------------------------------------------------------------
 #: a chain's sun holds at least this share of the map's luminance flux (``sun="auto"`` /
