@@ -158,6 +158,15 @@ NOT_RUN: list[tuple[str, str, str]] = [
         "needs a running Dask cluster at tcp://HEAD:8786 and a shared file system; "
         "the same step with --dask local is run",
     ),
+    *[
+        (
+            doc,
+            r"^(uv run )?envmap view ",
+            "serves the page until Ctrl-C; tests/test_view.py "
+            "starts `envmap view` on such inputs and drives it in headless chromium",
+        )
+        for doc in ("README.md", "docs/view.md")
+    ],  # fmt: skip
 ]
 
 

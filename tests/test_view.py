@@ -148,10 +148,19 @@ def _open(page, path, exposure=0.0, tonemap="aces_narkowicz"):
     assert state == "1", page.inner_text("#error")
 
 
-def _shot(page, name):
+def _shot(page, name, height=480):
+    """With ``ENVMAP_VIEW_SCREENSHOTS=DIR``: the page's top ``height`` pixels, scaled to
+    3/4 and 6 bits per channel, to ``DIR/name`` (the README's pictures: docs/images)."""
     out = os.environ.get("ENVMAP_VIEW_SCREENSHOTS")
     if out:
-        page.screenshot(path=str(Path(out) / name))
+        png = page.screenshot(clip={"x": 0, "y": 0, "width": 1280, "height": height})
+        img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        img = cv2.resize(img, (960, round(height * 0.75)), interpolation=cv2.INTER_AREA)
+        img = img // 4 * 4 + 2  # 6 bits per channel: the file shrinks by ~40 %
+        ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        tmp = Path(out) / f".{name}.tmp"
+        tmp.write_bytes(buf.tobytes())
+        os.replace(tmp, Path(out) / name)
 
 
 # ---- server only ---------------------------------------------------------------------
@@ -216,8 +225,6 @@ def test_look_around_shows_each_axis(page, files, kind):
         # 0.1 and 1.0 as float16: within 2.5e-5 (half-float rounding of 0.1); the cone
         # around each axis is 45° wide, far wider than a texel plus the 20° view
         np.testing.assert_allclose(got, AXIS_RGB[axis], atol=1e-4, err_msg=f"{kind} {axis}")
-    if kind == "hcross":
-        _shot(page, "view_probe.png")
 
 
 def _aces(x):  # Narkowicz's fit (``filmic``)
@@ -281,7 +288,10 @@ def test_status_line_equals_sample(page, files):
         np.testing.assert_allclose(d, want_d, atol=6e-5, err_msg=text)  # printed to 1e-4
         # bilinear at a texel centre is the texel; the line prints 7 significant digits
         np.testing.assert_allclose(v, envmap.sample(em, want_d), rtol=1e-6, err_msg=text)
-    _shot(page, "view_flat.png")
+    _shot(page, "view_probe.png")
+    page.click("#falsecolour")
+    _shot(page, "view_falsecolour.png")
+    page.click("#falsecolour")
     # the same map shown as a cube by the server: the direction of a face texel and
     # envmap.sample (nearest: the printed direction is rounded) of the converted map
     page.evaluate("viewer.setViewAs('cubemap')")
@@ -314,7 +324,7 @@ def test_chain_sphere_matches_lookup(page, files):
             want = chain.lookup(_sphere_reflected(i, j, s), exponent=h)
             # float16 storage of the page's texture: relative 2^-11 = 4.9e-4
             np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6, err_msg=f"{h} {i},{j}")
-    _shot(page, "view_chain.png")
+    _shot(page, "view_chain.png", height=760)
     # a constant map's SH irradiance sphere is Ē = E/π = L everywhere (order 2 is exact
     # for a constant); L = 0.5 is exact in float16
     _open(page, files["white"])

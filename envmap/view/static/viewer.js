@@ -345,6 +345,9 @@ async function open(path) {
   showError("");
   document.body.dataset.ready = "";
   state.path = path; state.view = ""; state.level = 0; state.layer = "";
+  if ([...$("item").options].some((o) => o.value === path)) $("item").value = path;
+  const st = $("status");
+  st.textContent = "move the cursor over the map"; st.dataset.pixel = ""; st.dataset.done = "";
   try {
     const info = await getJSON(`/api/info?${q({ path })}`);
     state.info = info;
@@ -532,7 +535,11 @@ async function main() {
     for (const n of items.tonemaps) $("tonemap").append(new Option(n, n));
     $("tonemap").value = state.tonemap;
     for (const n of items.projections) $("view-as").append(new Option(n, n));
-    for (const p of items.paths) $("item").append(new Option(p, p));
+    for (const p of items.paths) {  // the file's name shown, its path as given in the title
+      const o = new Option(p.split("/").filter(Boolean).pop() || p, p);
+      o.title = p;
+      $("item").append(o);
+    }
     const want = new URLSearchParams(location.search).get("path");
     await open(want || items.paths[0]);
   } catch (e) { showError(String(e.message || e)); document.body.dataset.ready = "error"; }
