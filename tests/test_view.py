@@ -27,6 +27,7 @@ from oracle_projections import render as oracle_render
 from view_helpers import AXIS_RGB, axis_labels, start_viewer, stop_viewer
 
 import envmap
+import probes_synth as ps
 from envmap.prefilter import build_mipchain, load_mipchain, save_mipchain
 
 DATA = Path(__file__).parent / "data" / "probes"
@@ -38,6 +39,8 @@ FLAGS = [
     "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
 ]  # fmt: skip
 CUBE_LAYOUTS = ("hcross", "vcross", "hstrip", "vstrip", "faces")
+#: sky and a bright sun (radius 3°, 87 % of the flux at 32 rows) about sun_dir
+SUNNY = ps.SkySunPatches(sun_rgb=(3000.0, 3000.0, 3000.0), patches=())
 
 SCENE = """
 [camera]
@@ -103,6 +106,8 @@ def files(tmp_path_factory):
     save_mipchain(build_mipchain(white, "phong", size=4, levels=3), f["white"])
     f["scene"] = d / "scene.toml"
     f["scene"].write_text(SCENE)
+    f["sun"] = d / "sun.exr"
+    envmap.save(oracle_render(SUNNY, "latlong", 32, samples_per_axis=2), f["sun"])
     f["bad"] = d / "bad.exr"
     f["bad"].write_bytes(b"not an image")
     f["big"] = d / "big.exr"
@@ -350,6 +355,26 @@ def test_scene_layers(page, files):
         for y, x in ((12, 16), (8, 12)):
             got = page.evaluate(f"viewer.readLinear('flat', {x * scale + 1}, {y * scale + 1})")
             np.testing.assert_allclose(got, px[y, x], rtol=1e-3, atol=1e-5, err_msg=name)
+
+
+def test_sun_marked(page, files):
+    _open(page, files["sun"])
+    page.wait_for_function("document.body.dataset.stats === '1'")
+    want = envmap.statistics(envmap.load(files["sun"]))["sun"]
+    d = np.array(want["direction"])
+    truth = np.array(SUNNY.sun_dir) / np.linalg.norm(SUNNY.sun_dir)
+    # the detected sun is the analytic one within a texel (5.6° at 32 rows); 0.6° here
+    assert math.degrees(math.acos(min(1.0, d @ truth))) < 2.0
+    text = page.inner_text("#sun")
+    assert f"({', '.join(f'{v:+.4f}' for v in d)})" in text, text
+    assert f"flux share {100 * want['flux_share']:.1f} %" in text, text
+    assert f"solid angle {want['solid_angle_sr']:.3g} sr" in text, text
+    # looking straight at it, the mark is at the canvas centre (pinhole: ½-pixel offset)
+    yaw, pitch = math.degrees(math.atan2(d[0], d[2])), math.degrees(math.asin(d[1]))
+    page.evaluate(f"viewer.setView({yaw}, {pitch}, 40)")
+    mark = page.evaluate("viewer.sunMark")
+    w, h = page.evaluate("viewer.canvasSize('pano')")
+    assert abs(mark["x"] - w / 2) < 0.5 and abs(mark["y"] - h / 2) < 0.5, mark
 
 
 def test_bad_file_shows_error(page, files):

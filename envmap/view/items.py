@@ -146,14 +146,26 @@ class Item:
     value: Any
     cache: dict[Any, Any] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    key_locks: dict[Any, threading.Lock] = field(default_factory=dict)
 
     def cached(self, key: Any, make: Callable[[], Any]) -> Any:
+        """``make()`` once per ``key`` (at most 32 kept, oldest dropped first); each key
+        has its own lock, so a slow entry (the sun search) does not hold up the others."""
         with self.lock:
-            if key not in self.cache:
-                if len(self.cache) > 32:  # bounded: drop the oldest
+            if key in self.cache:
+                return self.cache[key]
+            key_lock = self.key_locks.setdefault(key, threading.Lock())
+        with key_lock:
+            with self.lock:
+                if key in self.cache:
+                    return self.cache[key]
+            value = make()
+            with self.lock:
+                if len(self.cache) >= 32:
                     self.cache.pop(next(iter(self.cache)))
-                self.cache[key] = make()
-            return self.cache[key]
+                self.cache[key] = value
+                self.key_locks.pop(key, None)
+            return value
 
     # ---- what every kind shows -------------------------------------------------
     def envmap(self, level: int = 0) -> EnvMap | None:

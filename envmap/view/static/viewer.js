@@ -222,11 +222,12 @@ function fmt(v, d = 6) { return v === null || v === undefined ? "n/a" : Number(v
 function fmtDir(d) { return d.map((x) => (x >= 0 ? "+" : "") + x.toFixed(4)).join(", "); }
 
 function render() {
+  if (!pano) return;  // before the first open
   const t0 = performance.now();
   if (pano.tex) { pano.draw(state); drawOverlay(); }
   flat.draw(state);
-  if (sphere.tex) sphere.draw(state);
-  if (irr.tex) irr.draw(state);
+  if (sphere && sphere.tex) sphere.draw(state);
+  if (irr && irr.tex) irr.draw(state);
   timing.frames.push(performance.now() - t0);
   if (timing.frames.length > 240) timing.frames.shift();
   const c = camera(state).f;
@@ -243,6 +244,7 @@ function requestRender() {
 function drawOverlay() {
   const cv = $("pano-overlay"), ctx = cv.getContext("2d");
   ctx.clearRect(0, 0, cv.width, cv.height);
+  viewer.sunMark = null;
   const sun = state.info && state.info.statistics && state.info.statistics.sun;
   if (!sun || !pano.tex) return;
   const { f, r, u } = camera(state), d = sun.direction;
@@ -253,6 +255,7 @@ function drawOverlay() {
   const x = (dot(d, r) / cz / (t * asp) + 1) / 2 * cv.width;
   const y = (1 - dot(d, u) / cz / t) / 2 * cv.height;
   const rad = Math.max(6, Math.tan((sun.angular_radius_deg || 0.5) * Math.PI / 180) / t * cv.height / 2);
+  viewer.sunMark = { x, y, r: rad };  // canvas pixels (test hook)
   ctx.strokeStyle = "#ffe14d"; ctx.lineWidth = 2;
   ctx.beginPath(); ctx.arc(x, y, rad + 4, 0, 2 * Math.PI); ctx.stroke();
   ctx.fillStyle = "#ffe14d"; ctx.font = "12px sans-serif"; ctx.fillText("sun", x + rad + 6, y - 4);
@@ -285,10 +288,12 @@ function sunText(info) {
     `solid angle ${fmt(s.solid_angle_sr, 3)} sr  flux share ${share}`;
 }
 
-async function loadFlat() {
+function flatUrl() {
+  return `/api/flat?${q({ path: state.path, view: state.view, level: state.level, layer: state.layer })}`;
+}
+async function loadFlat(blobP = null) {  // blobP: the flat image already asked for
   const info = state.info;
-  const blob = await getBlob(`/api/flat?${q({ path: state.path, view: state.view, level: state.level,
-                                              layer: state.layer })}`);
+  const blob = await (blobP || getBlob(flatUrl()));
   const [h, w] = blob.meta.shape, box = 512;
   const s = Math.min(box / w, box / h, 4);
   flat.canvas.width = Math.max(1, Math.round(w * s));
@@ -348,7 +353,15 @@ async function open(path) {
   if ([...$("item").options].some((o) => o.value === path)) $("item").value = path;
   const st = $("status");
   st.textContent = "move the cursor over the map"; st.dataset.pixel = ""; st.dataset.done = "";
+  // the images are asked for together with the info (a map without a look-around view
+  // answers 400, ignored below)
+  const panoP = getBlob(`/api/panorama?${q({ path })}`), flatP = getBlob(flatUrl());
+  panoP.catch(() => {}); flatP.catch(() => {});
   try {
+    if (!pano) {  // made while the server answers (each costs a few hundred ms in software)
+      pano = new GLView($("pano"), 1);
+      flat = new GLView($("flat"), 0);
+    }
     const info = await getJSON(`/api/info?${q({ path })}`);
     state.info = info;
     const isScene = info.kind === "scene";
@@ -363,13 +376,17 @@ async function open(path) {
     }
     const jobs = [];
     if (info.projection) {
-      jobs.push(getBlob(`/api/panorama?${q({ path })}`).then((b) => pano.setImage(b)));
+      jobs.push(panoP.then((b) => pano.setImage(b)));
     } else { pano.tex = null; }
     $("pano-panel").hidden = !info.projection;
-    jobs.push(loadFlat());
+    jobs.push(loadFlat(flatP));
     $("chain-panel").hidden = info.kind !== "chain";
-    sphere.tex = null; irr.tex = null;
+    if (sphere) { sphere.tex = null; irr.tex = null; }
     if (info.kind === "chain") {
+      if (!sphere) {  // the chain's canvases get their WebGL contexts when first needed
+        sphere = new GLView($("sphere"), 0);
+        irr = new GLView($("irradiance"), 0);
+      }
       const ch = info.chain;
       $("lobe-name").textContent = ch.parameter;
       $("chain-info").textContent = `${ch.levels} levels, lobe ${ch.lobe}, ${info.projection}` +
@@ -409,7 +426,7 @@ async function loadStats(path) {  // after the page is ready: the sun search tak
 }
 
 async function onHover(ev) {
-  if (!flat.meta) return;
+  if (!flat || !flat.meta) return;
   const rect = flat.canvas.getBoundingClientRect();
   const [h, w] = flat.meta.source_shape || flat.meta.shape;  // texels, not the sent image
   const x = Math.floor((ev.clientX - rect.left) / rect.width * w);
@@ -482,12 +499,12 @@ function wire() {
     clearTimeout(lobeTimer);
     lobeTimer = setTimeout(() => loadSphere().catch((err) => showError(String(err.message || err))), 60);
   });
-  flat.canvas.addEventListener("mousemove", onHover);
+  $("flat").addEventListener("mousemove", onHover);
 }
 
 // ---- test and measurement hooks ---------------------------------------------------------
 const viewer = {
-  openedAt: 0, readyMs: null, statsMs: null, state,  // 0: the first page is timed from navigation start
+  openedAt: 0, readyMs: null, statsMs: null, sunMark: null, state,  // 0: the first page is timed from navigation start
   open: async (path) => { viewer.openedAt = performance.now(); await open(path); return document.body.dataset.ready; },
   lookAt: (yaw, pitch, fov) => {  // exposed linear RGB at the look-around canvas centre
     state.yaw = yaw; state.pitch = pitch; state.fov = fov;
@@ -523,12 +540,6 @@ const viewer = {
 window.viewer = viewer;
 
 async function main() {
-  try {
-    pano = new GLView($("pano"), 1);
-    flat = new GLView($("flat"), 0);
-    sphere = new GLView($("sphere"), 0);
-    irr = new GLView($("irradiance"), 0);
-  } catch (e) { showError(String(e.message || e)); document.body.dataset.ready = "error"; return; }
   wire();
   try {
     const items = await getJSON("/api/items");
