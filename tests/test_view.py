@@ -17,6 +17,7 @@ import math
 import os
 import re
 import shutil
+import socket
 import urllib.parse
 from pathlib import Path
 
@@ -215,6 +216,14 @@ def test_cli_errors(files, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("envmap: error: ") and "nope.exr" in err and "\n" not in err
     assert main(["view", "--no-browser", "--port", "70000", str(files["latlong"])]) == 2
+    with socket.socket() as taken:  # a port already in use: exit 2, one line
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = str(taken.getsockname()[1])
+        capsys.readouterr()
+        assert main(["view", "--no-browser", "--port", port, str(files["latlong"])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("envmap: error: --port") and "\n" not in err
 
 
 # ---- in the browser ------------------------------------------------------------------

@@ -55,3 +55,11 @@ def test_mipchain_repr_html_has_each_level():
     assert html.count("<img ") == 3 and html.count("data:image/png;base64,") == 3
     for m, e in enumerate(ch.material_exponents):
         assert f"level {m}: exponent {e:.4g}" in html
+
+
+def test_repr_alt_skips_nonfinite_texels():
+    # constant 2 with one NaN and one +inf texel: mean and max over the finite ones are 2
+    px = np.full((16, 32, 3), 2.0, np.float32)
+    px[3, 5], px[9, 20] = np.nan, np.inf
+    alt = envmap.EnvMap(px, "latlong")._repr_png_()[1]["alt"]
+    assert "mean 2, max 2," in alt, alt

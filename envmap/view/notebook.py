@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import base64
 import html
+import math
 from typing import Any
 
 import numpy as np
@@ -68,23 +69,20 @@ def preview_png(
 
 def quick_stats(em: EnvMap) -> dict[str, Any]:
     """Exact Ω-weighted mean, flux (``Σ Ω Y``) and max of the luminance ``Y`` over valid
-    finite texels: float32 products, float64 (pairwise) sums."""
+    finite texels: float32 products, float64 (pairwise) sums.  A map with every texel
+    valid and a finite maximum (the usual case) skips the masks."""
     px = em.pixels
     y = px[..., 0] if px.shape[-1] < 3 else px[..., :3] @ REC709_Y.astype(np.float32)
     om = em.solid_angle.astype(np.float32)
-    ok = np.isfinite(y)
-    if not em.valid.all():
-        ok &= em.valid
-    if not ok.all():
+    y_max = float(y.max())
+    if not (math.isfinite(y_max) and em.valid.all()):
+        ok = np.isfinite(y) & em.valid
         y = np.where(ok, y, np.float32(0.0))
         om = np.where(ok, om, np.float32(0.0))
+        y_max = float(y[ok].max()) if ok.any() else None
     flux = float((y * om).sum(dtype=np.float64))
     total = float(om.sum(dtype=np.float64))
-    return {
-        "mean": flux / total if total > 0 else None,
-        "max": float(y.max()) if ok.any() else None,
-        "flux": flux,
-    }
+    return {"mean": flux / total if total > 0 else None, "max": y_max, "flux": flux}
 
 
 def alt_text(em: EnvMap) -> str:
@@ -95,7 +93,8 @@ def alt_text(em: EnvMap) -> str:
         return "n/a" if v is None else f"{v:.4g}"
 
     shape = "x".join(str(v) for v in em.shape)
-    return (f"{em.projection.name} {shape}, {em.channels} channels; luminance mean "
+    ch = f"{em.channels} channel" + ("s" if em.channels != 1 else "")
+    return (f"{em.projection.name} {shape}, {ch}; luminance mean "
             f"{g(s['mean'])}, max {g(s['max'])}, flux {g(s['flux'])}")  # fmt: skip
 
 
