@@ -17,7 +17,6 @@ Output: a table and ``<out>/bench_view.json``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -26,7 +25,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from common import machine_info, machine_summary, median_time, now_iso, write_json  # noqa: E402
+from common import (  # noqa: E402
+    machine_info,
+    machine_summary,
+    median_time,
+    now_iso,
+    quick_arguments,
+    write_json,
+)
 
 import envmap  # noqa: E402
 from envmap.hdr.tonemap import preview_image  # noqa: E402
@@ -38,11 +44,7 @@ TARGET_MS = 50.0
 def main(argv: list[str] | None = None) -> int:
     import cv2
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--out", default="bench_out")
-    a = ap.parse_args(argv)
+    a = quick_arguments(__doc__, argv)
     h = 256 if a.quick else 1024
     reps = a.repeats or (3 if a.quick else 9)
     px = np.random.default_rng(0).random((h, 2 * h, 3), dtype=np.float32)

@@ -8,6 +8,8 @@ wheel; this module re-exports it for the scripts, which put this folder on
 
 from __future__ import annotations
 
+import argparse
+
 from envmap.bench.machine import (
     cpu_model,
     library_versions,
@@ -22,6 +24,17 @@ from envmap.bench.timing import (
     write_json,
 )
 
+
+def quick_arguments(doc: str, argv: list[str] | None = None) -> argparse.Namespace:
+    """The options of a script with a quick mode: ``--quick``, ``--repeats N`` (None:
+    the script's default) and ``--out DIR`` (default ``bench_out``)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--out", default="bench_out")
+    return ap.parse_args(argv)
+
+
 __all__ = [
     "Timing",
     "command_line",
@@ -31,5 +44,6 @@ __all__ = [
     "machine_summary",
     "median_time",
     "now_iso",
+    "quick_arguments",
     "write_json",
 ]

@@ -121,31 +121,29 @@ Query = dict[str, str]
 ENDPOINTS: Registry[Callable[[Viewer, Query], Reply]] = Registry("endpoint")
 
 
-def _int(q: Query, key: str, default: int | None = None) -> int:
+def _number(q: Query, key: str, kind: type, default: float | None = None) -> Any:
+    """Parameter ``key`` as ``kind`` (``int`` or ``float``, finite), or ``default``."""
     v = q.get(key)
     if v is None or v == "":
         if default is None:
             raise HttpError(400, f"missing {key}= parameter")
-        return default
+        return kind(default)
     try:
-        return int(v)
+        x = kind(v)
     except ValueError:
-        raise HttpError(400, f"{key}= must be an integer, got {v!r}") from None
-
-
-def _float(q: Query, key: str, default: float | None = None) -> float:
-    v = q.get(key)
-    if v is None or v == "":
-        if default is None:
-            raise HttpError(400, f"missing {key}= parameter")
-        return default
-    try:
-        x = float(v)
-    except ValueError:
-        raise HttpError(400, f"{key}= must be a number, got {v!r}") from None
+        raise HttpError(400, f"{key}= must be a{'n integer' if kind is int else ' number'}, "
+                             f"got {v!r}") from None  # fmt: skip
     if not math.isfinite(x):
         raise HttpError(400, f"{key}= must be finite, got {v!r}")
     return x
+
+
+def _int(q: Query, key: str, default: int | None = None) -> int:
+    return _number(q, key, int, default)
+
+
+def _float(q: Query, key: str, default: float | None = None) -> float:
+    return _number(q, key, float, default)
 
 
 def _blob(data: bytes) -> Reply:
