@@ -251,6 +251,11 @@ def _srgb8(y):
 
 
 def test_exposure_and_tone_curves(page, files):
+    from envmap.hdr.tonemap import TONEMAPS
+
+    # the page offers exactly envmap's tone mappers (those of `envmap preview`)
+    offered = page.evaluate("Array.from(document.getElementById('tonemap').options, o => o.value)")
+    assert offered == TONEMAPS.names()
     _open(page, files["latlong"])
     page.evaluate("viewer.setView(0, 0, 20)")
     base = np.array(page.evaluate("viewer.readLinear('pano', 320, 180)"))

@@ -543,7 +543,10 @@ async function main() {
   wire();
   try {
     const items = await getJSON("/api/items");
-    for (const n of items.tonemaps) $("tonemap").append(new Option(n, n));
+    for (const n of items.tonemaps) {  // a curve the shader lacks is named, not faked
+      if (CURVES.includes(n)) $("tonemap").append(new Option(n, n));
+      else console.warn(`envmap view: no shader for tone mapper ${n}`);
+    }
     $("tonemap").value = state.tonemap;
     for (const n of items.projections) $("view-as").append(new Option(n, n));
     for (const p of items.paths) {  // the file's name shown, its path as given in the title
