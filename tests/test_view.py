@@ -332,14 +332,19 @@ def _sphere_reflected(i, j, s):
     return v - 2 * (v @ n) * n
 
 
+#: read the linear values at [(row, column), ...] of one canvas (one round trip)
+_READ = "([c, pts]) => pts.map(([i, j]) => viewer.readLinear(c, j, i))"
+
+
 def test_chain_sphere_matches_lookup(page, files):
     _open(page, files["chain"])
     chain = load_mipchain(files["chain"])
     s = page.evaluate("viewer.canvasSize('sphere')")[0]
     for h in (3.0, 60.0):  # between levels (exponents 2048, 203, 20, 2)
         page.evaluate(f"viewer.setLobe({h})")
-        for i, j in ((64, 64), (20, 70), (100, 30), (64, 2)):
-            got = page.evaluate(f"viewer.readLinear('sphere', {j}, {i})")
+        pts = ((64, 64), (20, 70), (100, 30), (64, 2))
+        seen = page.evaluate(_READ, ["sphere", pts])
+        for (i, j), got in zip(pts, seen, strict=True):
             want = chain.lookup(_sphere_reflected(i, j, s), exponent=h)
             # float16 storage of the page's texture: relative 2^-11 = 4.9e-4
             np.testing.assert_allclose(got, want, rtol=1e-3, atol=1e-6, err_msg=f"{h} {i},{j}")
@@ -347,9 +352,8 @@ def test_chain_sphere_matches_lookup(page, files):
     # a constant map's SH irradiance sphere is Ē = E/π = L everywhere (order 2 is exact
     # for a constant); L = 0.5 is exact in float16
     _open(page, files["white"])
-    for i, j in ((64, 64), (10, 64), (64, 120)):
-        got = page.evaluate(f"viewer.readLinear('irradiance', {j}, {i})")
-        np.testing.assert_allclose(got, 0.5, rtol=1e-3)
+    got = page.evaluate(_READ, ["irradiance", ((64, 64), (10, 64), (64, 120))])
+    np.testing.assert_allclose(got, 0.5, rtol=1e-3)
 
 
 def test_scene_layers(page, files):
@@ -400,6 +404,9 @@ def test_bad_file_shows_error(page, files):
         ['/api/info?path=../../etc/passwd', '/api/flat?path=%2Fetc%2Fpasswd', '/api/items']
         .map(async (u) => (await fetch(u)).status))""")
     assert statuses[:2] in ([403, 403], [403, 404]) and statuses[2] == 200
+    # a path outside the PATHs asked for by the page itself: refused, said on the page
+    assert page.evaluate("viewer.open('/etc/passwd')") == "error"
+    assert "/etc/passwd: not one of the viewed paths" in page.inner_text("#error")
     _open(page, files["latlong"])  # and the page goes on working
 
 
