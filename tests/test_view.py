@@ -325,7 +325,7 @@ def test_status_line_equals_sample(page, files):
 
 def _sphere_reflected(i, j, s):
     """The chain sphere's reflected direction at pixel (row i, column j) of s × s
-    (envmap/view/items.py: orthographic from −Z, screen right = −X)."""
+    (envmap/view/payloads.py: orthographic from −Z, screen right = −X)."""
     a, b = 2 * (j + 0.5) / s - 1, 1 - 2 * (i + 0.5) / s
     n = np.array([-a, b, -math.sqrt(1 - a * a - b * b)])
     v = np.array([0.0, 0.0, 1.0])

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 import envmap
-from envmap.view.items import pack
+from envmap.view.payloads import pack
 
 
 def test_pack_is_float16_after_json():

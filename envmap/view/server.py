@@ -1,5 +1,6 @@
 """The ``envmap view`` HTTP server: 127.0.0.1 only, the page from ``static/`` and JSON /
-float16 endpoints (:data:`ENDPOINTS`) computed by :mod:`envmap.view.items`.
+float16 endpoints (:data:`ENDPOINTS`) computed by :mod:`envmap.view.payloads` for the
+items of :mod:`envmap.view.items`.
 
 Every request names its file with ``path=``: one of the PATHs given on the command line
 (as given, or any spelling that resolves to it), or a file inside a given folder.
@@ -26,6 +27,7 @@ from urllib.parse import parse_qs, urlsplit
 from ..errors import EnvmapError, InputFileError, UsageError
 from ..registry import Registry
 from . import items as it
+from . import payloads as pl
 
 log = logging.getLogger("envmap")
 
@@ -172,18 +174,18 @@ ENDPOINTS.add("items", _items)
 ENDPOINTS.add("info", _info)
 ENDPOINTS.add("stats", lambda v, q: json_reply(v.item(q.get("path")).statistics()))
 ENDPOINTS.add(
-    "panorama", lambda v, q: _blob(it.panorama(v.item(q.get("path")), _int(q, "level", 0)))
+    "panorama", lambda v, q: _blob(pl.panorama(v.item(q.get("path")), _int(q, "level", 0)))
 )
 ENDPOINTS.add(
     "flat",
     lambda v, q: _blob(
-        it.flat(v.item(q.get("path")), q.get("view"), _int(q, "level", 0), q.get("layer"))
+        pl.flat(v.item(q.get("path")), q.get("view"), _int(q, "level", 0), q.get("layer"))
     ),
 )
 ENDPOINTS.add(
     "texel",
     lambda v, q: json_reply(
-        it.texel(
+        pl.texel(
             v.item(q.get("path")),
             q.get("view"),
             _int(q, "x"),
@@ -194,15 +196,15 @@ ENDPOINTS.add(
     ),
 )
 ENDPOINTS.add(
-    "sphere", lambda v, q: _blob(it.chain_sphere(v.item(q.get("path")), _float(q, "value")))
+    "sphere", lambda v, q: _blob(pl.chain_sphere(v.item(q.get("path")), _float(q, "value")))
 )
-ENDPOINTS.add("irradiance", lambda v, q: _blob(it.irradiance_sphere(v.item(q.get("path")))))
+ENDPOINTS.add("irradiance", lambda v, q: _blob(pl.irradiance_sphere(v.item(q.get("path")))))
 ENDPOINTS.add(
     "thumb",
     lambda v, q: Reply(
         200,
         "image/png",
-        it.thumbnail(
+        pl.thumbnail(
             v.item(q.get("path")),
             _int(q, "level", 0),
             _float(q, "exposure", 0.0),

@@ -195,7 +195,7 @@ async function fetchOk(url) {
   return res;
 }
 async function getJSON(url) { return (await fetchOk(url)).json(); }
-async function getBlob(url) {  // envmap.view.items.pack: uint32 n, n bytes JSON, pad, float16
+async function getBlob(url) {  // envmap.view.payloads.pack: uint32 n, n bytes JSON, pad, float16
   const buf = await (await fetchOk(url)).arrayBuffer();
   const n = new DataView(buf).getUint32(0, true);
   const meta = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
