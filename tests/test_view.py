@@ -209,6 +209,33 @@ def test_refuses_paths_outside_and_keeps_serving(server, files, tmp_path):
     assert status == 200 and json.loads(body)["projection"] == "latlong"
 
 
+def test_bad_parameters_are_400(server, files):
+    q = urllib.parse.quote
+    scene, chain, ll = (q(str(files[k])) for k in ("scene", "chain", "latlong"))
+    for target in [
+        f"/api/texel?path={scene}&x=1&y=1&layer=nope",
+        f"/api/flat?path={scene}&layer=nope",
+        f"/api/texel?path={ll}&x=999&y=0",
+        f"/api/texel?path={ll}&x=a&y=0",
+        f"/api/sphere?path={chain}&value=nan",
+        f"/api/panorama?path={chain}&level=9",
+        f"/api/flat?path={ll}&view=nowhere",
+        f"/api/sphere?path={ll}&value=10",  # not a chain
+    ]:
+        status, body = _get(server, target)
+        err = json.loads(body)["error"]
+        assert status == 400 and "\n" not in err and "Traceback" not in err, (target, body)
+
+
+def test_ctrl_c_while_loading_stops_cleanly(files):
+    # Ctrl-C as soon as the URL is printed, while the background load is inside the
+    # EXR reader: the process used to abort ("terminate called without an active
+    # exception", exit −6)
+    proc, _ = start_viewer([files["big"], files["scene"]])
+    rc, err = stop_viewer(proc)
+    assert rc == 0 and err.strip().endswith("envmap view: stopped"), err
+
+
 def test_cli_errors(files, capsys):
     from envmap.cli import main
 

@@ -4,6 +4,7 @@ scenes in the browser (envmap/view/, docs/view.md)."""
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 
@@ -42,18 +43,23 @@ def run(args: argparse.Namespace) -> int:
         server = make_server(viewer, args.port)
     except OSError as e:
         raise UsageError(f"--port {args.port}: cannot listen on 127.0.0.1 ({e.strerror})") from e
-    viewer.preload()
-    signal.signal(signal.SIGTERM, _stop)
     url = f"http://127.0.0.1:{server.server_address[1]}/"
-    print(f"envmap view: {url}  (Ctrl-C stops)", flush=True)
-    if not args.no_browser:
-        import webbrowser
+    signal.signal(signal.SIGTERM, _stop)
+    try:  # from here on Ctrl-C stops cleanly
+        viewer.preload()
+        print(f"envmap view: {url}  (Ctrl-C stops)", flush=True)
+        if not args.no_browser:
+            import webbrowser
 
-        webbrowser.open(url)
-    try:
+            webbrowser.open(url)
         server.serve_forever(poll_interval=0.2)
     except KeyboardInterrupt:
-        print("envmap view: stopped", file=sys.stderr)
+        print("envmap view: stopping (the files being read are finished first)", file=sys.stderr)
     finally:
-        server.server_close()
+        try:
+            server.server_close()
+            viewer.stop()
+        except KeyboardInterrupt:  # a second Ctrl-C: leave at once, without a traceback
+            os._exit(130)
+    print("envmap view: stopped", file=sys.stderr)
     return 0

@@ -155,13 +155,8 @@ def flat(item: Item, view: str | None, level: int = 0, layer: str | None = None)
     """The flat view: the map in its own projection (or ``view``), at most
     :data:`FLAT_MAX_WIDTH` wide, or a scene layer."""
     if item.kind == "scene":
-        rendering = item.value[1]
         name = layer or "image"
-        if name != "image" and name not in rendering.layers:
-            raise UsageError(f"{item.path}: no layer {name!r} (has image, "
-                             f"{', '.join(rendering.layers)})")  # fmt: skip
-        px = rendering.image if name == "image" else rendering.layers[name]
-        return pack({"projection": None, "layer": name}, px)
+        return pack({"projection": None, "layer": name}, _scene_layer(item, name))
     em = shown_map(item, view, level)
 
     def make() -> bytes:
@@ -174,6 +169,17 @@ def flat(item: Item, view: str | None, level: int = 0, layer: str | None = None)
     return item.cached(("flat", em.projection.name, level), make)
 
 
+def _scene_layer(item: Item, name: str) -> NDArray[np.float32]:
+    """A scene's render (``image``) or one of its term layers (400 for another name)."""
+    rendering = item.value[1]
+    if name == "image":
+        return rendering.image
+    if name not in rendering.layers:
+        raise UsageError(f"{item.path}: no layer {name!r} (has image, "
+                         f"{', '.join(rendering.layers)})")  # fmt: skip
+    return rendering.layers[name]
+
+
 def texel(
     item: Item, view: str | None, x: int, y: int, level: int = 0, layer: str | None = None
 ) -> dict[str, Any]:
@@ -181,8 +187,7 @@ def texel(
     centre direction (the projection's ``uv_to_dir``) and its value (float32, as
     stored)."""
     if item.kind == "scene":
-        rendering = item.value[1]
-        px = rendering.image if not layer or layer == "image" else rendering.layers[layer]
+        px = _scene_layer(item, layer or "image")
         if not (0 <= y < px.shape[0] and 0 <= x < px.shape[1]):
             raise UsageError(f"pixel ({x}, {y}) outside the {px.shape[1]}x{px.shape[0]} image")
         return {"x": x, "y": y, "valid": True, "direction": None,

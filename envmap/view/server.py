@@ -70,6 +70,8 @@ class Viewer:
         self._items: dict[Path, it.Item | str] = {}
         self._locks: dict[Path, threading.Lock] = {}
         self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._preload: threading.Thread | None = None
 
     def resolve(self, name: str | None) -> Path:
         """The allowed file for request parameter ``name`` (403 / 404 otherwise): a
@@ -103,19 +105,28 @@ class Viewer:
         return got
 
     def preload(self) -> threading.Thread:
-        """Load every given PATH in a background (daemon) thread while the browser
-        starts; errors are kept for the page."""
+        """Load every given PATH in a background thread while the browser starts;
+        errors are kept for the page.  :meth:`stop` ends it after the current file."""
 
         def work() -> None:
             for name in self.given:
+                if self._stopping.is_set():
+                    return
                 try:
                     self.item(name)
                 except Exception:  # shown when the page asks for it
                     log.debug("view: preloading %s failed", name, exc_info=True)
 
-        t = threading.Thread(target=work, name="envmap-view-preload", daemon=True)
-        t.start()
-        return t
+        self._preload = threading.Thread(target=work, name="envmap-view-preload")
+        self._preload.start()
+        return self._preload
+
+    def stop(self) -> None:
+        """Stop preloading and wait for the file being loaded: a thread still inside a
+        native reader when the interpreter exits aborts the process."""
+        self._stopping.set()
+        if self._preload is not None:
+            self._preload.join()
 
 
 # ---- endpoints: name → handler(viewer, query) -> Reply ---------------------------------
@@ -267,5 +278,7 @@ def make_server(viewer: Viewer, port: int = 0) -> ThreadingHTTPServer:
             log.info("view: " + format, *args)
 
     server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
-    server.daemon_threads = True
+    # not daemon threads: server_close() waits for the requests in flight, so that no
+    # thread is inside native code when the interpreter exits (that aborts the process)
+    server.daemon_threads = False
     return server
