@@ -37,6 +37,7 @@ COMMANDS.add("shade", "envmap.cli.shade")
 COMMANDS.add("bench", "envmap.cli.bench")
 COMMANDS.add("batch", "envmap.cli.batch")
 COMMANDS.add("export", "envmap.cli.export")
+COMMANDS.add("view", "envmap.cli.view")
 
 
 #: an argument that starts with '-' but is a number or a comma-separated list of numbers
