@@ -166,7 +166,22 @@ def registry_epilog() -> str:
     return f"projections: {', '.join(projections.names())}\nfilters: {', '.join(FILTERS.names())}"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _selected_command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), canonical,
+    or None when it names none or an unknown one."""
+    for word in argv:
+        if not word.startswith("-"):
+            try:
+                return COMMANDS.canonical(word)
+            except UsageError:
+                return None
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``envmap`` parser.  With ``argv``, only the subcommand it names gets its
+    arguments (the others keep their name and one-line help), so ``envmap --help`` and
+    ``envmap sh --help`` import no subcommand's dependencies; without, all do."""
     from .. import __version__
 
     parser = _Parser(
@@ -179,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="log what is chosen")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    selected = None if argv is None else _selected_command(argv)
     for name in COMMANDS.names():
         mod = importlib.import_module(COMMANDS.get(name))
         p = sub.add_parser(
@@ -188,7 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
             epilog=registry_epilog(),
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        mod.add_arguments(p)
+        if argv is None or name == selected:
+            mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -198,7 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
-        parser = build_parser()
+        parser = build_parser(argv)
         try:
             args = parser.parse_args(argv)
         except SystemExit as e:  # --help / --version

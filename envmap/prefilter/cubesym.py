@@ -43,7 +43,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from .. import projections
 from ..envmap import EnvMap, _wrap_owned
@@ -249,6 +248,8 @@ def cube_filter(
     cand = np.flatnonzero(ds @ qc >= math.cos(reach) - 1e-12)
     dcand = np.ascontiguousarray(ds[cand])
     ocand = omega[cand]
+    from scipy.spatial import cKDTree  # heavy: loaded on first use
+
     tree = cKDTree(dcand)
     # the row maximum of a decreasing kernel is at the nearest source texel (as in brute)
     chord, _ = tree.query(quad, k=1)

@@ -46,12 +46,10 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from .. import projections
 from ..envmap import EnvMap, _wrap_owned
@@ -59,6 +57,10 @@ from ..errors import UsageError
 from ..projections.base import Projection
 from .brute import DEFAULT_KERNEL_TOL
 from .lobes import phong_cutoff, phong_hwhm
+
+if TYPE_CHECKING:  # scipy.sparse / scipy.spatial load on first use
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
 
 #: default relative cut-off of the lobe (``K(θ_ε) = ε · K(0)``)
 DEFAULT_EPS = 1e-4
@@ -204,6 +206,9 @@ def spatial_kernel(
     dst_index = np.flatnonzero(dst.valid_mask(dst_shape).reshape(-1))
     dt = np.ascontiguousarray(dt_all[dst_index])
     n_t, n_s = dt.shape[0], ds.shape[0]
+
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
 
     tree = cKDTree(ds)
     theta = cutoff_angle(n, eps)

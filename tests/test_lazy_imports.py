@@ -1,0 +1,106 @@
+"""Import graph of the fast paths (issue 18): ``import envmap``, ``envmap --help``,
+``envmap CMD --help`` for every command and ``envmap sh`` load none of the heavy
+modules until a computation needs them.
+
+Each check runs in a fresh interpreter and reads ``sys.modules`` afterwards (the
+import graph, not a time: times depend on the machine's load).  All ``--help`` calls
+share one interpreter: a heavy module loaded by any of them stays in ``sys.modules``,
+so an empty union means each call alone loads none; the failure message names the
+command that loaded it first.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBE = ROOT / "tests" / "data" / "probes" / "apartment.exr"
+
+#: heavy third-party modules (each ≥ 0.1 s to import here) that must load on first use
+HEAVY = (
+    "scipy.spatial",
+    "scipy.sparse",
+    "colour",
+    "cv2",
+    "OpenImageIO",
+    "OpenEXR",
+    "trimesh",
+    "dask",
+    "matplotlib",
+    "numba",
+    "probes_synth",
+)
+
+_SCRIPT = """
+import json, sys
+HEAVY = {heavy!r}
+def loaded():
+    return [m for m in HEAVY if m in sys.modules]
+report = {{}}
+{body}
+print(json.dumps(report))
+"""
+
+
+def _run(body: str) -> dict:
+    code = _SCRIPT.format(heavy=HEAVY, body=body)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_import_envmap_loads_no_heavy_module() -> None:
+    report = _run("import envmap\nreport['import envmap'] = loaded()")
+    assert report == {"import envmap": []}
+
+
+def test_help_of_every_command_loads_no_heavy_module() -> None:
+    from envmap.cli import COMMANDS
+
+    body = "\n".join(
+        [
+            "import contextlib, io",
+            "from envmap.cli import main",
+            "for argv in ARGVS:",
+            "    with contextlib.redirect_stdout(io.StringIO()):",
+            "        rc = main(argv)",
+            "    assert rc == 0, (argv, rc)",
+            "    report[' '.join(argv)] = loaded()",
+        ]
+    )
+    # `synth --help` lists the scenes of probes_synth (the command's own package), so it
+    # runs last and may load that one
+    names = sorted(COMMANDS.names(), key=lambda name: name == "synth")
+    argvs = [["--help"]] + [[name, "--help"] for name in names]
+    report = _run(f"ARGVS = {argvs!r}\n{body}")
+    assert len(report) == len(names) + 1
+    allowed = {"synth --help": ["probes_synth"]}
+    first = {cmd: mods for cmd, mods in report.items() if mods and mods != allowed.get(cmd)}
+    assert not first, f"heavy modules loaded (cumulative, first culprit first): {first}"
+
+
+@pytest.mark.skipif(not PROBE.exists(), reason="test probe missing")
+def test_sh_loads_only_the_exr_reader(tmp_path: Path) -> None:
+    # `envmap sh` reads one EXR (OpenImageIO) and projects it: nothing else heavy
+    body = "\n".join(
+        [
+            "import contextlib, io",
+            "from envmap.cli import main",
+            "buf = io.StringIO()",
+            "with contextlib.redirect_stdout(buf):",
+            f"    rc = main(['sh', {str(PROBE)!r}, '--order', '2', '--json'])",
+            "assert rc == 0, rc",
+            "report['sh'] = loaded()",
+            "report['out'] = buf.getvalue()",
+        ]
+    )
+    report = _run(body)
+    assert report["sh"] == ["OpenImageIO"]
+    assert report["out"].strip()  # it did compute and print the coefficients
