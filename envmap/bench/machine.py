@@ -92,6 +92,12 @@ def _opencv_info() -> dict[str, Any]:
     return out
 
 
+def _thread_settings() -> dict[str, Any]:
+    from ..threads import thread_settings
+
+    return thread_settings()
+
+
 def _git_revision(root: Path) -> dict[str, Any]:
     def git(*args: str) -> str:
         return subprocess.run(
@@ -155,6 +161,7 @@ def machine_info() -> dict[str, Any]:
         "envmap": envmap_version,
         "libraries": library_versions(),
         "loadavg_at_start": load,
+        "threads": _thread_settings(),
         "git": _git_revision(Path(__file__).resolve().parents[2]),
     }
 

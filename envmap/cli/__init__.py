@@ -166,11 +166,27 @@ def registry_epilog() -> str:
     return f"projections: {', '.join(projections.names())}\nfilters: {', '.join(FILTERS.names())}"
 
 
+def add_threads_option(p: argparse.ArgumentParser, default: object) -> None:
+    """``--threads N``: threads for BLAS, OpenCV and envmap's own pools (before or after
+    the subcommand; ``default`` SUPPRESS on subparsers so they keep the top-level value)."""
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=default,
+        metavar="N",
+        help="threads for BLAS, OpenCV and envmap's pools (default: the usable cores "
+        "less the 1-minute load average, at least 1)",
+    )
+
+
 def _selected_command(argv: Sequence[str]) -> str | None:
     """The subcommand ``argv`` names (its first word that is not an option), canonical,
     or None when it names none or an unknown one."""
-    for word in argv:
-        if not word.startswith("-"):
+    words = iter(argv)
+    for word in words:
+        if word == "--threads":  # the one top-level option with a value
+            next(words, None)
+        elif not word.startswith("-"):
             try:
                 return COMMANDS.canonical(word)
             except UsageError:
@@ -193,6 +209,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"envmap {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="log what is chosen")
+    add_threads_option(parser, None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     selected = None if argv is None else _selected_command(argv)
     for name in COMMANDS.names():
@@ -206,6 +223,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         )
         if argv is None or name == selected:
             mod.add_arguments(p)
+            add_threads_option(p, argparse.SUPPRESS)
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -227,7 +245,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not getattr(args, "_run", None):
             parser.print_help(sys.stderr)
             return 2
-        return int(args._run(args) or 0)
+        from ..threads import limit_threads
+
+        with limit_threads(getattr(args, "threads", None)) as settings:
+            logging.getLogger("envmap").info("threads: %s", settings)
+            return int(args._run(args) or 0)
     except (InputFileError, OutputFileError) as e:
         if debug:
             raise

@@ -3,7 +3,6 @@ on worker threads, and their bounded LRU cache."""
 
 from __future__ import annotations
 
-import os
 import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
@@ -12,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import threads as _threads
 from ..errors import UsageError
 from ..geometry import as_rotation, rotation_is_identity
 from ..projections.base import Projection, Shape
@@ -147,7 +147,7 @@ def directions_to_atlas_xy(
         out[i : i + block] = r
 
     starts = range(0, n, block)
-    if n >= 4 * block and _WORKERS > 1:
+    if n >= 4 * block and _threads.threads() > 1:
         # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
         list(_pool().map(work, starts))
     else:
@@ -156,15 +156,18 @@ def directions_to_atlas_xy(
     return out
 
 
-_WORKERS = max(1, min(8, os.cpu_count() or 1))
-_POOL: ThreadPoolExecutor | None = None
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
+    """The map-building pool, :func:`envmap.threads.threads` workers (at most 8)."""
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="envmap-maps")
-    return _POOL
+    workers = max(1, min(8, _threads.threads()))
+    if _POOL is None or _POOL[0] != workers:
+        if _POOL is not None:
+            _POOL[1].shutdown(wait=False)
+        _POOL = (workers, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="envmap-maps"))
+    return _POOL[1]
 
 
 # ------------------------------------------------------------------------------------
