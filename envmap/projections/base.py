@@ -173,8 +173,23 @@ class Projection(ABC):
     def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
         """Texel-centre directions ``(hi − lo, 3)`` of flat texels ``lo … hi − 1``
         (C order).  Projections with separable grids override this to build a block
-        without the whole table; the default slices :meth:`texel_dirs`."""
-        return self.texel_dirs(shape, dtype)[0].reshape(-1, 3)[lo:hi]
+        without the whole table.  The default slices :meth:`texel_dirs` when it is
+        cached; otherwise, for single images whose table is ``uv_to_dir(texel_uv)``,
+        it evaluates just the rows of the block in float64 and rounds them to ``dtype``
+        (the same numbers as the sliced table, without building it)."""
+        rows = int(shape[-1])
+        cls = type(self)
+        plain = self.image_ndim == 2 and cls._texel_dirs is Projection._texel_dirs
+        plain = plain and cls._texel_uv is Projection._texel_uv
+        whole_rows = lo % rows == 0 and (hi % rows == 0 or hi == int(np.prod(shape)))
+        if not plain or not whole_rows or self.texel_dirs_cached(shape, dtype):
+            return self.texel_dirs(shape, dtype)[0].reshape(-1, 3)[lo:hi]
+        h, w = shape
+        u = (np.arange(w, dtype=np.float64) + 0.5) / w  # texel_centres, these rows
+        v = (np.arange(lo // w, -(-hi // w), dtype=np.float64) + 0.5) / h
+        uu, vv = np.meshgrid(u, v)
+        d = self.uv_to_dir(np.stack([uu, vv], axis=-1))[0]
+        return np.ascontiguousarray(d.reshape(-1, 3), dtype=dtype)
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         """Uncached texel-centre directions (projections may override with a faster,

@@ -7,12 +7,13 @@ invalid (value 0, weight 0); their solid angle is the part of the texel inside t
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float
+from .base import Projection, Shape, as_float, readonly
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -39,6 +40,27 @@ class _Disk(Projection):
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         """Disk radius of directions at angle ``θ`` from F."""
         raise NotImplementedError
+
+    def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
+        """Whether disk coordinates ``(a, b)`` lie in the valid disk (the mask of
+        :meth:`uv_to_dir`)."""
+        return a * a + b * b <= self.rmax**2
+
+    def _row_uv(self, shape: Shape, rows: slice) -> NDArray[np.float64]:
+        """Texel-centre ``uv`` of the image rows ``rows``, ``(r, n, 2)`` float64 (the same
+        numbers as those rows of :meth:`texel_uv`)."""
+        n = shape[0]
+        u = (np.arange(n, dtype=np.float64) + 0.5) / n
+        v = (np.arange(n, dtype=np.float64)[rows] + 0.5) / n
+        uu, vv = np.meshgrid(u, v)
+        return np.stack([uu, vv], axis=-1)
+
+    def valid_mask(self, shape: Shape) -> NDArray[np.bool_]:
+        # from the texel centres' disk coordinates, without the direction table
+        shape = tuple(shape)
+        if self.texel_dirs_cached(shape):
+            return self.texel_dirs(shape)[1]
+        return _disk_mask_cached(self, self.check_shape(shape))
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
@@ -105,6 +127,12 @@ class _Disk(Projection):
         return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
 
 
+@functools.lru_cache(maxsize=16)
+def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
+    a, b = disk_ab(proj._row_uv(shape, slice(None)))
+    return readonly(np.asarray(proj._valid_ab(a, b)))
+
+
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """``(cos φ, sin φ, θ)`` of directions about F, with the ``x = y = 0`` rule of
     docs/conventions.md §2.3 (azimuth 0 on the axis)."""
@@ -144,7 +172,7 @@ class MirrorBall(_Disk):
         sq = np.sqrt(np.maximum(1.0 - r2, 0.0))
         d = np.stack([2.0 * a * sq, 2.0 * b * sq, 1.0 - 2.0 * r2], axis=-1)
         d = d / np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
-        return d, r2 <= self.rmax**2
+        return d, self._valid_ab(a, b)
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return np.sin(theta / 2.0)
@@ -185,7 +213,10 @@ class Angular(_Disk):
         k = np.pi * np.sinc(r)  # sin(π r)/r, → π at r = 0
         d = np.stack([a * k, b * k, np.cos(np.pi * r)], axis=-1)
         d = d / np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
-        return d, r <= 1.0
+        return d, self._valid_ab(a, b)
+
+    def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
+        return np.sqrt(a * a + b * b) <= 1.0
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi

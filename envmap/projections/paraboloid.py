@@ -6,12 +6,13 @@ half the back hemisphere (z < 0, centred on −F, seen with +X to the left).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, bilinear_taps
+from .base import Projection, Shape, as_float, bilinear_taps, readonly
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
 
 
@@ -20,6 +21,16 @@ def _q(x: NDArray, y: NDArray) -> NDArray:
     sx = np.sqrt(1.0 + x * x)
     sy = np.sqrt(1.0 + y * y)
     return 2.0 * (x / sx * np.arctan(y / sx) + y / sy * np.arctan(x / sy))
+
+
+@functools.lru_cache(maxsize=16)
+def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
+    uv = proj.texel_uv(shape)  # the expressions of DualParaboloid.uv_to_dir
+    back = uv[..., 0] >= 0.5
+    up = np.where(back, 2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 0])
+    a = 2.0 * up - 1.0
+    b = 1.0 - 2.0 * uv[..., 1]
+    return readonly(np.asarray(a * a + b * b <= 1.0))
 
 
 @dataclass(frozen=True)
@@ -41,6 +52,13 @@ class DualParaboloid(Projection):
         sgn = np.where(back, -1.0, 1.0).astype(uv.dtype, copy=False)
         d = np.stack([sgn * 2.0 * a, 2.0 * b, sgn * (1.0 - r2)], axis=-1) / (1.0 + r2)[..., None]
         return d, r2 <= 1.0
+
+    def valid_mask(self, shape: Shape) -> NDArray[np.bool_]:
+        # the mask of uv_to_dir at the texel centres, without the direction table
+        shape = tuple(shape)
+        if self.texel_dirs_cached(shape):
+            return self.texel_dirs(shape)[1]
+        return _valid_cached(self, self.check_shape(shape))
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
@@ -110,10 +128,11 @@ class DualParaboloid(Projection):
         wt = np.where(valid[idx], wt, 0.0)
         tot = wt.sum(-1, keepdims=True)
         # fallback: nearest valid texel of the half the point landed in
-        back = x >= w / 2 - 0.5
-        bi, bj = nearest_disk_texel(np.where(back, x - h, x), y, h)
-        near = bj * w + np.where(back, bi + h, bi)
         none = tot[:, 0] <= 0
-        idx = np.where(none[:, None], near[:, None], idx)
+        xn, yn = x[none], y[none]  # only these need the (costly) nearest valid texel
+        back = xn >= w / 2 - 0.5
+        bi, bj = nearest_disk_texel(np.where(back, xn - h, xn), yn, h)
+        idx = idx.copy()
+        idx[none] = (bj * w + np.where(back, bi + h, bi))[:, None]
         wt = np.where(none[:, None], np.array([1.0, 0, 0, 0]), wt / np.where(tot > 0, tot, 1.0))
         return idx, wt.astype(np.float32)

@@ -53,8 +53,13 @@ def atlas_plan(proj: Projection, shape: Shape, pad: int) -> AtlasPlan:
         a.setflags(write=False)
     blocks = tuple(proj.atlas_blocks(shape, pad))
     ash = proj.atlas_shape(shape, pad)
-    in_blocks = sum((d[0].stop - d[0].start) * (d[1].stop - d[1].start) for _, d in blocks)
-    covered = in_blocks + np.unique(dst).size >= ash[0] * ash[1]
+    # every atlas texel written by a block or a fix-up (O(n), no sort; disks fix texels
+    # inside the image too, so counts of the two would overlap)
+    hit = np.zeros(ash, dtype=bool)
+    for _, dst_sl in blocks:
+        hit[dst_sl] = True
+    hit.reshape(-1)[dst] = True
+    covered = bool(hit.all())
     gather_only = src.shape[1] == 1 and bool(np.all(w == 1))
     return AtlasPlan(ash, blocks, dst, src, w, bool(covered), gather_only)
 
