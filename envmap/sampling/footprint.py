@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 from ..envmap import EnvMap
 from ..projections.base import Projection, Shape
 from . import filters as _filters
-from .atlas import build_atlas, remap
+from .atlas import build_atlas, remap_points
 from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
@@ -37,8 +37,11 @@ def footprint_plan(
     """Supersampling plan of the ``area`` filter.
 
     Returns ``(k, terms, norm)``: ``k`` samples per axis; ``terms`` a list of
-    ``(level, xy, weight)`` — remap the level-``level`` atlas at ``xy`` and add
-    ``weight ×`` the result; ``norm`` the per-texel sum of weights (0 → invalid).
+    ``(level, index, xy, weight)`` — remap the level-``level`` atlas at ``xy (m, 2)``
+    and add ``weight (m,) ×`` the result to the flat target texels ``index (m,)``;
+    ``norm`` the per-texel sum of weights (0 → invalid).  A term holds only the texels
+    it weights (each sample reads ≤ 2 of the levels), so the plan is ~2·k² target-sized
+    entries whatever the source's level span (a cube face over a lat-long spans ~6).
     Sample weights are the target's solid-angle density at each sub-texel point, so
     the result is the texel's solid-angle average; each sample reads the source mip
     level whose texel matches the sample's footprint (trilinear between levels).
@@ -46,7 +49,7 @@ def footprint_plan(
     key = ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
     hit = MAP_CACHE.get(key)
     if hit is not None:
-        return hit[0], hit[2], hit[1]  # type: ignore[return-value]
+        return int(hit[0]), _unpack_terms(hit[2:]), hit[1]
 
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
@@ -64,7 +67,7 @@ def footprint_plan(
     level_shapes = [
         src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
     ]
-    terms: list[tuple[int, NDArray, NDArray]] = []
+    terms: list[tuple[int, NDArray, NDArray, NDArray]] = []
     norm = np.zeros(dst_shape, dtype=np.float32)
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
@@ -82,16 +85,39 @@ def footprint_plan(
             frac = lod - lo
             norm += w
             lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+            w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
+            uv_flat = uv_s.reshape(-1, 2)
             for lv in range(lo_min, min(lo_max + 2, n_levels)):
-                wt = w * np.where(lo == lv, 1.0 - frac, np.where(lo == lv - 1, frac, 0.0))
-                if not np.any(wt > 0):
+                # the texels this level weights: lo == lv (1 − frac) or lo == lv − 1 (frac)
+                sel = ((lo_flat == lv) | (lo_flat == lv - 1)) & (w_flat > 0)
+                idx = np.flatnonzero(sel)
+                fr = frac_flat[idx]
+                wt = w_flat[idx] * np.where(lo_flat[idx] == lv, 1.0 - fr, fr)
+                keep = wt > 0
+                idx, wt = idx[keep], wt[keep]
+                if idx.size == 0:
                     continue
-                xy = src.uv_to_atlas_xy(uv_s, level_shapes[lv], pad).astype(np.float32)
-                xy[~(wt > 0) | ~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                terms.append((lv, xy.reshape(rshape + (2,)), wt.astype(np.float32).reshape(rshape)))
+                xy = src.uv_to_atlas_xy(uv_flat[idx], level_shapes[lv], pad).astype(np.float32)
+                xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+                terms.append((lv, idx.astype(np.int64), xy, wt.astype(np.float32)))
     norm_r = norm.reshape(rshape)
-    MAP_CACHE.put(key, (k, norm_r, terms))  # type: ignore[arg-type]
+    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_terms(terms)))
     return k, terms, norm_r
+
+
+def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
+    """The plan's terms as arrays, for :data:`MAP_CACHE` (it counts array bytes)."""
+    out: list[NDArray] = []
+    for lv, idx, xy, wt in terms:
+        out += [np.array(lv), idx, xy, wt]
+    return tuple(out)
+
+
+def _unpack_terms(arrays: tuple) -> list[tuple[int, NDArray, NDArray, NDArray]]:
+    return [
+        (int(arrays[i]), arrays[i + 1], arrays[i + 2], arrays[i + 3])
+        for i in range(0, len(arrays), 4)
+    ]
 
 
 def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
@@ -150,15 +176,16 @@ def _footprint_resample(
     k, terms, norm = footprint_plan(
         src, src_shape, dst, dst_shape, m, max_samples, _levels_needed(src, src_shape), filt.pad
     )
-    top = max((lev for lev, _, _ in terms), default=0)
+    top = max((lev for lev, _, _, _ in terms), default=0)
     atlases: dict[int, NDArray] = {}
-    out = np.zeros(norm.shape + (em.channels,), dtype=np.float32)
-    for lev, xy, wt in terms:
+    flat_norm = norm.reshape(-1)
+    out = np.zeros((flat_norm.size, em.channels), dtype=np.float32)
+    for lev, idx, xy, wt in terms:
         if lev not in atlases:
             atlases[lev] = mip_atlas(em, lev, top, filt.pad)
-        res = remap(atlases[lev], xy, filt.interpolation)
-        np.multiply(res, wt[..., None], out=res)
-        out += res
+        res = remap_points(atlases[lev], xy, filt.interpolation)
+        np.multiply(res, wt[:, None], out=res)
+        out[idx] += res
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(norm[..., None] > 0, out / norm[..., None], 0.0).astype(np.float32)
-    return out, k
+        out = np.where(flat_norm[:, None] > 0, out / flat_norm[:, None], 0.0).astype(np.float32)
+    return out.reshape(norm.shape + (em.channels,)), k

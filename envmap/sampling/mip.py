@@ -29,14 +29,26 @@ def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[
     wgt = projection.texel_solid_angle(shape) * projection.valid_mask(shape)
     lead = shape[:-2]
     c = pixels.shape[-1]
-    p = pixels.astype(np.float64).reshape(lead + (h // 2, 2, w // 2, 2, c))
+    p4 = pixels.reshape(lead + (h // 2, 2, w // 2, 2, c))
     wr = wgt.reshape(lead + (h // 2, 2, w // 2, 2))
     ax = (len(lead) + 1, len(lead) + 3)
-    num = np.sum(p * wr[..., None], axis=ax)
-    den = np.sum(wr, axis=ax)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(den[..., None] > 0, num / den[..., None], 0.0)
-    return out.astype(np.float32)
+    out = np.empty(lead + (h // 2, w // 2, c), dtype=np.float32)
+    # in bands of coarse rows (float64 temporaries of one band, not of the image); each
+    # coarse texel's sums are the same numbers as over the whole image at once
+    band = max(1, _BAND_ELEMS // max(1, int(np.prod(lead, dtype=np.int64)) * w * 2 * c))
+    for r0 in range(0, h // 2, band):
+        rows = (Ellipsis, slice(r0, r0 + band), slice(None), slice(None), slice(None))
+        p = p4[rows + (slice(None),)].astype(np.float64)
+        wb = wr[rows]
+        num = np.sum(p * wb[..., None], axis=ax)
+        den = np.sum(wb, axis=ax)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[..., r0 : r0 + band, :, :] = np.where(den[..., None] > 0, num / den[..., None], 0.0)
+    return out
+
+
+#: float64 elements of one band's temporaries in :func:`downsample2`
+_BAND_ELEMS = 1 << 20
 
 
 def mip_pyramid(
