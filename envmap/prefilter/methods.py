@@ -37,9 +37,10 @@ PREFILTER_METHODS.add("fis", _fis_method)
 
 
 def _spatial_method(src: EnvMap, n: float, proj, size: int) -> EnvMap:
-    from .spatial import prefilter_spatial
+    from .spatial import _equivalent_face_size, prefilter_spatial
 
-    return prefilter_spatial(src, n, proj, size, source_size=src.size)
+    # the full-resolution input itself (a lat-long's ``size`` is its height, not a face)
+    return prefilter_spatial(src, n, proj, size, source_size=_equivalent_face_size(src))
 
 
 PREFILTER_METHODS.add("spatial", _spatial_method)

@@ -129,7 +129,10 @@ def _run_sh(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float
 
 
 def _run_spatial(src: EnvMap, n: float, proj, size: int, plan: Plan, tolerance: float) -> EnvMap:
-    return prefilter_spatial(src, n, proj, size, eps=plan.eps, source_size=src.size)
+    from .spatial import _equivalent_face_size
+
+    full = _equivalent_face_size(src)  # the input itself (a lat-long's size is its height)
+    return prefilter_spatial(src, n, proj, size, eps=plan.eps, source_size=full)
 
 
 #: how a :class:`Plan` is carried out: method name → ``run(src, n, proj, size, plan, tol)``

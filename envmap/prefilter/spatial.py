@@ -128,7 +128,9 @@ def _equivalent_face_size(em: EnvMap) -> int:
 def spatial_source(em: EnvMap, lobe_exponent: float, source_size: int | None = None) -> EnvMap:
     """The source :func:`prefilter_spatial` filters: ``em`` itself, or its ``area``
     reduction to a cube map of face size ``source_size`` (default
-    :func:`auto_source_size`), never finer than ``em``."""
+    :func:`auto_source_size`), never finer than ``em``; a ``source_size`` equal to
+    ``em``'s equivalent face size (as many texels) is ``em`` itself, whatever its
+    projection (what a mip chain passes: every level from the full-resolution input)."""
     from ..sampling.resample import convert
 
     s = auto_source_size(lobe_exponent) if source_size is None else int(source_size)
@@ -137,6 +139,8 @@ def spatial_source(em: EnvMap, lobe_exponent: float, source_size: int | None = N
     if source_size is None and s >= _equivalent_face_size(em):
         return em
     if em.projection.name == "cubemap" and s == em.shape[1]:
+        return em
+    if source_size is not None and s == _equivalent_face_size(em):
         return em
     if source_size is not None and s > _equivalent_face_size(em):
         raise UsageError(
@@ -159,6 +163,125 @@ def _half_diagonal(ds: NDArray, tree: cKDTree) -> float:
     side_chord = float(np.max(dist[:, -1]))
     side = 2.0 * math.asin(min(1.0, side_chord / 2.0))
     return side * math.sqrt(0.5)
+
+
+def _row_scale(
+    n: float, logmax: NDArray, wsum: NDArray, normalization: str, kernel_tol: float
+) -> tuple[NDArray, str, float]:
+    """Per-row scale of the relative weights (analytic ``(n+1)/2π · exp(log max)`` or
+    discrete ``1/Σ``, by :func:`prefilter_brute`'s ``auto`` rule) → ``(scale, mode,
+    max |ΣΩK − 1|)``."""
+    norm = (n + 1.0) / (2.0 * math.pi)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale_an = norm * np.exp(logmax)
+        ksum = scale_an * wsum
+        dev = float(np.max(np.abs(ksum - 1.0))) if wsum.size else 0.0
+        mode = normalization
+        if mode == "auto":
+            mode = "analytic" if dev <= kernel_tol else "discrete"
+        if mode == "analytic":
+            row_scale = scale_an
+        else:
+            row_scale = 1.0 / np.where(wsum > 0, wsum, 1.0)
+    return row_scale, mode, dev
+
+
+#: bytes per stored matrix entry while a matrix is assembled (float64 value + int32
+#: column, in the row blocks and again in the stacked matrix)
+_BYTES_PER_ENTRY = 24
+#: bytes per gathered (target, source) pair of one row block (KD-tree output: two
+#: int64 indices and a float64 distance; cosines, logs, the COO → CSR copy)
+_BYTES_PER_PAIR = 64
+#: largest matrix :func:`prefilter_spatial` builds and caches (bytes); larger kernels
+#: are applied block by block without being kept
+MATRIX_BYTES = 1 << 30
+
+
+class _Grids:
+    """The source and target grids of one spatial kernel and its row blocks."""
+
+    def __init__(self, src: EnvMap, n: float, dst: Projection, dst_shape: tuple, eps: float):
+        from scipy.spatial import cKDTree
+
+        omega_all = src.solid_angle.reshape(-1)
+        self.src_index = np.flatnonzero(src.valid.reshape(-1) & (omega_all > 0))
+        self.ds = np.ascontiguousarray(src.directions(np.float64).reshape(-1, 3)[self.src_index])
+        self.omega = omega_all[self.src_index]
+        dt_all = dst.texel_dirs(dst_shape, np.float64)[0].reshape(-1, 3)
+        self.dst_index = np.flatnonzero(dst.valid_mask(dst_shape).reshape(-1))
+        self.dt = np.ascontiguousarray(dt_all[self.dst_index])
+        self.n_t, self.n_s = self.dt.shape[0], self.ds.shape[0]
+        self.n, self.eps = n, eps
+        self.src_projection, self.src_shape = src.projection, tuple(src.shape)
+        self.dst_projection, self.dst_shape = dst, tuple(dst_shape)
+        self.tree = cKDTree(self.ds)
+        self.theta = cutoff_angle(n, eps)
+        self.margin = _half_diagonal(self.ds, self.tree)
+        cone = min(math.pi, self.theta + self.margin)
+        self.radius = 2.0 * math.sin(cone / 2.0) * (1.0 + 1e-12) + 1e-15
+        # rows in blocks so that the gathered pairs stay bounded
+        frac = min(1.0, (1.0 - math.cos(cone)) / 2.0 * 1.2 + 1e-3)
+        self.per_row = min(float(self.n_s), max(1.0, frac * self.n_s))
+        self.rows_per_block = max(1, int(_PAIRS_PER_BLOCK / self.per_row))
+        self.label = f"{src.projection.name}{list(src.shape)} → {dst.name}{list(dst_shape)}"
+
+    def matrix_bytes(self) -> float:
+        """Predicted peak of building the whole matrix (an over-estimate: the entries of
+        the cut-off cone widened by 20 % and half a texel, plus one block's pairs)."""
+        block = min(self.n_t, self.rows_per_block) * self.per_row * _BYTES_PER_PAIR
+        return self.n_t * self.per_row * _BYTES_PER_ENTRY + block
+
+    def block_bytes(self) -> float:
+        """Predicted peak of one row block applied and dropped."""
+        return min(self.n_t, self.rows_per_block) * self.per_row * (_BYTES_PER_PAIR + 12)
+
+    def require_matrix(self, what: str) -> None:
+        from ..memory import require
+
+        entries = f"{what} {self.label} ({self.n_t * self.per_row:.3g} entries)"
+        require(self.matrix_bytes(), entries, "prefilter_spatial applies such kernels in blocks")
+
+    def row_blocks(self):
+        """Yield ``(lo, hi, block CSR (hi−lo, S) of relative weights Ω·K/K_max,
+        log K_max per row)`` over the target rows."""
+        import scipy.sparse as sp
+        from scipy.spatial import cKDTree
+
+        n, ds, dt = self.n, self.ds, self.dt
+        for lo in range(0, self.n_t, self.rows_per_block):
+            hi = min(lo + self.rows_per_block, self.n_t)
+            pairs = cKDTree(dt[lo:hi]).sparse_distance_matrix(
+                self.tree, self.radius, output_type="ndarray"
+            )
+            chord = pairs["v"]
+            if n == 0.0:
+                # hard 90° edge: the sign of c must match the dot product's (brute force)
+                c = np.einsum("ij,ij->i", dt[lo + pairs["i"]], ds[pairs["j"]])
+            else:
+                c = 1.0 - 0.5 * chord * chord  # cos of the angle (accurate near c = 1)
+            keep = c > 0.0
+            # COO → CSR groups the rows (counting sort, no duplicates: one pair per (i, j))
+            blk = sp.csr_matrix(
+                (c[keep], (pairs["i"][keep], pairs["j"][keep])), shape=(hi - lo, self.n_s)
+            )
+            del pairs, chord, c, keep
+            counts = np.diff(blk.indptr)
+            if np.any(counts == 0):  # cannot happen with the texel margin; be safe
+                raise RuntimeError("a target texel found no source texel in its cone")
+            starts = blk.indptr[:-1]
+            if n == 0.0:
+                k = np.ones_like(blk.data)
+                lm = np.zeros(hi - lo)
+            else:
+                logc = np.log(blk.data)
+                lmc = np.maximum.reduceat(logc, starts)
+                logc -= np.repeat(lmc, counts)
+                logc *= n
+                k = np.exp(logc, out=logc)  # relative weights in (0, 1], max 1 per row
+                lm = n * lmc
+            k *= self.omega[blk.indices]
+            blk.data = k
+            yield lo, hi, blk, lm
 
 
 def spatial_kernel(
@@ -186,113 +309,72 @@ def spatial_kernel(
     dst = src.projection if to is None else projections.get(to)
     size = src.size if size is None else int(size)
     dst_shape = tuple(dst.check_shape(dst.shape(size)))
-    key = (
-        _grid_key(src.projection, src.shape),
-        _grid_key(dst, dst_shape),
-        n,
-        eps,
-        float(kernel_tol),
-        normalization,
-    )
+    key = _spatial_key(src, dst, dst_shape, n, eps, kernel_tol, normalization)
     if cache and key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
 
-    omega_all = src.solid_angle.reshape(-1)
-    src_index = np.flatnonzero(src.valid.reshape(-1) & (omega_all > 0))
-    ds = np.ascontiguousarray(src.directions(np.float64).reshape(-1, 3)[src_index])
-    omega = omega_all[src_index]
-    dt_all = dst.texel_dirs(dst_shape, np.float64)[0].reshape(-1, 3)
-    dst_index = np.flatnonzero(dst.valid_mask(dst_shape).reshape(-1))
-    dt = np.ascontiguousarray(dt_all[dst_index])
-    n_t, n_s = dt.shape[0], ds.shape[0]
+    return _build_kernel(
+        _Grids(src, n, dst, dst_shape, eps), key if cache else None, normalization, kernel_tol
+    )
 
-    import scipy.sparse as sp
-    from scipy.spatial import cKDTree
 
-    tree = cKDTree(ds)
-    theta = cutoff_angle(n, eps)
-    margin = _half_diagonal(ds, tree)
-    cone = min(math.pi, theta + margin)
-    radius = 2.0 * math.sin(cone / 2.0) * (1.0 + 1e-12) + 1e-15
+def _spatial_key(src: EnvMap, dst: Projection, dst_shape: tuple, n, eps, tol, normalization):
+    return (_grid_key(src.projection, src.shape), _grid_key(dst, dst_shape), n, eps,
+            float(tol), normalization)  # fmt: skip
 
-    # rows in blocks so that the gathered pairs stay bounded
-    frac = min(1.0, (1.0 - math.cos(cone)) / 2.0 * 1.2 + 1e-3)
-    rows_per_block = max(1, int(_PAIRS_PER_BLOCK / max(1.0, frac * n_s)))
+
+def _build_kernel(
+    grids: _Grids, key: tuple | None, normalization: str, kernel_tol: float
+) -> SpatialKernel:
+    """Assemble the whole normalised matrix of ``grids`` (refused up front when it
+    cannot fit, :func:`envmap.memory.require`); cache it under ``key`` unless None."""
+    n, eps = grids.n, grids.eps
+    grids.require_matrix(f"spatial kernel n={n:g}")
     blocks: list[sp.csr_matrix] = []
-    logmax = np.zeros(n_t)
-    wsum = np.zeros(n_t)
-    for lo in range(0, n_t, rows_per_block):
-        hi = min(lo + rows_per_block, n_t)
-        pairs = cKDTree(dt[lo:hi]).sparse_distance_matrix(tree, radius, output_type="ndarray")
-        chord = pairs["v"]
-        if n == 0.0:
-            # hard 90° edge: the sign of c must match the dot product's (brute force)
-            c = np.einsum("ij,ij->i", dt[lo + pairs["i"]], ds[pairs["j"]])
-        else:
-            c = 1.0 - 0.5 * chord * chord  # cos of the angle (accurate near c = 1)
-        keep = c > 0.0
-        # COO → CSR groups the rows (counting sort, no duplicates: one pair per (i, j))
-        blk = sp.csr_matrix((c[keep], (pairs["i"][keep], pairs["j"][keep])), shape=(hi - lo, n_s))
-        counts = np.diff(blk.indptr)
-        if np.any(counts == 0):  # cannot happen with the texel margin; be safe
-            raise RuntimeError("a target texel found no source texel in its cone")
-        starts = blk.indptr[:-1]
-        if n == 0.0:
-            k = np.ones_like(blk.data)
-            lm = np.zeros(hi - lo)
-        else:
-            logc = np.log(blk.data)
-            lmc = np.maximum.reduceat(logc, starts)
-            logc -= np.repeat(lmc, counts)
-            logc *= n
-            k = np.exp(logc, out=logc)  # relative weights in (0, 1], max 1 per row
-            lm = n * lmc
-        k *= omega[blk.indices]
-        blk.data = k
+    logmax = np.zeros(grids.n_t)
+    wsum = np.zeros(grids.n_t)
+    for lo, hi, blk, lm in grids.row_blocks():
         blocks.append(blk)
         logmax[lo:hi] = lm
-        wsum[lo:hi] = np.add.reduceat(k, starts)
+        wsum[lo:hi] = np.add.reduceat(blk.data, blk.indptr[:-1])
+    import scipy.sparse as sp
 
     if not blocks:
-        mat = sp.csr_matrix((n_t, n_s))
+        mat = sp.csr_matrix((grids.n_t, grids.n_s))
     elif len(blocks) == 1:
         mat = blocks[0]
     else:
         mat = sp.vstack(blocks, format="csr")
-    norm = (n + 1.0) / (2.0 * math.pi)
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        scale_an = norm * np.exp(logmax)
-        ksum = scale_an * wsum
-        dev = float(np.max(np.abs(ksum - 1.0))) if n_t else 0.0
-        mode = normalization
-        if mode == "auto":
-            mode = "analytic" if dev <= kernel_tol else "discrete"
-        if mode == "analytic":
-            row_scale = scale_an
-        else:
-            row_scale = 1.0 / np.where(wsum > 0, wsum, 1.0)
+    row_scale, mode, dev = _row_scale(n, logmax, wsum, normalization, kernel_tol)
     mat.data *= np.repeat(row_scale, np.diff(mat.indptr))
     ker = SpatialKernel(
         matrix=mat,
-        src_index=src_index,
-        dst_index=dst_index,
-        src_projection=src.projection,
-        src_shape=tuple(src.shape),
-        dst_projection=dst,
-        dst_shape=dst_shape,
+        src_index=grids.src_index,
+        dst_index=grids.dst_index,
+        src_projection=grids.src_projection,
+        src_shape=grids.src_shape,
+        dst_projection=grids.dst_projection,
+        dst_shape=grids.dst_shape,
         n=n,
         eps=eps,
-        theta=theta,
-        margin=margin,
+        theta=grids.theta,
+        margin=grids.margin,
         mode=mode,
         deviation=dev,
     )
-    if cache:
+    if key is not None:
         _CACHE[key] = ker
-        while len(_CACHE) > CACHE_SIZE:
+        while len(_CACHE) > CACHE_SIZE or (
+            len(_CACHE) > 1 and sum(_kernel_bytes(k) for k in _CACHE.values()) > MATRIX_BYTES
+        ):
             _CACHE.popitem(last=False)
     return ker
+
+
+def _kernel_bytes(ker: SpatialKernel) -> int:
+    m = ker.matrix
+    return int(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes)
 
 
 def clear_cache() -> None:
@@ -357,20 +439,53 @@ def prefilter_spatial(
     size = em.size if size is None else int(size)
     dst = em.projection if to is None else projections.get(to)
     src = spatial_source(em, n, source_size)
-    ker = spatial_kernel(
-        src, n, dst, size, eps=eps, kernel_tol=kernel_tol, normalization=normalization
-    )
+    if not 0.0 < float(eps) < 1.0:
+        raise UsageError(f"eps must be in (0, 1), got {eps}")
+    if normalization not in ("auto", "analytic", "discrete"):
+        raise UsageError(f"unknown normalization {normalization!r}")
+    dst_shape = tuple(dst.check_shape(dst.shape(size)))
+    key = _spatial_key(src, dst, dst_shape, n, float(eps), kernel_tol, normalization)
     ch = src.channels
-    px = src.pixels.reshape(-1, ch)[ker.src_index].astype(np.float64)
-    px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
-    out = np.zeros((int(np.prod(ker.dst_shape)), ch), dtype=np.float32)
-    out[ker.dst_index] = ker.matrix @ px
+    ker = _CACHE.get(key)
+    grids = None
+    if ker is None:
+        grids = _Grids(src, n, dst, dst_shape, float(eps))
+        if grids.matrix_bytes() <= MATRIX_BYTES:
+            ker = _build_kernel(grids, key, normalization, kernel_tol)
+    else:
+        _CACHE.move_to_end(key)
+    if ker is not None:
+        px = src.pixels.reshape(-1, ch)[ker.src_index].astype(np.float64)
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+        out = np.zeros((int(np.prod(ker.dst_shape)), ch), dtype=np.float32)
+        out[ker.dst_index] = ker.matrix @ px
+        mode, dev, per_row, how = ker.mode, ker.deviation, ker.nnz_per_row, ""
+    else:  # too large to keep: apply block by block (bounded by one block's pairs)
+        from ..memory import require
+
+        assert grids is not None
+        require(grids.block_bytes(), f"spatial prefilter n={n:g} {grids.label} (one block)")
+        px = src.pixels.reshape(-1, ch)[grids.src_index].astype(np.float64)
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+        raw = np.zeros((grids.n_t, ch))
+        logmax = np.zeros(grids.n_t)
+        wsum = np.zeros(grids.n_t)
+        nnz = 0
+        for lo, hi, blk, lm in grids.row_blocks():
+            raw[lo:hi] = blk @ px
+            logmax[lo:hi] = lm
+            wsum[lo:hi] = np.add.reduceat(blk.data, blk.indptr[:-1])
+            nnz += blk.nnz
+        row_scale, mode, dev = _row_scale(n, logmax, wsum, normalization, kernel_tol)
+        out = np.zeros((int(np.prod(dst_shape)), ch), dtype=np.float32)
+        out[grids.dst_index] = raw * row_scale[:, None]
+        per_row, how = nnz / max(grids.n_t, 1), ", in row blocks"
     step = (
         f"prefilter spatial phong n={n:g} eps={eps:g} {em.projection.name}{list(em.shape)}"
-        f" (source {src.projection.name}{list(src.shape)}) → {dst.name}{list(ker.dst_shape)}"
-        f" normalization={ker.mode} (max |ΣΩK−1| = {ker.deviation:.3g},"
-        f" {ker.nnz_per_row:.0f} texels/cone)"
+        f" (source {src.projection.name}{list(src.shape)}) → {dst.name}{list(dst_shape)}"
+        f" normalization={mode} (max |ΣΩK−1| = {dev:.3g},"
+        f" {per_row:.0f} texels/cone{how})"
     )
     md: dict[str, Any] = dict(em.meta)
     md["provenance"] = tuple(md.get("provenance", ())) + (step,)
-    return _wrap_owned(out.reshape(ker.dst_shape + (ch,)), dst, md)
+    return _wrap_owned(out.reshape(dst_shape + (ch,)), dst, md)
