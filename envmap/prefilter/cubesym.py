@@ -279,7 +279,9 @@ def cube_filter(
             cm = cmax[jj, ii].reshape(-1)
             acc = np.zeros((td.shape[0], 24 * ch))
             ws = np.zeros(td.shape[0])
-            step = max(1, _BLOCK_ELEMS // td.shape[0])
+            # bounded both ways: the weights (tile × step) and the gathered rotated
+            # rows (step × 24·C; a one-target tile of a wide lobe gathered every source)
+            step = max(1, min(_BLOCK_ELEMS // td.shape[0], _BLOCK_ELEMS // (24 * ch)))
             for lo in range(0, sel_all.size, step):
                 sel = sel_all[lo : lo + step]
                 w = spec.weight(td @ dcand[sel].T, cm)

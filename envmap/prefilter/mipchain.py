@@ -500,23 +500,69 @@ def source_size_for(lobe_exponent: float, max_size: int, texels_per_hwhm: float 
 
 
 #: methods whose runner needs a cube-map source (``cube``; ``auto``, whose cheapest
-#: candidate is ``cube``): a non-cube input is resampled once to a cube map of as many
-#: texels (``filter='area'``) when the target is a cube map.  Every other method, and
-#: these for a cube-map input, filter every level from the input itself.
+#: candidate is ``cube``): a non-cube input is resampled once to a working cube map
+#: (``filter='area'``, :func:`working_cube_size`) when the target is a cube map.  Every
+#: other method, and these for a cube-map input, filter every level from the input itself.
 CUBE_SOURCE_METHODS = frozenset({"cube", "auto"})
 
+#: texels of the working cube's face centre per HWHM of the chain's narrowest lobe
+#: (:func:`working_cube_size`; accuracy cost measured in docs/prefilter.md, "The working
+#: cube of a non-cube input")
+WORKING_TEXELS_PER_HWHM = 3.0
 
-def chain_source(em: EnvMap, method: str, to: str | projections.Projection) -> EnvMap:
-    """The source every level of a chain is filtered from: the full-resolution input
-    ``em`` itself, or — for :data:`CUBE_SOURCE_METHODS` with a non-cube input and a cube
-    target — ``em`` resampled to the cube map of :func:`_equivalent_cube_size` (no
-    reduction: as many texels as the input).  ``method``: a (canonical) method name."""
+
+def working_cube_size(
+    em: EnvMap,
+    narrowest: float | None,
+    size: int | None,
+    texels_per_hwhm: float | None = None,
+) -> int:
+    """Face size of the cube map a non-cube input is resampled to for a chain.
+
+    ``min(N_eq, max(N_0, ⌈k / tan(θ½/2)⌉))``: as fine as the narrowest level needs —
+    its lobe's HWHM θ½ (§3.2, Phong lobe exponent ``narrowest``) spans ``k =
+    texels_per_hwhm`` face-centre texels (default :data:`WORKING_TEXELS_PER_HWHM`) —
+    never coarser than the chain's level 0 (``N_0 = size``) and never finer than the
+    input (``N_eq``, the cube of as many texels as ``em`` has valid ones).
+    ``narrowest=None`` or ``size=None`` (or ``k = ∞``): ``N_eq``.  Modelling no more
+    than the levels need is also the fast path: every level costs ∝ the working cube's
+    texels, and its 24 rotated copies (:mod:`envmap.prefilter.cubesym`) take 72 bytes
+    per texel.
+    """
+    eq = _equivalent_cube_size(em)
+    k = WORKING_TEXELS_PER_HWHM if texels_per_hwhm is None else float(texels_per_hwhm)
+    if narrowest is None or size is None or not math.isfinite(k):
+        return eq
+    half = float(phong_hwhm(narrowest)) / 2.0
+    need = math.ceil(k / math.tan(half)) if half > 0 else eq
+    return int(min(eq, max(int(size), need)))
+
+
+def chain_source(
+    em: EnvMap,
+    method: str,
+    to: str | projections.Projection,
+    *,
+    narrowest: float | None = None,
+    size: int | None = None,
+) -> EnvMap:
+    """The source every level of a chain is filtered from: the input ``em`` itself, or —
+    for :data:`CUBE_SOURCE_METHODS` with a non-cube input and a cube target — ``em``
+    resampled to the working cube of :func:`working_cube_size` (``narrowest``: the
+    largest Phong lobe exponent of the chain's filtered levels, ``size``: its ``N_0``;
+    without them, as many texels as the input).  ``method``: a (canonical) method name."""
     proj = projections.get(to)
     if em.projection.name == "cubemap" or method not in CUBE_SOURCE_METHODS:
         return em
     if proj.name != "cubemap":
         return em
-    return em.to("cubemap", size=_equivalent_cube_size(em), filter="area")
+    from ..sampling.maps import MAP_CACHE
+
+    # one-shot: neither the area plan nor the input's atlases and mip pyramid are kept
+    # (a view of the same pixels carries the derived caches and is dropped here)
+    with MAP_CACHE.bypass():
+        view = EnvMap(em.pixels, em.projection, em.meta)
+        return view.to("cubemap", size=working_cube_size(em, narrowest, size), filter="area")
 
 
 def _ggx_levels(m_count: int) -> tuple[list[float], list[float], list[float]]:
@@ -585,19 +631,22 @@ def build_mipchain(
 
     Notes
     -----
-    Every level is filtered from the **full-resolution** input (:func:`chain_source`):
-    the input itself, or, for :data:`CUBE_SOURCE_METHODS` (``cube``, ``auto``) with a
-    non-cube input and a cube target, the input resampled once to a cube map of as many
-    texels.  No level is filtered from a downsampled source, so no reduction error is
-    added to the method's own (docs/prefilter.md, "Every level from the full-resolution
-    source": the old area reduction at 4 texels per HWHM, :func:`source_size_for`, put
-    a 2° sun's n = 1 level 4.7e-2 off; measured there, per method, each method's own
-    error against the full-resolution integral).  The cost stays that of level 0:
-    level ``m`` has ``4^{-m}`` of its targets, so a ``T·S`` method (``brute``) costs at
-    most 4/3 of level 0 for the whole chain.  Levels whose lobe is narrower than
-    the input allows fall back to the discrete kernel normalisation (``auto`` rule of
-    :func:`~envmap.prefilter.brute.prefilter_brute`).  A ``ggx`` chain's level 0
-    (roughness 0) is the input resampled, as in Filament's cmgen.
+    Every level is filtered from the **full-resolution** input (:func:`chain_source`): the
+    input itself, or, for :data:`CUBE_SOURCE_METHODS` (``cube``, ``auto``) with a non-cube
+    input and a cube target, the input resampled once to a working cube map as fine as the
+    narrowest level needs (:func:`working_cube_size`: 3 texels per HWHM, never below ``N_0``
+    nor above as many texels as the input; 2048×1024 → 6×256² for the default 9-level 6×256²
+    chain, docs/prefilter.md "The working cube of a non-cube input" for its accuracy cost).
+    Otherwise no level is filtered from a downsampled source, so no reduction error is added
+    to the method's own (docs/prefilter.md, "Every level from the full-resolution source":
+    the old area reduction at 4 texels per HWHM, :func:`source_size_for`, put a 2° sun's n =
+    1 level 4.7e-2 off; measured there, per method, each method's own error against the
+    full-resolution integral).  The cost stays that of level 0: level ``m`` has ``4^{-m}``
+    of its targets, so a ``T·S`` method (``brute``) costs at most 4/3 of level 0 for the
+    whole chain.  Levels whose lobe is narrower than the input allows fall back to the
+    discrete kernel normalisation (``auto`` rule of
+    :func:`~envmap.prefilter.brute.prefilter_brute`).  A ``ggx`` chain's level 0 (roughness
+    0) is the input resampled, as in Filament's cmgen.
     """
     from ..progress import progress
 
@@ -621,7 +670,14 @@ def build_mipchain(
         ns = [float(lob.conv(x)) for x in h]
     suns, em = split(em)
     suns = tuple(_to_level_frame(em, s) for s in suns)
-    src = chain_source(em, registry.canonical(method), proj)
+    filtered = [ns[m] for m in range(m_count) if not (ggx and rough[m] ** 2 < 1e-6)]
+    src = chain_source(
+        em,
+        registry.canonical(method),
+        proj,
+        narrowest=max(filtered, default=None),
+        size=n0,
+    )
     out = []
     bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
     for m in bar:

@@ -198,7 +198,11 @@ class Projection(ABC):
 
     def valid_mask(self, shape: Shape) -> NDArray[np.bool_]:
         """Texels whose centre lies in the mapped domain, ``shape`` bool."""
-        return self.texel_dirs(tuple(shape))[1]
+        shape = tuple(shape)
+        if not self.has_invalid_texels and not self.texel_dirs_cached(shape):
+            # every texel valid: no direction table (48 MB for a 2048×1024 lat-long)
+            return _all_valid(self.check_shape(shape))
+        return self.texel_dirs(shape)[1]
 
     def texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         """Exact solid angle of every texel in steradians, ``shape`` float64 (cached).
@@ -312,6 +316,11 @@ class Projection(ABC):
 
     def __str__(self) -> str:
         return self.name
+
+
+@functools.lru_cache(maxsize=16)
+def _all_valid(shape: Shape) -> NDArray[np.bool_]:
+    return readonly(np.ones(shape, dtype=bool))
 
 
 @functools.lru_cache(maxsize=64)

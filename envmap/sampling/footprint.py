@@ -3,6 +3,8 @@ over a solid-angle weighted mip pyramid of the source, trilinear between levels.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -46,11 +48,27 @@ def footprint_plan(
     the result is the texel's solid-angle average; each sample reads the source mip
     level whose texel matches the sample's footprint (trilinear between levels).
     """
-    key = ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
+    key = _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad)
     hit = MAP_CACHE.get(key)
     if hit is not None:
         return int(hit[0]), _unpack_terms(hit[2:]), hit[1]
+    k = _samples_per_axis(src, src_shape, dst, dst_shape, m, max_samples)
+    norm = np.zeros(dst_shape, dtype=np.float32)
+    terms = list(_plan_terms(src, src_shape, dst, dst_shape, m, k, n_levels, pad, norm))
+    norm_r = norm.reshape(_remap_shape(dst, dst_shape))
+    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_terms(terms)))
+    return k, terms, norm_r
 
+
+def _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad) -> tuple:
+    return ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
+
+
+def _samples_per_axis(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m, max_samples: int
+) -> int:
+    """``k = ceil(sqrt(r90))``, ``r90`` the 90th percentile of the target/source texel
+    solid-angle ratio, in ``[1, max_samples]``."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
     d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
@@ -59,16 +77,29 @@ def footprint_plan(
         ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
     finite = ratio[valid0 & np.isfinite(ratio)]
     r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
-    k = int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
+    return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
 
+
+def _plan_terms(
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    k: int,
+    n_levels: int,
+    pad: int,
+    norm: NDArray[np.float32],
+) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
+    """The terms of :func:`footprint_plan`, one at a time (``norm``, the target shape,
+    accumulates the sample weights as they are made)."""
+    sgh, sgw = src.uv_grid_shape(src_shape)
+    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
     gh, gw = dst.uv_grid_shape(dst_shape)
     uv0 = dst.texel_uv(dst_shape, np.float32)
-    rshape = _remap_shape(dst, dst_shape)
     level_shapes = [
         src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
     ]
-    terms: list[tuple[int, NDArray, NDArray, NDArray]] = []
-    norm = np.zeros(dst_shape, dtype=np.float32)
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
     for oy in offs:
@@ -99,10 +130,7 @@ def footprint_plan(
                     continue
                 xy = src.uv_to_atlas_xy(uv_flat[idx], level_shapes[lv], pad).astype(np.float32)
                 xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                terms.append((lv, idx.astype(np.int64), xy, wt.astype(np.float32)))
-    norm_r = norm.reshape(rshape)
-    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_terms(terms)))
-    return k, terms, norm_r
+                yield lv, idx.astype(np.int64), xy, wt.astype(np.float32)
 
 
 def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
@@ -173,19 +201,30 @@ def _footprint_resample(
     max_samples: int,
 ) -> tuple[NDArray, int]:
     src, src_shape = em.projection, em.shape
-    k, terms, norm = footprint_plan(
-        src, src_shape, dst, dst_shape, m, max_samples, _levels_needed(src, src_shape), filt.pad
-    )
-    top = max((lev for lev, _, _, _ in terms), default=0)
+    n_levels = _levels_needed(src, src_shape)
+    args = (src, src_shape, dst, dst_shape, m)
+    if (
+        MAP_CACHE.bypassed
+        and MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None
+    ):
+        # nothing will be kept: apply each term as it is made (the plan never whole)
+        k = _samples_per_axis(*args, max_samples)
+        norm = np.zeros(dst_shape, dtype=np.float32)
+        terms: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
+        top = n_levels - 1  # the pyramid's levels do not depend on how many are built
+    else:
+        k, terms, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
+        top = max((lev for lev, _, _, _ in terms), default=0)
     atlases: dict[int, NDArray] = {}
-    flat_norm = norm.reshape(-1)
-    out = np.zeros((flat_norm.size, em.channels), dtype=np.float32)
+    out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
     for lev, idx, xy, wt in terms:
         if lev not in atlases:
             atlases[lev] = mip_atlas(em, lev, top, filt.pad)
         res = remap_points(atlases[lev], xy, filt.interpolation)
         np.multiply(res, wt[:, None], out=res)
         out[idx] += res
+    flat_norm = norm.reshape(-1)
+    norm = norm.reshape(_remap_shape(dst, dst_shape))
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where(flat_norm[:, None] > 0, out / flat_norm[:, None], 0.0).astype(np.float32)
     return out.reshape(norm.shape + (em.channels,)), k

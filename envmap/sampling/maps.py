@@ -3,8 +3,10 @@ on worker threads, and their bounded LRU cache."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from collections import OrderedDict
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -33,6 +35,7 @@ class MapCache:
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
+        self._bypass = 0
 
     @staticmethod
     def _size(v: tuple) -> int:
@@ -50,7 +53,7 @@ class MapCache:
 
     def put(self, key: tuple, value: tuple) -> None:
         n = self._size(value)
-        if n > self.max_bytes // 2:
+        if n > self.max_bytes // 2 or self._bypass:
             return
         with self._lock:
             if key in self._d:
@@ -65,6 +68,21 @@ class MapCache:
         with self._lock:
             self._d.clear()
             self._bytes = 0
+
+    @property
+    def bypassed(self) -> bool:
+        """Inside :meth:`bypass`: nothing new is kept."""
+        return self._bypass > 0
+
+    @contextlib.contextmanager
+    def bypass(self) -> Iterator[None]:
+        """Keep nothing new inside the block (one-shot conversions whose maps will not
+        be reused, e.g. a chain's working cube: its area plan is ~2·k² target sizes)."""
+        self._bypass += 1
+        try:
+            yield
+        finally:
+            self._bypass -= 1
 
     @property
     def nbytes(self) -> int:
