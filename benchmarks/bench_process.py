@@ -1,0 +1,292 @@
+"""Whole-process benchmark (issue 18): each ``envmap`` command as a user runs it — start-up
++ read + work + write — next to Filament's ``cmgen`` (when installed) and the
+``cv2.remap`` floor, with in-process first-call conversions and a source-size sweep.
+
+Run::
+
+    uv run python benchmarks/bench_process.py                  # 2048×1024 input, all rows
+    uv run python benchmarks/bench_process.py --quick          # 512×256, no sweep (smoke)
+    uv run python benchmarks/bench_process.py --sweep 64 256 1024 2048 4096
+
+Input: the real ``esplanade`` probe (``tests/data/probes``) resampled bilinearly to a
+``--width × width/2`` lat-long Radiance HDR (what users have); the cube-source row
+reads the same probe converted to 6×256² first.  Every process row runs ``--repeat``
+times (median reported) and records wall time, CPU seconds (user + sys of the child,
+``os.wait4``), peak RSS (``ru_maxrss``) and the 1-minute load average just before it.
+envmap gets ``--threads`` (default 1 on a 2-core machine with another job: the free
+cores, as the CLI would choose); cmgen uses its own job system (all cores).
+
+cmgen rows (Debian ``libfilament-tools``): ``--sh=3`` (order 2, 9 coefficients per
+channel), ``--ibl-ld`` (GGX, 1024 samples, 256² → 16²) and ``--extract`` of the
+resampled cube; skipped — and said so — when ``cmgen`` is not on ``PATH``.
+
+In-process rows (``envmap.convert``, fresh caches each time: remap maps, texel tables,
+atlas plans; one process for all): first call and second call against ``cv2.remap`` on
+the same maps, for lat-long ↔ cube, lat-long → mirror ball / angular and back.
+
+Charts (``--sweep``, matplotlib): CPU seconds vs source texels for ``convert``,
+``prefilter`` and ``sh`` processes, log–log, PNG next to the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from common import machine_info, machine_summary, now_iso, write_json  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBE = ROOT / "tests" / "data" / "probes" / "esplanade.exr"
+ENVMAP = [sys.executable, "-m", "envmap"]
+
+
+def run_process(cmd: list[str], repeat: int) -> dict:
+    """Median wall / CPU / peak RSS of ``cmd`` over ``repeat`` runs (output discarded;
+    one run when the first takes over 10 s).  Through GNU ``/usr/bin/time`` where it
+    exists: a child forked from this Python process would count this process's pages
+    in its own ``ru_maxrss`` until it execs."""
+    walls, cpus, rss = [], [], []
+    load = os.getloadavg()[0]
+    gnu_time = shutil.which("time", path="/usr/bin")
+    for _ in range(repeat):
+        full = [gnu_time, "-f", "@@ %e %U %S %M", *cmd] if gnu_time else cmd
+        t0 = time.perf_counter()
+        p = subprocess.run(full, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        wall = time.perf_counter() - t0
+        if p.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}: {p.stderr[-500:]}")
+        tail = [ln for ln in p.stderr.splitlines() if ln.startswith("@@ ")]
+        if tail:
+            e, u, sy, m = tail[-1].split()[1:]
+            walls.append(float(e) if wall > 0 else wall)
+            cpus.append(float(u) + float(sy))
+            rss.append(float(m) / 1024)
+        else:  # no GNU time: the children's rusage (RSS overstated, see above)
+            walls.append(wall)
+            ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpus.append(ru.ru_utime + ru.ru_stime - sum(cpus))
+            rss.append(ru.ru_maxrss / 1024)
+        if wall > 10.0:
+            break
+    return {"cmd": " ".join(cmd), "wall_s": statistics.median(walls),
+            "cpu_s": statistics.median(cpus), "peak_rss_mb": max(rss), "load": load,
+            "runs": len(walls)}  # fmt: skip
+
+
+def make_input(width: int, folder: Path) -> Path:
+    import envmap
+
+    path = folder / f"probe{width}.hdr"
+    if not path.exists():
+        em = envmap.load(PROBE).to("latlong", size=width // 2, filter="bilinear")
+        envmap.save(em, path)
+    return path
+
+
+def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> list[dict]:
+    th = ["--threads", str(args.threads)]
+    out = tmp / "out"
+    jobs: list[tuple[str, str, list[str]]] = [
+        ("--help", "envmap", [*ENVMAP, "--help"]),
+        ("prefilter --help", "envmap", [*ENVMAP, "prefilter", "--help"]),
+        ("import envmap", "python", [sys.executable, "-c", "import envmap"]),
+        ("SH order 2", "envmap", [*ENVMAP, *th, "sh", str(src), "--order", "2", "--json"]),
+        ("irradiance cube 6×256²", "envmap",
+         [*ENVMAP, *th, "irradiance", str(src), f"{out}_irr.exr", "--to", "cubemap",
+          "--size", "256", "--force"]),
+        ("convert → cube 6×256² (bilinear)", "envmap",
+         [*ENVMAP, *th, "convert", str(src), f"{out}_c.exr", "--to", "cubemap", "--size",
+          "256", "--force"]),
+        ("convert → cube 6×256² (area)", "envmap",
+         [*ENVMAP, *th, "convert", str(src), f"{out}_ca.exr", "--to", "cubemap", "--size",
+          "256", "--filter", "area", "--force"]),
+        ("Phong chain 9 levels 6×256², from the cube", "envmap",
+         [*ENVMAP, *th, "prefilter", str(cube), f"{out}_pc", "--lobe", "phong", "--levels",
+          "9", "--size", "256", "--force"]),
+        ("Phong chain 9 levels 6×256², from the lat-long", "envmap",
+         [*ENVMAP, *th, "prefilter", str(src), f"{out}_pl", "--lobe", "phong", "--levels",
+          "9", "--size", "256", "--force"]),
+        ("GGX 5 levels 256→16 (auto)", "envmap",
+         [*ENVMAP, *th, "prefilter", str(src), f"{out}_ga", "--lobe", "ggx", "--levels", "5",
+          "--size", "256", "--force"]),
+        ("GGX 5 levels 256→16 (fis)", "envmap",
+         [*ENVMAP, *th, "prefilter", str(src), f"{out}_gf", "--lobe", "ggx", "--levels", "5",
+          "--size", "256", "--method", "fis", "--force"]),
+    ]  # fmt: skip
+    cmgen = shutil.which("cmgen")
+    if cmgen:
+        jobs += [
+            ("SH order 2", "cmgen", [cmgen, "-q", "--sh=3", f"--sh-output={out}_sh.txt", str(src)]),
+            ("GGX 5 levels 256→16 (fis)", "cmgen",
+             [cmgen, "-q", "-s", "256", f"--ibl-ld={tmp}", "--ibl-samples=1024", str(src)]),
+            ("convert → cube 6×256² (bilinear)", "cmgen",
+             [cmgen, "-q", "-s", "256", f"--extract={tmp}", str(src)]),
+        ]  # fmt: skip
+    else:
+        print("# cmgen not installed (Debian libfilament-tools): its rows are skipped")
+    rows = []
+    for job, tool, cmd in jobs:
+        if args.quick and "chain" in job:
+            continue
+        r = run_process(cmd, args.repeat)
+        r.update(job=job, tool=tool, threads=args.threads if tool == "envmap" else None)
+        rows.append(r)
+        print(f"  {tool:7s} {job:48s} {r['wall_s']:7.2f} s wall {r['cpu_s']:7.2f} s CPU "
+              f"{r['peak_rss_mb']:6.0f} MB  load {r['load']:.1f}", flush=True)  # fmt: skip
+    return rows
+
+
+def in_process_rows(width: int) -> list[dict]:
+    """First / second ``envmap.convert`` call vs ``cv2.remap`` on the same maps."""
+    import cv2
+
+    import envmap
+    from envmap.bench.core import clear_caches
+    from envmap.sampling.atlas import remap
+    from envmap.sampling.footprint import source_atlas
+    from envmap.sampling.maps import point_maps
+
+    base = envmap.load(PROBE)
+    pairs = [("latlong", width // 2, "cubemap", width // 4),
+             ("cubemap", width // 4, "latlong", width // 2),
+             ("latlong", width // 2, "mirror_ball", width // 2),
+             ("mirror_ball", width // 2, "latlong", width // 2),
+             ("latlong", width // 2, "angular", width // 2),
+             ("angular", width // 2, "latlong", width // 2)]  # fmt: skip
+    rows = []
+    for sp, ss, dp, ds in pairs:
+        src = base.to(sp, size=ss, filter="bilinear")
+        for filt in ("bilinear", "area"):
+            clear_caches()
+            src = envmap.EnvMap(src.pixels, src.projection, src.meta)  # no derived caches
+            t0 = time.perf_counter()
+            envmap.convert(src, dp, size=ds, filter=filt)
+            first = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            envmap.convert(src, dp, size=ds, filter=filt)
+            second = time.perf_counter() - t0
+            proj = envmap.projections.get(dp)
+            xy = point_maps(src.projection, src.shape, proj, proj.shape(ds), None,
+                            envmap.sampling.filters.get("bilinear"))  # fmt: skip
+            atlas = source_atlas(src, 1)
+            times = []
+            for _ in range(5):
+                t0 = time.perf_counter()
+                remap(atlas, xy, cv2.INTER_LINEAR)
+                times.append(time.perf_counter() - t0)
+            floor = statistics.median(times)
+            rows.append({"pair": f"{sp} {list(src.shape)} → {dp} {ds}", "filter": filt,
+                         "first_s": first, "second_s": second, "remap_s": floor,
+                         "first_over_remap": first / floor,
+                         "second_over_remap": second / floor})  # fmt: skip
+            r = rows[-1]
+            print(f"  {r['pair']:44s} {filt:8s} 1st {first * 1e3:8.1f} ms "
+                  f"({r['first_over_remap']:6.1f}× remap)  2nd {second * 1e3:7.1f} ms "
+                  f"({r['second_over_remap']:5.2f}×)  remap {floor * 1e3:6.1f} ms")  # fmt: skip
+    return rows
+
+
+def sweep_rows(widths: list[int], tmp: Path, args: argparse.Namespace) -> list[dict]:
+    th = ["--threads", str(args.threads)]
+    rows = []
+    for w in widths:
+        src = make_input(w, tmp)
+        size = max(8, min(256, w // 8))
+        jobs = {
+            "convert": [*ENVMAP, *th, "convert", str(src), str(tmp / "s.exr"), "--to",
+                        "cubemap", "--size", str(size), "--force"],
+            "prefilter": [*ENVMAP, *th, "prefilter", str(src), str(tmp / "sc"), "--levels",
+                          "4", "--size", str(size), "--force"],
+            "sh": [*ENVMAP, *th, "sh", str(src), "--order", "2", "--json"],
+        }  # fmt: skip
+        for job, cmd in jobs.items():
+            r = run_process(cmd, 1)
+            r.update(job=job, width=w, texels=w * w // 2, target=size)
+            rows.append(r)
+            print(f"  sweep {job:9s} {w:6d}×{w // 2:<6d} → {size:4d}: {r['cpu_s']:7.2f} s CPU "
+                  f"{r['peak_rss_mb']:6.0f} MB", flush=True)  # fmt: skip
+    return rows
+
+
+def chart(rows: list[dict], path: Path) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for job in ("convert", "prefilter", "sh"):
+        pts = [(r["texels"], r["cpu_s"]) for r in rows if r["job"] == job]
+        if pts:
+            ax.loglog(*zip(*pts, strict=True), "o-", label=f"envmap {job}")
+    ax.set_xlabel("source texels (lat-long)")
+    ax.set_ylabel("process CPU s (user + sys)")
+    ax.set_title("whole-process cost vs source size")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--width", type=int, default=2048)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--sweep", type=int, nargs="*", default=[64, 256, 1024, 2048])
+    ap.add_argument("--quick", action="store_true", help="512×256, one run, no chains/sweep")
+    ap.add_argument("--parts", nargs="+", default=["process", "inproc", "sweep"],
+                    choices=["process", "inproc", "sweep"], help="sections to run")  # fmt: skip
+    ap.add_argument("--out", default="bench_out/process")
+    args = ap.parse_args()
+    if args.quick:
+        args.width, args.repeat, args.sweep = 512, 1, []
+    info = machine_info()
+    print(f"# bench_process {now_iso()}; {machine_summary(info)}")
+    print(f"# envmap --threads {args.threads}; OPENBLAS/OpenCV set by it per command")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        src = make_input(args.width, tmp)
+        import envmap
+
+        cube = tmp / "cube256.exr"
+        envmap.save(envmap.load(src).to("cubemap", size=256, filter="area"), cube)
+        print(f"## processes ({args.width}×{args.width // 2} HDR, median of {args.repeat})")
+        print(f"# load average {os.getloadavg()}")
+        procs = process_rows(src, cube, tmp, args) if "process" in args.parts else []
+        inproc = []
+        if "inproc" in args.parts:
+            print("## in process: envmap.convert first / second call vs cv2.remap")
+            inproc = in_process_rows(args.width)
+        sweep = []
+        if args.sweep and "sweep" in args.parts:
+            print("## sweep: process CPU vs source size")
+            sweep = sweep_rows(args.sweep, tmp, args)
+    png = chart(sweep, out / "process_sweep.png") if sweep else None
+    name = "process" if args.parts == ["process", "inproc", "sweep"] else "_".join(args.parts)
+    path = write_json(out / f"{name}.json", {"when": now_iso(), "machine": info,
+                                             "args": vars(args), "processes": procs,
+                                             "in_process": inproc, "sweep": sweep,
+                                             "chart": str(png) if png else None})  # fmt: skip
+    print(f"# wrote {path}" + (f" and {png}" if png else ""))
+
+
+if __name__ == "__main__":
+    main()
