@@ -137,7 +137,7 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
         print("# cmgen not installed (Debian libfilament-tools): its rows are skipped")
     rows = []
     for job, tool, cmd in jobs:
-        if args.quick and "chain" in job:
+        if args.quick and ("chain" in job or "GGX" in job):
             continue
         r = run_process(cmd, args.repeat)
         r.update(job=job, tool=tool, threads=args.threads if tool == "envmap" else None)
