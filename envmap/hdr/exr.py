@@ -140,6 +140,8 @@ def _read_channels(inp: Any, k: int, spec: Any, idx: list[int]) -> NDArray[np.fl
         if data is None:
             return None
         a = np.asarray(data, dtype=np.float32).reshape(h, w, hi - lo)
+        if list(idx) == list(range(lo, hi)):  # the usual RGB(A) run: no gather copy
+            return np.ascontiguousarray(a)
         return np.ascontiguousarray(a[..., [i - lo for i in idx]])
     out = np.empty((h, w, len(idx)), dtype=np.float32)
     for j, i in enumerate(idx):  # one channel at a time, each in its own type

@@ -3,50 +3,77 @@
 
 from __future__ import annotations
 
-from .blinn import BlinnTable, blinn_exact_at, build_blinn_table
-from .brute import prefilter_brute, prefilter_brute_at
-from .cubesym import prefilter_cube
-from .fis import prefilter_fis
-from .ggx import (
-    level_roughness,
-    prefilter_ggx_brute,
-    prefilter_ggx_cube,
-    prefilter_ggx_fis,
-    roughness_level,
-)
-from .lobes import LOBES, Lobe, get_lobe
-from .mipchain import (
-    GGX_METHODS,
-    PREFILTER_METHODS,
-    SUN_MODES,
-    MipChain,
-    build_mipchain,
-    load_mipchain,
-    save_mipchain,
-)
-from .mipchain_exr import load_mipchain_exr, save_mipchain_exr
-from .planner import plan_level, prefilter_auto
-from .sh import (
-    SH,
-    SH_METHODS,
-    SH_WINDOWS,
-    band_of,
-    cos_power_integrals,
-    irradiance_band_factors,
-    n_coeffs,
-    sh_basis,
-    sh_convolve_cos_power,
-    sh_evaluate,
-    sh_irradiance_map,
-    sh_project,
-    sh_to_diffuse,
-    sh_to_irradiance,
-    sh_window,
-)
-from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
-from .shfilter import prefilter_sh, sh_order_for
-from .spatial import prefilter_spatial
-from .sun import DirectionalLight, extract_sun, extract_suns, irradiance_with_sun
+import importlib
+
+#: public name → the submodule defining it; loaded on first use (PEP 562), so ``envmap
+#: sh`` does not import the mip-chain, planner and EXR-chain modules it never calls
+_EXPORTS = {
+    "BlinnTable": "blinn",
+    "blinn_exact_at": "blinn",
+    "build_blinn_table": "blinn",
+    "prefilter_brute": "brute",
+    "prefilter_brute_at": "brute",
+    "prefilter_cube": "cubesym",
+    "prefilter_fis": "fis",
+    "level_roughness": "ggx",
+    "prefilter_ggx_brute": "ggx",
+    "prefilter_ggx_cube": "ggx",
+    "prefilter_ggx_fis": "ggx",
+    "roughness_level": "ggx",
+    "LOBES": "lobes",
+    "Lobe": "lobes",
+    "get_lobe": "lobes",
+    "GGX_METHODS": "mipchain",
+    "PREFILTER_METHODS": "mipchain",
+    "SUN_MODES": "mipchain",
+    "MipChain": "mipchain",
+    "build_mipchain": "mipchain",
+    "load_mipchain": "mipchain",
+    "save_mipchain": "mipchain",
+    "load_mipchain_exr": "mipchain_exr",
+    "save_mipchain_exr": "mipchain_exr",
+    "plan_level": "planner",
+    "prefilter_auto": "planner",
+    "SH": "sh",
+    "SH_METHODS": "sh",
+    "SH_WINDOWS": "sh",
+    "band_of": "sh",
+    "cos_power_integrals": "sh",
+    "irradiance_band_factors": "sh",
+    "n_coeffs": "sh",
+    "sh_basis": "sh",
+    "sh_convolve_cos_power": "sh",
+    "sh_evaluate": "sh",
+    "sh_irradiance_map": "sh",
+    "sh_project": "sh",
+    "sh_to_diffuse": "sh",
+    "sh_to_irradiance": "sh",
+    "sh_window": "sh",
+    "sh_to_filament": "sh_export",
+    "sh_to_json": "sh_export",
+    "sh_to_threejs": "sh_export",
+    "prefilter_sh": "shfilter",
+    "sh_order_for": "shfilter",
+    "prefilter_spatial": "spatial",
+    "DirectionalLight": "sun",
+    "extract_sun": "sun",
+    "extract_suns": "sun",
+    "irradiance_with_sun": "sun",
+}
+
+
+def __getattr__(name: str):  # type: ignore[no-untyped-def]
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{mod}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "SUN_MODES",
@@ -108,6 +135,8 @@ class _CallablePackage(__import__("types").ModuleType):
     :func:`build_mipchain` — the package stays importable as ``envmap.prefilter``."""
 
     def __call__(self, em, *args, **kwargs):  # type: ignore[no-untyped-def]
+        from .mipchain import build_mipchain
+
         return build_mipchain(em, *args, **kwargs)
 
 
