@@ -26,7 +26,9 @@ def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[
         projection.check_shape(half)
     except UsageError:
         return None
-    wgt = projection.texel_solid_angle(shape) * projection.valid_mask(shape)
+    wgt = projection.texel_solid_angle(shape)
+    if projection.has_invalid_texels:  # (× an all-true mask is the same numbers)
+        wgt = wgt * projection.valid_mask(shape)
     lead = shape[:-2]
     c = pixels.shape[-1]
     p4 = pixels.reshape(lead + (h // 2, 2, w // 2, 2, c))
