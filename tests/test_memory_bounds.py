@@ -95,3 +95,23 @@ def test_cli_spatial_chain_refused_in_one_line(tmp_path: Path) -> None:
     assert len(lines) == 1 and lines[0].startswith("envmap: error: "), res.stderr
     assert "memory budget 1 MiB" in lines[0] and "Traceback" not in res.stderr
     assert not out.exists()  # no partial output
+
+
+@pytest.mark.parametrize("ext", ["exr", "hdr"])
+def test_banded_read_returns_the_written_pixels(tmp_path: Path, monkeypatch, ext: str) -> None:
+    # large scanline images are read in bands of rows (no whole-image OIIO copy); with a
+    # tiny band size a small file takes the same path: it must give the written pixels
+    import envmap.hdr.exr as exr
+
+    rng = np.random.default_rng(3)
+    px = rng.uniform(0.01, 50.0, size=(32, 64, 3)).astype(np.float32)
+    path = tmp_path / f"p.{ext}"
+    envmap.save(envmap.EnvMap(px, "latlong"), path)
+    whole = envmap.load(path).pixels
+    monkeypatch.setattr(exr, "_BAND_READ_BYTES", 1000)  # bands of 1 row (8·64·3 B > 1000)
+    banded = envmap.load(path).pixels
+    assert np.array_equal(banded, whole)  # the same decoder output, row by row
+    # and the file's values (envmap writes float32 EXR: exact; RGBE keeps 8 mantissa bits
+    # of the largest channel: ≤ 2^-8 of it, bound 2^-7)
+    tol = 0.0 if ext == "exr" else 2.0**-7
+    assert np.all(np.abs(banded - px) <= tol * px.max(axis=-1, keepdims=True))

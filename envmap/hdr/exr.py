@@ -126,6 +126,10 @@ def _find_part(inp: Any, path: str, part: int | str | None) -> int:
     raise InputFileError(f"{path}: no part named {part!r} (parts: {', '.join(found)})")
 
 
+#: images above this many bytes (float32) are read in bands of scanlines
+_BAND_READ_BYTES = 64 * 2**20
+
+
 def _read_channels(inp: Any, k: int, spec: Any, idx: list[int]) -> NDArray[np.float32]:
     """The channels ``idx`` of subimage ``k``, level 0, as float32 ``(H, W, len(idx))``;
     unsigned-integer channels (EXR UINT) keep their integer values."""
@@ -136,10 +140,22 @@ def _read_channels(inp: Any, k: int, spec: Any, idx: list[int]) -> NDArray[np.fl
     lo, hi = min(idx), max(idx) + 1
     h, w = spec.height, spec.width
     if not any(is_uint[lo:hi]):
-        data = inp.read_image(k, 0, lo, hi, "float")
-        if data is None:
-            return None
-        a = np.asarray(data, dtype=np.float32).reshape(h, w, hi - lo)
+        if spec.tile_width == 0 and h * w * (hi - lo) * 4 > _BAND_READ_BYTES:
+            # large scanline images in bands: OIIO's whole-image read holds its own copy
+            # of the pixels while it fills the array (2× the image at the peak)
+            a = np.empty((h, w, hi - lo), dtype=np.float32)
+            band = max(1, _BAND_READ_BYTES // (8 * w * (hi - lo)))
+            for y0 in range(0, h, band):
+                y1 = min(h, y0 + band)
+                data = inp.read_scanlines(k, 0, spec.y + y0, spec.y + y1, spec.z, lo, hi, "float")
+                if data is None:
+                    return None
+                a[y0:y1] = np.asarray(data, dtype=np.float32).reshape(y1 - y0, w, hi - lo)
+        else:
+            data = inp.read_image(k, 0, lo, hi, "float")
+            if data is None:
+                return None
+            a = np.asarray(data, dtype=np.float32).reshape(h, w, hi - lo)
         if list(idx) == list(range(lo, hi)):  # the usual RGB(A) run: no gather copy
             return np.ascontiguousarray(a)
         return np.ascontiguousarray(a[..., [i - lo for i in idx]])

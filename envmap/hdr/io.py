@@ -293,6 +293,8 @@ def load(
         meta["chromaticities"] = _decode_meta({"chromaticities": attrs["chromaticities"]}, where)[
             "chromaticities"
         ]
+    if isinstance(data, np.ndarray) and data.dtype == np.float32 and data.flags.c_contiguous:
+        data.setflags(write=False)  # read here, held by no one else: the EnvMap shares it
     raw = EnvMap(data, proj, meta)
     # NaN/Inf are reported at the file's positions, and repaired before a resampling
     # convention could spread them (after an exact one, where the wrap rule applies)
