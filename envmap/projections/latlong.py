@@ -114,7 +114,9 @@ class LatLong(Projection):
         j = np.arange(h + 1, dtype=np.float64)
         c = np.cos(np.pi * j / h)
         row = (2.0 * np.pi / w) * (c[:-1] - c[1:])
-        return np.repeat(row[:, None], w, axis=1)
+        # one row value per image row, broadcast (read-only, no h × w float64 table:
+        # 268 MB at 8192×4096, kept in the solid-angle cache)
+        return np.broadcast_to(row[:, None], (h, w))
 
     def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
         h, w = shape
