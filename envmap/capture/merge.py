@@ -168,7 +168,14 @@ def _fill_response(resp: NDArray) -> NDArray:
 
 
 def _debevec_calibrate(images: list, times: NDArray, samples: int = 200, smoothness=10.0):
-    return _cv2().createCalibrateDebevec(samples, smoothness, False).process(images, times)
+    from threadpoolctl import threadpool_limits
+
+    # OpenCV solves the least-squares system with its OpenBLAS LAPACK, whose result
+    # depends on the BLAS thread count (3e-4 relative here): one thread, so the response
+    # — and every merge — is the same whatever `--threads` or the caller's pools say
+    cv2 = _cv2()  # loaded first: its OpenBLAS must exist when the limit is set
+    with threadpool_limits(limits=1, user_api="blas"):
+        return cv2.createCalibrateDebevec(samples, smoothness, False).process(images, times)
 
 
 def _robertson_calibrate(images: list, times: NDArray):
