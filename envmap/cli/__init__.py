@@ -320,7 +320,38 @@ def registry_epilog(p: argparse.ArgumentParser | None = None) -> str:
     return "\n".join(lines)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def add_threads_option(p: argparse.ArgumentParser, default: object) -> None:
+    """``--threads N``: threads for BLAS, OpenCV and envmap's own pools (before or after
+    the subcommand; ``default`` SUPPRESS on subparsers so they keep the top-level value)."""
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=default,
+        metavar="N",
+        help="threads for BLAS, OpenCV and envmap's pools (default: the usable cores "
+        "less the 1-minute load average, at least 1)",
+    )
+
+
+def _selected_command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), canonical,
+    or None when it names none or an unknown one."""
+    words = iter(argv)
+    for word in words:
+        if word == "--threads":  # the one top-level option with a value
+            next(words, None)
+        elif not word.startswith("-"):
+            try:
+                return COMMANDS.canonical(word)
+            except UsageError:
+                return None
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``envmap`` parser.  With ``argv``, only the subcommand it names gets its
+    arguments (the others keep their name and one-line help), so ``envmap --help`` and
+    ``envmap sh --help`` import no subcommand's dependencies; without, all do."""
     from .. import __version__
 
     parser = _Parser(
@@ -332,7 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"envmap {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="log what is chosen")
+    add_threads_option(parser, None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    selected = None if argv is None else _selected_command(argv)
     for name in COMMANDS.names():
         mod = importlib.import_module(COMMANDS.get(name))
         p = sub.add_parser(
@@ -341,8 +374,10 @@ def build_parser() -> argparse.ArgumentParser:
             description=mod.HELP,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        mod.add_arguments(p)
-        p.epilog = registry_epilog(p) or None
+        if argv is None or name == selected:
+            mod.add_arguments(p)
+            add_threads_option(p, argparse.SUPPRESS)
+            p.epilog = registry_epilog(p) or None
         p.set_defaults(_run=mod.run)
     return parser
 
@@ -352,7 +387,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
-        parser = build_parser()
+        parser = build_parser(argv)
         try:
             args = parser.parse_args(argv)
         except SystemExit as e:  # --help / --version
@@ -364,7 +399,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not getattr(args, "_run", None):
             parser.print_help(sys.stderr)
             return 2
-        return int(args._run(args) or 0)
+        from ..threads import limit_threads
+
+        with limit_threads(getattr(args, "threads", None)) as settings:
+            logging.getLogger("envmap").info("threads: %s", settings)
+            return int(args._run(args) or 0)
     except (InputFileError, OutputFileError) as e:
         if debug:
             raise

@@ -336,6 +336,8 @@ def load(
         # OIIO's default guess: a Blender EXR with a D50 white is not lin_rec709.  The
         # values are carried as stored; colour_space_of / convert_colour_space use them
         meta["colorspace"] = colour_space_from_chromaticities(meta["chromaticities"]).name
+    if isinstance(data, np.ndarray) and data.dtype == np.float32 and data.flags.c_contiguous:
+        data.setflags(write=False)  # read here, held by no one else: the EnvMap shares it
     raw = EnvMap(data, proj, meta)
     # NaN/Inf are reported at the file's positions, and repaired before a resampling
     # convention could spread them (after an exact one, where the wrap rule applies)

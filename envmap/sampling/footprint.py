@@ -3,6 +3,8 @@ over a solid-angle weighted mip pyramid of the source, trilinear between levels.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -10,7 +12,7 @@ from ..envmap import EnvMap
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
-from .atlas import build_atlas, remap
+from .atlas import build_atlas, remap_points
 from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
@@ -38,17 +40,36 @@ def footprint_plan(
     """Supersampling plan of the ``area`` filter.
 
     Returns ``(k, terms, norm)``: ``k`` samples per axis; ``terms`` a list of
-    ``(level, xy, weight)`` — remap the level-``level`` atlas at ``xy`` and add
-    ``weight ×`` the result; ``norm`` the per-texel sum of weights (0 → invalid).
+    ``(level, index, xy, weight)`` — remap the level-``level`` atlas at ``xy (m, 2)``
+    and add ``weight (m,) ×`` the result to the flat target texels ``index (m,)``;
+    ``norm`` the per-texel sum of weights (0 → invalid).  A term holds only the texels
+    it weights (each sample reads ≤ 2 of the levels), so the plan is ~2·k² target-sized
+    entries whatever the source's level span (a cube face over a lat-long spans ~6).
     Sample weights are the target's solid-angle density at each sub-texel point, so
     the result is the texel's solid-angle average; each sample reads the source mip
     level whose texel matches the sample's footprint (trilinear between levels).
     """
-    key = ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
+    key = _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad)
     hit = MAP_CACHE.get(key)
     if hit is not None:
-        return hit[0], hit[2], hit[1]  # type: ignore[return-value]
+        return int(hit[0]), _unpack_terms(hit[2:]), hit[1]
+    k = _samples_per_axis(src, src_shape, dst, dst_shape, m, max_samples)
+    norm = np.zeros(dst_shape, dtype=np.float32)
+    terms = list(_plan_terms(src, src_shape, dst, dst_shape, m, k, n_levels, pad, norm))
+    norm_r = norm.reshape(_remap_shape(dst, dst_shape))
+    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_terms(terms)))
+    return k, terms, norm_r
 
+
+def _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad) -> tuple:
+    return ("area", src, src_shape, dst, dst_shape, _matrix_key(m), max_samples, n_levels, pad)
+
+
+def _samples_per_axis(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m, max_samples: int
+) -> int:
+    """``k = ceil(sqrt(r90))``, ``r90`` the 90th percentile of the target/source texel
+    solid-angle ratio, in ``[1, max_samples]``."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
     d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
@@ -57,16 +78,29 @@ def footprint_plan(
         ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
     finite = ratio[valid0 & np.isfinite(ratio)]
     r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
-    k = int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
+    return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
 
+
+def _plan_terms(
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    k: int,
+    n_levels: int,
+    pad: int,
+    norm: NDArray[np.float32],
+) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
+    """The terms of :func:`footprint_plan`, one at a time (``norm``, the target shape,
+    accumulates the sample weights as they are made)."""
+    sgh, sgw = src.uv_grid_shape(src_shape)
+    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
     gh, gw = dst.uv_grid_shape(dst_shape)
     uv0 = dst.texel_uv(dst_shape, np.float32)
-    rshape = _remap_shape(dst, dst_shape)
     level_shapes = [
         src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
     ]
-    terms: list[tuple[int, NDArray, NDArray]] = []
-    norm = np.zeros(dst_shape, dtype=np.float32)
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
     for oy in offs:
@@ -83,16 +117,36 @@ def footprint_plan(
             frac = lod - lo
             norm += w
             lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+            w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
+            uv_flat = uv_s.reshape(-1, 2)
             for lv in range(lo_min, min(lo_max + 2, n_levels)):
-                wt = w * np.where(lo == lv, 1.0 - frac, np.where(lo == lv - 1, frac, 0.0))
-                if not np.any(wt > 0):
+                # the texels this level weights: lo == lv (1 − frac) or lo == lv − 1 (frac)
+                sel = ((lo_flat == lv) | (lo_flat == lv - 1)) & (w_flat > 0)
+                idx = np.flatnonzero(sel)
+                fr = frac_flat[idx]
+                wt = w_flat[idx] * np.where(lo_flat[idx] == lv, 1.0 - fr, fr)
+                keep = wt > 0
+                idx, wt = idx[keep], wt[keep]
+                if idx.size == 0:
                     continue
-                xy = src.uv_to_atlas_xy(uv_s, level_shapes[lv], pad).astype(np.float32)
-                xy[~(wt > 0) | ~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                terms.append((lv, xy.reshape(rshape + (2,)), wt.astype(np.float32).reshape(rshape)))
-    norm_r = norm.reshape(rshape)
-    MAP_CACHE.put(key, (k, norm_r, terms))  # type: ignore[arg-type]
-    return k, terms, norm_r
+                xy = src.uv_to_atlas_xy(uv_flat[idx], level_shapes[lv], pad).astype(np.float32)
+                xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+                yield lv, idx.astype(np.int64), xy, wt.astype(np.float32)
+
+
+def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
+    """The plan's terms as arrays, for :data:`MAP_CACHE` (it counts array bytes)."""
+    out: list[NDArray] = []
+    for lv, idx, xy, wt in terms:
+        out += [np.array(lv), idx, xy, wt]
+    return tuple(out)
+
+
+def _unpack_terms(arrays: tuple) -> list[tuple[int, NDArray, NDArray, NDArray]]:
+    return [
+        (int(arrays[i]), arrays[i + 1], arrays[i + 2], arrays[i + 3])
+        for i in range(0, len(arrays), 4)
+    ]
 
 
 def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
@@ -155,18 +209,30 @@ def _footprint_resample(
     max_samples: int,
 ) -> tuple[NDArray, int]:
     src, src_shape = em.projection, em.shape
-    k, terms, norm = footprint_plan(
-        src, src_shape, dst, dst_shape, m, max_samples, _levels_needed(src, src_shape), filt.pad
-    )
-    top = max((lev for lev, _, _ in terms), default=0)
+    n_levels = _levels_needed(src, src_shape)
+    args = (src, src_shape, dst, dst_shape, m)
+    if (
+        MAP_CACHE.bypassed
+        and MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None
+    ):
+        # nothing will be kept: apply each term as it is made (the plan never whole)
+        k = _samples_per_axis(*args, max_samples)
+        norm = np.zeros(dst_shape, dtype=np.float32)
+        terms: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
+        top = n_levels - 1  # the pyramid's levels do not depend on how many are built
+    else:
+        k, terms, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
+        top = max((lev for lev, _, _, _ in terms), default=0)
     atlases: dict[int, NDArray] = {}
-    out = np.zeros(norm.shape + (em.channels,), dtype=np.float32)
-    for lev, xy, wt in terms:
+    out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
+    for lev, idx, xy, wt in terms:
         if lev not in atlases:
             atlases[lev] = mip_atlas(em, lev, top, filt.pad)
-        res = remap(atlases[lev], xy, filt.interpolation)
-        np.multiply(res, wt[..., None], out=res)
-        out += res
+        res = remap_points(atlases[lev], xy, filt.interpolation)
+        np.multiply(res, wt[:, None], out=res)
+        out[idx] += res
+    flat_norm = norm.reshape(-1)
+    norm = norm.reshape(_remap_shape(dst, dst_shape))
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(norm[..., None] > 0, out / norm[..., None], 0.0).astype(np.float32)
-    return out, k
+        out = np.where(flat_norm[:, None] > 0, out / flat_norm[:, None], 0.0).astype(np.float32)
+    return out.reshape(norm.shape + (em.channels,)), k

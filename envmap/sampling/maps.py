@@ -3,15 +3,17 @@ on worker threads, and their bounded LRU cache."""
 
 from __future__ import annotations
 
-import os
+import contextlib
 import threading
 from collections import OrderedDict
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import threads as _threads
 from ..errors import UsageError
 from ..geometry import as_rotation, rotation_is_identity
 from ..projections.base import Projection, Shape
@@ -33,6 +35,7 @@ class MapCache:
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
+        self._bypass = 0
 
     @staticmethod
     def _size(v: tuple) -> int:
@@ -50,7 +53,7 @@ class MapCache:
 
     def put(self, key: tuple, value: tuple) -> None:
         n = self._size(value)
-        if n > self.max_bytes // 2:
+        if n > self.max_bytes // 2 or self._bypass:
             return
         with self._lock:
             if key in self._d:
@@ -65,6 +68,21 @@ class MapCache:
         with self._lock:
             self._d.clear()
             self._bytes = 0
+
+    @property
+    def bypassed(self) -> bool:
+        """Inside :meth:`bypass`: nothing new is kept."""
+        return self._bypass > 0
+
+    @contextlib.contextmanager
+    def bypass(self) -> Iterator[None]:
+        """Keep nothing new inside the block (one-shot conversions whose maps will not
+        be reused, e.g. a chain's working cube: its area plan is ~2·k² target sizes)."""
+        self._bypass += 1
+        try:
+            yield
+        finally:
+            self._bypass -= 1
 
     @property
     def nbytes(self) -> int:
@@ -147,7 +165,7 @@ def directions_to_atlas_xy(
         out[i : i + block] = r
 
     starts = range(0, n, block)
-    if n >= 4 * block and _WORKERS > 1:
+    if n >= 4 * block and _threads.threads() > 1:
         # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
         list(_pool().map(work, starts))
     else:
@@ -156,15 +174,18 @@ def directions_to_atlas_xy(
     return out
 
 
-_WORKERS = max(1, min(8, os.cpu_count() or 1))
-_POOL: ThreadPoolExecutor | None = None
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def _pool() -> ThreadPoolExecutor:
+    """The map-building pool, :func:`envmap.threads.threads` workers (at most 8)."""
     global _POOL
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="envmap-maps")
-    return _POOL
+    workers = max(1, min(8, _threads.threads()))
+    if _POOL is None or _POOL[0] != workers:
+        if _POOL is not None:
+            _POOL[1].shutdown(wait=False)
+        _POOL = (workers, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="envmap-maps"))
+    return _POOL[1]
 
 
 # ------------------------------------------------------------------------------------
