@@ -18,7 +18,7 @@ channel), against the full-resolution integral over the map each chain was built
 — the residual plus each sun's exact cap integral for chains with suns (the same
 measure as ``tests/test_chain_auto.py``).  Max and median per chain; memory is the
 levels' float32 bytes; build time wall and CPU (``time.process_time``), one run.
-Writes ``benchmarks/results/chain_design.json`` and ``docs/images/chain_design.png``.
+Writes ``bench_out/chain_design.json`` and ``docs/images/chain_design.png``.
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
            "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
            "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,
            "rows": rows}  # fmt: skip
-    write_json(ROOT / "benchmarks/results/chain_design.json", out)
+    write_json(ROOT / "bench_out/chain_design.json", out)
     if not args.no_plot:
         import matplotlib
 
