@@ -3,22 +3,42 @@
 One wrapper around :mod:`tqdm` so every command (prefilter levels, batch files, bracket
 merging, ball unwrapping) reports progress the same way: a bar with rate and ETA on an
 interactive terminal, nothing at all when the output is piped, redirected or captured by
-tests (so logs and JSON reports stay clean).
+tests (so logs and JSON reports stay clean).  The environment variable
+``ENVMAP_PROGRESS`` overrides that choice for every bar: ``1`` draws the bars (to a pipe
+too, e.g. in tests), ``0`` hides them on a terminal.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Iterable, Iterator
 from typing import Any, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["progress", "progress_enabled"]
+__all__ = ["progress", "progress_enabled", "progress_forced"]
+
+#: environment variable forcing every bar on (``1``) or off (``0``)
+ENV = "ENVMAP_PROGRESS"
+
+
+def progress_forced() -> bool | None:
+    """``True`` / ``False`` when :data:`ENV` forces the bars on / off, else ``None``."""
+    v = os.environ.get(ENV, "").strip().lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    return None
 
 
 def progress_enabled(stream: Any = None) -> bool:
-    """True when ``stream`` (default ``sys.stdout``) is an interactive terminal."""
+    """True when :data:`ENV` forces the bars on, or (unforced) when ``stream`` (default
+    ``sys.stdout``) is an interactive terminal."""
+    forced = progress_forced()
+    if forced is not None:
+        return forced
     stream = sys.stdout if stream is None else stream
     try:
         return bool(stream.isatty())

@@ -41,23 +41,57 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+#: inputs of at least this many texels (4096 × 2048: seconds of work) get a progress bar
+#: on a terminal; smaller ones finish before a bar would be read
+PROGRESS_TEXELS = 4096 * 2048
+
+
+def _show_progress(path: str) -> bool:
+    """Whether to draw the read / convert / write bar: as :data:`ENVMAP_PROGRESS
+    <envmap.progress.ENV>` forces, else on a terminal for inputs of at least
+    :data:`PROGRESS_TEXELS` texels (from the header; no header, no bar)."""
+    from ..errors import EnvmapError
+    from ..progress import progress_enabled, progress_forced
+
+    forced = progress_forced()
+    if forced is not None:
+        return forced
+    if not progress_enabled():
+        return False
+    from ..batch.footprint import read_header
+
+    try:
+        return read_header(path).texels >= PROGRESS_TEXELS
+    except (EnvmapError, OSError):
+        return False  # six face files, unreadable header: the reader says what is wrong
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import convert, save
     from ..errors import UsageError
+    from ..progress import progress
     from . import load_input
 
     if args.size is not None and args.size < 1:
         raise UsageError(f"--size must be ≥ 1, got {args.size}")
-    em = load_input(args)
-    out = convert(em, args.to, size=args.size, filter=args.filter, rotation=args.rotate)
-    save(
-        out,
-        args.output,
-        layout=args.layout,
-        convention=args.convention,
-        force=args.force,
-        input_paths=[args.input],
-    )
+    # the three steps that take the time of a large map (16384 × 8192 → cube 6 × 2048²:
+    # about a half each for reading and converting, BENCHMARKS.md "Scale")
+    with progress(total=3, desc="read", unit="step", enabled=_show_progress(args.input)) as bar:
+        em = load_input(args)
+        bar.set_description("convert", refresh=False)
+        bar.update(1)
+        out = convert(em, args.to, size=args.size, filter=args.filter, rotation=args.rotate)
+        bar.set_description("write", refresh=False)
+        bar.update(1)
+        save(
+            out,
+            args.output,
+            layout=args.layout,
+            convention=args.convention,
+            force=args.force,
+            input_paths=[args.input],
+        )
+        bar.update(1)
     step = out.meta.get("provenance", ("",))[-1]
     print(f"{args.output}: {step}", file=sys.stdout)
     return 0
