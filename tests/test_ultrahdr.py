@@ -144,3 +144,54 @@ def test_libultrahdr_file_matches_oiio_where_oiio_is_full_range(tmp_path):
     # measured worst 2.4 % (a saturated channel: libultrahdr's P3 → Rec. 709 path rounds
     # through half floats and clips differently); 3 % margin
     np.testing.assert_allclose(got, ref, rtol=0.03, atol=0.01)
+
+
+def _eoi_bytewise(data: bytes, start: int) -> int:
+    """Reference scan, written separately: walk the marker segments one by one and the
+    entropy-coded data byte by byte (``FF 00``, ``FF FF`` and RSTn are data); the offset
+    just past EOI, or -1."""
+    i = start + 2
+    while i + 4 <= len(data):
+        m = data[i + 1]
+        if m == 0xFF:
+            i += 1
+            continue
+        i += 2 + int.from_bytes(data[i + 2 : i + 4], "big")
+        if m != 0xDA:
+            continue
+        while i + 1 < len(data):
+            b, c = data[i], data[i + 1]
+            if b == 0xFF and c not in (0x00, 0xFF) and not 0xD0 <= c <= 0xD7:
+                if c == 0xD9:
+                    return i + 2
+                break
+            i += 1
+    return -1
+
+
+def test_the_jpeg_scan_finds_the_end_of_each_image():
+    """The marker scan that finds the gain map (``bytes.find`` over the entropy-coded
+    data, issue 17) ends each image where a byte-by-byte walk does: baseline, progressive
+    (several scans) and restart-marker JPEGs, the two images of an Ultra HDR file; a
+    file cut inside its scan has no end."""
+    from envmap.hdr.ultrahdr import _segments
+
+    base, gain = images()
+    files = [jpeg(base), ultrahdr_xmp(jpeg(base), jpeg(gain))]
+    noise = np.random.default_rng(2).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    for flags in ([cv2.IMWRITE_JPEG_PROGRESSIVE, 1], [cv2.IMWRITE_JPEG_RST_INTERVAL, 1]):
+        ok, buf = cv2.imencode(".jpg", noise, flags)
+        assert ok
+        files.append(buf.tobytes())
+    # what makes them hard: 10 scans; restart markers (FF D0-D7) and stuffed FF 00 bytes
+    assert files[2].count(b"\xff\xda") > 1
+    assert b"\xff\xd0" in files[3] and b"\xff\x00" in files[3]
+    for data in files:
+        starts = [0] + [j for j in (data.find(b"\xff\xd8\xff", 2),) if j > 0]
+        for s in starts:
+            _, end = _segments(data, s)
+            assert end == _eoi_bytewise(data, s) > s
+        assert data[end - 2 : end] == b"\xff\xd9"
+        with pytest.raises(ValueError, match="no end of image"):
+            _segments(data[: end - 8], starts[-1])
+    assert _segments(files[1], 0)[1] < len(files[1])  # the gain map follows the base

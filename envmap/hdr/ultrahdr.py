@@ -81,13 +81,15 @@ def _segments(data: bytes, start: int) -> tuple[list[tuple[int, bytes]], int]:
         segs.append((m, data[i + 4 : i + 2 + length]))
         i += 2 + length
         if m == 0xDA:  # SOS: scan to EOI (progressive files have more scans)
-            while i + 1 < n:
-                if (
-                    data[i] == 0xFF
-                    and data[i + 1] not in (0x00, 0xFF)
-                    and not (0xD0 <= data[i + 1] <= 0xD7)
-                ):
-                    if data[i + 1] == 0xD9:
+            while True:
+                # the next FF with a byte after it (``bytes.find``: the entropy-coded
+                # data is skipped in C, not byte by byte in Python)
+                i = data.find(b"\xff", i, n - 1)
+                if i < 0:
+                    raise ValueError("no end of image")
+                nxt = data[i + 1]
+                if nxt not in (0x00, 0xFF) and not (0xD0 <= nxt <= 0xD7):
+                    if nxt == 0xD9:
                         return segs, i + 2
                     break  # another marker (DHT/SOS of a progressive file)
                 i += 1
