@@ -282,7 +282,8 @@ def test_a_huge_header_is_refused_before_reading(tmp_path, monkeypatch, capsys):
 def test_prefilter_of_an_ultrahdr_jpeg_takes_the_exr_path(tmp_path):
     """Issue 17 saw `prefilter` of a 1024 × 512 Ultra HDR JPEG run past 120 s (not
     reproduced here: 1024 × 512, --levels 3 --size 16 took 8-15 s from JPEG and 4-12 s
-    from EXR on a loaded 2-core box, the same methods per level).  What the JPEG path must
+    from EXR on a loaded 2-core box, the same methods per level; unloaded, after issue 18,
+    3.0 vs 3.1 s CPU, benchmarks/bench_uhdr_prefilter.py).  What the JPEG path must
     give is the EXR path's chain: the decoded pixels written to a float EXR and filtered
     from there produce the same levels bit for bit (same float32 input, same methods)."""
     from envmap.cli import main
