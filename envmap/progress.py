@@ -70,20 +70,52 @@ def progress(
 
     Returns
     -------
-    tqdm.tqdm
-        Iterable (and context manager); a disabled bar costs one attribute check per
-        step.  The bar is drawn on stderr so stdout stays parseable.
+    tqdm.tqdm or _Off
+        Iterable (and context manager), drawn on stderr so stdout stays parseable.  A
+        disabled bar is a stand-in with the same ``update`` / ``set_description`` /
+        ``set_postfix`` / ``close`` calls, doing nothing (and tqdm, ~0.1 s to import,
+        is not imported for it).
     """
+    on = progress_enabled() if enabled is None else bool(enabled)
+    if not on:
+        return _Off(iterable)
     from tqdm import tqdm  # leaf import: keeps ``import envmap`` fast
 
-    on = progress_enabled() if enabled is None else bool(enabled)
     return tqdm(
         iterable,
         total=total,
         desc=desc,
         unit=unit,
-        disable=not on,
         file=sys.stderr,
         dynamic_ncols=True,
         leave=False,
     )
+
+
+class _Off:
+    """A progress bar that is not shown: iterates ``iterable`` unchanged, ignores the
+    rest."""
+
+    def __init__(self, iterable: Iterable | None) -> None:
+        self._it = iterable
+
+    def __iter__(self) -> Iterator:
+        return iter(self._it if self._it is not None else ())
+
+    def __enter__(self) -> _Off:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def update(self, n: float = 1) -> None:
+        return None
+
+    def set_description(self, desc: str | None = None, refresh: bool = True) -> None:
+        return None
+
+    def set_postfix(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+    def close(self) -> None:
+        return None

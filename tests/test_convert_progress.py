@@ -4,6 +4,10 @@ output for it, and stays silent for small inputs."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -51,3 +55,15 @@ def test_unforced_the_bar_is_for_large_inputs_on_a_terminal(tmp_path, probe, mon
         assert cli_convert._show_progress(str(big)) is want, (w, h)
     monkeypatch.setenv("ENVMAP_PROGRESS", "0")  # the variable wins over the terminal
     assert not cli_convert._show_progress(str(tmp_path / "big_4096.pfm"))
+
+
+def test_a_small_convert_does_not_import_the_bar(probe):
+    """No bar, no cost: tqdm (~0.1 s to import) stays unloaded for a small input."""
+    out = probe.with_name("c.exr")
+    code = ("import sys; from envmap.cli import main; "
+            f"main(['convert', {str(probe)!r}, {str(out)!r}, '--to', 'cubemap', '--size', '4']); "
+            "print('tqdm' in sys.modules)")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "ENVMAP_PROGRESS"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and out.exists(), r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "False", r.stdout
