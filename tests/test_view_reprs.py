@@ -63,3 +63,18 @@ def test_repr_alt_skips_nonfinite_texels():
     px[3, 5], px[9, 20] = np.nan, np.inf
     alt = envmap.EnvMap(px, "latlong")._repr_png_()[1]["alt"]
     assert "mean 2, max 2," in alt, alt
+
+
+def test_an_exported_ktx2_is_viewed_as_a_chain(tmp_path):
+    """`envmap view chain.ktx2`: the file's every level, as the chain it was exported
+    from (rgba32f: bit-exact), not its level 0 as a probe."""
+    from envmap.view.items import load_item
+
+    em = envmap.EnvMap(np.random.default_rng(2).random((6, 8, 8, 3)).astype(np.float32), "cubemap")
+    chain = envmap.prefilter(em, "phong", levels=4, size=8)
+    out = tmp_path / "ibl.ktx2"
+    envmap.export(chain, out, format="ktx2", encoding="rgba32f")
+    item = load_item(str(out))
+    assert item.kind == "chain" and item.value.num_levels == 4
+    for a, b in zip(item.value.levels, chain.levels, strict=True):
+        np.testing.assert_array_equal(a.pixels, b.pixels)

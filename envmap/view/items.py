@@ -5,7 +5,8 @@ An item is one PATH, of a kind from :data:`ITEM_KINDS`, tried in order:
 
 =======  ==========================================================================
 chain    a mip-chain folder (``manifest.json``) or a mip-mapped EXR
-         (:func:`envmap.prefilter.load_mipchain`, :func:`~envmap.prefilter.load_mipchain_exr`)
+         (:func:`envmap.prefilter.load_mipchain`, :func:`~envmap.prefilter.load_mipchain_exr`,
+         or an exported KTX2 / DDS / KTX1 cube, :func:`envmap.export.read_chain`)
 scene    a shading scene, ``.toml`` / ``.json`` (:mod:`envmap.shading.scene_io`), rendered
          once with its per-term layers
 probe    any map :func:`envmap.load` reads, in any projection; a cube-face pattern
@@ -132,6 +133,12 @@ def _load_chain(path: str) -> Any:
         return load_mipchain(p)
     if is_mipchain_exr(p):
         return load_mipchain_exr(p)
+    from ..export.readback import is_exported
+
+    if is_exported(p):  # a KTX2 / DDS / KTX1 cube of `envmap export`: every level
+        from ..export import read_chain
+
+        return read_chain(p)
     return None
 
 
