@@ -23,9 +23,8 @@ _UNITS = {"": 1, "b": 1, "kib": 2**10, "mib": 2**20, "gib": 2**30, "k": 2**10, "
           "g": 2**30}  # fmt: skip
 
 
-def available_bytes() -> int:
-    """Memory available to new allocations now, in bytes (``MemAvailable``; else the
-    free physical pages; else 4 GiB)."""
+def meminfo_available() -> int | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes, or None where it cannot be read."""
     try:
         with open("/proc/meminfo", encoding="ascii") as f:
             for line in f:
@@ -33,6 +32,15 @@ def available_bytes() -> int:
                     return int(line.split()[1]) * 1024
     except (OSError, ValueError, IndexError):
         pass
+    return None
+
+
+def available_bytes() -> int:
+    """Memory available to new allocations now, in bytes (``MemAvailable``; else the
+    free physical pages; else 4 GiB)."""
+    got = meminfo_available()
+    if got is not None:
+        return got
     try:
         return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (AttributeError, OSError, ValueError):

@@ -54,3 +54,22 @@ def mean_radiance(em):
 def rel_error(got, ref, floor):
     """Per direction, the largest channel's ``|got − ref| / max(ref, floor)``."""
     return (np.abs(got - ref) / np.maximum(ref, floor)).max(axis=1)
+
+
+def cap_midpoint(s, omega, n_t):
+    """Points ``(k, 3)`` and weights ``(k,)`` of the midpoint rule over the spherical cap
+    of solid angle ``omega`` about the unit vector ``s``, in the cap's own polar
+    coordinates (θ' about s, φ' around it; ``n_t × 2n_t`` points): smooth there, since
+    the cap's rim is a coordinate line."""
+    rho = math.acos(1.0 - omega / (2.0 * math.pi))
+    t = (np.arange(n_t) + 0.5) / n_t * rho
+    p = (np.arange(2 * n_t) + 0.5) / (2 * n_t) * 2.0 * math.pi
+    s = np.asarray(s, dtype=np.float64)
+    a = np.cross(s, [0.3, 0.1, 0.9])
+    a /= np.linalg.norm(a)
+    b = np.cross(s, a)
+    tt, pp = np.meshgrid(t, p, indexing="ij")
+    w = (np.sin(tt) * (rho / n_t) * (math.pi / n_t)).reshape(-1)
+    pts = (np.cos(tt)[..., None] * s + np.sin(tt)[..., None]
+           * (np.cos(pp)[..., None] * a + np.sin(pp)[..., None] * b)).reshape(-1, 3)  # fmt: skip
+    return pts, w

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 import pytest
-from full_res_reference import mean_radiance, phong_reference
+from full_res_reference import cap_midpoint, mean_radiance, phong_reference
 from sphere_view import orthographic_sphere
 
 import envmap
@@ -109,18 +109,10 @@ def test_plan_chain_meets_its_tolerance_and_grows_as_it_shrinks():
 
 # ---- lookups against the full-resolution integral -------------------------------------------
 def _cap_integral(dirs, s, omega, n, n_t=60):
-    """∫_cap ((n+1)/2π) max(R·ω, 0)^n dω, midpoint rule in the cap's polar coordinates,
-    vectorised over the directions ``dirs (K, 3)`` with one exponent each."""
-    rho = math.acos(1.0 - omega / (2.0 * math.pi))
-    t = (np.arange(n_t) + 0.5) / n_t * rho
-    p = (np.arange(2 * n_t) + 0.5) / (2 * n_t) * 2.0 * math.pi
-    a = np.cross(s, [0.3, 0.1, 0.9])
-    a /= np.linalg.norm(a)
-    b = np.cross(s, a)
-    tt, pp = np.meshgrid(t, p, indexing="ij")
-    w = (np.sin(tt) * (rho / n_t) * (math.pi / n_t)).reshape(-1)
-    pts = (np.cos(tt)[..., None] * s + np.sin(tt)[..., None]
-           * (np.cos(pp)[..., None] * a + np.sin(pp)[..., None] * b)).reshape(-1, 3)  # fmt: skip
+    """∫_cap ((n+1)/2π) max(R·ω, 0)^n dω by the cap midpoint rule
+    (:func:`full_res_reference.cap_midpoint`, 60 × 120 points), vectorised over the
+    directions ``dirs (K, 3)`` with one exponent each."""
+    pts, w = cap_midpoint(s, omega, n_t)
     out = np.empty(len(dirs))
     for i in range(0, len(dirs), 200):
         c = np.maximum(dirs[i : i + 200] @ pts.T, 0.0)

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 import pytest
-from full_res_reference import mean_radiance, phong_reference, rel_error
+from full_res_reference import cap_midpoint, mean_radiance, phong_reference, rel_error
 from sphere_view import orthographic_sphere
 
 import envmap
@@ -40,21 +40,10 @@ MAX_OMEGA = 0.02  # extract_sun's default max_solid_angle: the largest cap accep
 
 # ---- independent references ------------------------------------------------------------
 def _cap_brute(axes, s, omega, kernel, n_t=600):
-    """∫_cap kernel(R·ω) dω by the midpoint rule in the cap's polar coordinates (θ' about
-    the cap centre s, φ' around it), ``n_t × 2n_t`` points, for each axis R."""
-    rho = math.acos(1.0 - omega / (2.0 * math.pi))
-    t = (np.arange(n_t) + 0.5) / n_t * rho
-    p = (np.arange(2 * n_t) + 0.5) / (2 * n_t) * 2.0 * math.pi
-    a = np.cross(s, [0.3, 0.1, 0.9])
-    a /= np.linalg.norm(a)
-    b = np.cross(s, a)
-    tt, pp = np.meshgrid(t, p, indexing="ij")
-    w = np.sin(tt) * (rho / n_t) * (math.pi / n_t)
-    out = []
-    for r in axes:
-        c = np.cos(tt) * (s @ r) + np.sin(tt) * (np.cos(pp) * (a @ r) + np.sin(pp) * (b @ r))
-        out.append(float(np.sum(kernel(c) * w)))
-    return np.array(out)
+    """∫_cap kernel(R·ω) dω by the midpoint rule in the cap's polar coordinates
+    (:func:`full_res_reference.cap_midpoint`, ``n_t × 2n_t`` points), for each axis R."""
+    pts, w = cap_midpoint(s, omega, n_t)
+    return np.array([float(np.sum(kernel(pts @ r) * w)) for r in axes])
 
 
 # ---- the cap quadrature -----------------------------------------------------------------

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -275,6 +274,7 @@ def remove_stale_temporaries(folder: str) -> int:
     Call only while holding the output folder's lock."""
     import re
 
+    from ..hdr.atomic import remove_entry
     from ..hdr.atomic import remove_stale_temporaries as remove_dead
 
     pat = re.compile(r"^\..+\.(tmp|old)-[0-9a-f]{8}(\.[A-Za-z0-9]+)?$")
@@ -284,10 +284,6 @@ def remove_stale_temporaries(folder: str) -> int:
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder):
             if pat.match(entry.name):
-                if entry.is_dir(follow_symlinks=False):
-                    shutil.rmtree(entry.path, ignore_errors=True)
-                else:
-                    with contextlib.suppress(OSError):
-                        os.unlink(entry.path)
+                remove_entry(entry)
                 n += 1
     return n

@@ -221,13 +221,11 @@ _MEMORY_MODELS = {"convert": "convert", "preview": "preview", "irradiance": "irr
 
 def _available_memory() -> int:
     """Bytes of memory available now (``MemAvailable``; else 75 % of physical memory)."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
+    from ..memory import meminfo_available
+
+    got = meminfo_available()
+    if got is not None:
+        return got
     from ..batch.spec import default_max_memory
 
     return default_max_memory()

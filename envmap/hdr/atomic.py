@@ -120,13 +120,19 @@ def remove_stale_temporaries(folder: str) -> int:
             m = _TEMP_RE.match(entry.name)
             if m is None or _pid_alive(int(m.group(1))):
                 continue
-            if entry.is_dir(follow_symlinks=False):
-                shutil.rmtree(entry.path, ignore_errors=True)
-            else:
-                with contextlib.suppress(OSError):
-                    os.unlink(entry.path)
+            remove_entry(entry)
             n += 1
     return n
+
+
+def remove_entry(entry: os.DirEntry) -> None:
+    """Delete one directory entry: a folder with its contents, else the file or link
+    (errors ignored: what cannot be removed stays)."""
+    if entry.is_dir(follow_symlinks=False):
+        shutil.rmtree(entry.path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            os.unlink(entry.path)
 
 
 def size_bounded(write: Callable[[str], None], nbytes: int) -> Callable[[str], None]:

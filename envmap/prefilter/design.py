@@ -31,6 +31,7 @@ import math
 from dataclasses import asdict, dataclass
 
 from ..errors import UsageError
+from ..registry import Registry
 from .lobes import get_lobe, phong_hwhm
 
 #: e_dir = C_DIR / k³ (Catmull–Rom, measured max over 300 directions on esplanade and
@@ -95,21 +96,34 @@ def face_size_for(lobe_exponent: float, texels_per_hwhm: float) -> int:
     return max(MIN_FACE, n + (n % 2))
 
 
-def _level_cost(n: float, size: int, src_texels: int, channels: int, method: str) -> float:
-    """Predicted cost (the planner's units, :mod:`envmap.prefilter.planner`) of one level:
-    target texels × source texels in the cut-off cone (widened by the tile / the cube
-    method's tile dilation) × the work per pair."""
-    from .cubesym import DEFAULT_EPS as CUBE_EPS
+def _cube_cost(n: float, size: int, src_texels: int, channels: int) -> float:
+    """The ``cube`` method: pairs in the cut-off cone widened by its tile dilation, at
+    the symmetric BLAS product's work per pair (:mod:`envmap.prefilter.planner`)."""
+    from .cubesym import DEFAULT_EPS
     from .lobes import phong_cutoff
-    from .tiled import DEFAULT_EPS as TILED_EPS
 
-    dst = 6 * size * size
-    if method == "cube":
-        theta = min(math.pi, 1.5 * float(phong_cutoff(n, CUBE_EPS / 10)))
-        pairs = dst * max(1.0, src_texels * (1 - math.cos(theta)) / 2)
-        return pairs * (0.2 * channels + 20 / 24)
-    theta = min(math.pi, 1.3 * float(phong_cutoff(n, TILED_EPS)))
-    return dst * max(1.0, src_texels * (1 - math.cos(theta)) / 2) * (channels + 20.0)
+    theta = min(math.pi, 1.5 * float(phong_cutoff(n, DEFAULT_EPS / 10)))
+    pairs = 6 * size * size * max(1.0, src_texels * (1 - math.cos(theta)) / 2)
+    return pairs * (0.2 * channels + 20 / 24)
+
+
+def _tiled_cost(n: float, size: int, src_texels: int, channels: int) -> float:
+    """``prefilter_tiled``: pairs in the cut-off cone widened by the tile, a kernel
+    evaluation and ``C`` multiply-adds each."""
+    from .lobes import phong_cutoff
+    from .tiled import DEFAULT_EPS
+
+    theta = min(math.pi, 1.3 * float(phong_cutoff(n, DEFAULT_EPS)))
+    pairs = 6 * size * size * max(1.0, src_texels * (1 - math.cos(theta)) / 2)
+    return pairs * (channels + 20.0)
+
+
+#: predicted cost (the planner's units) of one level by each level filter
+#: (:data:`~envmap.prefilter.mipchain.LEVEL_FILTERS`): ``(n, face size, source texels,
+#: channels) → cost``
+LEVEL_COSTS: Registry = Registry("level cost")
+LEVEL_COSTS.add("cube", _cube_cost)
+LEVEL_COSTS.add("tiled", _tiled_cost)
 
 
 def plan_chain(
@@ -173,9 +187,9 @@ def plan_chain(
             if total > tol:
                 continue
             method = "cube" if cube_source else "tiled"
+            level_cost = LEVEL_COSTS.get(method)
             cost = sum(
-                _level_cost(n, s, source_texels, channels, method)
-                for n, s in zip(ns, sizes, strict=True)
+                level_cost(n, s, source_texels, channels) for n, s in zip(ns, sizes, strict=True)
             )
             mem = sum(6 * s * s * channels * 4 for s in sizes)
             cand = ChainDesign(tol, (h_lo, h_hi), r, k, tuple(hs), tuple(ns), tuple(sizes),

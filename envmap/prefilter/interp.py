@@ -18,6 +18,9 @@ the result is clamped at 0 for non-negative levels.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -77,9 +80,17 @@ def _envmap_sample(name: str):
     return run
 
 
-#: lookup filter name → ``(level EnvMap, dirs (..., 3)) → (..., C)`` values
-LOOKUP_FILTERS: Registry = Registry("lookup filter")
-LOOKUP_FILTERS.add("bilinear", _envmap_sample("bilinear"))
-LOOKUP_FILTERS.add("bicubic", _envmap_sample("bicubic"))
-LOOKUP_FILTERS.add("nearest", _envmap_sample("nearest"))
-LOOKUP_FILTERS.add("catmull_rom", sample_catmull_rom)
+@dataclass(frozen=True)
+class LookupFilter:
+    """A way to read a level between its texel centres."""
+
+    read: Callable[[EnvMap, NDArray], NDArray]  #: ``(level, dirs (..., 3)) → (..., C)``
+    clamp: bool = False  #: lookups through it are clamped at 0 (it can undershoot)
+
+
+#: lookup filter name → :class:`LookupFilter`
+LOOKUP_FILTERS: Registry[LookupFilter] = Registry("lookup filter")
+LOOKUP_FILTERS.add("bilinear", LookupFilter(_envmap_sample("bilinear")))
+LOOKUP_FILTERS.add("bicubic", LookupFilter(_envmap_sample("bicubic")))
+LOOKUP_FILTERS.add("nearest", LookupFilter(_envmap_sample("nearest")))
+LOOKUP_FILTERS.add("catmull_rom", LookupFilter(sample_catmull_rom, clamp=True))

@@ -246,9 +246,19 @@ def _blend_cubic(m, par, table, kind) -> tuple[NDArray, NDArray]:
 #: ``blend=`` of a chain: how a lookup between levels is interpolated in the exponent:
 #: name → ``(m (K,), lobe parameter (K,), per-level parameters (M,), kind) →
 #: (levels (K, S), weights (K, S))``
-EXPONENT_BLENDS: Registry = Registry("exponent blend")
-EXPONENT_BLENDS.add("linear", _blend_linear)
-EXPONENT_BLENDS.add("cubic", _blend_cubic)
+@dataclass(frozen=True)
+class ExponentBlend:
+    """How a lookup between levels is weighted (:data:`EXPONENT_BLENDS`)."""
+
+    weights: Any  #: ``(m, lobe parameter, per-level parameters, kind) → (levels, weights)``
+    min_levels: int = 1  #: the chain needs at least this many levels
+    phong_only: bool = False  #: only for Phong-type chains (not ``ggx``)
+    clamp: bool = False  #: negative weights: lookups are clamped at 0
+
+
+EXPONENT_BLENDS: Registry[ExponentBlend] = Registry("exponent blend")
+EXPONENT_BLENDS.add("linear", ExponentBlend(_blend_linear))
+EXPONENT_BLENDS.add("cubic", ExponentBlend(_blend_cubic, 4, True, True))
 
 
 @dataclass(frozen=True)
@@ -329,9 +339,10 @@ class MipChain:
                                  f"{self.levels[0].channels}")  # fmt: skip
         object.__setattr__(self, "suns", suns)
         LOOKUP_FILTERS.get(self.interpolation)
-        EXPONENT_BLENDS.get(self.blend)
-        if self.blend != "linear" and (self.roughness is not None or k < 4):
-            raise UsageError(f"blend={self.blend!r} needs a Phong-type chain of ≥ 4 levels")
+        bl = EXPONENT_BLENDS.get(self.blend)
+        if k < bl.min_levels or (bl.phong_only and self.roughness is not None):
+            raise UsageError(f"blend={self.blend!r} needs a Phong-type chain of ≥ "
+                             f"{bl.min_levels} levels")  # fmt: skip
         if self.design is not None:
             object.__setattr__(self, "design", json.loads(json.dumps(self.design)))
 
@@ -422,7 +433,7 @@ class MipChain:
         value = {"exponent": exponent, "roughness": roughness}[how.keyword]
         par = np.broadcast_to(how.blend(lob, value), lead).reshape(-1)
         table = np.asarray(how.table(self), dtype=np.float64)
-        return EXPONENT_BLENDS.get(self.blend)(m, par, table, lob.kind)
+        return EXPONENT_BLENDS.get(self.blend).weights(m, par, table, lob.kind)
 
     def lookup(
         self,
@@ -461,7 +472,8 @@ class MipChain:
         m = np.broadcast_to(np.asarray(lv), lead).reshape(-1)
         d = d.reshape(-1, 3)
         idx, wts = self._stencil(m, exponent, roughness, lead)
-        read = LOOKUP_FILTERS.get(self.interpolation if filter is None else filter)
+        how_read = LOOKUP_FILTERS.get(self.interpolation if filter is None else filter)
+        read = how_read.read
         out = np.zeros((d.shape[0], self.levels[0].channels))
         for k in np.unique(idx[wts != 0]):
             w = np.where(idx == k, wts, 0.0).sum(axis=1)
@@ -469,7 +481,7 @@ class MipChain:
             if np.any(sel):
                 val = read(self.levels[int(k)], d[sel]).astype(np.float64)
                 out[sel] += w[sel, None] * val
-        if self.blend != "linear" or (filter or self.interpolation) == "catmull_rom":
+        if EXPONENT_BLENDS.get(self.blend).clamp or how_read.clamp:
             np.maximum(out, 0.0, out=out)  # both can undershoot; radiance is ≥ 0
         if self.suns and suns:
             par = np.broadcast_to(np.asarray(roughness if exponent is None else exponent,

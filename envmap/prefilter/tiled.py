@@ -88,7 +88,9 @@ def prefilter_tiled(
     dt, valid = dst.texel_dirs(shape, np.float64)
     dt = dt.reshape(-1, 3)
     theta = float(phong_cutoff(n, eps))
-    texel = 2.0 * math.pi / max(shape[-1], 1) if dst.name != "cubemap" else 2.0 / shape[-1]
+    # the largest target texel's angular size, sqrt(max Ω): 2/N for a cube, 2π/W for a
+    # lat-long — any projection alike
+    texel = math.sqrt(float(np.max(dst.texel_solid_angle(shape) * valid)))
     tile = int(min(16, max(3, theta / max(texel, 1e-9) / 2.0)))
     groups = _tiles(valid, tile)
     cent = np.stack([dt[g].mean(axis=0) for g in groups])
