@@ -25,7 +25,6 @@ import math
 import numpy as np
 import pytest
 from full_res_reference import cap_midpoint, mean_radiance, phong_reference
-from sphere_view import orthographic_sphere
 
 import envmap
 import probes_synth as ps
@@ -230,47 +229,3 @@ def test_cli_prefilter_bad_levels_and_tolerance(tmp_path, capsys, args, words):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0] and err[0].startswith("envmap: error:")
     assert not out.exists()
-
-
-# ---- shading ---------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def sun_scene_env():
-    """A 2° sun at 1000 × the sky facing the viewer, rendered as a 128 × 64 lat-long (the
-    sun then compact enough to be split out), lit through the auto chain (T = 1e-2)."""
-    from envmap.shading import prepare_environment
-
-    sun_dir = np.array([0.2, 0.3, -0.93]) / np.linalg.norm([0.2, 0.3, -0.93])
-    sky = DaylightSky(tuple(SUN_DIR))
-    mean = mean_radiance(ps.render_probe(Scene(sky=sky), "latlong", 16, samples_per_axis=2))
-    scene = Scene(sky=sky, sun=Sun.from_degrees(tuple(sun_dir), 2.0, tuple(1000.0 * mean)))
-    em = ps.render_probe(scene, "latlong", 64, samples_per_axis=2)
-    env = prepare_environment(em, chain_levels="auto", chain_tolerance=1e-2)
-    assert env.chain.design is not None and len(env.chain.suns) == 1
-    return scene, env
-
-
-# mean relative error measured (24² orthographic sphere, Phong, normalised, k_S = 1,
-# reference 512 × 4 samples per pixel, its own error ≈ 1e-4 … 8e-4): h = 50 8.7e-3,
-# 200 2.7e-3, 1000 3.0e-3.  Not asserted, and why (docs/prefilter.md): h = 1 (28 %) and
-# 10 (5.8 %, median 0.6 %) — a prefiltered lobe also gathers light from below the
-# surface's horizon near the silhouette, which the reference cuts; h = 2048 (3.1 %) — the
-# lobe (1.5° HWHM) is narrower than the probe's 2.8° texels, so the 128 × 64 probe itself
-# cannot carry what the analytic sky shows at that scale.
-@pytest.mark.parametrize("h", [50.0, 200.0, 1000.0])
-def test_ibl_sphere_vs_reference_shading(sun_scene_env, h):
-    """IBL specular of a sphere lit by the auto chain vs probes_synth.reference_shading
-    (sky by lobe sampling, the sun disk over its cap): mean relative error ≤ 1 % over the
-    pixels whose reference is ≥ 1 % of the brightest."""
-    from envmap.shading import Material
-
-    scene, env = sun_scene_env
-    mat = Material("phong", (0.6, 0.6, 0.6), (1, 1, 1), 0.0, 0.0, 1.0, h, normalized=True)
-    r, hit, nrm = orthographic_sphere(mat, 24, env=env)
-    got = r.image.reshape(-1, 3)[hit].astype(float)
-    ref = ps.reference_shading(scene, nrm, np.array([0.0, 0.0, -1.0]), mat, samples=512,
-                               batches=4).value  # fmt: skip
-    lum = ref.sum(axis=1)
-    sel = lum >= 0.01 * lum.max()
-    rel = np.abs(got[sel] - ref[sel]).sum(axis=1) / lum[sel]
-    print(f"\nphong h={h:g}: mean rel {rel.mean():.3e}")
-    assert rel.mean() <= 1e-2

@@ -6,7 +6,8 @@
   procedural, height maps for bump mapping), lights (:data:`LIGHTS`: ambient,
   directional, point, rect and sphere area lights);
 * :func:`prepare_environment` → :class:`Environment` (SH diffuse, mip-chain specular,
-  extracted sun), docs/conventions.md §5.3;
+  extracted sun), docs/conventions.md §5.3; :data:`SPECULAR_INTEGRALS` (``chain``, or
+  ``exact``: stopped at the horizon, Blinn–Phong view dependent);
 * :func:`render` → :class:`Rendering` (image and per-term layers);
   :func:`load_shading_scene` reads TOML/JSON scene files; :mod:`.figures` holds the
   course figures.
@@ -21,11 +22,13 @@ from .materials import MATERIALS, SPECULAR_MODELS, Material
 from .render import TERMS, Rendering, ShadingScene, render
 from .scene_io import load_shading_scene
 from .shapes import SHAPES, Box, Mesh, Plane, Sphere
+from .specular_integrals import SPECULAR_INTEGRALS
 from .textures import TEXTURES, HeightMap, ImageTexture
 
 __all__ = [
     "LIGHTS",
     "MATERIALS",
+    "SPECULAR_INTEGRALS",
     "SPECULAR_MODELS",
     "SHAPES",
     "TERMS",

@@ -36,6 +36,8 @@ from numpy.typing import NDArray
 from ..envmap import EnvMap
 from ..errors import UsageError
 from ..lights import DirectionalLight
+from .materials import SPECULAR_MODELS
+from .specular_integrals import SPECULAR_INTEGRALS, equivalent_face, face_for
 
 F64 = NDArray[np.float64]
 
@@ -58,6 +60,15 @@ class Environment:
         The extracted sun as a local light (``C_L = E⊥/π``).
     scale : float
         Multiplies every environment term and the background.
+    residual : EnvMap or None
+        The radiance less the chain's suns (what the chain was filtered from), read by
+        the exact integrals of :data:`SPECULAR_INTEGRALS`; ``None``: ``radiance``.
+    specular_integral : str
+        :data:`SPECULAR_INTEGRALS` key: ``chain`` (default) reads the chain alone —
+        §5.3's ``P_{n(h)}(R_E)``, full-sphere lobes, Blinn–Phong as Phong at ``h/4``,
+        what engines do; ``exact`` stops every lobe at the surface's horizon and
+        integrates the Blinn–Phong lobe exactly (view dependent): the reflectance
+        integral of :func:`probes_synth.reference_shading`.
     """
 
     radiance: EnvMap | None = None
@@ -66,6 +77,8 @@ class Environment:
     chain: Any = None
     sun: DirectionalLight | None = None
     scale: float = 1.0
+    residual: EnvMap | None = None
+    specular_integral: str = "chain"
 
     def _to_map(self, em: EnvMap, dirs: F64) -> F64:
         from ..geometry import rotation_is_identity
@@ -76,6 +89,9 @@ class Environment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_quadratic", None if self.sh is None else _quadratic(self.sh))
+        object.__setattr__(self, "specular_integral",
+                           SPECULAR_INTEGRALS.canonical(self.specular_integral))  # fmt: skip
+        object.__setattr__(self, "_copies", {})  # face size → coarse copy of the residual
 
     def diffuse(self, normals: F64) -> F64 | None:
         """``Ē(N) (m, 3)`` or None when the environment has no diffuse part."""
@@ -123,6 +139,49 @@ class Environment:
             st *= np.asarray(sun_visible, dtype=np.float64)[:, None]
         out += st
         return self.scale * out[:, :3]
+
+    def model_specular(
+        self,
+        model: str,
+        normals: F64,
+        views: F64,
+        exponent: F64,
+        sun_visible: F64 | None = None,
+    ) -> F64 | None:
+        """The IBL specular ``(m, 3)`` of the course ``model`` (``phong`` or
+        ``blinn_phong``) at unit ``normals`` and ``views`` (toward the eye) ``(m, 3)``
+        for material exponents ``h = exponent (m,)``, by :attr:`specular_integral`:
+        the value that ``k_S C_S`` times the material's IBL factor multiplies (§5.3;
+        normalised: ``S(h) (1/π) ∫_{N·ω>0} L lobe dω``).  None without a chain."""
+        if self.chain is None:
+            return None
+        n = np.asarray(normals, dtype=np.float64)
+        e = np.asarray(views, dtype=np.float64)
+        h = np.broadcast_to(np.asarray(exponent, dtype=np.float64), n.shape[:-1])
+        how = SPECULAR_INTEGRALS.get(self.specular_integral).models[
+            SPECULAR_MODELS.canonical(model)
+        ]
+        return how(self, n, e, h, sun_visible)
+
+    def residual_reader(self, lobe_exponent: float):
+        """``L`` of the residual (levels' frame) at directions ``(k, 3)`` → ``(k, C)``
+        float64, read bilinearly from a cube copy whose face-centre texels are at most
+        a quarter of the Phong lobe's half width (``lobe_exponent``), or from the
+        residual itself when that is not coarser (module doc of :mod:`lobe_quadrature`)."""
+        from ..prefilter.lobes import phong_hwhm
+        from ..sampling import sample
+
+        em = self.residual if self.residual is not None else self.radiance
+        face = face_for(float(phong_hwhm(lobe_exponent)))
+        if face < equivalent_face(em):
+            if face not in self._copies:
+                self._copies[face] = em.to("cubemap", size=face, filter="area")
+            em = self._copies[face]
+
+        def read(d: F64) -> F64:
+            return sample(em, d).astype(np.float64)
+
+        return read
 
     @property
     def sun_in_chain(self) -> bool:
@@ -205,6 +264,18 @@ def sun_to_light(sun: DirectionalLight) -> DirectionalLight:
     return replace(sun, color=sun.color[:3], shadows=True)
 
 
+def _less_chain_suns(em: EnvMap, residual: EnvMap, chain: Any, integral: str) -> EnvMap:
+    """The map the exact integrals read: ``residual``, or — where it is still the whole
+    map but a given chain carries suns (added analytically) — the map less its sun
+    (:func:`envmap.prefilter.extract_sun`), so that the sun is not counted twice."""
+    from ..prefilter import extract_sun
+
+    suns = getattr(chain, "suns", ())
+    if residual is em and suns and SPECULAR_INTEGRALS.get(integral).reads_residual:
+        return extract_sun(em)[1]
+    return residual
+
+
 def _source_name(em: EnvMap) -> str:
     """The file a map was read from (message prefix), else ''."""
     src = em.meta.get("source")
@@ -224,6 +295,7 @@ def prepare_environment(
     scale: float = 1.0,
     irradiance: EnvMap | None = None,
     negative: str = "clamp",
+    specular_integral: str = "chain",
 ) -> Environment:
     """An :class:`Environment` from a radiance map.
 
@@ -257,6 +329,11 @@ def prepare_environment(
         ringing below zero around a sun would otherwise shade glossy surfaces with
         negative radiance.  ``clamp`` (default) sets them to 0 with a warning giving
         their count and the flux removed.
+    specular_integral : {'exact', 'chain'}
+        How glossy surfaces integrate the environment (:data:`SPECULAR_INTEGRALS`,
+        docs/shading.md): ``chain`` (default, §5.3) is the chain lookup alone;
+        ``exact`` stops the lobe at the surface's horizon (Phong: the chain less the
+        below-horizon part) and integrates Blinn–Phong's view-dependent lobe exactly.
     """
     from ..hdr.policy import check_values
     from ..prefilter import build_mipchain, extract_sun, sh_project
@@ -275,7 +352,9 @@ def prepare_environment(
                                   where=_source_name(irradiance))  # fmt: skip
         if chain is None:
             chain = build_mipchain(em, "phong", method=chain_method, **opts)
-        return Environment(em, None, irradiance, chain, None, float(scale))
+        residual = _less_chain_suns(em, em, chain, specular_integral)
+        return Environment(em, None, irradiance, chain, None, float(scale), residual,
+                           specular_integral)  # fmt: skip
 
     if not isinstance(em, EnvMap):
         raise UsageError(f"prepare_environment needs an EnvMap, got {type(em).__name__}")
@@ -289,8 +368,9 @@ def prepare_environment(
             chain = replace(chain, suns=(_to_level_frame(residual, light),))
     else:
         light, residual = extract_sun(em) if split_sun else (None, em)
+        residual = _less_chain_suns(em, residual, chain, specular_integral)
         if chain is None:
             chain = build_mipchain(residual, "phong", method=chain_method, sun="off", **opts)
     sh = sh_project(residual, sh_order)
     sun = None if light is None else sun_to_light(light)
-    return Environment(em, sh, None, chain, sun, float(scale))
+    return Environment(em, sh, None, chain, sun, float(scale), residual, specular_integral)

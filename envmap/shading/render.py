@@ -230,15 +230,16 @@ def _shade(scene, geo, on, shadows, idx, p, n, e, ng, mat, layers, threads=None)
         gl = np.flatnonzero(mat.glossy)  # only glossy points look up
         if gl.size:
             ng_, e_ = n[gl], e[gl]
-            r_e = (2.0 * _rowdot(ng_, e_))[:, None] * ng_ - e_
             sun = env.sun_light()
             vis = None  # the chain's sun highlight is shadowed like the light was
             if sun is not None and env.sun_in_chain and shadows and sun.shadows:
                 vis = _sun_visible(geo, sun, p[gl], ng[gl], threads)
-            es = env.specular(r_e, mat.ibl_n[gl], ng_, vis)
-            if es is not None:
-                spec_w = mat.ks_cs[gl] * mat.ibl_factor[gl, None]
-                layers["ibl_specular"][idx[gl]] = spec_w * es
+            for name, sel in mat.subset(gl).by_model():  # each model its own integral
+                vs = None if vis is None else vis[sel]
+                es = env.model_specular(name, ng_[sel], e_[sel], mat.h[gl][sel], vs)
+                if es is not None:
+                    spec_w = mat.ks_cs[gl][sel] * mat.ibl_factor[gl][sel, None]
+                    layers["ibl_specular"][idx[gl][sel]] = spec_w * es
         sun = env.sun_light()
         if sun is not None:
             dd, ss = _light_terms(geo, [sun], p, ng, n, e, mat, shadows, threads)

@@ -11,7 +11,8 @@ Structure (every table optional except ``camera``; see docs/shading.md)::
     [[lights]]      kind = "ambient" | "directional" | "point" | "rect" | "sphere", fields
     [environment]   probe (a file), chain (a mip-chain folder or .exr), irradiance (an
                     Ē map used instead of SH), sh_order,
-                    chain_size, chain_method, split_sun, scale
+                    chain_size, chain_method, split_sun, scale, specular_integral
+                    (``chain`` or ``exact``, :data:`~envmap.shading.ibl.SPECULAR_INTEGRALS`)
     [render]        terms = [...], shadows, background
 
 Names resolve through the registries of :mod:`camera`, :mod:`materials`,
@@ -41,6 +42,7 @@ ENV_KEYS = (
     "chain_method",
     "split_sun",
     "scale",
+    "specular_integral",
 )
 RENDER_KEYS = ("terms", "shadows", "background")
 
@@ -260,6 +262,7 @@ def _environment(data: Any, base: Path, env: Any, chain: Any, negative: str = "c
             scale=float(data.get("scale", 1.0)),
             irradiance=irr,
             negative=negative,
+            specular_integral=str(data.get("specular_integral", "chain")),
         )
     except (UsageError, TypeError, ValueError) as e:
         raise InputFileError(f"environment: {' '.join(str(e).split())}") from None
