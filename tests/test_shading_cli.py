@@ -139,3 +139,32 @@ def test_image_texture_and_bump_paths_are_relative_to_the_scene(tmp_path, capsys
     assert main(["shade", str(scene), "-o", str(tmp_path / "u.exr")]) == 1
     err = capsys.readouterr().err
     assert "materials.floor.texture" in err and "missing.png" in err
+
+
+def test_specular_integral_option_reaches_the_renderer(tmp_path, probe, capsys):
+    """--specular-integral exact overrides the scene file's environment (same IBL
+    specular layer as the API with specular_integral="exact", and not the chain's);
+    a bad name is a one-line usage error (exit 2)."""
+    from envmap.shading import load_shading_scene, render
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(_example().replace("exponent = 100", "exponent = 4"))  # a wide lobe
+    (tmp_path / "probe.exr").write_bytes(probe.read_bytes())
+    out = tmp_path / "x.exr"
+    assert main(["shade", str(scene), "-o", str(out), "--specular-integral", "exact"]) == 0
+    got = envmap.hdr.io.read_image(str(tmp_path / "x.ibl_specular.exr"))[0]
+    layer = {}
+    for how in ("exact", "chain"):
+        sc, opts = load_shading_scene(scene, specular_integral=how)
+        assert sc.environment.specular_integral == how
+        layer[how] = render(sc, terms=opts["terms"]).layers["ibl_specular"]
+    # the same computation written to a float32 EXR: equal to float32 rounding
+    np.testing.assert_allclose(got, layer["exact"], rtol=1e-6, atol=1e-7)
+    # and the option matters: the h = 4 lobes cross the sphere's horizon, where the
+    # chain adds light from below it (measured: the layers differ by up to 5.0e-2 of the
+    # chain layer's peak; 2.2e-3 at the example's h = 100); bound 1e-2
+    assert np.abs(layer["exact"] - layer["chain"]).max() > 1e-2 * layer["chain"].max()
+    capsys.readouterr()
+    assert main(["shade", str(scene), "-o", str(out), "--specular-integral", "exakt"]) == 2
+    err = capsys.readouterr().err
+    assert "did you mean" in err and "exact" in err

@@ -39,6 +39,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-layers", action="store_true", help="do not write per-term layers")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    from ..shading.specular_integrals import SPECULAR_INTEGRALS
+
+    p.add_argument(
+        "--specular-integral",
+        type=registry_choice(SPECULAR_INTEGRALS),
+        metavar="HOW",
+        help="IBL specular: " + ", ".join(SPECULAR_INTEGRALS.names())
+        + " (overrides the scene's environment.specular_integral; default chain)",
+    )
     from . import add_negative_option
 
     add_negative_option(p, "clamp")
@@ -53,7 +62,8 @@ def _environment(args: argparse.Namespace):
         return None
     chain = load_chain(args.chain) if args.chain else None
     return prepare_environment(
-        load(args.env), chain=chain, split_sun=chain is None, negative=args.negative
+        load(args.env), chain=chain, split_sun=chain is None, negative=args.negative,
+        specular_integral=args.specular_integral or "chain",
     )
 
 
@@ -101,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
 
     env = load(args.env) if args.env else None
     chain = load_chain(args.chain) if args.chain else None
-    scene, opts = load_shading_scene(args.scene, env=env, chain=chain, negative=args.negative)
+    scene, opts = load_shading_scene(args.scene, env=env, chain=chain, negative=args.negative,
+                                     specular_integral=args.specular_integral)
     r = render(scene, terms=opts["terms"], background=opts["background"], shadows=opts["shadows"])
     layers = None if args.no_layers else dict(r.layers)
     written = write_rendering(

@@ -142,7 +142,12 @@ def _material(name: str, data: Any, where: str, base: Path) -> Any:
 
 
 def load_shading_scene(
-    path: str | Path, *, env: Any = None, chain: Any = None, negative: str = "clamp"
+    path: str | Path,
+    *,
+    env: Any = None,
+    chain: Any = None,
+    negative: str = "clamp",
+    specular_integral: str | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Read a scene file.
 
@@ -156,6 +161,9 @@ def load_shading_scene(
     negative : {'clamp', 'keep'}
         Value policy for negative texels of the environment (``--negative``; see
         :func:`envmap.shading.prepare_environment`).
+    specular_integral : str, optional
+        Overrides ``environment.specular_integral`` (``--specular-integral``;
+        :data:`~envmap.shading.ibl.SPECULAR_INTEGRALS`).
 
     Returns
     -------
@@ -208,7 +216,8 @@ def load_shading_scene(
             build_from_table(LIGHTS, "kind", lt, f"lights[{i}]")
             for i, lt in enumerate(data.get("lights", []))
         )
-        environment = _environment(data.get("environment"), base, env, chain, negative)
+        environment = _environment(data.get("environment"), base, env, chain, negative,
+                                   specular_integral)  # fmt: skip
         opts = dict(data.get("render", {}))
         bad = sorted(set(opts) - set(RENDER_KEYS))
         if bad:
@@ -225,7 +234,8 @@ def load_shading_scene(
                    "background": bool(opts.get("background", True))}  # fmt: skip
 
 
-def _environment(data: Any, base: Path, env: Any, chain: Any, negative: str = "clamp") -> Any:
+def _environment(data: Any, base: Path, env: Any, chain: Any, negative: str = "clamp",
+                 specular_integral: str | None = None) -> Any:  # fmt: skip
     from .ibl import prepare_environment
 
     if data is None and env is None:
@@ -262,7 +272,8 @@ def _environment(data: Any, base: Path, env: Any, chain: Any, negative: str = "c
             scale=float(data.get("scale", 1.0)),
             irradiance=irr,
             negative=negative,
-            specular_integral=str(data.get("specular_integral", "chain")),
+            specular_integral=specular_integral
+            or str(data.get("specular_integral", "chain")),
         )
     except (UsageError, TypeError, ValueError) as e:
         raise InputFileError(f"environment: {' '.join(str(e).split())}") from None
