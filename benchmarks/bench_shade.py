@@ -19,17 +19,20 @@ Rows:
   target: their cost is reported against ``sphere_ibl`` / ``sphere_blinn`` of the run.
 
 Accuracy section (issue 13): a unit sphere seen orthographically (``--accuracy-size``
-pixels across, default 32) under the sun scene of tests/test_ibl_end_to_end.py — a
-2°-radius sun at 1000 × the sky's mean over a daylight sky, rendered as a 6 × 64² cube
-probe — lit through the auto chain (``chain_levels="auto"``, T = 1e-2; the build is
-timed and reported), k_S = 1, normalised Phong and Blinn–Phong at h ∈ {1, 10, 50, 200,
-1000, 2048}, with ``specular_integral="chain"`` and ``"exact"``.  Error: the mean over
-the pixels whose reference is ≥ 1 % of the brightest of Σ_c |got − ref| / Σ_c ref,
-against ``probes_synth.reference_shading`` (512 samples × 4 batches for h ≤ 10, else
-256 × 4; its own 1-σ error reported beside it).  Time: the median render of the sphere
-with each integral (after a warm-up, which builds the residual's cube copies), quoted as
-the ratio exact / chain of the same run.  ``--quick``: a 6 × 32² probe, the fixed chain
-(N0 = 32, not the auto chain: its build takes ~10–30 s here), h ∈ {10, 1000}, 12 pixels.
+pixels across, default 24: the view of tests/test_ibl_end_to_end.py) under that test's
+sun scene — a 2°-radius sun at 1000 × the sky's mean over a daylight sky, rendered as a
+6 × 64² cube probe — lit through the auto chain (``chain_levels="auto"``, T = 1e-2; the
+build is timed and reported), k_S = 1, normalised Phong and Blinn–Phong at h ∈ {1, 10,
+50, 200, 1000, 2048}, with ``specular_integral="chain"`` and ``"exact"``.  Error: the
+mean over the pixels whose reference is ≥ 1 % of the brightest of Σ_c |got − ref| /
+Σ_c ref, against ``probes_synth.reference_shading`` (512 samples × 4 batches for
+h ≤ 10, else 256 × 4; its mean relative 1-σ error beside it).  At sharp lobes the
+selection depends on the view: where a pixel falls on the sun's peak (32 pixels
+across) only the highlight's few rim pixels pass it.  Time: the median render of the
+sphere with each integral (after a warm-up, which builds the residual's cube copies),
+wall and CPU (all threads), quoted as the ratios exact / chain of the same run.
+``--quick``: a 6 × 32² probe, the fixed chain (N0 = 32, not the auto chain: its build
+takes ~10–40 s here), h ∈ {10, 1000}, 12 pixels.
 
 Baseline measured in the same run: ``probes_synth.reference_shading`` (the
 importance-sampled reflectance integral, 256 samples × 2 batches) on a subset of the
@@ -135,7 +138,7 @@ def accuracy(quick: bool, size: int, reps: int) -> dict:
         f"{len(chain.suns)}), prepared in {build:.1f} s; sphere {size}², median of {reps}"
     )
     print(f"{'model':>11s} {'h':>6s} {'chain err':>9s} {'exact err':>9s} {'ref σ':>8s} "
-          f"{'chain s':>8s} {'exact s':>8s} {'exact/chain':>11s}")  # fmt: skip
+          f"{'chain s':>8s} {'exact s':>8s} {'exact/chain':>11s} {'CPU ratio':>9s}")  # fmt: skip
     rows = []
     for model in ("phong", "blinn_phong"):
         for h in hs:
@@ -146,8 +149,15 @@ def accuracy(quick: bool, size: int, reps: int) -> dict:
             for name, e in envs.items():
                 sc, hit, nrm = sphere_view(mat, size, e)
                 got: list = []
-                tm = median_time(lambda s=sc, g=got: g.append(render(s, background=False)),
-                                 repeats=reps, warmup=1)  # fmt: skip
+                cpu: list[float] = []
+
+                def run(s=sc, g=got, cpu=cpu) -> None:
+                    c0 = time.process_time()  # all threads of the process
+                    g.append(render(s, background=False))
+                    cpu.append(time.process_time() - c0)
+
+                tm = median_time(run, repeats=reps, warmup=1)
+                row[f"{name}_cpu_s"] = float(np.median(cpu[len(cpu) - tm.n :]))
                 img = got[-1].image.reshape(-1, 3)[hit].astype(np.float64)
                 if ref is None:
                     ref = ps.reference_shading(scene, nrm, np.array([0.0, 0.0, -1.0]),
@@ -162,11 +172,13 @@ def accuracy(quick: bool, size: int, reps: int) -> dict:
                 row[f"{name}_time"] = tm.as_dict()
             row["time_ratio_exact_chain"] = (row["exact_time"]["median_ms"]
                                              / row["chain_time"]["median_ms"])  # fmt: skip
+            row["cpu_ratio_exact_chain"] = row["exact_cpu_s"] / row["chain_cpu_s"]
             print(f"{model:>11s} {h:6g} {100 * row['chain_mean_rel']:8.2f}% "
                   f"{100 * row['exact_mean_rel']:8.2f}% {100 * row['reference_sigma']:7.3f}% "
                   f"{row['chain_time']['median_ms'] / 1e3:8.3f} "
                   f"{row['exact_time']['median_ms'] / 1e3:8.3f} "
-                  f"{row['time_ratio_exact_chain']:11.1f}")  # fmt: skip
+                  f"{row['time_ratio_exact_chain']:11.1f} "
+                  f"{row['cpu_ratio_exact_chain']:9.1f}")  # fmt: skip
             rows.append(row)
     return {"probe_face": probe, "chain": "fixed N0=32" if quick else "auto T=1e-2",
             "chain_levels": len(chain.levels), "prepare_s": build, "sphere_pixels": size,
@@ -179,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--out", default="bench_out")
     ap.add_argument("--accuracy-size", type=int, default=None,
-                    help="pixels across the accuracy section's sphere (default 32; quick 12)")
+                    help="pixels across the accuracy section's sphere (default 24; quick 12)")
     a = ap.parse_args(argv)
     size = 128 if a.quick else 512
     reps = a.repeats or (1 if a.quick else 3)
@@ -254,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     load_timing = list(os.getloadavg())
-    acc = accuracy(a.quick, a.accuracy_size or (12 if a.quick else 32), reps)
+    acc = accuracy(a.quick, a.accuracy_size or (12 if a.quick else 24), reps)
     out = write_json(Path(a.out) / "bench_shade.json", {
         "date": now_iso(), "machine": info, "size": size, "repeats": reps,
         "env_prep_s": prep, "bvh_build_s": build, "triangles": len(tor.faces),
