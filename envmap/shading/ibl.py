@@ -329,11 +329,15 @@ def prepare_environment(
         ringing below zero around a sun would otherwise shade glossy surfaces with
         negative radiance.  ``clamp`` (default) sets them to 0 with a warning giving
         their count and the flux removed.
-    specular_integral : {'exact', 'chain'}
+    specular_integral : {'chain', 'exact'}
         How glossy surfaces integrate the environment (:data:`SPECULAR_INTEGRALS`,
-        docs/shading.md): ``chain`` (default, §5.3) is the chain lookup alone;
-        ``exact`` stops the lobe at the surface's horizon (Phong: the chain less the
-        below-horizon part) and integrates Blinn–Phong's view-dependent lobe exactly.
+        docs/shading.md): ``chain`` (default, §5.3) is the chain lookup alone, what an
+        engine shows with the chain; ``exact`` stops the lobe at the surface's horizon
+        (Phong: the chain less the below-horizon part) and integrates Blinn–Phong's
+        view-dependent lobe exactly — within 1 % of
+        :func:`probes_synth.reference_shading` for h = 1 … 2048 where the chain alone is
+        off by up to 28 % (Phong, h = 1) and 88 % (Blinn–Phong), at 2× (Phong) to 14×
+        (Blinn–Phong) the CPU time of a frame, which is why it is not the default.
     """
     from ..hdr.policy import check_values
     from ..prefilter import build_mipchain, extract_sun, sh_project
