@@ -31,8 +31,9 @@ selection depends on the view: where a pixel falls on the sun's peak (32 pixels
 across) only the highlight's few rim pixels pass it.  Time: the median render of the
 sphere with each integral (after a warm-up, which builds the residual's cube copies),
 wall and CPU (all threads), quoted as the ratios exact / chain of the same run.
-``--quick``: a 6 × 32² probe, the fixed chain (N0 = 32, not the auto chain: its build
-takes ~10–40 s here), h ∈ {10, 1000}, 12 pixels.
+``--quick`` (a smoke run; its times mean nothing): a 6 × 32² probe, the fixed chain
+(N0 = 32, not the auto chain: its build takes ~10–70 s here), h ∈ {10, 1000}, 12
+pixels, no warm-up.
 
 Baseline measured in the same run: ``probes_synth.reference_shading`` (the
 importance-sampled reflectance integral, 256 samples × 2 batches) on a subset of the
@@ -156,7 +157,7 @@ def accuracy(quick: bool, size: int, reps: int) -> dict:
                     g.append(render(s, background=False))
                     cpu.append(time.process_time() - c0)
 
-                tm = median_time(run, repeats=reps, warmup=1)
+                tm = median_time(run, repeats=reps, warmup=0 if quick else 1)
                 row[f"{name}_cpu_s"] = float(np.median(cpu[len(cpu) - tm.n :]))
                 img = got[-1].image.reshape(-1, 3)[hit].astype(np.float64)
                 if ref is None:
