@@ -11,6 +11,10 @@ filter, negatives clamped), and its 6 × N² cube copy for the fixed chains (the
 cmft-compatible preset: ``levels = log2 N + 1``, §3.5's s = 10, b = 1, bilinear reads,
 two-level blend) at N = 32 … 256, without and with the analytic sun (``sun="auto"``),
 and ``levels="auto"`` chains at tolerances 1e-1 … 3e-3 (from the lat-long itself).
+Build time at scale (issue 13's "6×256² at T = 1e-2 in ≤ 3 s"): esplanade's 6 ×
+``--cube-size``² cube (area filter from the full probe, negatives clamped), the fixed
+cmft-compatible chain from it (``levels = log2 N + 1``, the baseline, same run) and the
+``levels="auto"`` chain at T = 1e-2, both measured like the others against that cube.
 
 Error: ``--lookups`` random directions × material exponents log-uniform in the fixed
 chain's range [2, 2048], ``|lookup − ref| / max(ref, 1e-3 × mean radiance)`` (largest
@@ -90,9 +94,12 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=128, help="lat-long width (default 128)")
     ap.add_argument("--lookups", type=int, default=1000)
     ap.add_argument("--quick", action="store_true", help="64-wide source, 200 lookups, 3 chains")
+    ap.add_argument("--cube-size", type=int, default=256,
+                    help="face size of the build-time cube (0: skip; default 256)")  # fmt: skip
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     width, count = (64, 200) if args.quick else (args.width, args.lookups)
+    cube_size = min(args.cube_size, 32) if args.quick else args.cube_size
     em = envmap.load(ROOT / "tests/data/probes/esplanade.exr")
     src = em.to("latlong", size=width // 2, filter="area")
     src = src.with_pixels(np.maximum(src.pixels, 0.0))
@@ -120,6 +127,17 @@ def main(argv=None) -> int:
         rows.append(measure(f"auto T={tol:g}", lambda t=tol: envmap.prefilter(
             src, "phong", levels="auto", tolerance=t, exponent_range=(2.0, 2048.0)),
             src, dirs, h, floor))  # fmt: skip
+    if cube_size:
+        big = em.to("cubemap", size=cube_size, filter="area")
+        big = big.with_pixels(np.maximum(big.pixels, 0.0))
+        m = int(math.log2(cube_size)) + 1
+        rows.append(measure(f"build {cube_size}² fixed", lambda: envmap.prefilter(
+            big, "phong", levels=m, size=cube_size), big, dirs, h, floor))  # fmt: skip
+        rows.append(measure(f"build {cube_size}² auto T=0.01", lambda: envmap.prefilter(
+            big, "phong", levels="auto", tolerance=1e-2, exponent_range=(2.0, 2048.0)),
+            big, dirs, h, floor))  # fmt: skip
+        rows[-1]["cpu_vs_fixed"] = rows[-1]["build_cpu_s"] / rows[-2]["build_cpu_s"]
+        print(f"auto / fixed build CPU: {rows[-1]['cpu_vs_fixed']:.2f}")
     out = {"when": now_iso(), "command": command_line(), "machine": machine_info(),
            "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
            "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,

@@ -133,12 +133,20 @@ def _sun1000():
     return ps.render_probe(scene, "latlong", 32, samples_per_axis=2)
 
 
+def _cube(name):
+    """A 6 × 128² cube: its levels by the ``cube`` method, the wide ones from reduced
+    sources (:mod:`envmap.prefilter.reduced`)."""
+    em = envmap.load(f"{PROBES}/{name}.exr").to("cubemap", size=128, filter="area")
+    return em.with_pixels(np.maximum(em.pixels, 0.0))
+
+
 MAPS = {
     "sky_sun": lambda: ps.render_probe(ps.get_scene("sky_sun"), "latlong", 32, samples_per_axis=2),
     "sun1000": _sun1000,
     "dawn": lambda: _probe("dawn"),
     "esplanade": lambda: _probe("esplanade"),
     "apartment": lambda: _probe("apartment"),
+    "esplanade_cube": lambda: _cube("esplanade"),
 }
 
 

@@ -134,6 +134,17 @@ def rotated_pixels(em: EnvMap) -> NDArray[np.float32]:
     return out.reshape(6 * n * n, 24 * ch)
 
 
+def rotated_flux(em: EnvMap) -> NDArray[np.float32]:
+    """``(6N², 24·C + 1)`` float32: :func:`rotated_pixels` times each row's texel solid
+    angle ``Ω_k`` (the 24 images of a texel have its solid angle), then ``Ω_k`` itself —
+    the float32 blocks of :func:`cube_filter` get ``Σ K Ω L`` and ``Σ K Ω`` from one
+    product."""
+    om = em.solid_angle.reshape(-1, 1).astype(np.float32)
+    out = rotated_pixels(em)
+    out *= om
+    return np.concatenate([out, om], axis=1)
+
+
 def rotated_index(flat: NDArray[np.int64], n: int) -> NDArray[np.int64]:
     """Flat indices ``(K,)`` of cube texels (face size ``n``) → their images under the
     24 rotations, ``(24, K)``."""
@@ -184,6 +195,8 @@ class RadialKernel:
     weights (``cmax (B,)``: each target's largest cosine to any source texel); the true
     kernel is ``exp(log_scale(cmax))[:, None] · weight``.  ``integral`` is
     ``∫_{S²} K dω`` (the analytic normaliser), ``theta`` the cut-off angle (rad).
+    ``direct(c)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row scale) of
+    float32 cosines, in place: the float32 blocks of :func:`cube_filter`.
     """
 
     name: str
@@ -191,6 +204,7 @@ class RadialKernel:
     log_scale: Callable[[NDArray], NDArray]
     integral: float
     theta: float
+    direct: Callable[[NDArray], NDArray] | None = None
 
 
 def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
@@ -210,10 +224,19 @@ def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
         w *= pos
         return w
 
+    def direct(c: NDArray) -> NDArray:
+        # c ≤ 0 reads the smallest normal float: its n-th power is 0 (n ≥ 1.1) or
+        # ≤ 1e-38 of the peak (float32 underflow, never a NaN)
+        np.maximum(c, np.finfo(c.dtype).tiny, out=c)
+        np.log(c, out=c)
+        c *= c.dtype.type(n)
+        return np.exp(c, out=c)
+
     theta = float(phong_cutoff(n, eps)) if n > 0 else math.pi / 2
     return RadialKernel(
-        f"phong n={n:g}", weight, lambda cmax: n * np.log(cmax), 2 * math.pi / (n + 1), theta
-    )
+        f"phong n={n:g}", weight, lambda cmax: n * np.log(cmax), 2 * math.pi / (n + 1), theta,
+        direct if n > 0 else None,
+    )  # fmt: skip
 
 
 def cube_filter(
@@ -223,10 +246,18 @@ def cube_filter(
     normalization: str = "auto",
     kernel_tol: float = DEFAULT_KERNEL_TOL,
     tile: int | None = None,
+    block_dtype: type = np.float64,
 ) -> tuple[NDArray[np.float32], str, float, float]:
     """The symmetric cut-off discrete integral of ``spec`` from cube ``em`` to a cube of
     even face size ``nt`` (module notes) → ``(pixels (6, nt, nt, C) float32, mode,
-    max |ΣΩK/∫K − 1|, mean source texels per target)``."""
+    max |ΣΩK/∫K − 1|, mean source texels per target)``.
+
+    ``block_dtype=np.float32`` (kernels with :attr:`RadialKernel.direct`): each block's
+    cosines, kernel values and BLAS product in float32, the solid angles folded into the
+    gathered radiance rows (:func:`rotated_flux`), blocks summed in float64 — ≈ 3× faster
+    than float64 blocks.  Its cosines are off by ≲ 1e-7, so a Phong weight by
+    ≲ n·1.2e-7 relative (2.5e-4 at n = 2048, of either sign, not a bias), and a block's
+    sum of ``K`` products by ≲ 6e-8·√K relative."""
     cube = em.projection
     ch = em.channels
     ds = em.directions(np.float64).reshape(-1, 3)
@@ -234,7 +265,11 @@ def cube_filter(
     # the radiance as seen through each rotation: row k holds L(g(d_k)) for g = 0..23,
     # so a tile gathers contiguous rows (K, 24·C); cached on the (immutable) map, so a
     # chain's levels share it
-    prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
+    low = np.dtype(block_dtype) == np.float32 and spec.direct is not None
+    if low:  # (6N², 24·C + 1): Ω·L of the 24 images, then Ω
+        prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
+    else:
+        prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
 
     # fundamental targets: the quadrant j, i < N/2 of face +Z
     half = nt // 2
@@ -248,11 +283,13 @@ def cube_filter(
     cand = np.flatnonzero(ds @ qc >= math.cos(reach) - 1e-12)
     dcand = np.ascontiguousarray(ds[cand])
     ocand = omega[cand]
+    d32 = dcand.astype(np.float32) if low else None
     from scipy.spatial import cKDTree  # heavy: loaded on first use
 
     tree = cKDTree(dcand)
-    # the row maximum of a decreasing kernel is at the nearest source texel (as in brute)
-    chord, _ = tree.query(quad, k=1)
+    # the row maximum of a decreasing kernel is at the nearest source texel (as in brute);
+    # float32 blocks use the kernel unscaled (log scale 0)
+    chord, _ = (np.zeros(len(quad)), None) if low else tree.query(quad, k=1)
     cmax = np.clip(1.0 - 0.5 * chord * chord, 1e-300, 1.0).reshape(half, half)
 
     b = (
@@ -277,22 +314,28 @@ def cube_filter(
             r = 2.0 * math.sin(rho / 2.0) * (1.0 + 1e-12) + 1e-15
             sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
             cm = cmax[jj, ii].reshape(-1)
-            acc = np.zeros((td.shape[0], 24 * ch))
+            acc = np.zeros((td.shape[0], prot.shape[1]))
             ws = np.zeros(td.shape[0])
             # bounded both ways: the weights (tile × step) and the gathered rotated
             # rows (step × 24·C; a one-target tile of a wide lobe gathered every source)
             step = max(1, min(_BLOCK_ELEMS // td.shape[0], _BLOCK_ELEMS // (24 * ch)))
+            t32 = td.astype(np.float32) if low else None
             for lo in range(0, sel_all.size, step):
                 sel = sel_all[lo : lo + step]
-                w = spec.weight(td @ dcand[sel].T, cm)
-                w *= ocand[sel]
-                ws += w.sum(axis=1)
-                acc += w @ prot[cand[sel]]
-                pairs += w.size
+                if low:
+                    acc += spec.direct(t32 @ d32[sel].T) @ prot[cand[sel]]
+                else:
+                    w = spec.weight(td @ dcand[sel].T, cm)
+                    w *= ocand[sel]
+                    ws += w.sum(axis=1)
+                    acc += w @ prot[cand[sel]]
+                pairs += td.shape[0] * sel.size
+            if low:
+                ws = acc[:, -1]
             timg = rotated_index(tflat, nt)  # (24, B)
-            num[timg] = acc.reshape(-1, 24, ch).transpose(1, 0, 2)
+            num[timg] = acc[:, : 24 * ch].reshape(-1, 24, ch).transpose(1, 0, 2)
             wsum[timg] = ws
-            logmax[timg] = spec.log_scale(cm)
+            logmax[timg] = 0.0 if low else spec.log_scale(cm)
 
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         scale_an = np.exp(logmax) / spec.integral
@@ -328,6 +371,7 @@ def prefilter_cube(
     normalization: str = "auto",
     kernel_tol: float = DEFAULT_KERNEL_TOL,
     tile: int | None = None,
+    block_dtype: type = np.float64,
 ) -> EnvMap:
     """``P_n`` of a cube map on a cube map of face size ``size`` (§4.1), by the
     rotation-symmetric, cut-off discrete integral of the module notes.
@@ -350,6 +394,9 @@ def prefilter_cube(
     tile : int, optional
         Target tile side in texels (a speed knob; results do not depend on it beyond
         the cut-off); default :func:`auto_tile`.
+    block_dtype : type
+        ``float64`` (default) or ``float32``: the type of the kernel blocks
+        (:func:`cube_filter`: ≈ 3× faster, a weight off by ≲ n·1.2e-7).
 
     Returns
     -------
@@ -365,7 +412,7 @@ def prefilter_cube(
             em, n, em.projection, nt, normalization=normalization, kernel_tol=kernel_tol
         )
     out, mode, dev, per_cone = cube_filter(
-        em, nt, phong_kernel(n, eps), normalization, kernel_tol, tile
+        em, nt, phong_kernel(n, eps), normalization, kernel_tol, tile, block_dtype
     )
     step = (
         f"prefilter cube phong n={n:g} eps={eps:g} cubemap{list(em.shape)} → "

@@ -11,12 +11,28 @@ measurements, rounded up):
   ``k`` face-centre texels per lobe HWHM θ½(n): ``e_dir ≈ C_DIR / k³``;
 * **exponent** — four-level Lagrange interpolation in the lobe spread between levels
   whose material exponents are a ratio ρ apart: ``e_exp ≈ C_EXP · (ln ρ)³``;
-Every level is filtered exactly (to the lobe cut-off ε) from the input's own texels:
-by :func:`~envmap.prefilter.cubesym.prefilter_cube` for a cube-map input, by
-:func:`~envmap.prefilter.tiled.prefilter_tiled` for any other — not from a resampled
-copy, whose point sum is off by up to 6e-2 even at n = 10 on a real probe (a
-Catmull–Rom or area copy on a cube of as many texels; the copy cannot keep a sub-texel
-bright spot's weight).
+* **filtering** — each level against the full-resolution integral: the lobe cut-off
+  ε and float32 kernel blocks (``FILTER_SHARE`` of the tolerance: ε = ``EPS_PER_TOL``·T,
+  :func:`cutoff_eps`) plus, for a cube-map input, the reduced source of the wide levels:
+  ``e_src ≈ C_SRC / k_s^P_SRC`` with ``k_s`` face-centre texels of the source per lobe
+  HWHM (:func:`source_size`).
+
+Every level is filtered to the lobe cut-off ε from the input's own texels — by
+:func:`~envmap.prefilter.cubesym.prefilter_cube` for a cube-map input, by
+:func:`~envmap.prefilter.tiled.prefilter_tiled` for any other — or, for a cube-map
+input and a lobe at least ``k_s`` source texels wide, from the input's 2^j × 2^j box
+average (:func:`~envmap.prefilter.reduced.reduce_cube`: each coarse texel the exact
+flux of the fine ones it covers), not from a resampled copy, whose point sum is off by
+up to 6e-2 even at n = 10 on a real probe (a Catmull–Rom or area copy on a cube of as
+many texels; the copy cannot keep a sub-texel bright spot's weight).  The box average
+keeps the flux where it was to within a coarse texel, so its error falls with ``k_s``:
+measured on esplanade's residual (6×256², four suns out, max/mean 1.3e3) at the texel
+centres of levels n = 8 … 512 (max over texels, float32 blocks against the
+full-resolution float64 filter): 5.9e-2 (k_s = 3.3), 1.2e-2 (6.6), 2.3e-3 (13),
+3.5e-4 (26) — ``e_src = 1.1 / k_s^2.4``.  Each level costs (its targets) × (source
+texels in its cut-off cone), so a reduced level costs ∝ k_s² n and the chain's wide
+levels become nearly free; the levels sharp enough to need the whole source cost about
+the same each (LEVEL_COSTS).
 
 The sun's cap quadrature (64-point Gauss–Legendre over the cap,
 :func:`~envmap.prefilter.sun.sun_lobe_integral`) is exact to ≈ 1e-4 and is reported
@@ -27,6 +43,7 @@ choice and the prediction in :attr:`MipChain.design`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
@@ -39,9 +56,26 @@ from .lobes import get_lobe, phong_hwhm
 C_DIR = 0.11
 #: e_exp = C_EXP (ln ρ)³ (cubic blend in the spread; measured 7.0e-2 at ρ = 2 on dawn)
 C_EXP = 0.21
-#: error of each level's own filtering: the planner asks the level methods for this
-#: share of the tolerance
+#: error of each level's own filtering (cut-off and float32 blocks): the planner asks
+#: the level methods for this share of the tolerance
 FILTER_SHARE = 0.1
+#: the lobe cut-off ε per unit tolerance (:func:`cutoff_eps`).  Measured on esplanade's
+#: residual at n = 2048 (6×256², texel centres, relative to max(value, 1e-3 × mean)):
+#: the cut-off costs ≈ 60–100 ε (6.2e-4 at ε = 1e-5, 1.05e-2 at 1e-4: the lobe mass
+#: beyond θ_ε lands on texels up to 1e3 × the mean), so ε = 5e-4·T keeps it under half
+#: the filtering share (5e-4 at T = 1e-2; ε = 5e-6 there, 1e-6 before)
+EPS_PER_TOL = 5e-4
+#: float32 kernel blocks: a weight is off by ≲ n·1.2e-7 (cube method, cubesym.cube_filter);
+#: used where that stays under half the filtering share at the chain's sharpest level
+FLOAT32_WEIGHT_ERROR = 1.2e-7
+#: e_src = C_SRC / k_s^P_SRC: the reduced source's error (:mod:`~envmap.prefilter.reduced`:
+#: measured 3.0e-2, 4.7e-3, 9.3e-4, 1.4e-4 at k_s ≈ 3.3, 6.6, 13, 26 on esplanade's
+#: 6×256² residual, 1.4e-2 at 4.7 on its 6×64² one; the law passes above each)
+C_SRC = 0.7
+P_SRC = 2.5
+#: source texels per lobe HWHM the planner considers for the reduced sources of a
+#: cube-map input (``inf``: every level from the whole input)
+SOURCE_TEXELS_PER_HWHM = (8.0, 12.0, 16.0, 24.0, 32.0, math.inf)
 #: default material-exponent range of an auto chain (lookups outside clamp to the end
 #: levels; the sun term still uses the requested exponent)
 DEFAULT_EXPONENT_RANGE = (1.0, 2048.0)
@@ -68,12 +102,20 @@ class ChainDesign:
     method: str  #: how every level is filtered: ``cube`` (cube input) or ``tiled``
     predicted_direction: float
     predicted_exponent: float
-    predicted_filter: float
+    predicted_filter: float  #: cut-off and float32 share plus ``predicted_source``
     predicted_error: float
     cost: float
     memory_bytes: int
     interpolation: str = "catmull_rom"
     blend: str = "cubic"
+    #: face size of the (box-reduced) source each level is filtered from; ``None``: the
+    #: input itself for every level (a non-cube input)
+    source_sizes: tuple[int, ...] | None = None
+    #: ``k_s``: the reduced sources' face-centre texels per lobe HWHM (``None``: none)
+    source_texels_per_hwhm: float | None = None
+    predicted_source: float = 0.0  #: C_SRC / k_s^P_SRC where a level is reduced
+    eps: float = 1e-6  #: the lobe cut-off of every level
+    block_dtype: str = "float64"  #: kernel blocks of the ``cube`` levels
 
     @property
     def gloss_scale(self) -> float:
@@ -89,6 +131,7 @@ class ChainDesign:
         return out
 
 
+@functools.lru_cache(maxsize=4096)
 def face_size_for(lobe_exponent: float, texels_per_hwhm: float) -> int:
     """Even cube face size whose face-centre texel (``2/N`` rad) is ``θ½/k`` wide."""
     half = float(phong_hwhm(lobe_exponent))
@@ -96,31 +139,52 @@ def face_size_for(lobe_exponent: float, texels_per_hwhm: float) -> int:
     return max(MIN_FACE, n + (n % 2))
 
 
-def _cube_cost(n: float, size: int, src_texels: int, channels: int) -> float:
-    """The ``cube`` method: pairs in the cut-off cone widened by its tile dilation, at
-    the symmetric BLAS product's work per pair (:mod:`envmap.prefilter.planner`)."""
-    from .cubesym import DEFAULT_EPS
+def cutoff_eps(tolerance: float) -> float:
+    """The lobe cut-off ε of every level of a chain for ``tolerance``: ``EPS_PER_TOL·T``
+    (no larger than 1e-4)."""
+    return min(1e-4, EPS_PER_TOL * float(tolerance))
+
+
+@functools.lru_cache(maxsize=4096)
+def source_size(lobe_exponent: float, size: int, texels_per_hwhm: float) -> int:
+    """Face size of the box-reduced source of a level: ``size`` halved while the coarse
+    face-centre texel spans at most ``θ½ / k_s`` (``k_s = texels_per_hwhm``;
+    :func:`~envmap.prefilter.mipchain.source_size_for`, the same rule), never below 32
+    (the n ≈ 1 lobe's kink at the horizon needs texels there); ``inf`` gives ``size``."""
+    from .mipchain import source_size_for
+
+    s = source_size_for(float(lobe_exponent), int(size), float(texels_per_hwhm))
+    while s < 32 and s < size:
+        s *= 2
+    return s
+
+
+@functools.lru_cache(maxsize=4096)
+def _cutoff(n: float, eps: float) -> float:
     from .lobes import phong_cutoff
 
-    theta = min(math.pi, 1.5 * float(phong_cutoff(n, DEFAULT_EPS / 10)))
+    return float(phong_cutoff(n, eps))
+
+
+def _cube_cost(n: float, size: int, src_texels: int, channels: int, eps: float) -> float:
+    """The ``cube`` method: pairs in the cut-off cone widened by its tile dilation, at
+    the symmetric BLAS product's work per pair (:mod:`envmap.prefilter.planner`)."""
+    theta = min(math.pi, 1.5 * _cutoff(n, eps / 10))
     pairs = 6 * size * size * max(1.0, src_texels * (1 - math.cos(theta)) / 2)
     return pairs * (0.2 * channels + 20 / 24)
 
 
-def _tiled_cost(n: float, size: int, src_texels: int, channels: int) -> float:
+def _tiled_cost(n: float, size: int, src_texels: int, channels: int, eps: float) -> float:
     """``prefilter_tiled``: pairs in the cut-off cone widened by the tile, a kernel
     evaluation and ``C`` multiply-adds each."""
-    from .lobes import phong_cutoff
-    from .tiled import DEFAULT_EPS
-
-    theta = min(math.pi, 1.3 * float(phong_cutoff(n, DEFAULT_EPS)))
+    theta = min(math.pi, 1.3 * _cutoff(n, eps))
     pairs = 6 * size * size * max(1.0, src_texels * (1 - math.cos(theta)) / 2)
     return pairs * (channels + 20.0)
 
 
 #: predicted cost (the planner's units) of one level by each level filter
 #: (:data:`~envmap.prefilter.mipchain.LEVEL_FILTERS`): ``(n, face size, source texels,
-#: channels) → cost``
+#: channels, ε) → cost``
 LEVEL_COSTS: Registry = Registry("level cost")
 LEVEL_COSTS.add("cube", _cube_cost)
 LEVEL_COSTS.add("tiled", _tiled_cost)
@@ -149,7 +213,9 @@ def plan_chain(
     source_texels : int
         Valid texels of the source the levels are filtered from (cost model).
     cube_source : bool
-        The input is a cube map (levels by the ``cube`` method) or not (``tiled``).
+        The input is a cube map (levels by the ``cube`` method, of face size
+        ``√(source_texels/6)``, wide levels from its box averages, :func:`source_size`)
+        or not (``tiled``, every level from the input).
     max_size : int, optional
         Largest face size allowed (memory cap); the prediction says what it costs.
     """
@@ -166,6 +232,10 @@ def plan_chain(
     if not (0.0 < h_lo < h_hi) or not math.isfinite(h_hi):
         raise UsageError(f"exponent_range must be 0 < low < high, got {exponent_range}")
     span = math.log(h_hi / h_lo)
+    eps = cutoff_eps(tol)
+    face = math.isqrt(int(source_texels) // 6) if cube_source else 0
+    method = "cube" if cube_source else "tiled"
+    level_cost = LEVEL_COSTS.get(method)
     best = None
     for rho in RATIOS:
         m_count = max(4, math.ceil(span / math.log(rho) - 1e-9) + 1)
@@ -173,6 +243,14 @@ def plan_chain(
         e_exp = C_EXP * math.log(r) ** 3
         hs = [h_hi / r**m for m in range(m_count)]
         ns = [float(lob.conv(h)) for h in hs]
+        # per k_s: each level's source and its texels (independent of k)
+        sources = []
+        for ks in SOURCE_TEXELS_PER_HWHM if cube_source else (math.inf,):
+            srcs = [source_size(n, face, ks) for n in ns] if cube_source else None
+            reduced = cube_source and min(srcs) < face
+            if reduced or not math.isfinite(ks):
+                texels = [6 * t * t for t in srcs] if cube_source else [source_texels] * len(ns)
+                sources.append((ks, srcs, reduced, texels))
         for k in TEXELS_PER_HWHM:
             e_dir = C_DIR / k**3
             sizes = [face_size_for(n, k) for n in ns]
@@ -182,20 +260,24 @@ def plan_chain(
                     C_DIR * (2.0 / (s * math.tan(float(phong_hwhm(n))))) ** 3
                     for s, n in zip(sizes, ns, strict=True)
                 )
-            e_filter = FILTER_SHARE * tol
-            total = e_dir + e_exp + e_filter
-            if total > tol:
-                continue
-            method = "cube" if cube_source else "tiled"
-            level_cost = LEVEL_COSTS.get(method)
-            cost = sum(
-                level_cost(n, s, source_texels, channels) for n, s in zip(ns, sizes, strict=True)
-            )
             mem = sum(6 * s * s * channels * 4 for s in sizes)
-            cand = ChainDesign(tol, (h_lo, h_hi), r, k, tuple(hs), tuple(ns), tuple(sizes),
-                               method, e_dir, e_exp, e_filter, total, cost, mem)  # fmt: skip
-            if best is None or cand.cost < best.cost:
-                best = cand
+            f32 = cube_source and ns[0] * FLOAT32_WEIGHT_ERROR <= FILTER_SHARE * tol / 2
+            for ks, srcs, reduced, texels in sources:
+                e_src = C_SRC / ks**P_SRC if reduced else 0.0
+                e_filter = FILTER_SHARE * tol + e_src
+                total = e_dir + e_exp + e_filter
+                if total > tol:
+                    continue
+                cost = sum(level_cost(n, s, t, channels, eps)
+                           for n, s, t in zip(ns, sizes, texels, strict=True))  # fmt: skip
+                cand = ChainDesign(tol, (h_lo, h_hi), r, k, tuple(hs), tuple(ns), tuple(sizes),
+                                   method, e_dir, e_exp, e_filter, total, cost, mem,
+                                   source_sizes=None if srcs is None else tuple(srcs),
+                                   source_texels_per_hwhm=ks if reduced else None,
+                                   predicted_source=e_src, eps=eps,
+                                   block_dtype="float32" if f32 else "float64")  # fmt: skip
+                if best is None or cand.cost < best.cost:
+                    best = cand
     if best is None:
         raise UsageError(
             f"no chain meets tolerance {tol:g} within the size cap {max_size}: raise the "

@@ -800,20 +800,22 @@ def build_mipchain(
                     suns)  # fmt: skip
 
 
-def _level_cube(src: EnvMap, n: float, size: int) -> EnvMap:
+def _level_cube(src: EnvMap, n: float, size: int, plan) -> EnvMap:
     from .cubesym import prefilter_cube
 
-    return prefilter_cube(src, n, size, eps=1e-6, normalization="analytic")
+    return prefilter_cube(src, n, size, eps=plan.eps, normalization="analytic",
+                          block_dtype=np.dtype(plan.block_dtype).type)  # fmt: skip
 
 
-def _level_tiled(src: EnvMap, n: float, size: int) -> EnvMap:
+def _level_tiled(src: EnvMap, n: float, size: int, plan) -> EnvMap:
     from .tiled import prefilter_tiled
 
-    return prefilter_tiled(src, n, "cubemap", size)
+    return prefilter_tiled(src, n, "cubemap", size, eps=plan.eps)
 
 
 #: how a ``levels="auto"`` chain filters a level (:attr:`ChainDesign.method`):
-#: name → ``(input, Phong n, face size) → level``; both exact to the lobe cut-off
+#: name → ``(source, Phong n, face size, design) → level``; both exact to the lobe
+#: cut-off ``design.eps`` over the source they are given
 LEVEL_FILTERS: Registry = Registry("auto-chain level filter")
 LEVEL_FILTERS.add("cube", _level_cube)
 LEVEL_FILTERS.add("tiled", _level_tiled)
@@ -840,10 +842,18 @@ def _build_auto(em, lobe, size, to, method, sun, tolerance, exponent_range, show
     )  # fmt: skip
     out = []
     m_count = len(plan.sizes)
+    # wide levels of a cube input from its reduced copies (ChainDesign.source_sizes)
+    from .reduced import ReducedSources
+
+    sources = ReducedSources(res)
+    filt = LEVEL_FILTERS.get(plan.method)
     bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
     for m in bar:
         n, n_face = plan.lobe_exponents[m], plan.sizes[m]
-        lv = LEVEL_FILTERS.get(plan.method)(res, n, n_face)
+        if plan.source_sizes is None:
+            lv = filt(res, n, n_face, plan)
+        else:
+            lv = sources.level(filt, n, n_face, plan.source_sizes[m], plan)
         out.append(lv.add_provenance(
             f"mip level {m}/{m_count} lobe={lob.name} h={plan.material_exponents[m]:.6g} "
             f"(levels=auto, tolerance {tol:g}, predicted {plan.predicted_error:.2g})"))  # fmt: skip
