@@ -14,7 +14,10 @@ and ``levels="auto"`` chains at tolerances 1e-1 … 3e-3 (from the lat-long itse
 Build time at scale (issue 13's "6×256² at T = 1e-2 in ≤ 3 s"): esplanade's 6 ×
 ``--cube-size``² cube (area filter from the full probe, negatives clamped), the fixed
 cmft-compatible chain from it (``levels = log2 N + 1``, the baseline, same run) and the
-``levels="auto"`` chain at T = 1e-2, both measured like the others against that cube.
+``levels="auto"`` chains at T = 1e-1 … 3e-3 (their default ``sun="auto"``), measured
+like the others against that cube; each row's CPU time is also given as a ratio to the
+fixed chain's (``cpu_vs_fixed``).  scipy.spatial is imported before the first timed
+build, so no row pays the import.
 
 Error: ``--lookups`` random directions × material exponents log-uniform in the fixed
 chain's range [2, 2048], ``|lookup − ref| / max(ref, 1e-3 × mean radiance)`` (largest
@@ -82,7 +85,8 @@ def measure(name, build, src, dirs, h, floor):
     row = {"chain": name, "levels": chain.num_levels, "suns": len(chain.suns),
            "memory_mib": mem / 2**20, "build_wall_s": wall, "build_cpu_s": cpu,
            "max_error": float(err.max()), "median_error": float(np.median(err)),
-           "predicted_error": (chain.design or {}).get("predicted_error")}  # fmt: skip
+           "predicted_error": (chain.design or {}).get("predicted_error"),
+           "load_average_1min": os.getloadavg()[0]}  # fmt: skip
     print(f"{name:<24} {row['levels']:>3} lv {row['suns']} suns {row['memory_mib']:8.2f} MiB "
           f"{wall:7.1f} s ({cpu:6.1f} s CPU)  max {row['max_error']:.2e}  median "
           f"{row['median_error']:.2e}", flush=True)  # fmt: skip
@@ -100,6 +104,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     width, count = (64, 200) if args.quick else (args.width, args.lookups)
     cube_size = min(args.cube_size, 32) if args.quick else args.cube_size
+    import scipy.spatial  # noqa: F401  (the cube filter's KD-tree: imported before any timing)
+
     em = envmap.load(ROOT / "tests/data/probes/esplanade.exr")
     src = em.to("latlong", size=width // 2, filter="area")
     src = src.with_pixels(np.maximum(src.pixels, 0.0))
@@ -133,11 +139,14 @@ def main(argv=None) -> int:
         m = int(math.log2(cube_size)) + 1
         rows.append(measure(f"build {cube_size}² fixed", lambda: envmap.prefilter(
             big, "phong", levels=m, size=cube_size), big, dirs, h, floor))  # fmt: skip
-        rows.append(measure(f"build {cube_size}² auto T=0.01", lambda: envmap.prefilter(
-            big, "phong", levels="auto", tolerance=1e-2, exponent_range=(2.0, 2048.0)),
-            big, dirs, h, floor))  # fmt: skip
-        rows[-1]["cpu_vs_fixed"] = rows[-1]["build_cpu_s"] / rows[-2]["build_cpu_s"]
-        print(f"auto / fixed build CPU: {rows[-1]['cpu_vs_fixed']:.2f}")
+        fixed = rows[-1]
+        for tol in (1e-2,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3):
+            rows.append(measure(f"build {cube_size}² auto T={tol:g}", lambda t=tol:
+                                envmap.prefilter(big, "phong", levels="auto", tolerance=t,
+                                                 exponent_range=(2.0, 2048.0)),
+                                big, dirs, h, floor))  # fmt: skip
+            rows[-1]["cpu_vs_fixed"] = rows[-1]["build_cpu_s"] / fixed["build_cpu_s"]
+            print(f"  auto T={tol:g} / fixed build CPU: {rows[-1]['cpu_vs_fixed']:.2f}")
     out = {"when": now_iso(), "command": command_line(), "machine": machine_info(),
            "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
            "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,

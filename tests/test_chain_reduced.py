@@ -10,6 +10,7 @@ Relative error: ``|got − ref| / max(ref, 1e-3 × mean radiance)``, largest cha
 
 from __future__ import annotations
 
+import itertools
 import math
 from types import SimpleNamespace
 
@@ -19,8 +20,8 @@ from full_res_reference import mean_radiance, phong_reference, rel_error
 
 import envmap
 from envmap.prefilter import reduced
-from envmap.prefilter.cubesym import prefilter_cube
-from envmap.prefilter.design import C_SRC, FILTER_SHARE, P_SRC
+from envmap.prefilter.cubesym import prefilter_cube, rotations
+from envmap.prefilter.design import C_MOM, C_SRC, FILTER_SHARE, P_MOM, P_SRC
 from envmap.prefilter.lobes import phong_hwhm
 from envmap.prefilter.mipchain import LEVEL_FILTERS, SUN_MODES
 
@@ -114,3 +115,99 @@ def test_float32_blocks_match_the_full_resolution_integral(residual):
     print(f"\nfloat32 blocks n={n:g}: max {err:.2e}")
     assert err <= n * 1.2e-7
     assert math.isfinite(err)
+
+
+# ---- moment sources -----------------------------------------------------------------------
+def _rotations():
+    """The 24 proper rotations of the cube: signed permutation matrices, det +1."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            m[np.arange(3), perm] = signs
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    return out
+
+
+@pytest.mark.parametrize("factor", [2, 4])
+def test_moment_source_holds_each_images_flux_moments(factor):
+    """Every row ``J`` and rotation ``g``: ``Σ Ω L (1, u, v, u², uv, v²)`` over the fine
+    texels of the coarse texel nearest ``R_g c_J``, ``(u, v)`` the gnomonic offsets about
+    its centre along ``R_g e₁(J), R_g e₂(J)`` — summed here texel by texel; the frames
+    orthonormal, tangent and carried by the rotations."""
+    rng = np.random.default_rng(7)
+    px = rng.uniform(0.0, 2.0, (6, 8, 8, 3))
+    px[2, 3, 5] = 400.0  # a hot texel
+    fine = envmap.EnvMap(px.astype(np.float32), "cubemap")
+    coarse, mom = reduced.moment_source(fine, factor)
+    m, ch = 8 // factor, 3
+    assert coarse.shape[:3] == (6, m, m) and mom.rows.shape == (6 * m * m, 6 * 24 * ch + 1)
+    dc = coarse.directions().reshape(-1, 3).astype(np.float64)
+    e1, e2 = mom.e1.astype(np.float64), mom.e2.astype(np.float64)
+    np.testing.assert_allclose(np.stack([(e1 * e1).sum(1), (e2 * e2).sum(1)]), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.stack([(e1 * e2).sum(1), (e1 * dc).sum(1), (e2 * dc).sum(1)]),
+                               0.0, atol=1e-6)  # fmt: skip
+    df = fine.directions().reshape(-1, 3).astype(np.float64)
+    om = fine.solid_angle.reshape(-1).astype(np.float64)
+    lf = fine.pixels.reshape(-1, ch).astype(np.float64)
+    f, j, i = np.unravel_index(np.arange(6 * 64), (6, 8, 8))
+    owner = (f * m + j // factor) * m + i // factor  # the coarse texel of each fine one
+    rows = mom.rows[:, :-1].reshape(-1, 6, 24, ch).astype(np.float64)
+    np.testing.assert_allclose(mom.rows[:, -1], coarse.solid_angle.reshape(-1), rtol=1e-6)
+    rots = rotations()  # the layout's order; the same 24 matrices as written here
+    assert sorted(map(bytes, rots)) == sorted(map(bytes, np.array(_rotations())))
+    for g, rot in enumerate(rots):
+        img_d = dc @ rot.T
+        img = np.argmax(img_d @ dc.T, axis=1)  # the texel at R c_J
+        assert np.allclose(dc[img], img_d, atol=1e-6)  # rotations map texels to texels
+        a1, a2 = e1 @ rot.T, e2 @ rot.T
+        np.testing.assert_allclose(e1[img], a1, atol=1e-6)  # frames carried by rotation
+        for jj in range(6 * m * m):
+            k = img[jj]
+            sel = owner == k
+            p = df[sel] / (df[sel] @ dc[k])[:, None] - dc[k]
+            u, v = p @ a1[jj], p @ a2[jj]
+            w = om[sel][:, None] * lf[sel]
+            want = np.stack([w.sum(0), (w * u[:, None]).sum(0), (w * v[:, None]).sum(0),
+                             (w * (u * u)[:, None]).sum(0), (w * (u * v)[:, None]).sum(0),
+                             (w * (v * v)[:, None]).sum(0)])  # fmt: skip
+            scale = np.abs(want).max(axis=1, keepdims=True) + 1e-30
+            # float32 storage: ≲ 1e-7 of each moment's scale measured; bound 1e-5
+            np.testing.assert_allclose(rows[jj, :, g] / scale, want / scale, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def sun_cube():
+    """esplanade as a 6 × 128² cube with its suns in the map (a sun at ~2.5e4 × … the
+    hardest case for a reduction: 67 % of the flux in 0.1 % of the texels)."""
+    em = envmap.load(f"{PROBES}/esplanade.exr").to("cubemap", size=128, filter="area")
+    return em.with_pixels(np.maximum(em.pixels, 0.0))
+
+
+@pytest.mark.parametrize("n, size, src", [(32.0, 16, 32), (8.0, 16, 16)])
+def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
+    """A level from the moment source of the hot-capped rest (+ the hot texels within
+    the cut-off) against the full-resolution integral over the 6 × 128² sun probe at
+    400 of its texel centres: within the planner's ``C_MOM / k_m^P_MOM``; the box source
+    (+ hot texels) at the same size is ≥ 10× further off."""
+    plan = SimpleNamespace(eps=5e-6, block_dtype="float32")
+    filt = LEVEL_FILTERS.get("cube")
+    srcs = reduced.ReducedSources(sun_cube)
+    lv = srcs.level(filt, n, size, src, plan, "moments")
+    box = srcs.level(filt, n, size, src, plan, "box")
+    d = lv.directions().reshape(-1, 3).astype(np.float64)
+    pick = np.random.default_rng(2).choice(len(d), 400, replace=False)
+    ref = phong_reference(sun_cube, d[pick], n)
+    floor = 1e-3 * mean_radiance(sun_cube)
+    got = lv.pixels.reshape(-1, 3)[pick].astype(np.float64)
+    err = rel_error(got, ref, floor).max()
+    err_box = rel_error(box.pixels.reshape(-1, 3)[pick].astype(np.float64), ref, floor).max()
+    km = float(phong_hwhm(n)) * src / 2.0
+    # the law alone (measured 1.4e-4 and 1.6e-4 here, 1.6–1.8× under it); the planner
+    # adds the filtering share on top
+    bound = C_MOM / km**P_MOM
+    print(f"\nn={n:g} from {src}² moments (k_m = {km:.1f}): max {err:.2e} (box + hot "
+          f"{err_box:.2e}), bound {bound:.2e}")  # fmt: skip
+    assert err <= bound
+    assert err_box > 10 * err

@@ -164,14 +164,19 @@ def auto_tile(n: float, size: int, eps: float = DEFAULT_EPS) -> int:
     return auto_tile_theta(float(phong_cutoff(n, eps)) if n > 0 else math.pi / 2, size)
 
 
-def auto_tile_theta(theta: float, size: int, src_texels: int | None = None) -> int:
+def auto_tile_theta(
+    theta: float, size: int, src_texels: int | None = None, weight_cost: float = 20.0
+) -> int:
     """Tile side (target texels, a power of two ≤ min(32, N/2)) minimising the modelled
     cost ``tiles · (K · (288 + 20 B) + 2·10⁴)``: ``K`` source texels in a tile's cone
     (cut-off ``theta`` plus the tile radius ≈ 0.75 · side · 2·atan(1/N)), ``B`` targets
     per tile; 288 units per source row gathered (24 rotations × C = 3, float32 → float64,
     small matrix products), 20 per weight (log, exp, multiply-add), 2·10⁴ per tile
     (Python).  Calibrated on measured CPU times (6×256² → 256²: tile 4 / 8 / 16 took
-    1.37 / 0.85 / 0.91 s; 6×512² → 128²: 4.6 / 3.4 / 4.2 s)."""
+    1.37 / 0.85 / 0.91 s; 6×512² → 128²: 4.6 / 3.4 / 4.2 s).  ``weight_cost`` replaces
+    the 20 per weight: 8 for :func:`cube_filter`'s float32 blocks, whose tile 8 beats
+    tile 4 by 1.2–1.6× at n = 50 … 2048 (plain and moment sources, 6×256² and its 4×
+    and 8× moment reductions; tile 16 within 10 %)."""
     texel = 2.0 * math.atan(1.0 / size)
     s = float(src_texels if src_texels is not None else 6 * size * size)
     half = max(1, size // 2)
@@ -180,7 +185,7 @@ def auto_tile_theta(theta: float, size: int, src_texels: int | None = None) -> i
     while b <= min(32, half):
         rho = min(math.pi, theta + 0.75 * b * texel)
         k = max(1.0, s * (1.0 - math.cos(rho)) / 2.0)
-        cost = math.ceil(half / b) ** 2 * (k * (288.0 + 20.0 * b * b) + 2e4)
+        cost = math.ceil(half / b) ** 2 * (k * (288.0 + weight_cost * b * b) + 2e4)
         if cost < best_cost:
             best, best_cost = b, cost
         b *= 2
@@ -197,6 +202,10 @@ class RadialKernel:
     ``∫_{S²} K dω`` (the analytic normaliser), ``theta`` the cut-off angle (rad).
     ``direct(c)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row scale) of
     float32 cosines, in place: the float32 blocks of :func:`cube_filter`.
+    ``moments(c, a, b)``, where given, is the six weight blocks of a moment source
+    (:func:`cube_filter`'s ``moments``): ``K``, ``K'a``, ``K'b``, ``½K''a² − ½cK'``,
+    ``K''ab``, ``½K''b² − ½cK'`` of float32 cosines ``c = R·c_J`` and the target's
+    components ``a = R·e₁``, ``b = R·e₂`` along the source texel's tangent frame.
     """
 
     name: str
@@ -205,6 +214,7 @@ class RadialKernel:
     integral: float
     theta: float
     direct: Callable[[NDArray], NDArray] | None = None
+    moments: Callable[[NDArray, NDArray, NDArray], tuple[NDArray, ...]] | None = None
 
 
 def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
@@ -232,10 +242,32 @@ def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
         c *= c.dtype.type(n)
         return np.exp(c, out=c)
 
+    def moments(c: NDArray, a: NDArray, b: NDArray) -> tuple[NDArray, ...]:
+        # K = c^n, K' = n c^(n-1), K'' = n(n-1) c^(n-2); c ≤ 0 gives K = 0 (as direct)
+        t = c.dtype.type
+        np.maximum(c, np.finfo(c.dtype).tiny, out=c)
+        k = direct(c.copy())
+        k1 = k * t(n)
+        k1 /= c  # K'
+        k2 = k1 * t(n - 1.0)
+        k2 /= c  # K''
+        hk = k * t(0.5 * n)  # ½ c K'
+        wuu = k2 * a
+        wuu *= a
+        wuu *= t(0.5)
+        wuu -= hk
+        wvv = k2 * b
+        wvv *= b
+        wvv *= t(0.5)
+        wvv -= hk
+        k2 *= a
+        k2 *= b
+        return k, k1 * a, k1 * b, wuu, k2, wvv
+
     theta = float(phong_cutoff(n, eps)) if n > 0 else math.pi / 2
     return RadialKernel(
         f"phong n={n:g}", weight, lambda cmax: n * np.log(cmax), 2 * math.pi / (n + 1), theta,
-        direct if n > 0 else None,
+        direct if n > 0 else None, moments if n > 0 else None,
     )  # fmt: skip
 
 
@@ -247,6 +279,7 @@ def cube_filter(
     kernel_tol: float = DEFAULT_KERNEL_TOL,
     tile: int | None = None,
     block_dtype: type = np.float64,
+    moments: Any = None,
 ) -> tuple[NDArray[np.float32], str, float, float]:
     """The symmetric cut-off discrete integral of ``spec`` from cube ``em`` to a cube of
     even face size ``nt`` (module notes) → ``(pixels (6, nt, nt, C) float32, mode,
@@ -257,7 +290,15 @@ def cube_filter(
     gathered radiance rows (:func:`rotated_flux`), blocks summed in float64 — ≈ 3× faster
     than float64 blocks.  Its cosines are off by ≲ 1e-7, so a Phong weight by
     ≲ n·1.2e-7 relative (2.5e-4 at n = 2048, of either sign, not a bias), and a block's
-    sum of ``K`` products by ≲ 6e-8·√K relative."""
+    sum of ``K`` products by ≲ 6e-8·√K relative.
+
+    ``moments`` (float32 blocks; :func:`~envmap.prefilter.reduced.moment_source`): ``em``
+    is a box-reduced source and each of its texels ``J`` also carries the flux moments
+    of the fine texels it covers, to second order in their gnomonic offsets ``(u, v)``
+    about ``c_J`` (``moments.rows``: ``Σ Ω L · (1, u, v, u², uv, v²)`` of the 24 images,
+    then ``Ω``; ``moments.e1``/``e2`` the tangent frames).  Each is weighted by the
+    kernel's Taylor term (:attr:`RadialKernel.moments`), so the level is the fine
+    source's sum up to third-order terms in the coarse texel size."""
     cube = em.projection
     ch = em.channels
     ds = em.directions(np.float64).reshape(-1, 3)
@@ -266,7 +307,11 @@ def cube_filter(
     # so a tile gathers contiguous rows (K, 24·C); cached on the (immutable) map, so a
     # chain's levels share it
     low = np.dtype(block_dtype) == np.float32 and spec.direct is not None
-    if low:  # (6N², 24·C + 1): Ω·L of the 24 images, then Ω
+    if moments is not None:
+        if not low or spec.moments is None:
+            raise UsageError("a moment source needs float32 blocks and a kernel with moments")
+        prot = moments.rows  # (6N², 6·24·C + 1): the six moment blocks, then Ω
+    elif low:  # (6N², 24·C + 1): Ω·L of the 24 images, then Ω
         prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
     else:
         prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
@@ -284,6 +329,9 @@ def cube_filter(
     dcand = np.ascontiguousarray(ds[cand])
     ocand = omega[cand]
     d32 = dcand.astype(np.float32) if low else None
+    if moments is not None:
+        e1c, e2c = moments.e1[cand], moments.e2[cand]
+    blk = 24 * ch
     from scipy.spatial import cKDTree  # heavy: loaded on first use
 
     tree = cKDTree(dcand)
@@ -293,7 +341,7 @@ def cube_filter(
     cmax = np.clip(1.0 - 0.5 * chord * chord, 1e-300, 1.0).reshape(half, half)
 
     b = (
-        auto_tile_theta(spec.theta, nt, ds.shape[0])
+        auto_tile_theta(spec.theta, nt, ds.shape[0], 8.0 if low else 20.0)
         if tile is None
         else max(1, min(int(tile), half))
     )
@@ -314,15 +362,25 @@ def cube_filter(
             r = 2.0 * math.sin(rho / 2.0) * (1.0 + 1e-12) + 1e-15
             sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
             cm = cmax[jj, ii].reshape(-1)
-            acc = np.zeros((td.shape[0], prot.shape[1]))
+            acc = np.zeros((td.shape[0], blk + 1 if low else blk))
             ws = np.zeros(td.shape[0])
             # bounded both ways: the weights (tile × step) and the gathered rotated
             # rows (step × 24·C; a one-target tile of a wide lobe gathered every source)
             step = max(1, min(_BLOCK_ELEMS // td.shape[0], _BLOCK_ELEMS // (24 * ch)))
+            if moments is not None:  # six weight blocks and six moment blocks per row
+                step = max(1, min(step // 6, _BLOCK_ELEMS // prot.shape[1]))
             t32 = td.astype(np.float32) if low else None
             for lo in range(0, sel_all.size, step):
                 sel = sel_all[lo : lo + step]
-                if low:
+                if moments is not None:
+                    rows = prot[cand[sel]]
+                    ws6 = spec.moments(t32 @ d32[sel].T, t32 @ e1c[sel].T, t32 @ e2c[sel].T)
+                    part = ws6[0] @ rows[:, :blk]
+                    for q in range(1, 6):
+                        part += ws6[q] @ rows[:, q * blk : (q + 1) * blk]
+                    acc[:, :blk] += part
+                    acc[:, blk] += ws6[0] @ rows[:, -1]
+                elif low:
                     acc += spec.direct(t32 @ d32[sel].T) @ prot[cand[sel]]
                 else:
                     w = spec.weight(td @ dcand[sel].T, cm)
@@ -372,6 +430,7 @@ def prefilter_cube(
     kernel_tol: float = DEFAULT_KERNEL_TOL,
     tile: int | None = None,
     block_dtype: type = np.float64,
+    moments: Any = None,
 ) -> EnvMap:
     """``P_n`` of a cube map on a cube map of face size ``size`` (§4.1), by the
     rotation-symmetric, cut-off discrete integral of the module notes.
@@ -397,6 +456,10 @@ def prefilter_cube(
     block_dtype : type
         ``float64`` (default) or ``float32``: the type of the kernel blocks
         (:func:`cube_filter`: ≈ 3× faster, a weight off by ≲ n·1.2e-7).
+    moments : MomentSource, optional
+        ``em`` is a box-reduced source with the second-order flux moments of the fine
+        map it came from (:func:`~envmap.prefilter.reduced.moment_source`; float32
+        blocks): the level is then the fine map's sum up to third-order terms.
 
     Returns
     -------
@@ -412,7 +475,7 @@ def prefilter_cube(
             em, n, em.projection, nt, normalization=normalization, kernel_tol=kernel_tol
         )
     out, mode, dev, per_cone = cube_filter(
-        em, nt, phong_kernel(n, eps), normalization, kernel_tol, tile, block_dtype
+        em, nt, phong_kernel(n, eps), normalization, kernel_tol, tile, block_dtype, moments
     )
     step = (
         f"prefilter cube phong n={n:g} eps={eps:g} cubemap{list(em.shape)} → "

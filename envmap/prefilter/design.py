@@ -76,6 +76,29 @@ P_SRC = 2.5
 #: source texels per lobe HWHM the planner considers for the reduced sources of a
 #: cube-map input (``inf``: every level from the whole input)
 SOURCE_TEXELS_PER_HWHM = (8.0, 12.0, 16.0, 24.0, 32.0, math.inf)
+#: e_mom = C_MOM / k_m^P_MOM: a level from the moment source
+#: (:func:`~envmap.prefilter.reduced.moment_source` of the hot-capped rest, the hot
+#: texels summed exactly within the cut-off), ``k_m`` its face-centre texels per lobe
+#: HWHM.  Measured on esplanade's 6×256² cube, with its suns in the map and with them
+#: out (1500 texel centres of each level against the full-resolution float64 sum):
+#: 2.7e-4 at k_m = 2.64 (n = 203 from 64²), 1.4e-4 at 3.33 (n = 128 from 64²), 3.1e-4
+#: at 2.66 (n = 50 from 32²), 5e-5 at 4.7 (n = 16 from 32²), 4.3e-5 at 4.2 (n = 5 from
+#: 16²) — third order in the texel; the law passes above each by ≥ 1.2× (the box
+#: average of the same sources: 7.7e-2 … 2.9e-1 with the suns in, 1.4e-2 … 6.5e-2 out;
+#: the moments without the hot split: up to 8.5e-3 with the suns in)
+C_MOM = 0.03
+P_MOM = 4.0
+#: moment-source texels per HWHM the planner considers (``inf``: no moment sources)
+MOMENT_TEXELS_PER_HWHM = (2.0, 2.25, 2.5, 3.0, 3.5, 4.0, 5.0, math.inf)
+#: moment sources for lobes this sharp or sharper (below, ``K''`` of the horizon kink
+#: grows without bound as n → 1; the box average with the hot split serves there)
+MOMENT_MIN_EXPONENT = 4.0
+#: the smallest reduction of a moment source (a 2× one costs about a full level: six
+#: weight and moment blocks for a quarter of the pairs, measured 0.71 vs 0.85 s)
+MOMENT_MIN_FACTOR = 4
+#: cost of a moment-source pair relative to a plain one (measured 2–3.4× on 6×64² and
+#: 6×128² sources)
+MOMENT_PAIR_COST = 3.0
 #: default material-exponent range of an auto chain (lookups outside clamp to the end
 #: levels; the sun term still uses the requested exponent)
 DEFAULT_EXPONENT_RANGE = (1.0, 2048.0)
@@ -113,7 +136,12 @@ class ChainDesign:
     source_sizes: tuple[int, ...] | None = None
     #: ``k_s``: the reduced sources' face-centre texels per lobe HWHM (``None``: none)
     source_texels_per_hwhm: float | None = None
-    predicted_source: float = 0.0  #: C_SRC / k_s^P_SRC where a level is reduced
+    predicted_source: float = 0.0  #: the larger of the box and moment sources' errors
+    #: per level: ``full`` (the input), ``box`` (box average + hot texels) or ``moments``
+    #: (:data:`~envmap.prefilter.reduced.SOURCE_KINDS`); ``None``: the input throughout
+    source_kinds: tuple[str, ...] | None = None
+    #: ``k_m``: the moment sources' face-centre texels per lobe HWHM (``None``: none)
+    moment_texels_per_hwhm: float | None = None
     eps: float = 1e-6  #: the lobe cut-off of every level
     block_dtype: str = "float64"  #: kernel blocks of the ``cube`` levels
 
@@ -157,6 +185,22 @@ def source_size(lobe_exponent: float, size: int, texels_per_hwhm: float) -> int:
     while s < 32 and s < size:
         s *= 2
     return s
+
+
+@functools.lru_cache(maxsize=4096)
+def moment_size(lobe_exponent: float, size: int, texels_per_hwhm: float) -> int:
+    """Face size of a level's moment source: ``size`` divided by the largest power of
+    two (≥ ``MOMENT_MIN_FACTOR``) whose face-centre texel still spans at most
+    ``θ½ / k_m`` (``k_m = texels_per_hwhm``); ``size`` itself where none does, where the
+    lobe is wider than ``MOMENT_MIN_EXPONENT`` allows or for ``k_m = inf``."""
+    n = float(lobe_exponent)
+    if not math.isfinite(texels_per_hwhm) or n < MOMENT_MIN_EXPONENT:
+        return int(size)
+    half = float(phong_hwhm(n))
+    s = int(size)
+    while s % 2 == 0 and (s // 2) * half / 2.0 >= texels_per_hwhm:
+        s //= 2
+    return s if s * MOMENT_MIN_FACTOR <= size else int(size)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -235,7 +279,7 @@ def plan_chain(
     eps = cutoff_eps(tol)
     face = math.isqrt(int(source_texels) // 6) if cube_source else 0
     method = "cube" if cube_source else "tiled"
-    level_cost = LEVEL_COSTS.get(method)
+    level_cost = functools.lru_cache(maxsize=None)(LEVEL_COSTS.get(method))  # per plan
     best = None
     for rho in RATIOS:
         m_count = max(4, math.ceil(span / math.log(rho) - 1e-9) + 1)
@@ -243,14 +287,28 @@ def plan_chain(
         e_exp = C_EXP * math.log(r) ** 3
         hs = [h_hi / r**m for m in range(m_count)]
         ns = [float(lob.conv(h)) for h in hs]
-        # per k_s: each level's source and its texels (independent of k)
+        # per (k_s, k_m): each level's source, kind, texels and pair cost factor
+        # (independent of k); a moment source where it is cheaper than the box rule's
         sources = []
         for ks in SOURCE_TEXELS_PER_HWHM if cube_source else (math.inf,):
-            srcs = [source_size(n, face, ks) for n in ns] if cube_source else None
-            reduced = cube_source and min(srcs) < face
-            if reduced or not math.isfinite(ks):
-                texels = [6 * t * t for t in srcs] if cube_source else [source_texels] * len(ns)
-                sources.append((ks, srcs, reduced, texels))
+            for km in MOMENT_TEXELS_PER_HWHM if cube_source else (math.inf,):
+                if not cube_source:
+                    sources.append((ks, None, None, False, False, [source_texels] * len(ns),
+                                    [1.0] * len(ns)))  # fmt: skip
+                    continue
+                srcs, kinds, factors = [], [], []
+                for n in ns:
+                    sb, sm = source_size(n, face, ks), moment_size(n, face, km)
+                    f32_ok = n * FLOAT32_WEIGHT_ERROR <= FILTER_SHARE * tol / 2  # float32 only
+                    if sm < face and f32_ok and MOMENT_PAIR_COST * sm * sm < sb * sb:
+                        srcs.append(sm), kinds.append("moments"), factors.append(MOMENT_PAIR_COST)
+                    else:
+                        srcs.append(sb), kinds.append("box" if sb < face else "full")
+                        factors.append(1.0)
+                boxed, mom = "box" in kinds, "moments" in kinds
+                if (boxed or math.isinf(ks)) and (mom or math.isinf(km)):
+                    sources.append((ks, km, srcs, boxed, mom, [6 * t * t for t in srcs],
+                                    factors, kinds))  # fmt: skip
         for k in TEXELS_PER_HWHM:
             e_dir = C_DIR / k**3
             sizes = [face_size_for(n, k) for n in ns]
@@ -262,20 +320,25 @@ def plan_chain(
                 )
             mem = sum(6 * s * s * channels * 4 for s in sizes)
             f32 = cube_source and ns[0] * FLOAT32_WEIGHT_ERROR <= FILTER_SHARE * tol / 2
-            for ks, srcs, reduced, texels in sources:
-                e_src = C_SRC / ks**P_SRC if reduced else 0.0
+            for ks, km, srcs, boxed, mom, texels, factors, *kinds in sources:
+                # a lookup blends neighbouring levels (weights summing to 1): the larger
+                # of the two sources' errors, not their sum
+                e_src = max(C_SRC / ks**P_SRC if boxed else 0.0,
+                            C_MOM / km**P_MOM if mom else 0.0)  # fmt: skip
                 e_filter = FILTER_SHARE * tol + e_src
                 total = e_dir + e_exp + e_filter
                 if total > tol:
                     continue
-                cost = sum(level_cost(n, s, t, channels, eps)
-                           for n, s, t in zip(ns, sizes, texels, strict=True))  # fmt: skip
+                levels = zip(ns, sizes, texels, factors, strict=True)
+                cost = sum(f * level_cost(n, s, t, channels, eps) for n, s, t, f in levels)
                 cand = ChainDesign(tol, (h_lo, h_hi), r, k, tuple(hs), tuple(ns), tuple(sizes),
                                    method, e_dir, e_exp, e_filter, total, cost, mem,
                                    source_sizes=None if srcs is None else tuple(srcs),
-                                   source_texels_per_hwhm=ks if reduced else None,
+                                   source_texels_per_hwhm=ks if boxed else None,
                                    predicted_source=e_src, eps=eps,
-                                   block_dtype="float32" if f32 else "float64")  # fmt: skip
+                                   block_dtype="float32" if f32 else "float64",
+                                   source_kinds=tuple(kinds[0]) if kinds else None,
+                                   moment_texels_per_hwhm=km if mom else None)  # fmt: skip
                 if best is None or cand.cost < best.cost:
                     best = cand
     if best is None:

@@ -853,7 +853,8 @@ def _build_auto(em, lobe, size, to, method, sun, tolerance, exponent_range, show
         if plan.source_sizes is None:
             lv = filt(res, n, n_face, plan)
         else:
-            lv = sources.level(filt, n, n_face, plan.source_sizes[m], plan)
+            kind = None if plan.source_kinds is None else plan.source_kinds[m]
+            lv = sources.level(filt, n, n_face, plan.source_sizes[m], plan, kind)
         out.append(lv.add_provenance(
             f"mip level {m}/{m_count} lobe={lob.name} h={plan.material_exponents[m]:.6g} "
             f"(levels=auto, tolerance {tol:g}, predicted {plan.predicted_error:.2g})"))  # fmt: skip

@@ -30,6 +30,7 @@ full-resolution filter, relative to max(value, 1e-3 × mean)): 3.0e-2, 4.7e-3, 9
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,7 @@ from numpy.typing import NDArray
 
 from ..envmap import EnvMap, _wrap_owned
 from ..errors import UsageError
+from ..registry import Registry
 
 #: texels above this multiple of the map's mean radiance keep their excess exact
 HOT_RATIO = 30.0
@@ -65,6 +67,96 @@ def reduce_cube(em: EnvMap) -> EnvMap:
     return _wrap_owned((flux / area[..., None]).astype(np.float32), em.projection, md)
 
 
+@dataclass(frozen=True)
+class MomentSource:
+    """The second-order flux moments of a box-reduced cube source, in
+    :func:`~envmap.prefilter.cubesym.cube_filter`'s rotated layout.
+
+    ``rows (6m², 6·24·C + 1)`` float32: for each coarse texel ``J`` six blocks of
+    ``24·C`` columns (rotation ``g``, channel), ``Σ_i Ω_i L_i · (1, u, v, u², uv, v²)``
+    over the fine texels ``i`` of the image ``g(J)``, with ``(u, v)`` the gnomonic
+    coordinates of ``d_i`` about ``c_{g(J)}`` along ``R_g e₁(J), R_g e₂(J)``; then
+    ``Ω_J``.  ``e1``, ``e2 (6m², 3)`` float32: the tangent frame of each coarse texel."""
+
+    rows: NDArray[np.float32]
+    e1: NDArray[np.float32]
+    e2: NDArray[np.float32]
+
+
+def moment_source(fine: EnvMap, factor: int) -> tuple[EnvMap, MomentSource]:
+    """``fine`` (a cube of face size ``N``, ``factor`` a power of two dividing ``N``) →
+    its ``factor × factor`` box average (face ``N/factor``, flux-exact, as
+    :func:`reduce_cube` applied ``log2 factor`` times) and the flux moments of every
+    coarse texel (:class:`MomentSource`; float64 sums, float32 result).
+
+    A level filtered from the pair (``cube_filter(..., moments=)``) is, per coarse
+    texel, ``Σ_i Ω_i L_i K(R·d_i)`` with ``K`` expanded to second order about the coarse
+    centre: exact for a kernel quadratic across the texel, whatever the radiance does
+    inside it — the box average alone is exact only for a kernel constant across it."""
+    from . import cubesym
+
+    n, ch = fine.size, fine.channels
+    r = int(factor)
+    if fine.projection.name != "cubemap" or r < 2 or n % r or r & (r - 1):
+        raise UsageError("moment_source needs a cube map and a power-of-two factor of its size")
+    m = n // r
+    om = fine.solid_angle.astype(np.float64)
+    px = np.nan_to_num(fine.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+
+    def blocks(a):  # (6, N, N, ...) → (6, m, m, r², ...)
+        tail = a.shape[3:]
+        a = a.reshape(6, m, r, m, r, *tail).swapaxes(2, 3)
+        return a.reshape(6, m, m, r * r, *tail)
+
+    flux = blocks(px * om[..., None])  # (6, m, m, r², C)
+    area = blocks(om).sum(axis=3)
+    coarse_px = (flux.sum(axis=3) / area[..., None]).astype(np.float32)
+    md: dict[str, Any] = dict(fine.meta)
+    md["provenance"] = tuple(md.get("provenance", ())) + (
+        f"cube {r}x{r} box average (flux-exact) with second-order flux moments {n}² → {m}²",
+    )
+    coarse = _wrap_owned(coarse_px, fine.projection, md)
+    kk = 6 * m * m
+    dc = coarse.directions(np.float64).reshape(kk, 3)
+    # tangent frames carried by the rotations: any frame on the fundamental quadrant
+    # (face +Z, j, i < m/2), e(g·J) = R_g e(J) elsewhere (for an even face size the 24
+    # rotations move every texel, so each texel is the image of one quadrant texel)
+    jj, ii = np.mgrid[0 : m // 2, 0 : m // 2]
+    quad = ((4 * m + jj.reshape(-1)) * m + ii.reshape(-1)).astype(np.int64)
+    q1 = np.cross([0.0, 1.0, 0.0], dc[quad])
+    q1 /= np.linalg.norm(q1, axis=-1, keepdims=True)
+    q2 = np.cross(dc[quad], q1)
+    img = cubesym.rotated_index(quad, m)  # (24, m²/4): texel of R_g d_Q
+    e1, e2 = np.empty((kk, 3)), np.empty((kk, 3))
+    for g, rot in enumerate(cubesym.rotations()):
+        e1[img[g]], e2[img[g]] = q1 @ rot.T, q2 @ rot.T
+    # each coarse texel's moments in its own frame: (u, v) = (p·e₁, p·e₂), p = d/(d·c) − c
+    df = blocks(fine.directions(np.float64)).reshape(kk, r * r, 3)
+    p = df / np.sum(df * dc[:, None], axis=-1, keepdims=True) - dc[:, None]
+    u = np.sum(p * e1[:, None], axis=-1).T[..., None]  # (r², 6m², 1)
+    v = np.sum(p * e2[:, None], axis=-1).T[..., None]
+    ft = np.ascontiguousarray(flux.reshape(kk, r * r, ch).transpose(1, 0, 2))  # (r², 6m², C)
+    mom = np.zeros((6, kk, ch))  # Σ Ω L (1, u, v, u², uv, v²)
+    for q in range(r * r):  # the r² fine texels of every coarse one
+        fq, uq, vq = ft[q], u[q], v[q]
+        mom[0] += fq
+        mom[1] += fq * uq
+        mom[2] += fq * vq
+        mom[3] += fq * (uq * uq)
+        mom[4] += fq * (uq * vq)
+        mom[5] += fq * (vq * vq)
+    mom = mom.astype(np.float32)
+    # row J, rotation g: the moments of texel R_g J in its frame R_g e(J) (the 24 images
+    # of every texel, as cubesym.rotated_pixels)
+    img_all = cubesym.rotated_index(np.arange(kk), m)  # (24, 6m²)
+    rows = np.empty((kk, 6, 24, ch), np.float32)
+    for g in range(24):
+        rows[:, :, g] = mom[:, img_all[g]].transpose(1, 0, 2)
+    omc = coarse.solid_angle.reshape(-1, 1).astype(np.float32)
+    table = np.concatenate([rows.reshape(kk, 6 * 24 * ch), omc], axis=1)
+    return coarse, MomentSource(table, e1.astype(np.float32), e2.astype(np.float32))
+
+
 def split_hot(em: EnvMap) -> tuple[EnvMap, NDArray[np.float64], NDArray[np.float64]]:
     """``em`` → ``(rest, directions (H, 3), flux (H, C))``: the map capped at
     ``HOT_RATIO`` × its mean radiance per channel (the cap raised where more than
@@ -84,49 +176,98 @@ def split_hot(em: EnvMap) -> tuple[EnvMap, NDArray[np.float64], NDArray[np.float
     return em.with_pixels(rest.astype(np.float32)), d, flux
 
 
-def hot_term(size: int, lobe_exponent: float, dirs: NDArray, flux: NDArray) -> NDArray:
+def hot_term(
+    size: int, lobe_exponent: float, dirs: NDArray, flux: NDArray, eps: float | None = None
+) -> NDArray:
     """``((n+1)/2π) Σ_h flux_h max(R·d_h, 0)^n`` at the texel centres ``R`` of a
-    ``6 × size²`` cube → ``(6, size, size, C)`` float64 (all hot texels, no cut-off)."""
+    ``6 × size²`` cube → ``(6, size, size, C)`` float64: all hot texels, or with
+    ``eps`` only the targets within the lobe cut-off ``θ_ε`` (``K ≥ ε K(0)``, as the
+    levels themselves) of a hot texel — zero elsewhere."""
     from .. import projections
 
     n = float(lobe_exponent)
     dt = projections.get("cubemap").texel_dirs((6, size, size), np.float64)[0].reshape(-1, 3)
     out = np.zeros((dt.shape[0], flux.shape[1]))
     if len(dirs):
+        rows = np.arange(dt.shape[0])
+        if eps is not None and n > 0:
+            from scipy.spatial import cKDTree  # heavy: loaded on first use
+
+            theta = min(math.pi, math.acos(min(1.0, float(eps) ** (1.0 / n))) + 1e-9)
+            near, _ = cKDTree(dirs).query(dt, k=1, distance_upper_bound=2 * math.sin(theta / 2))
+            rows = rows[np.isfinite(near)]
         step = max(1, _BLOCK // len(dirs))
-        for lo in range(0, dt.shape[0], step):
-            c = np.maximum(dt[lo : lo + step] @ dirs.T, 0.0)
+        for lo in range(0, rows.size, step):
+            sel = rows[lo : lo + step]
+            c = np.maximum(dt[sel] @ dirs.T, 0.0)
             with np.errstate(divide="ignore"):
                 w = np.exp(n * np.log(c))  # 0^n = 0 for n > 0
-            out[lo : lo + step] = w @ flux
+            out[sel] = w @ flux
     return (out * ((n + 1.0) / (2.0 * math.pi))).reshape(6, size, size, flux.shape[1])
 
 
 class ReducedSources:
-    """The sources of a chain's levels: the input itself, or the box pyramid of its
-    hot-capped rest plus the hot texels' exact term (module notes).  Pyramid levels are
-    made on first use and kept (each caches its own rotated copies)."""
+    """The sources of a chain's levels (:data:`SOURCE_KINDS`): the input itself, the box
+    pyramid of its hot-capped rest plus the hot texels' exact term (module notes), or a
+    moment source of the input (:func:`moment_source`).  Reduced sources are made on
+    first use and kept (each caches its own rotated copies)."""
 
     def __init__(self, em: EnvMap) -> None:
         self.full = em
         self._rest: EnvMap | None = None
         self._pyramid: dict[int, EnvMap] = {}
         self._hot: tuple[NDArray, NDArray] | None = None
+        self._moments: dict[int, tuple[EnvMap, MomentSource]] = {}
 
-    def level(self, filt, n: float, size: int, source_size: int, plan) -> EnvMap:
-        """Level of Phong exponent ``n``, face ``size``, by ``filt(source, n, size,
-        plan)`` from the source of face ``source_size``."""
-        if source_size >= self.full.size:
-            return filt(self.full, n, size, plan)
+    def level(self, filt, n: float, size: int, source_size: int, plan, kind=None) -> EnvMap:
+        """Level of Phong exponent ``n``, face ``size``, from the source of face
+        ``source_size`` of ``kind`` (default: ``full`` at the input's size, else
+        ``box``); ``filt(source, n, size, plan)`` filters the ``full`` and ``box`` ones."""
+        if kind is None:
+            kind = "full" if source_size >= self.full.size else "box"
+        return SOURCE_KINDS.get(kind)(self, filt, n, size, source_size, plan)
+
+    def _full(self, filt, n, size, source_size, plan) -> EnvMap:
+        return filt(self.full, n, size, plan)
+
+    def _split(self) -> tuple[EnvMap, tuple[NDArray, NDArray]]:
         if self._rest is None:
             rest, d, f = split_hot(self.full)
             self._rest, self._hot = rest, (d, f)
             self._pyramid[rest.size] = rest
-        while (cur := min(self._pyramid)) > source_size:
-            self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
-        lv = filt(self._pyramid[source_size], n, size, plan)
-        d, f = self._hot
-        px = lv.pixels.astype(np.float64) + hot_term(size, n, d, f)
+        return self._rest, self._hot
+
+    def _with_hot(self, lv: EnvMap, n: float, size: int, eps: float | None) -> EnvMap:
+        d, f = self._split()[1]
+        px = lv.pixels.astype(np.float64) + hot_term(size, n, d, f, eps)
         return lv.with_pixels(px.astype(np.float32)).add_provenance(
             f"+ {len(d)} hot texels (> {HOT_RATIO:g} × mean) summed exactly at full resolution"
         )
+
+    def _box(self, filt, n, size, source_size, plan) -> EnvMap:
+        if source_size >= self.full.size:
+            return filt(self.full, n, size, plan)
+        self._split()
+        while (cur := min(self._pyramid)) > source_size:
+            self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
+        return self._with_hot(filt(self._pyramid[source_size], n, size, plan), n, size, None)
+
+    def _moment(self, filt, n, size, source_size, plan) -> EnvMap:
+        from .cubesym import prefilter_cube
+
+        factor = self.full.size // int(source_size)
+        if factor not in self._moments:
+            self._moments[factor] = moment_source(self._split()[0], factor)
+        coarse, mom = self._moments[factor]
+        lv = prefilter_cube(coarse, n, size, eps=plan.eps, normalization="analytic",
+                            block_dtype=np.float32, moments=mom)  # fmt: skip
+        # the hot texels within the cut-off, as the level itself (its ε)
+        return self._with_hot(lv, n, size, plan.eps)
+
+
+#: how a level's source is made (:attr:`ChainDesign.source_kinds`): name →
+#: ``(sources, filt, n, size, source size, design) → level``
+SOURCE_KINDS: Registry = Registry("auto-chain level source")
+SOURCE_KINDS.add("full", ReducedSources._full)
+SOURCE_KINDS.add("box", ReducedSources._box)
+SOURCE_KINDS.add("moments", ReducedSources._moment)
