@@ -14,12 +14,21 @@ area light contributes ``dC_L = L_e cos θ_e dA/(π d²)``.
 
 Ray–object intersection is :mod:`envmap.raytrace` (the kernels are re-exported here);
 :func:`pack` adds this tracer's per-object material tables to the packed geometry.
+
+Two engines (:data:`ENGINES`, ``trace(engine=…)``) run the same shading with the same
+random numbers: ``numba`` (default), the compiled per-ray kernels of
+:mod:`probes_synth.kernels` (numba is imported on the first trace, never by
+``import probes_synth``), and ``numpy``, array passes over :mod:`envmap.raytrace` (about
+20× slower; kept as the benchmark baseline and the tests' independent implementation).
+They agree to ~1e-12 relative.  Python keeps the bookkeeping (misses and the sky,
+emitters, mirrors, textures, the random draws, in the same order as before).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +51,7 @@ from envmap.raytrace.primitives import (
     rect_t,
     sphere_t,
 )
+from envmap.registry import Registry
 
 from .scene import Scene, course_of, material_role
 
@@ -141,10 +151,11 @@ def _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn) -> F64:
     return np.where(cos_a[:, None] > 0, out, 0.0)
 
 
-def _strata(rng: np.random.Generator, n: int, k: int) -> F64:
-    """Jittered ``k × k`` strata in [0, 1)² for each of ``n`` points: ``(k², n, 2)``."""
+def _strata(jitter: F64, k: int) -> F64:
+    """Jittered ``k × k`` strata in [0, 1)²: ``(g + jitter) / k`` for uniform
+    ``jitter (k², n, 2)``, ``g`` stratum ``s``'s cell ``(s // k, s % k)``."""
     g = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), -1).reshape(-1, 1, 2)
-    return (g + rng.random((k * k, n, 2))) / k
+    return (g + jitter) / k
 
 
 def _area_lights(packed: Packed) -> list[tuple[str, int, int]]:
@@ -184,47 +195,145 @@ def _sample_light(cls, arrs, j, p, uv) -> tuple[F64, F64, F64]:
     return wl, dist, cos_e * area / (math.pi * dist * dist)
 
 
-def _direct(scene, packed, p, n, e, obj, rng, area_samples) -> F64:
+def _sun_light(scene: Scene) -> tuple[F64, F64] | None:
+    """The sun's unit direction and ``C_L = L_s Ω_s / π`` (None without a sun)."""
+    sun = scene.sun
+    if sun is None:
+        return None
+    c_l = np.asarray(sun.radiance, dtype=np.float64) * sun.solid_angle / math.pi
+    return np.asarray(sun.direction, dtype=np.float64), c_l
+
+
+class _NumpyEngine:
+    """The array-pass engine: :func:`envmap.raytrace.intersect` for every ray batch
+    (primary, reflected, shadow), one pass per primitive kind and light sample."""
+
+    def __init__(self, scene: Scene, packed: Packed, threads: int) -> None:
+        self.scene, self.packed = scene, packed
+
+    def hits(self, o: F64, d: F64) -> Hit:
+        return intersect(self.packed.geometry, o, d)
+
+    def direct(self, p, n, e, obj, cd, jitter) -> F64:
+        """Ambient + sun + area-light radiance (``jitter (L, k², m, 2)``: uniform
+        numbers for the stratified samples of the area lights of :func:`_area_lights`)."""
+        scene, packed = self.scene, self.packed
+        cm = packed.course[obj]
+        cs, ka, kd, ks, h = cm[:, 3:6], cm[:, 6], cm[:, 7], cm[:, 8], cm[:, 9]
+        blinn = packed.blinn[obj]
+        out = np.asarray(scene.ambient, dtype=np.float64) * cd * ka[:, None]
+        po = _offset(p, n)
+        sun = _sun_light(scene)
+        if sun is not None:
+            wl = np.broadcast_to(sun[0], p.shape)
+            lit = _rowdot(n, wl) > 0
+            vis = np.zeros(len(p), dtype=bool)
+            if lit.any():
+                vis[lit] = ~np.isfinite(intersect(packed.geometry, po[lit], wl[lit]).t)
+            terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
+            out = out + np.where(vis[:, None], sun[1] * terms, 0.0)
+        k = math.isqrt(jitter.shape[1])
+        for (cls, j, oid), jit in zip(_area_lights(packed), jitter, strict=True):
+            arrs = packed.geometry.kinds[cls][1]
+            acc = np.zeros_like(p)
+            st = _strata(jit, k)
+            for uv in st:
+                wl, dist, factor = _sample_light(cls, arrs, j, p, uv)
+                ok = (factor > 0) & (_rowdot(n, wl) > 0)
+                if ok.any():
+                    hit = intersect(packed.geometry, po[ok], wl[ok])
+                    ok[ok] = hit.obj == oid
+                terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
+                acc += np.where(ok[:, None], factor[:, None] * terms, 0.0)
+            out = out + packed.emission[oid] * acc / len(st)
+        return out
+
+
+@functools.lru_cache(maxsize=16)
+def _flat(scene: Scene) -> tuple[Any, ...]:
+    """The compiled kernels' geometry of ``scene`` (:func:`probes_synth.kernels.flatten`)
+    and the rows of its area lights (in :func:`_area_lights` order)."""
+    from . import kernels
+
+    packed = pack(scene)
+    segs, rows, kinds, oids, windows, first = kernels.flatten(packed.geometry)
+    lights = np.array([first[cls] + j for cls, j, _ in _area_lights(packed)], dtype=np.int64)
+    emission = packed.emission[[oid for _, _, oid in _area_lights(packed)]].reshape(-1, 3)
+    return segs, rows, kinds, oids, windows, lights, emission
+
+
+class _CompiledEngine:
+    """The numba engine (:mod:`probes_synth.kernels`): one ray at a time, shadow rays
+    stop at their first occluder; batches split over ``threads`` (the kernels release
+    the GIL).  Same operations and the same random numbers as :class:`_NumpyEngine`."""
+
+    #: rays below which a batch runs on the calling thread (a pool round trip costs more)
+    MIN_SPLIT = 4096
+
+    def __init__(self, scene: Scene, packed: Packed, threads: int) -> None:
+        from . import kernels
+
+        self.k = kernels
+        self.scene, self.packed, self.threads = scene, packed, threads
+        self.geo = _flat(scene)
+        self.pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        sun = _sun_light(scene)
+        self.sun = np.zeros(7) if sun is None else np.concatenate([[1.0], *sun])
+
+    def _run(self, fn: Any, n: int, *args: Any) -> None:
+        if self.pool is None or n < self.MIN_SPLIT:
+            fn(*args, 0, n)
+            return
+        b = [n * i // self.threads for i in range(self.threads + 1)]
+        list(self.pool.map(lambda i: fn(*args, b[i], b[i + 1]), range(self.threads)))
+
+    def hits(self, o: F64, d: F64) -> Hit:
+        segs, rows, kinds, oids, windows = self.geo[:5]
+        n = len(o)
+        t, nrm, obj = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.int64)
+        o, d = np.ascontiguousarray(o), np.ascontiguousarray(d)
+        self._run(self.k.hits, n, segs, rows, kinds, oids, windows, o, d, t, nrm, obj)
+        return Hit(t, nrm, obj)
+
+    def direct(self, p, n, e, obj, cd, jitter) -> F64:
+        segs, rows, kinds, _, windows, lights, emission = self.geo
+        packed = self.packed
+        m = len(p)
+        out = np.empty((m, 3))
+        args = (segs, rows, kinds, windows, *map(np.ascontiguousarray, (p, n, e)), obj,
+                np.ascontiguousarray(cd), packed.course, packed.blinn,
+                np.asarray(self.scene.ambient, dtype=np.float64), self.sun, lights,
+                emission, jitter, out)  # fmt: skip
+        self._run(self.k.direct, m, *args)
+        return out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+#: tracer engines: ``numba`` (compiled kernels, the default) and ``numpy`` (array
+#: passes; the baseline of benchmarks/bench_synth.py)
+ENGINES: Registry[type] = Registry("tracer engine")
+ENGINES.add("numba", _CompiledEngine)
+ENGINES.add("numpy", _NumpyEngine)
+
+
+def _direct(scene, packed, p, n, e, obj, rng, area_samples, engine) -> F64:
     """Ambient + sun + area-light radiance of course-model surfaces at points ``p``."""
-    cm = packed.course[obj]
-    cd = cm[:, 0:3].copy()
+    cd = packed.course[obj][:, 0:3].copy()
     for i, tex in packed.textures:
         m = obj == i
         if m.any():
             cd[m] = tex(p[m])
-    cs, ka, kd, ks, h = cm[:, 3:6], cm[:, 6], cm[:, 7], cm[:, 8], cm[:, 9]
-    blinn = packed.blinn[obj]
-    out = np.asarray(scene.ambient, dtype=np.float64) * cd * ka[:, None]
-    po = _offset(p, n)
-    sun = scene.sun
-    if sun is not None:
-        wl = np.broadcast_to(np.asarray(sun.direction, dtype=np.float64), p.shape)
-        lit = _rowdot(n, wl) > 0
-        vis = np.zeros(len(p), dtype=bool)
-        if lit.any():
-            vis[lit] = ~np.isfinite(intersect(packed.geometry, po[lit], wl[lit]).t)
-        c_l = np.asarray(sun.radiance) * sun.solid_angle / math.pi
-        terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
-        out = out + np.where(vis[:, None], c_l * terms, 0.0)
     k = max(1, int(math.ceil(math.sqrt(area_samples))))
-    for cls, j, oid in _area_lights(packed):
-        arrs = packed.geometry.kinds[cls][1]
-        strata = _strata(rng, len(p), k)
-        acc = np.zeros_like(p)
-        for uv in strata:
-            wl, dist, factor = _sample_light(cls, arrs, j, p, uv)
-            ok = (factor > 0) & (_rowdot(n, wl) > 0)
-            if ok.any():
-                hit = intersect(packed.geometry, po[ok], wl[ok])
-                ok[ok] = hit.obj == oid
-            terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
-            acc += np.where(ok[:, None], factor[:, None] * terms, 0.0)
-        out = out + packed.emission[oid] * acc / (k * k)
-    return out
+    # one draw per light, in light order (the stream of one (k², n, 2) draw per light)
+    jitter = rng.random((len(_area_lights(packed)), k * k, len(p), 2))
+    return engine.direct(p, n, e, obj, cd, jitter)
 
 
-def _shade(scene, packed, o, d, rng, depth, area_samples) -> F64:
-    hit = intersect(packed.geometry, o, d)
+def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
+    hit = engine.hits(o, d)
     out = np.zeros_like(o)
     miss = hit.obj < 0
     if miss.any():
@@ -236,13 +345,14 @@ def _shade(scene, packed, o, d, rng, depth, area_samples) -> F64:
     m = role == ROLE_CODE["surface"]
     if m.any():
         out[m] = _direct(scene, packed, p[m], hit.normal[m], -d[m], hit.obj[m], rng,
-                         area_samples)  # fmt: skip
+                         area_samples, engine)  # fmt: skip
     m = role == ROLE_CODE["mirror"]
     if m.any():
         nn, dd = hit.normal[m], d[m]
         r = dd - 2.0 * _rowdot(dd, nn)[:, None] * nn
         if depth > 0:
-            val = _shade(scene, packed, _offset(p[m], nn), r, rng, depth - 1, area_samples)
+            val = _shade(scene, packed, _offset(p[m], nn), r, rng, depth - 1, area_samples,
+                         engine)  # fmt: skip
         else:
             val = scene.radiance_distant(r)
         out[m] = packed.reflectance[hit.obj[m]] * val
@@ -258,6 +368,8 @@ def trace(
     area_samples: int = 4,
     mirror_depth: int = 1,
     chunk: int = 1 << 16,
+    engine: str = "numba",
+    threads: int | None = None,
 ) -> F64:
     """Radiance ``(n, 3)`` float64 arriving at ``origins`` from directions ``dirs``.
 
@@ -277,6 +389,12 @@ def trace(
         environment only.
     chunk : int
         Rays per batch (bounds memory).
+    engine : str
+        ``numba`` (compiled kernels, :mod:`probes_synth.kernels`) or ``numpy`` (array
+        passes, ~10× slower); both draw the same random numbers and agree to rounding.
+    threads : int, optional
+        Threads of the ``numba`` engine (default :func:`envmap.threads.threads`: the
+        CLI's ``--threads``, else the usable cores).
     """
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng or 0)
     d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
@@ -285,11 +403,21 @@ def trace(
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
     good = np.all(np.isfinite(d), axis=1) & np.all(np.isfinite(o), axis=1)
     packed = pack(scene)
+    make = ENGINES.get(engine)
     out = np.zeros(d.shape)
     idx = np.flatnonzero(good)
-    for s in range(0, len(idx), chunk):
-        sel = idx[s : s + chunk]
-        out[sel] = _shade(scene, packed, o[sel], d[sel], rng, mirror_depth, area_samples)
+    if not idx.size:
+        return out
+    from envmap.threads import threads as default_threads
+
+    eng = make(scene, packed, max(1, int(threads or default_threads())))
+    try:
+        for s in range(0, len(idx), chunk):
+            sel = idx[s : s + chunk]
+            out[sel] = _shade(scene, packed, o[sel], d[sel], rng, mirror_depth, area_samples,
+                              eng)  # fmt: skip
+    finally:
+        getattr(eng, "close", lambda: None)()
     return out
 
 

@@ -1,0 +1,425 @@
+"""Compiled (numba) kernels of the ray tracer: nearest hits, shadow tests, direct light.
+
+The same operations as the numpy path of :mod:`probes_synth.tracer` and
+:mod:`envmap.raytrace.primitives`, one ray at a time instead of one array pass per
+primitive kind and light sample: the numpy tracer spends most of its time building
+``(n, m)`` distance matrices for every shadow ray batch (≈ 10 batches per shaded ray),
+here a shadow ray stops at its first occluder.
+
+Layout (built by :func:`flatten` from :class:`envmap.raytrace.PackedShapes`): every
+primitive is one row of ``rows (m, 24)`` float64 with its kind in ``kinds (m,)`` and
+its object id in ``oids (m,)``, ordered by kind (in the packed order) and then by index
+within the kind.  A ray takes the first strictly nearest row, which is the numpy path's
+tie rule (``argmin`` within a kind, strict ``<`` across kinds in order).  Row fields:
+
+* sphere: centre (0:3), radius (3), ``|c|² − r²`` (4);
+* plane: point (0:3), unit normal (3:6), ``point·normal`` (6);
+* box: min (0:3), max (3:6), inside flag (6);
+* rect: centre (0:3), half-axes u (3:6), v (6:9), unit normal (9:12), dual axes du
+  (12:15), dv (15:18), ``c·n``, ``c·du``, ``c·dv`` (18:21).
+
+Window rects cut ``inside`` boxes (``windows (w, 13)``: centre, unit normal, du, dv,
+tolerance).  Every kernel takes a ``[lo, hi)`` range of its rays, so callers split the
+work over threads (the kernels release the GIL); compiled code is cached on disk
+(``cache=True``): the first call in a process loads it, the first ever compiles it.
+This module imports numba: import it only where a trace runs (``envmap --help``,
+``import envmap`` and ``envmap sh`` must not load numba).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from envmap.raytrace.primitives import EDGE_EPS, TMIN, PackedShapes, rect_frame
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
+
+#: primitive kind → kind code of the rows
+KIND_CODE = {"sphere": 0, "plane": 1, "box": 2, "rect": 3}
+ROW = 24
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+def _sphere_rows(arrs: tuple[F64, ...]) -> F64:
+    c, r = arrs
+    out = np.zeros((len(r), ROW))
+    out[:, 0:3], out[:, 3] = c, r
+    out[:, 4] = np.sum(c * c, axis=1) - r * r
+    return out
+
+
+def _plane_rows(arrs: tuple[F64, ...]) -> F64:
+    p, n = arrs
+    out = np.zeros((len(p), ROW))
+    out[:, 0:3], out[:, 3:6], out[:, 6] = p, n, np.sum(p * n, axis=1)
+    return out
+
+
+def _box_rows(arrs: tuple[F64, ...]) -> F64:
+    lo, hi, inside = arrs
+    out = np.zeros((len(lo), ROW))
+    out[:, 0:3], out[:, 3:6], out[:, 6] = lo, hi, inside
+    return out
+
+
+def _rect_rows(arrs: tuple[F64, ...]) -> F64:
+    c, u, v = arrs
+    n, du, dv = rect_frame(c, u, v)
+    out = np.zeros((len(c), ROW))
+    out[:, 0:3], out[:, 3:6], out[:, 6:9] = c, u, v
+    out[:, 9:12], out[:, 12:15], out[:, 15:18] = n, du, dv
+    out[:, 18] = np.sum(c * n, axis=1)
+    out[:, 19] = np.sum(c * du, axis=1)
+    out[:, 20] = np.sum(c * dv, axis=1)
+    return out
+
+
+_ROWS = {"sphere": _sphere_rows, "plane": _plane_rows, "box": _box_rows, "rect": _rect_rows}
+
+
+def flatten(packed: PackedShapes) -> tuple[I64, F64, I64, I64, F64, dict[str, int]]:
+    """``(segs (S, 3), rows (m, 24), kinds (m,), oids (m,), windows (w, 13), first)`` of
+    ``packed`` (see the module doc); the rows of one kind follow its local order, from
+    row ``first[kind]``; ``segs`` holds (kind code, first row, end row) per kind."""
+    rows, kinds, oids = [np.zeros((0, ROW))], [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    first = {}
+    for kind, (ids, arrs) in packed.kinds.items():
+        first[kind] = sum(len(k) for k in kinds)
+        rows.append(_ROWS[kind](arrs))
+        kinds.append(np.full(len(ids), KIND_CODE[kind], dtype=np.int64))
+        oids.append(np.asarray(ids, dtype=np.int64))
+    wc, wn, wdu, wdv = packed.windows
+    tol = 1e-6 * (1.0 + np.abs(wc).max(axis=1, initial=0.0))
+    windows = np.concatenate([wc, wn, wdu, wdv, tol[:, None]], axis=1)
+    segs = np.array(
+        [(KIND_CODE[k], a, a + len(packed.kinds[k][0])) for k, a in first.items()],
+        dtype=np.int64,
+    ).reshape(-1, 3)
+    return segs, np.concatenate(rows), np.concatenate(kinds), np.concatenate(oids), windows, first
+
+
+# ------------------------------------------------------------------------------------
+# one ray against one primitive (the numpy kernels' formulas, same order of operations)
+# ------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _fmin(a: float, b: float) -> float:
+    """``np.fmin``: the smaller, ignoring a NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a < b else b
+
+
+@njit(**_JIT)
+def _fmax(a: float, b: float) -> float:
+    """``np.fmax``: the larger, ignoring a NaN."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a > b else b
+
+
+@njit(**_JIT)
+def _cut(wins, px, py, pz) -> bool:
+    """Whether point ``p`` on an inside box's face lies in a window rect."""
+    for w in range(wins.shape[0]):
+        qx, qy, qz = px - wins[w, 0], py - wins[w, 1], pz - wins[w, 2]
+        if (
+            abs(qx * wins[w, 3] + qy * wins[w, 4] + qz * wins[w, 5]) <= wins[w, 12]
+            and abs(qx * wins[w, 6] + qy * wins[w, 7] + qz * wins[w, 8]) <= 1
+            and abs(qx * wins[w, 9] + qy * wins[w, 10] + qz * wins[w, 11]) <= 1
+        ):
+            return True
+    return False
+
+
+@njit(inline="always", **_JIT)
+def _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo) -> float:
+    """Distance to sphere row ``i`` (inf = miss): nearest root beyond TMIN
+    (``primitives.sphere_t``; ``od = o·d``, ``oo = o·o``)."""
+    b = od - (dx * rows[i, 0] + dy * rows[i, 1] + dz * rows[i, 2])
+    c = oo - 2.0 * (ox * rows[i, 0] + oy * rows[i, 1] + oz * rows[i, 2]) + rows[i, 4]
+    disc = b * b - c
+    if not disc >= 0:
+        return np.inf
+    sq = math.sqrt(disc)
+    t = -b - sq
+    if not t > TMIN:
+        t = -b + sq
+    return t if t > TMIN else np.inf
+
+
+@njit(inline="always", **_JIT)
+def _plane_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to two-sided plane row ``i`` (``primitives.plane_t``)."""
+    den = dx * rows[i, 3] + dy * rows[i, 4] + dz * rows[i, 5]
+    t = (rows[i, 6] - (ox * rows[i, 3] + oy * rows[i, 4] + oz * rows[i, 5])) / den
+    return t if t > TMIN else np.inf
+
+
+@njit(inline="always", **_JIT)
+def _rect_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to two-sided parallelogram row ``i`` (``primitives.rect_t``)."""
+    den = dx * rows[i, 9] + dy * rows[i, 10] + dz * rows[i, 11]
+    t = (rows[i, 18] - (ox * rows[i, 9] + oy * rows[i, 10] + oz * rows[i, 11])) / den
+    if not t > TMIN or t == np.inf:
+        return np.inf
+    a = (
+        (ox * rows[i, 12] + oy * rows[i, 13] + oz * rows[i, 14])
+        - rows[i, 19]
+        + t * (dx * rows[i, 12] + dy * rows[i, 13] + dz * rows[i, 14])
+    )
+    if not abs(a) <= 1:
+        return np.inf
+    b = (
+        (ox * rows[i, 15] + oy * rows[i, 16] + oz * rows[i, 17])
+        - rows[i, 20]
+        + t * (dx * rows[i, 15] + dy * rows[i, 16] + dz * rows[i, 17])
+    )
+    return t if abs(b) <= 1 else np.inf
+
+
+@njit(inline="always", **_JIT)
+def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz) -> float:
+    """Distance to box row ``i`` (slab method, inverse direction ``ix, iy, iz``); an
+    inside box is hit on its inner faces, blocked at once when the origin lies on a
+    face plane it leaves through, and cut by the window rects (``primitives.box_t``,
+    ``_cut_windows``)."""
+    inside = rows[i, 6] != 0.0
+    t1x, t2x = (rows[i, 0] - ox) * ix, (rows[i, 3] - ox) * ix
+    t1y, t2y = (rows[i, 1] - oy) * iy, (rows[i, 4] - oy) * iy
+    t1z, t2z = (rows[i, 2] - oz) * iz, (rows[i, 5] - oz) * iz
+    if t1x == t1x and t2x == t2x and t1y == t1y and t2y == t2y and t1z == t1z and t2z == t2z:
+        # no NaN (the usual case): np.fmin / np.fmax are min / max
+        tnear = max(max(min(t1x, t2x), min(t1y, t2y)), min(t1z, t2z))
+        tfar = min(min(max(t1x, t2x), max(t1y, t2y)), max(t1z, t2z))
+    else:  # 0 · inf on a face plane parallel to the ray: NaN ignored like np.fmin
+        tnear = _fmax(_fmax(_fmin(t1x, t2x), _fmin(t1y, t2y)), _fmin(t1z, t2z))
+        tfar = _fmin(_fmin(_fmax(t1x, t2x), _fmax(t1y, t2y)), _fmax(t1z, t2z))
+    t = tfar if (inside or tnear <= TMIN) else tnear
+    if inside and tfar <= TMIN and tfar > -EDGE_EPS:
+        t = 2.0 * TMIN
+    if not (tnear <= tfar and t > TMIN):
+        return np.inf
+    if inside and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz):
+        return np.inf
+    return t
+
+
+@njit(inline="always", **_JIT)
+def _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo) -> float:
+    """Distance along the ray to primitive row ``i`` of ``kind`` (inf = miss)."""
+    if kind == 0:
+        return _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo)
+    if kind == 1:
+        return _plane_t(rows, i, ox, oy, oz, dx, dy, dz)
+    if kind == 3:
+        return _rect_t(rows, i, ox, oy, oz, dx, dy, dz)
+    return _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz)
+
+
+@njit(**_JIT)
+def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
+    """One ray against the rows in order (``segs (S, 3)``: kind, first row, end row;
+    one kind per segment keeps the branch predictable): ``(t, row)`` of the nearest hit,
+    the first row on ties (the numpy path's rule: ``argmin`` within a kind, strict
+    ``<`` across kinds), ``(inf, −1)`` on a miss; with ``any_hit`` the first hit found
+    (a sun shadow ray).  Scalar indexing only: an array view per test costs an atomic
+    reference count."""
+    ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
+    od = ox * dx + oy * dy + oz * dz
+    oo = ox * ox + oy * oy + oz * oz
+    best = np.inf
+    k = -1
+    for s in range(segs.shape[0]):
+        kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
+        for i in range(a, b):
+            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo)
+            if t < best:
+                best = t
+                k = i
+                if any_hit:
+                    return best, k
+    return best, k
+
+
+@njit(**_JIT)
+def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> None:
+    """Nearest hits of rays ``o, d (n, 3)`` (``d`` unit), rays ``lo … hi − 1``: distance
+    ``t_out (n,)`` (inf = miss), normal ``n_out (n, 3)`` facing the ray (0 on a miss),
+    object id ``obj_out (n,)`` (−1 = miss); as :func:`envmap.raytrace.intersect`."""
+    for i in range(lo, hi):
+        ox, oy, oz, dx, dy, dz = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
+        t, k = _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, False)
+        nx = ny = nz = 0.0
+        if k >= 0:
+            tf = t if t < np.inf else 0.0
+            px, py, pz = ox + tf * dx, oy + tf * dy, oz + tf * dz
+            kind = kinds[k]
+            if kind == 0:
+                r = rows[k, 3]
+                nx, ny, nz = (px - rows[k, 0]) / r, (py - rows[k, 1]) / r, (pz - rows[k, 2]) / r
+            elif kind == 1:
+                nx, ny, nz = rows[k, 3], rows[k, 4], rows[k, 5]
+            elif kind == 3:
+                nx, ny, nz = rows[k, 9], rows[k, 10], rows[k, 11]
+            else:  # box: the face nearest to p (first of −x −y −z +x +y +z on ties)
+                f = 0
+                best = abs(px - rows[k, 0])
+                for q in range(1, 6):
+                    dq = abs((px, py, pz)[q % 3] - rows[k, q])
+                    if dq < best:
+                        best = dq
+                        f = q
+                s = -1.0 if f < 3 else 1.0
+                nx = s if f % 3 == 0 else 0.0
+                ny = s if f % 3 == 1 else 0.0
+                nz = s if f % 3 == 2 else 0.0
+            if nx * dx + ny * dy + nz * dz > 0:
+                nx, ny, nz = -nx, -ny, -nz
+        t_out[i] = t
+        n_out[i, 0], n_out[i, 1], n_out[i, 2] = nx, ny, nz
+        obj_out[i] = oids[k] if k >= 0 else -1
+
+
+# ------------------------------------------------------------------------------------
+# direct light of course-model surfaces (tracer._direct_numpy, per point)
+# ------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn, s):
+    """Add ``s ·`` (course diffuse + specular per unit ``C_L``, §5.1) of material row
+    ``m`` to ``out (3,)``; nothing where ``N·L ≤ 0`` (scale ``s (3,)``)."""
+    cos_a = nx * lx + ny * ly + nz * lz
+    if not cos_a > 0:
+        return
+    kd, ks = course[m, 7], course[m, 8]
+    if ks != 0.0:
+        if blinn[m]:
+            hx, hy, hz = lx + ex, ly + ey, lz + ez
+            hn = max(math.sqrt(hx * hx + hy * hy + hz * hz), 1e-300)
+            c = nx * (hx / hn) + ny * (hy / hn) + nz * (hz / hn)
+        else:
+            rx = 2.0 * cos_a * nx - lx
+            ry = 2.0 * cos_a * ny - ly
+            rz = 2.0 * cos_a * nz - lz
+            c = rx * ex + ry * ey + rz * ez
+        spec = max(c, 0.0) ** course[m, 9]
+        out[0] += s[0] * (kd * cd0 * cos_a + ks * course[m, 3] * spec)
+        out[1] += s[1] * (kd * cd1 * cos_a + ks * course[m, 4] * spec)
+        out[2] += s[2] * (kd * cd2 * cos_a + ks * course[m, 5] * spec)
+    else:  # k_S = 0 (diffuse): the specular term adds exactly 0
+        out[0] += s[0] * (kd * cd0 * cos_a)
+        out[1] += s[1] * (kd * cd1 * cos_a)
+        out[2] += s[2] * (kd * cd2 * cos_a)
+
+
+@njit(**_JIT)
+def direct(
+    segs, rows, kinds, wins, p, nrm, e, obj, cd, course, blinn, ambient,
+    sun, lights, emission, jitter, out, lo, hi,
+) -> None:  # fmt: skip
+    """Ambient + sun + area-light radiance ``out (n, 3)`` of course-model surface points
+    ``lo … hi − 1``.
+
+    Parameters
+    ----------
+    p, nrm, e : (n, 3) float64
+        Points, unit normals facing the viewer, unit directions to the viewer.
+    obj : (n,) int64
+        Object ids (rows of ``course (N, 10)``: C_D C_S k_A k_D k_S h; ``blinn (N,)``).
+    cd : (n, 3) float64
+        Diffuse colour per point (textures applied).
+    ambient : (3,) float64
+        ``C_A``.
+    sun : (7,) float64
+        ``[on, direction (3), C_L (3)]``, ``C_L = L_s Ω_s / π``.
+    lights : (L,) int64
+        Row of each area light (a sphere or a rect); ``emission (L, 3)`` its radiance.
+    jitter : (L, k², n, 2) float64
+        Uniform numbers in [0, 1) per light, stratum and point: stratum ``s`` samples
+        at ``((s // k, s % k) + jitter) / k`` (``tracer._strata``).
+    """
+    kk = jitter.shape[1]
+    k = round(math.sqrt(kk))
+    acc = np.empty(3)
+    val = np.empty(3)
+    fac = np.empty(3)
+    c_sun = sun[4:7].copy()
+    for i in range(lo, hi):
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        nx, ny, nz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
+        ex, ey, ez = e[i, 0], e[i, 1], e[i, 2]
+        cd0, cd1, cd2 = cd[i, 0], cd[i, 1], cd[i, 2]
+        m = obj[i]
+        ka = course[m, 6]
+        val[0] = ambient[0] * cd0 * ka
+        val[1] = ambient[1] * cd1 * ka
+        val[2] = ambient[2] * cd2 * ka
+        # offset off the surface (tracer._offset)
+        eps = 1e-7 * (1.0 + max(abs(px), abs(py), abs(pz)))
+        qx, qy, qz = px + nx * eps, py + ny * eps, pz + nz * eps
+        if sun[0] != 0.0:
+            lx, ly, lz = sun[1], sun[2], sun[3]
+            if (
+                nx * lx + ny * ly + nz * lz > 0
+                and _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, True)[1] < 0
+            ):
+                _course(val, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
+                        blinn, c_sun)  # fmt: skip
+        for li in range(lights.shape[0]):
+            j = lights[li]
+            acc[:] = 0.0
+            for s in range(kk):
+                u0 = (s // k + jitter[li, s, i, 0]) / k
+                u1 = (s % k + jitter[li, s, i, 1]) / k
+                if kinds[j] == 0:  # sphere: uniform in the cone it subtends
+                    rad = rows[j, 3]
+                    wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
+                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+                    wx, wy, wz = wx / dist, wy / dist, wz / dist
+                    sin2 = min((rad / dist) ** 2, 1.0)
+                    cmax = math.sqrt(1.0 - sin2)
+                    ct = 1.0 - u0 * (1.0 - cmax)
+                    st = math.sqrt(max(1.0 - ct * ct, 0.0))
+                    ph = 2 * math.pi * u1
+                    # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
+                    sg = 1.0 if wz >= 0 else -1.0
+                    a = -1.0 / (sg + wz)
+                    b = wx * wy * a
+                    t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
+                    t2x, t2y, t2z = b, sg + wy**2 * a, -wy
+                    cp, sp = st * math.cos(ph), st * math.sin(ph)
+                    lx = cp * t1x + sp * t2x + ct * wx
+                    ly = cp * t1y + sp * t2y + ct * wy
+                    lz = cp * t1z + sp * t2z + ct * wz
+                    factor = 2.0 * (1.0 - cmax) if dist > rad else 0.0  # Ω/π
+                else:  # rect: uniform in area
+                    fu, fv = 2 * u0 - 1, 2 * u1 - 1
+                    wx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
+                    wy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
+                    wz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
+                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+                    lx, ly, lz = wx / dist, wy / dist, wz / dist
+                    cx = rows[j, 4] * rows[j, 8] - rows[j, 5] * rows[j, 7]
+                    cy = rows[j, 5] * rows[j, 6] - rows[j, 3] * rows[j, 8]
+                    cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
+                    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+                    cos_e = abs(lx * (cx / cn) + ly * (cy / cn) + lz * (cz / cn))
+                    factor = cos_e * (4.0 * cn) / (math.pi * dist * dist)
+                if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
+                    continue
+                if _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, False)[1] != j:
+                    continue
+                fac[0] = fac[1] = fac[2] = factor
+                _course(acc, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
+                        blinn, fac)  # fmt: skip
+            for ch in range(3):
+                val[ch] += emission[li, ch] * acc[ch] / kk
+        out[i, 0], out[i, 1], out[i, 2] = val[0], val[1], val[2]
