@@ -97,6 +97,11 @@ class Packed:
     reflectance: F64
     textures: tuple[tuple[int, Any], ...]
 
+    @property
+    def role_of_hit(self) -> I64:
+        """Role code per object id, and −1 for id −1 (a miss) as the last entry."""
+        return np.append(self.role, -1)
+
 
 @functools.lru_cache(maxsize=16)
 def pack(scene: Scene) -> Packed:
@@ -308,6 +313,8 @@ class _CompiledEngine:
         return out
 
     def close(self) -> None:
+        global _COMPILED_LOADED
+        _COMPILED_LOADED = True
         if self.pool is not None:
             self.pool.shutdown()
 
@@ -334,29 +341,46 @@ def _direct(scene, packed, p, n, e, obj, rng, area_samples, engine) -> F64:
 
 def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
     hit = engine.hits(o, d)
-    out = np.zeros_like(o)
-    miss = hit.obj < 0
-    if miss.any():
+    out = np.empty_like(o)
+    role = packed.role_of_hit[hit.obj]  # obj −1 (miss) → role −1
+    miss = np.flatnonzero(role < 0)
+    if miss.size:
         out[miss] = scene.radiance_distant(d[miss])
-    role = np.append(packed.role, -1)[hit.obj]  # obj −1 (miss) → role −1
-    p = o + np.where(miss, 0.0, hit.t)[:, None] * d
-    m = role == ROLE_CODE["emit"]
+    m = np.flatnonzero(role == ROLE_CODE["emit"])
     out[m] = packed.emission[hit.obj[m]]
-    m = role == ROLE_CODE["surface"]
-    if m.any():
-        out[m] = _direct(scene, packed, p[m], hit.normal[m], -d[m], hit.obj[m], rng,
-                         area_samples, engine)  # fmt: skip
-    m = role == ROLE_CODE["mirror"]
-    if m.any():
+    m = np.flatnonzero(role == ROLE_CODE["surface"])
+    if m.size:
+        dm = d[m]
+        p = o[m] + hit.t[m, None] * dm
+        out[m] = _direct(scene, packed, p, hit.normal[m], -dm, hit.obj[m], rng, area_samples,
+                         engine)  # fmt: skip
+    m = np.flatnonzero(role == ROLE_CODE["mirror"])
+    if m.size:
         nn, dd = hit.normal[m], d[m]
+        p = o[m] + hit.t[m, None] * dd
         r = dd - 2.0 * _rowdot(dd, nn)[:, None] * nn
         if depth > 0:
-            val = _shade(scene, packed, _offset(p[m], nn), r, rng, depth - 1, area_samples,
+            val = _shade(scene, packed, _offset(p, nn), r, rng, depth - 1, area_samples,
                          engine)  # fmt: skip
         else:
             val = scene.radiance_distant(r)
         out[m] = packed.reflectance[hit.obj[m]] * val
     return out
+
+
+#: rays from which ``engine="auto"`` picks the compiled engine in a process that has not
+#: run it yet: loading numba costs ≈ 2 s CPU once (import 1.0 s, first kernel call 1.1 s,
+#: measured on the 2-core machine of BENCHMARKS.md), the numpy engine ≈ 30 µs per ray
+#: there, so below ~70 k rays the numpy engine finishes first
+AUTO_RAYS = 1 << 16
+_COMPILED_LOADED = False
+
+
+def auto_engine(rays: int) -> str:
+    """The engine ``engine="auto"`` uses for ``rays`` rays: ``numba`` once it is loaded
+    in this process or for ≥ :data:`AUTO_RAYS` rays, else ``numpy`` (same results to
+    ~1e-12 either way)."""
+    return "numba" if _COMPILED_LOADED or rays >= AUTO_RAYS else "numpy"
 
 
 def trace(
@@ -368,7 +392,7 @@ def trace(
     area_samples: int = 4,
     mirror_depth: int = 1,
     chunk: int = 1 << 16,
-    engine: str = "numba",
+    engine: str = "auto",
     threads: int | None = None,
 ) -> F64:
     """Radiance ``(n, 3)`` float64 arriving at ``origins`` from directions ``dirs``.
@@ -390,8 +414,9 @@ def trace(
     chunk : int
         Rays per batch (bounds memory).
     engine : str
-        ``numba`` (compiled kernels, :mod:`probes_synth.kernels`) or ``numpy`` (array
-        passes, ~10× slower); both draw the same random numbers and agree to rounding.
+        ``numba`` (compiled kernels, :mod:`probes_synth.kernels`), ``numpy`` (array
+        passes, ~20× slower per ray but nothing to load) or ``auto``
+        (:func:`auto_engine`); all draw the same random numbers and agree to rounding.
     threads : int, optional
         Threads of the ``numba`` engine (default :func:`envmap.threads.threads`: the
         CLI's ``--threads``, else the usable cores).
@@ -401,19 +426,20 @@ def trace(
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), d.shape)
     with np.errstate(invalid="ignore", divide="ignore"):
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    good = np.all(np.isfinite(d), axis=1) & np.all(np.isfinite(o), axis=1)
+    good = np.isfinite(d).all(axis=1) & np.isfinite(o).all(axis=1)
     packed = pack(scene)
-    make = ENGINES.get(engine)
     out = np.zeros(d.shape)
     idx = np.flatnonzero(good)
+    make = ENGINES.get(auto_engine(len(idx)) if engine == "auto" else engine)
     if not idx.size:
         return out
     from envmap.threads import threads as default_threads
 
     eng = make(scene, packed, max(1, int(threads or default_threads())))
+    every = len(idx) == len(d)  # all rays valid: slices, no gathered copies
     try:
         for s in range(0, len(idx), chunk):
-            sel = idx[s : s + chunk]
+            sel = slice(s, s + chunk) if every else idx[s : s + chunk]
             out[sel] = _shade(scene, packed, o[sel], d[sel], rng, mirror_depth, area_samples,
                               eng)  # fmt: skip
     finally:
