@@ -187,11 +187,12 @@ def _rect_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
 
 
 @njit(inline="always", **_JIT)
-def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz) -> float:
+def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim) -> float:
     """Distance to box row ``i`` (slab method, inverse direction ``ix, iy, iz``); an
     inside box is hit on its inner faces, blocked at once when the origin lies on a
     face plane it leaves through, and cut by the window rects (``primitives.box_t``,
-    ``_cut_windows``)."""
+    ``_cut_windows``) unless ``t > lim`` (a hit farther than ``lim`` decides nothing:
+    the window test is skipped and ``t`` returned as is)."""
     inside = rows[i, 6] != 0.0
     t1x, t2x = (rows[i, 0] - ox) * ix, (rows[i, 3] - ox) * ix
     t1y, t2y = (rows[i, 1] - oy) * iy, (rows[i, 4] - oy) * iy
@@ -208,21 +209,22 @@ def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz) -> float:
         t = 2.0 * TMIN
     if not (tnear <= tfar and t > TMIN):
         return np.inf
-    if inside and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz):
+    if inside and t <= lim and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz):
         return np.inf
     return t
 
 
 @njit(inline="always", **_JIT)
-def _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo) -> float:
-    """Distance along the ray to primitive row ``i`` of ``kind`` (inf = miss)."""
+def _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, lim) -> float:
+    """Distance along the ray to primitive row ``i`` of ``kind`` (inf = miss); a value
+    above ``lim`` may be a box hit that a window would cut (see :func:`_box_t`)."""
     if kind == 0:
         return _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo)
     if kind == 1:
         return _plane_t(rows, i, ox, oy, oz, dx, dy, dz)
     if kind == 3:
         return _rect_t(rows, i, ox, oy, oz, dx, dy, dz)
-    return _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz)
+    return _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim)
 
 
 @njit(**_JIT)
@@ -241,13 +243,35 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
     for s in range(segs.shape[0]):
         kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
         for i in range(a, b):
-            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo)
+            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, best)
             if t < best:
                 best = t
                 k = i
                 if any_hit:
                     return best, k
     return best, k
+
+
+@njit(**_JIT)
+def _sees(segs, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
+    """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
+    :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
+    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``."""
+    ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
+    od = ox * dx + oy * dy + oz * dz
+    oo = ox * ox + oy * oy + oz * oz
+    tj = _row_t(kinds[j], rows, j, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, np.inf)
+    if not tj < np.inf:
+        return False
+    for s in range(segs.shape[0]):
+        kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
+        for i in range(a, b):
+            if i == j:
+                continue
+            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, tj)
+            if t < tj or (t == tj and i < j):
+                return False
+    return True
 
 
 @njit(**_JIT)
@@ -290,7 +314,7 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 
 
 # ------------------------------------------------------------------------------------
-# direct light of course-model surfaces (tracer._direct_numpy, per point)
+# direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
 # ------------------------------------------------------------------------------------
 @njit(**_JIT)
 def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn, s):
@@ -321,29 +345,31 @@ def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, b
 
 
 @njit(**_JIT)
-def direct(
-    segs, rows, kinds, wins, p, nrm, e, obj, cd, course, blinn, ambient,
+def surface(
+    segs, rows, kinds, wins, o, d, t, nrm, obj, idx, cd, course, blinn, ambient,
     sun, lights, emission, jitter, out, lo, hi,
 ) -> None:  # fmt: skip
-    """Ambient + sun + area-light radiance ``out (n, 3)`` of course-model surface points
-    ``lo … hi − 1``.
+    """Ambient + sun + area-light radiance of the course-model surface hits
+    ``idx[lo:hi]`` of rays ``o, d (n, 3)``, written to ``out[idx] (n, 3)``.
 
     Parameters
     ----------
-    p, nrm, e : (n, 3) float64
-        Points, unit normals facing the viewer, unit directions to the viewer.
-    obj : (n,) int64
-        Object ids (rows of ``course (N, 10)``: C_D C_S k_A k_D k_S h; ``blinn (N,)``).
-    cd : (n, 3) float64
-        Diffuse colour per point (textures applied).
+    o, d : (n, 3) float64
+        The rays (``d`` unit); ``t (n,)``, ``nrm (n, 3)``, ``obj (n,)``: their hits
+        (:func:`hits`): point ``o + t d``, unit normal facing the viewer, object id (a
+        row of ``course (N, 10)``: C_D C_S k_A k_D k_S h; ``blinn (N,)``).
+    idx : (m,) int64
+        The rays that hit a course-model surface.
+    cd : (m, 3) or (0, 3) float64
+        Diffuse colour per hit (textures applied), or empty: ``C_D`` of the material.
     ambient : (3,) float64
         ``C_A``.
     sun : (7,) float64
         ``[on, direction (3), C_L (3)]``, ``C_L = L_s Ω_s / π``.
     lights : (L,) int64
         Row of each area light (a sphere or a rect); ``emission (L, 3)`` its radiance.
-    jitter : (L, k², n, 2) float64
-        Uniform numbers in [0, 1) per light, stratum and point: stratum ``s`` samples
+    jitter : (L, k², m, 2) float64
+        Uniform numbers in [0, 1) per light, stratum and hit: stratum ``s`` samples
         at ``((s // k, s % k) + jitter) / k`` (``tracer._strata``).
     """
     kk = jitter.shape[1]
@@ -352,12 +378,18 @@ def direct(
     val = np.empty(3)
     fac = np.empty(3)
     c_sun = sun[4:7].copy()
-    for i in range(lo, hi):
-        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+    tex = cd.shape[0] > 0
+    for q in range(lo, hi):
+        i = idx[q]
+        ti = t[i]
+        px, py, pz = o[i, 0] + ti * d[i, 0], o[i, 1] + ti * d[i, 1], o[i, 2] + ti * d[i, 2]
         nx, ny, nz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
-        ex, ey, ez = e[i, 0], e[i, 1], e[i, 2]
-        cd0, cd1, cd2 = cd[i, 0], cd[i, 1], cd[i, 2]
+        ex, ey, ez = -d[i, 0], -d[i, 1], -d[i, 2]
         m = obj[i]
+        if tex:
+            cd0, cd1, cd2 = cd[q, 0], cd[q, 1], cd[q, 2]
+        else:
+            cd0, cd1, cd2 = course[m, 0], course[m, 1], course[m, 2]
         ka = course[m, 6]
         val[0] = ambient[0] * cd0 * ka
         val[1] = ambient[1] * cd1 * ka
@@ -377,8 +409,8 @@ def direct(
             j = lights[li]
             acc[:] = 0.0
             for s in range(kk):
-                u0 = (s // k + jitter[li, s, i, 0]) / k
-                u1 = (s % k + jitter[li, s, i, 1]) / k
+                u0 = (s // k + jitter[li, s, q, 0]) / k
+                u1 = (s % k + jitter[li, s, q, 1]) / k
                 if kinds[j] == 0:  # sphere: uniform in the cone it subtends
                     rad = rows[j, 3]
                     wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
@@ -415,7 +447,7 @@ def direct(
                     factor = cos_e * (4.0 * cn) / (math.pi * dist * dist)
                 if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
                     continue
-                if _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, False)[1] != j:
+                if not _sees(segs, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
                     continue
                 fac[0] = fac[1] = fac[2] = factor
                 _course(acc, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,

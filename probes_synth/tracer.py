@@ -219,6 +219,15 @@ class _NumpyEngine:
     def hits(self, o: F64, d: F64) -> Hit:
         return intersect(self.packed.geometry, o, d)
 
+    def surface(self, o, d, hit, m, cd, jitter, out) -> None:
+        """``out[m]``: the direct light of surface hits ``m`` (see :func:`_surface`)."""
+        dm = d[m]
+        p = o[m] + hit.t[m, None] * dm
+        obj = hit.obj[m]
+        if cd is None:
+            cd = self.packed.course[obj][:, 0:3].copy()
+        out[m] = self.direct(p, hit.normal[m], -dm, obj, cd, jitter)
+
     def direct(self, p, n, e, obj, cd, jitter) -> F64:
         """Ambient + sun + area-light radiance (``jitter (L, k², m, 2)``: uniform
         numbers for the stratified samples of the area lights of :func:`_area_lights`)."""
@@ -296,21 +305,19 @@ class _CompiledEngine:
         segs, rows, kinds, oids, windows = self.geo[:5]
         n = len(o)
         t, nrm, obj = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.int64)
-        o, d = np.ascontiguousarray(o), np.ascontiguousarray(d)
         self._run(self.k.hits, n, segs, rows, kinds, oids, windows, o, d, t, nrm, obj)
         return Hit(t, nrm, obj)
 
-    def direct(self, p, n, e, obj, cd, jitter) -> F64:
+    def surface(self, o, d, hit, m, cd, jitter, out) -> None:
+        """``out[m]``: the direct light of surface hits ``m`` (see :func:`_surface`),
+        one fused kernel (:func:`probes_synth.kernels.surface`): no gathered copies."""
         segs, rows, kinds, _, windows, lights, emission = self.geo
         packed = self.packed
-        m = len(p)
-        out = np.empty((m, 3))
-        args = (segs, rows, kinds, windows, *map(np.ascontiguousarray, (p, n, e)), obj,
-                np.ascontiguousarray(cd), packed.course, packed.blinn,
-                np.asarray(self.scene.ambient, dtype=np.float64), self.sun, lights,
-                emission, jitter, out)  # fmt: skip
-        self._run(self.k.direct, m, *args)
-        return out
+        cd = np.zeros((0, 3)) if cd is None else np.ascontiguousarray(cd)
+        args = (segs, rows, kinds, windows, o, d, hit.t, hit.normal, hit.obj, m, cd,
+                packed.course, packed.blinn, np.asarray(self.scene.ambient, dtype=np.float64),
+                self.sun, lights, emission, jitter, out)  # fmt: skip
+        self._run(self.k.surface, len(m), *args)
 
     def close(self) -> None:
         global _COMPILED_LOADED
@@ -326,20 +333,26 @@ ENGINES.add("numba", _CompiledEngine)
 ENGINES.add("numpy", _NumpyEngine)
 
 
-def _direct(scene, packed, p, n, e, obj, rng, area_samples, engine) -> F64:
-    """Ambient + sun + area-light radiance of course-model surfaces at points ``p``."""
-    cd = packed.course[obj][:, 0:3].copy()
-    for i, tex in packed.textures:
-        m = obj == i
-        if m.any():
-            cd[m] = tex(p[m])
+def _surface(packed, o, d, hit, m, rng, area_samples, engine, out) -> None:
+    """``out[m]``: ambient + sun + area-light radiance of the course-model surface hits
+    ``m`` (indices into the rays ``o, d`` and their ``hit``)."""
+    cd = None
+    if packed.textures:
+        obj = hit.obj[m]
+        p = o[m] + hit.t[m, None] * d[m]
+        cd = packed.course[obj][:, 0:3].copy()
+        for i, tex in packed.textures:
+            sel = obj == i
+            if sel.any():
+                cd[sel] = tex(p[sel])
     k = max(1, int(math.ceil(math.sqrt(area_samples))))
     # one draw per light, in light order (the stream of one (k², n, 2) draw per light)
-    jitter = rng.random((len(_area_lights(packed)), k * k, len(p), 2))
-    return engine.direct(p, n, e, obj, cd, jitter)
+    jitter = rng.random((len(_area_lights(packed)), k * k, len(m), 2))
+    engine.surface(o, d, hit, m, cd, jitter, out)
 
 
 def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
+    o, d = np.ascontiguousarray(o), np.ascontiguousarray(d)
     hit = engine.hits(o, d)
     out = np.empty_like(o)
     role = packed.role_of_hit[hit.obj]  # obj −1 (miss) → role −1
@@ -350,10 +363,7 @@ def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
     out[m] = packed.emission[hit.obj[m]]
     m = np.flatnonzero(role == ROLE_CODE["surface"])
     if m.size:
-        dm = d[m]
-        p = o[m] + hit.t[m, None] * dm
-        out[m] = _direct(scene, packed, p, hit.normal[m], -dm, hit.obj[m], rng, area_samples,
-                         engine)  # fmt: skip
+        _surface(packed, o, d, hit, m, rng, area_samples, engine, out)
     m = np.flatnonzero(role == ROLE_CODE["mirror"])
     if m.size:
         nn, dd = hit.normal[m], d[m]
