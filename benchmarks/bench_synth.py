@@ -1,34 +1,78 @@
-"""Benchmark of the probes_synth primary-hit path: rays/s for a 10-object scene.
+"""Benchmark of the probes_synth ray tracer: primary hits, shaded rays/s of both
+engines, numba's load and compile cost, and whole ``envmap synth`` / ``envmap demo``
+processes.
 
 Run::
 
-    uv run python benchmarks/bench_synth.py            # 1 M rays, 5 repeats
-    uv run python benchmarks/bench_synth.py --quick    # 64 k rays, 3 repeats
+    uv run python benchmarks/bench_synth.py            # full (≈ 5 min on 2 busy cores)
+    uv run python benchmarks/bench_synth.py --quick    # small sizes, no cold compile
 
-Scene: 4 spheres, 1 plane, 2 boxes (one an ``inside`` room), 3 rects.  Rays: 1 M random
-directions from one origin.  Rows: ``intersect`` alone (primary hit: t, normal,
-object id) and the whole ``trace`` (shading, shadow rays, area lights at 4 samples).
-Target (issue): primary hits ≥ 2 M rays/s on a 2-core machine.  Output: a table and
-``<out>/bench_synth.json``.
+A **shaded ray** is one camera / probe ray fully shaded: its nearest hit; on a
+course-model surface the sun's shadow ray and, per area light, ``area_samples`` (4)
+light samples each with its own shadow ray; on a mirror one reflected ray shaded the
+same way; on a miss the sky.  Rays/s = camera rays / wall seconds (CPU seconds stated
+beside them).
+
+Rows, every engine measured in the same run, interleaved repeat by repeat (the machine
+is shared: ratios matter, best of the repeats is quoted):
+
+* in process: ``intersect`` alone (primary hit) on the 10-object scene; ``trace`` with
+  ``engine="numpy"`` (the tracer before the compiled kernels, the baseline) and
+  ``engine="numba"`` on 1 and on N threads, on the 10-object scene and on ``room``;
+* numba's cost in a fresh process: ``import numba``, then the first trace with an empty
+  on-disk cache (a temporary ``NUMBA_CACHE_DIR``: compile) and again with that cache
+  warm (load);
+* whole processes: ``envmap synth room OUT --to latlong --size 256`` (512 × 256, K = 4:
+  16 samples per texel, plus the refinement passes) with ``PROBES_SYNTH_ENGINE=numpy``
+  and ``=numba``, wall and CPU (user + sys) and the largest difference of the two images;
+  ``envmap demo`` (its traced probe and mirror-sphere figure) likewise.
+
+Target (issue 18): ≥ 1 M shaded rays/s.  Output: a table and ``<out>/bench_synth.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
 
-from common import machine_info, machine_summary, median_time, now_iso, write_json  # noqa: E402
+from common import machine_info, machine_summary, now_iso, write_json  # noqa: E402
 
+from probes_synth import get_scene  # noqa: E402
 from probes_synth import scene as S  # noqa: E402
 from probes_synth import tracer as T  # noqa: E402
 
-TARGET = 2e6
+TARGET = 1e6
+
+#: a fresh process: numba's import, then the first and second trace (wall and CPU s)
+_COLD = r"""
+import json, time
+import numpy as np
+from probes_synth import get_scene, tracer as T
+sc, d = get_scene("room"), np.random.default_rng(0).normal(size=(1000, 3))
+out = {}
+def lap(name, fn):
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    out[name] = (time.perf_counter() - w, time.process_time() - c)
+lap("import numba", lambda: __import__("numba"))
+lap("first trace", lambda: T.trace(sc, np.zeros(3), d, engine="numba", threads=1))
+lap("second trace", lambda: T.trace(sc, np.zeros(3), d, engine="numba", threads=1))
+print(json.dumps(out))
+"""
 
 
 def ten_object_scene() -> S.Scene:
@@ -49,47 +93,156 @@ def ten_object_scene() -> S.Scene:
     )  # fmt: skip
 
 
+def _clock(fn) -> tuple[float, float]:
+    """(wall s, CPU s of this process, all threads) of one call."""
+    w, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w, time.process_time() - c
+
+
+def _process(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
+    """(wall s, CPU s user + sys, exit status) of one child process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w = time.perf_counter()
+    r = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - w
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    if r.returncode:
+        print(r.stderr[-2000:], file=sys.stderr)
+    return wall, cpu, r.returncode
+
+
+def in_process(n: int, reps: int, threads: int) -> list[dict]:
+    """Primary hits and shaded rays of both engines, interleaved repeat by repeat."""
+    d = S.normalize(np.random.default_rng(0).normal(size=(n, 3)))
+    ten = ten_object_scene()
+    o10 = np.array([0.0, 0.5, 0.0])
+    ob = np.broadcast_to(o10, d.shape)
+    geo = T.pack(ten).geometry
+    n_np = max(n // 8, 1024)  # the numpy engine is slow: time an eighth of the rays
+    jobs = {}
+    jobs["10 objects: primary hit (intersect, 1 thread)"] = (
+        lambda: [T.intersect(geo, ob[s : s + 65536], d[s : s + 65536])
+                 for s in range(0, n, 65536)], n)  # fmt: skip
+    for name, sc, o in (("10 objects", ten, o10), ("room", get_scene("room"), np.zeros(3))):
+        jobs[f"{name}: trace, numpy engine"] = (
+            lambda sc=sc, o=o: T.trace(sc, o, d[:n_np], engine="numpy"), n_np)
+        for th in sorted({1, threads}):
+            jobs[f"{name}: trace, numba engine, {th} thread{'s' * (th > 1)}"] = (
+                lambda sc=sc, o=o, th=th: T.trace(sc, o, d, engine="numba", threads=th), n)
+    for fn, _ in jobs.values():  # warm-up: kernels loaded, caches filled
+        fn()
+    best = {k: (np.inf, np.inf) for k in jobs}
+    for _ in range(reps):
+        for k, (fn, _) in jobs.items():
+            w, c = _clock(fn)
+            best[k] = (min(best[k][0], w), min(best[k][1], c))
+    rows = []
+    for k, (_, count) in jobs.items():
+        w, c = best[k]
+        rows.append({"job": k, "rays": count, "wall_s": w, "cpu_s": c, "rays_per_s": count / w,
+                     "rays_per_cpu_s": count / c})  # fmt: skip
+    by_job = {r["job"]: r for r in rows}
+    for r in rows:  # same-run ratio against the numpy engine of the same scene
+        base = by_job.get(r["job"].split(":")[0] + ": trace, numpy engine")
+        if base is not None and "numba" in r["job"]:
+            r["speedup_vs_numpy"] = r["rays_per_s"] / base["rays_per_s"]
+            r["cpu_speedup_vs_numpy"] = r["rays_per_cpu_s"] / base["rays_per_cpu_s"]
+    return rows
+
+
+def compile_cost(cold: bool) -> list[dict]:
+    """numba's import and first-call cost in fresh processes: empty cache, then warm."""
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = os.environ | {"NUMBA_CACHE_DIR": cache}
+        if not cold:  # fill the cache untimed
+            subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
+                           capture_output=True)  # fmt: skip
+        for state in ("empty cache (compile)", "warm cache (load)")[0 if cold else 1 :]:
+            r = subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
+                               capture_output=True, text=True)  # fmt: skip
+            laps = json.loads(r.stdout.strip().splitlines()[-1])
+            for name, (w, c) in laps.items():
+                if name == "import numba" and rows:
+                    continue  # the same import both times: quoted once
+                label = name if name == "import numba" else f"{name}, {state}"
+                rows.append({"job": f"numba {label}", "wall_s": w, "cpu_s": c})
+    return rows
+
+
+def processes(size: int, demo: bool, reps: int) -> list[dict]:
+    """Whole ``envmap synth`` (and ``envmap demo``) processes, both engines, interleaved;
+    the largest relative difference between the two engines' images."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = {}
+        for eng in ("numpy", "numba"):
+            out = os.path.join(tmp, f"room_{eng}.exr")
+            cmd = [sys.executable, "-m", "envmap", "synth", "room", out, "--to", "latlong",
+                   "--size", str(size), "--force"]  # fmt: skip
+            jobs[f"envmap synth room OUT --to latlong --size {size}, {eng} engine"] = (cmd, eng)
+            if demo:
+                cmd = [sys.executable, "-m", "envmap", "demo", "--out", os.path.join(tmp, eng)]
+                jobs[f"envmap demo, {eng} engine"] = (cmd, eng)
+        best = {}
+        for _ in range(reps):
+            for k, (cmd, eng) in jobs.items():
+                w, c, rc = _process(cmd, os.environ | {T.ENGINE_ENV: eng})
+                if rc:
+                    raise SystemExit(f"{' '.join(cmd)}: exit {rc}")
+                b = best.get(k, (np.inf, np.inf))
+                best[k] = (min(b[0], w), min(b[1], c))
+        import envmap
+
+        a, b = (envmap.load(os.path.join(tmp, f"room_{e}.exr")).pixels for e in ("numpy", "numba"))
+        diff = float(np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-6)))
+        for k, (w, c) in best.items():
+            rows.append({"job": k, "wall_s": w, "cpu_s": c})
+            if "synth" in k and "numba" in k:
+                rows[-1]["max_rel_diff_vs_numpy_image"] = diff
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--rays", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--chunk", type=int, default=1 << 16)
+    ap.add_argument("--threads", type=int, default=None, help="threads of the numba rows")
     ap.add_argument("--out", default="bench_out")
     a = ap.parse_args(argv)
-    n = a.rays or (1 << 16 if a.quick else 1 << 20)
-    reps = a.repeats or (3 if a.quick else 5)
-    sc = ten_object_scene()
-    packed = T.pack(sc).geometry
-    d = S.normalize(np.random.default_rng(0).normal(size=(n, 3)))
-    o = np.broadcast_to(np.array([0.0, 0.5, 0.0]), d.shape)
+    from envmap.threads import threads as default_threads
 
-    def primary() -> None:
-        for s in range(0, n, a.chunk):
-            T.intersect(packed, o[s : s + a.chunk], d[s : s + a.chunk])
-
-    def primary_mt() -> None:
-        T.primary_hits(sc, o, d, chunk=1 << 15)
-
-    nt = min(n, 1 << 18)  # full shading is slower: time a quarter-million rays
-    jobs = {
-        "primary hit, 1 thread": (primary, n),
-        "primary hit (primary_hits)": (primary_mt, n),
-        "trace (shading + shadows)": (lambda: T.trace(sc, o[:nt], d[:nt], chunk=a.chunk), nt),
-    }
+    n = a.rays or (1 << 14 if a.quick else 1 << 18)
+    reps = a.repeats or (2 if a.quick else 5)
+    threads = a.threads or max(2, default_threads())
     info = machine_info()
     print(machine_summary(info))
-    print(f"{'job':28s} {'rays':>9s} {'median s':>9s} {'M rays/s':>9s}")
-    rows = []
-    for name, (fn, count) in jobs.items():
-        tm = median_time(fn, repeats=reps)
-        rate = count / tm.median
-        ok = "" if "primary" not in name else ("PASS" if rate >= TARGET else "MISS")
-        print(f"{name:28s} {count:9d} {tm.median:9.3f} {rate / 1e6:9.2f} {ok}")
-        rows.append({"job": name, "rays": count, "rays_per_s": rate, "timing": tm.as_dict()})
+    print(f"numba rows: threads 1 and {threads}; load average {os.getloadavg()}")
+    rows = in_process(n, reps, threads)
+    rows += compile_cost(cold=not a.quick)
+    rows += processes(16 if a.quick else 256, demo=not a.quick, reps=1 if a.quick else 2)
+    print(f"{'job':64s} {'rays':>8s} {'wall s':>8s} {'CPU s':>8s} {'M rays/s':>9s} "
+          f"{'/CPU s':>7s} {'vs numpy':>8s}")  # fmt: skip
+    for r in rows:
+        rate = f"{r['rays_per_s'] / 1e6:9.3f}" if "rays" in r else " " * 9
+        per_cpu = f"{r['rays_per_cpu_s'] / 1e6:7.3f}" if "rays" in r else " " * 7
+        sp = f"{r['speedup_vs_numpy']:7.1f}×" if "speedup_vs_numpy" in r else ""
+        ok = ""
+        if "numba" in r["job"] and "rays" in r:
+            ok = " PASS" if r["rays_per_s"] >= TARGET else " MISS"
+        print(f"{r['job']:64s} {r.get('rays', ''):>8} {r['wall_s']:8.3f} {r['cpu_s']:8.3f} "
+              f"{rate} {per_cpu} {sp:>8s}{ok}")  # fmt: skip
+        if "max_rel_diff_vs_numpy_image" in r:
+            print(f"    image vs numpy engine: max relative difference "
+                  f"{r['max_rel_diff_vs_numpy_image']:.2e}")  # fmt: skip
+    print(f"load average at the end {os.getloadavg()}")
     out = write_json(Path(a.out) / "bench_synth.json", {
-        "date": now_iso(), "machine": info, "objects": len(sc.objects), "chunk": a.chunk,
-        "target_primary_rays_per_s": TARGET, "results": rows})  # fmt: skip
+        "date": now_iso(), "machine": info, "threads": threads, "repeats": reps,
+        "loadavg_at_end": os.getloadavg(), "target_shaded_rays_per_s": TARGET,
+        "results": rows})  # fmt: skip
     print(f"wrote {out}")
     return 0
 

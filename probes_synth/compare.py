@@ -22,10 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 import envmap
+from envmap import projections
 
 from .probe import render_probe
 from .scene import Scene
-from .tracer import trace
+from .tracer import auto_engine, trace
 
 _Y = np.array([0.2126, 0.7152, 0.0722])
 
@@ -71,6 +72,7 @@ def envmap_vs_raytrace(
     pixel_samples_per_axis: int = 3,
     samples_per_axis: int = 2,
     seed: int = 0,
+    engine: str = "auto",
 ) -> list[Comparison]:
     """Mirror sphere at ``probe + offset · axis`` for each offset; see the module doc.
 
@@ -78,12 +80,21 @@ def envmap_vs_raytrace(
     ``probe``, ``probe_projection``/``probe_size``, ``samples_per_axis²`` samples per texel);
     both images average ``pixel_samples_per_axis²`` sub-pixel rays, so hard edges are
     filtered alike and the difference measures the distant-environment assumption, not aliasing.
+    ``engine`` (:func:`probes_synth.tracer.trace`): ``auto`` decides once for the probe
+    and every image from their total ray count.
     """
     p0 = np.asarray(probe, dtype=np.float64)
     ax = np.asarray(axis, dtype=np.float64)
     ax /= np.linalg.norm(ax)
+    if engine == "auto":
+        # the probe (first pass + ≤ 10 % of texels at 16× the samples) and, per offset,
+        # the camera rays and at most as many reflected rays
+        n_probe = projections.get(probe_projection).shape(probe_size)
+        rays = np.prod(n_probe) * samples_per_axis**2 * 2.6
+        rays += len(offsets) * 2 * (image_size * pixel_samples_per_axis) ** 2
+        engine = auto_engine(int(rays))
     env = render_probe(scene, probe_projection, probe_size, position=p0,
-                      samples_per_axis=samples_per_axis, seed=seed)  # fmt: skip
+                      samples_per_axis=samples_per_axis, seed=seed, engine=engine)  # fmt: skip
     out = []
     for off in offsets:
         c = p0 + off * ax
@@ -96,7 +107,7 @@ def envmap_vs_raytrace(
         hit = disc > 0
         t = -b - np.sqrt(np.where(hit, disc, 0.0))
         hit &= t > 0
-        base = trace(scene, o, d, rng=seed)  # what the camera sees around the sphere
+        base = trace(scene, o, d, rng=seed, engine=engine)  # what the camera sees around the sphere
         traced = base.copy()
         mapped = base.copy()
         facing = np.zeros_like(hit)
@@ -104,7 +115,7 @@ def envmap_vs_raytrace(
             p = o[hit] + t[hit, None] * d[hit]
             n = (p - c) / radius
             r = d[hit] - 2.0 * np.sum(d[hit] * n, axis=-1, keepdims=True) * n
-            traced[hit] = trace(scene, p + 1e-7 * n, r, rng=seed)
+            traced[hit] = trace(scene, p + 1e-7 * n, r, rng=seed, engine=engine)
             mapped[hit] = envmap.sample(env, r, filter="bilinear")
             # compare where the sphere faces the camera (normal within 60° of the view);
             # near the silhouette a pixel spans a huge solid angle of reflections

@@ -252,7 +252,7 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
     return best, k
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _sees(segs, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
     """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
     :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
@@ -316,7 +316,7 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 # ------------------------------------------------------------------------------------
 # direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
 # ------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn, s):
     """Add ``s ·`` (course diffuse + specular per unit ``C_L``, §5.1) of material row
     ``m`` to ``out (3,)``; nothing where ``N·L ≤ 0`` (scale ``s (3,)``)."""
@@ -379,6 +379,17 @@ def surface(
     fac = np.empty(3)
     c_sun = sun[4:7].copy()
     tex = cd.shape[0] > 0
+    # per rect light: unit normal u × v / |u × v| and area 4 |u × v|
+    rn = np.zeros((lights.shape[0], 4))
+    for li in range(lights.shape[0]):
+        j = lights[li]
+        if kinds[j] != 3:
+            continue
+        cx = rows[j, 4] * rows[j, 8] - rows[j, 5] * rows[j, 7]
+        cy = rows[j, 5] * rows[j, 6] - rows[j, 3] * rows[j, 8]
+        cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
+        cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+        rn[li, 0], rn[li, 1], rn[li, 2], rn[li, 3] = cx / cn, cy / cn, cz / cn, 4.0 * cn
     for q in range(lo, hi):
         i = idx[q]
         ti = t[i]
@@ -439,12 +450,8 @@ def surface(
                     wz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
                     dist = math.sqrt(wx * wx + wy * wy + wz * wz)
                     lx, ly, lz = wx / dist, wy / dist, wz / dist
-                    cx = rows[j, 4] * rows[j, 8] - rows[j, 5] * rows[j, 7]
-                    cy = rows[j, 5] * rows[j, 6] - rows[j, 3] * rows[j, 8]
-                    cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
-                    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
-                    cos_e = abs(lx * (cx / cn) + ly * (cy / cn) + lz * (cz / cn))
-                    factor = cos_e * (4.0 * cn) / (math.pi * dist * dist)
+                    cos_e = abs(lx * rn[li, 0] + ly * rn[li, 1] + lz * rn[li, 2])
+                    factor = cos_e * rn[li, 3] / (math.pi * dist * dist)
                 if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
                     continue
                 if not _sees(segs, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):

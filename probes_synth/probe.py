@@ -43,7 +43,7 @@ def _texel_radius(proj: Projection, shape: tuple[int, ...], uv: NDArray, d: NDAr
 _Y = np.array([0.2126, 0.7152, 0.0722])
 
 
-def _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples) -> tuple:
+def _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples, engine) -> tuple:
     """Density-weighted average of ``k × k`` traced samples per texel ``uv0 (m, 2)``,
     and the smallest / largest sample luminance of each texel."""
     from .tracer import trace
@@ -64,7 +64,8 @@ def _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples) -> tuple:
             d, valid = proj.uv_to_dir(uv)
             w = np.where(valid, proj.uv_density(uv), 0.0)
             o = np.broadcast_to(origin, d.shape)
-            vals = trace(scene, o, d, rng=seed * 1_000_003 + sample, area_samples=area_samples)
+            vals = trace(scene, o, d, rng=seed * 1_000_003 + sample, area_samples=area_samples,
+                         engine=engine)  # fmt: skip
             if scene.sun is not None:
                 # the sun disk seen directly is added exactly by _splat_sun, not sampled
                 sun_l = np.asarray(scene.sun.radiance, dtype=np.float64)
@@ -133,6 +134,7 @@ def render_probe(
     area_samples: int = 4,
     refine_fraction: float = 0.1,
     sun_points: int = 1 << 16,
+    engine: str = "auto",
 ) -> EnvMap:
     """Render the radiance arriving at ``position`` into projection ``to`` at ``size``.
 
@@ -158,6 +160,10 @@ def render_probe(
     sun_points : int
         Equal-area points covering the sun disk, which is added exactly rather than
         sampled (see :func:`_splat_sun`).
+    engine : str
+        Tracer engine (:func:`probes_synth.tracer.trace`); ``auto`` decides once for the
+        whole render from its ray count (first pass plus the largest refinement), so
+        its many trace calls all run on one engine.
 
     Returns
     -------
@@ -172,7 +178,12 @@ def render_probe(
     uv0 = proj.texel_uv(shape).reshape(-1, 2)
     valid = proj.valid_mask(shape).ravel()
     origin = np.asarray(position, dtype=np.float64).reshape(3)
-    px, lo, hi = _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples)
+    if engine == "auto":
+        from .tracer import auto_engine
+
+        rays = int(valid.sum()) * k * k * (1.0 + (refine_fraction * refine**2 if refine > 1 else 0))
+        engine = auto_engine(int(rays))
+    px, lo, hi = _average(scene, proj, uv0, gh, gw, k, origin, seed, area_samples, engine)
 
     if refine > 1:
         dirs = proj.texel_dirs(shape)[0].reshape(-1, 3)
@@ -200,7 +211,8 @@ def render_probe(
         redo &= valid
         if np.any(redo):
             px[redo] = _average(
-                scene, proj, uv0[redo], gh, gw, k * int(refine), origin, seed + 1, area_samples
+                scene, proj, uv0[redo], gh, gw, k * int(refine), origin, seed + 1, area_samples,
+                engine,
             )[0]
     if scene.sun is not None:
         px = px + _splat_sun(scene, proj, shape, origin, sun_points)

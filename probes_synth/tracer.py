@@ -16,18 +16,21 @@ Ray–object intersection is :mod:`envmap.raytrace` (the kernels are re-exported
 :func:`pack` adds this tracer's per-object material tables to the packed geometry.
 
 Two engines (:data:`ENGINES`, ``trace(engine=…)``) run the same shading with the same
-random numbers: ``numba`` (default), the compiled per-ray kernels of
-:mod:`probes_synth.kernels` (numba is imported on the first trace, never by
-``import probes_synth``), and ``numpy``, array passes over :mod:`envmap.raytrace` (about
-20× slower; kept as the benchmark baseline and the tests' independent implementation).
-They agree to ~1e-12 relative.  Python keeps the bookkeeping (misses and the sky,
-emitters, mirrors, textures, the random draws, in the same order as before).
+random numbers: ``numba``, the compiled per-ray kernels of :mod:`probes_synth.kernels`
+(numba is imported on the first compiled trace, never by ``import probes_synth``), and
+``numpy``, array passes over :mod:`envmap.raytrace` (6–10× slower per ray, but nothing to
+load; kept as the benchmark baseline and the tests' independent implementation).  They
+agree to ~1e-12 relative; the default ``auto`` (:func:`auto_engine`) takes numpy for a
+small job in a process that has not loaded numba yet, numba otherwise.  Python keeps
+the bookkeeping (misses and the sky, emitters, mirrors, textures, the random draws, in
+the same order as before).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -379,17 +382,27 @@ def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
 
 
 #: rays from which ``engine="auto"`` picks the compiled engine in a process that has not
-#: run it yet: loading numba costs ≈ 2 s CPU once (import 1.0 s, first kernel call 1.1 s,
-#: measured on the 2-core machine of BENCHMARKS.md), the numpy engine ≈ 30 µs per ray
-#: there, so below ~70 k rays the numpy engine finishes first
-AUTO_RAYS = 1 << 16
+#: run it yet.  Loading numba and the cached kernels costs ≈ 2.1 s CPU once (import
+#: 1.0 s, first kernel call 1.1 s; a first call ever, with an empty cache, compiles for
+#: ≈ 13 s), and the numba engine saves ≈ 6–9 µs CPU per ray of a shaded scene (numpy
+#: engine 6–11 µs per ray, numba ≈ 1 µs; benchmarks/bench_synth.py, BENCHMARKS.md), so
+#: it pays from ≈ 300 k rays on
+AUTO_RAYS = 1 << 18
+#: ``PROBES_SYNTH_ENGINE=numba|numpy`` in the environment overrides ``engine="auto"``
+#: (the benchmark's per-process baseline)
+ENGINE_ENV = "PROBES_SYNTH_ENGINE"
 _COMPILED_LOADED = False
 
 
 def auto_engine(rays: int) -> str:
-    """The engine ``engine="auto"`` uses for ``rays`` rays: ``numba`` once it is loaded
-    in this process or for ≥ :data:`AUTO_RAYS` rays, else ``numpy`` (same results to
-    ~1e-12 either way)."""
+    """The engine ``engine="auto"`` uses for ``rays`` rays: :data:`ENGINE_ENV` if set,
+    else ``numba`` once it has run in this process or for ≥ :data:`AUTO_RAYS` rays,
+    else ``numpy`` (same results to ~1e-12 either way).  Callers that trace many
+    batches (:func:`probes_synth.render_probe`) decide once from their total."""
+    forced = os.environ.get(ENGINE_ENV, "").strip()
+    if forced:
+        ENGINES.get(forced)  # an unknown name: the registry's error, naming the choices
+        return forced
     return "numba" if _COMPILED_LOADED or rays >= AUTO_RAYS else "numpy"
 
 
@@ -425,8 +438,9 @@ def trace(
         Rays per batch (bounds memory).
     engine : str
         ``numba`` (compiled kernels, :mod:`probes_synth.kernels`), ``numpy`` (array
-        passes, ~20× slower per ray but nothing to load) or ``auto``
-        (:func:`auto_engine`); all draw the same random numbers and agree to rounding.
+        passes, 6–10× slower per ray but nothing to load) or ``auto``
+        (:func:`auto_engine` of this call's ray count); all draw the same random
+        numbers and agree to rounding.
     threads : int, optional
         Threads of the ``numba`` engine (default :func:`envmap.threads.threads`: the
         CLI's ``--threads``, else the usable cores).
