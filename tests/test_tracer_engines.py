@@ -100,3 +100,87 @@ def test_primary_hits_of_the_kernels_match_intersect() -> None:
 def test_unknown_engine_is_refused() -> None:
     with pytest.raises(ValueError, match="tracer engine"):
         T.trace(get_scene("furnace"), np.zeros(3), [[0.0, 0.0, 1.0]], engine="cuda")
+
+
+def test_render_probe_is_the_same_image_on_both_engines(monkeypatch) -> None:
+    """render_probe (refinement passes and the sun splat included) on each engine, forced
+    through PROBES_SYNTH_ENGINE: the same random numbers, so the same image to rounding
+    (measured 0 after the float32 store), not merely within the Monte Carlo noise."""
+    from probes_synth import render_probe
+
+    sc = get_scene("room")
+    ims = {}
+    for eng in ("numpy", "numba"):
+        monkeypatch.setenv(T.ENGINE_ENV, eng)
+        ims[eng] = render_probe(sc, "latlong", 16, samples_per_axis=2).pixels
+    a, b = ims["numpy"], ims["numba"]
+    assert a.max() > 0.1  # the room is lit
+    # float32 texels of float64 sums that agree to 1e-12: one float32 ulp (6e-8) at most
+    assert np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-6)) <= 1.2e-7
+
+
+def test_auto_engine_rule(monkeypatch) -> None:
+    monkeypatch.delenv(T.ENGINE_ENV, raising=False)
+    monkeypatch.setattr(T, "_COMPILED_LOADED", False)
+    assert T.auto_engine(T.AUTO_RAYS - 1) == "numpy"
+    assert T.auto_engine(T.AUTO_RAYS) == "numba"
+    monkeypatch.setattr(T, "_COMPILED_LOADED", True)  # loaded: no cost left to save
+    assert T.auto_engine(1) == "numba"
+    monkeypatch.setenv(T.ENGINE_ENV, "numpy")
+    assert T.auto_engine(10 * T.AUTO_RAYS) == "numpy"
+    monkeypatch.setenv(T.ENGINE_ENV, "cuda")
+    with pytest.raises(ValueError, match="tracer engine"):
+        T.auto_engine(1)
+
+
+def _fresh(code: str, **env: str) -> str:
+    """stdout's last line of ``code`` run in a fresh interpreter (repository root)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    e = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", T.ENGINE_ENV)}
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                       env=e | env, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout.strip().splitlines()[-1]
+
+
+def test_numba_loads_only_for_a_compiled_trace() -> None:
+    """``import probes_synth`` and a small ``auto`` trace leave numba unloaded (the
+    import graph, not a time; tests/test_lazy_imports.py covers ``envmap --help``,
+    ``import envmap`` and ``envmap sh``); ``engine="numba"`` loads it."""
+    out = _fresh(
+        "import sys, numpy as np\n"
+        "import probes_synth as ps\n"
+        "a = 'numba' in sys.modules\n"
+        "ps.trace(ps.get_scene('room'), np.zeros(3), np.eye(3))\n"
+        "b = 'numba' in sys.modules\n"
+        "ps.trace(ps.get_scene('room'), np.zeros(3), np.eye(3), engine='numba')\n"
+        "print(a, b, 'numba' in sys.modules)"
+    )
+    assert out == "False False True"
+
+
+def test_kernel_cache_falls_back_to_the_user_cache_dir(tmp_path) -> None:
+    """A read-only package directory (simulated: the in-tree ``__pycache__`` refuses a
+    file, as numba's writability probe sees it; the tests run as root, which ignores
+    permission bits) puts the compiled kernels in the user cache dir
+    (``$XDG_CACHE_HOME/numba/…``); ``NUMBA_CACHE_DIR`` takes precedence over both."""
+    code = (
+        "import numba.core.caching as C\n"
+        "def refuse(self):\n"
+        "    raise PermissionError(13, 'Read-only file system', self.get_cache_path())\n"
+        "C.InTreeCacheLocator.ensure_cache_path = refuse\n"
+        "from probes_synth import kernels\n"
+        "print(kernels.surface._cache.cache_path)"
+    )
+    user = tmp_path / "xdg"
+    path = _fresh(code, XDG_CACHE_HOME=str(user))
+    assert path.startswith(str(user / "numba")), path
+    path = _fresh(code, XDG_CACHE_HOME=str(user), NUMBA_CACHE_DIR=str(tmp_path / "nc"))
+    assert path.startswith(str(tmp_path / "nc")), path
+    # writable (this checkout): next to the module
+    assert _fresh(code.replace("C.InTree", "# C.InTree")).endswith("probes_synth/__pycache__")
