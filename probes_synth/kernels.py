@@ -21,7 +21,12 @@ tie rule (``argmin`` within a kind, strict ``<`` across kinds in order).  Row fi
 Window rects cut ``inside`` boxes (``windows (w, 13)``: centre, unit normal, du, dv,
 tolerance).  Every kernel takes a ``[lo, hi)`` range of its rays, so callers split the
 work over threads (the kernels release the GIL); compiled code is cached on disk
-(``cache=True``): the first call in a process loads it, the first ever compiles it.
+(``cache=True``): the first call in a process loads it (≈ 1.1 s CPU, after numba's
+own import ≈ 1.0 s), the first ever compiles it (≈ 13 s CPU; benchmarks/bench_synth.py).
+The cache lives in ``NUMBA_CACHE_DIR`` when set, else next to this file
+(``__pycache__``), else, when the package directory is read-only, in the user cache
+dir (``$XDG_CACHE_HOME/numba``, default ``~/.cache/numba``): numba's own fallback order
+(tests/test_tracer_engines.py).
 This module imports numba: import it only where a trace runs (``envmap --help``,
 ``import envmap`` and ``envmap sh`` must not load numba).
 """
@@ -253,25 +258,117 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
 
 
 @njit(inline="always", **_JIT)
-def _sees(segs, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
+def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
     """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
     :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
-    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``."""
+    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
+    the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
+    light, :func:`_blockers`)."""
     ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
     od = ox * dx + oy * dy + oz * dz
     oo = ox * ox + oy * oy + oz * oz
     tj = _row_t(kinds[j], rows, j, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, np.inf)
     if not tj < np.inf:
         return False
-    for s in range(segs.shape[0]):
-        kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
-        for i in range(a, b):
-            if i == j:
-                continue
-            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, tj)
-            if t < tj or (t == tj and i < j):
-                return False
+    for c in range(nc):
+        i = cand[c]
+        t = _row_t(kinds[i], rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, tj)
+        if t < tj or (t == tj and i < j):
+            return False
     return True
+
+
+@njit(**_JIT)
+def _bounds(rows, kinds, lights):
+    """Bounds for :func:`_blockers`: per row ``(centre (3), radius)`` of a ball around
+    it and its cull rule (0 ball, 1 plane, 2 inside box); per light the centre and half
+    extents of its axis-aligned box; and a margin far above rounding."""
+    nr = rows.shape[0]
+    rb = np.zeros((nr, 4))
+    rule = np.zeros(nr, dtype=np.int64)
+    big = 0.0
+    for r in range(nr):
+        kd = kinds[r]
+        if kd == 0:
+            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]
+        elif kd == 3:
+            nu = math.sqrt(rows[r, 3] ** 2 + rows[r, 4] ** 2 + rows[r, 5] ** 2)
+            nv = math.sqrt(rows[r, 6] ** 2 + rows[r, 7] ** 2 + rows[r, 8] ** 2)
+            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], nu + nv
+        elif kd == 2 and rows[r, 6] != 0.0:
+            rule[r] = 2
+        elif kd == 2:
+            for a in range(3):
+                rb[r, a] = 0.5 * (rows[r, a] + rows[r, 3 + a])
+            rb[r, 3] = 0.5 * math.sqrt(
+                (rows[r, 3] - rows[r, 0]) ** 2 + (rows[r, 4] - rows[r, 1]) ** 2
+                + (rows[r, 5] - rows[r, 2]) ** 2
+            )  # fmt: skip
+        else:
+            rule[r] = 1
+        for a in range(6 if kd == 2 else 3):
+            big = max(big, abs(rows[r, a]))
+        big = max(big, abs(rb[r, 3]))
+    lb = np.zeros((lights.shape[0], 7))
+    for li in range(lights.shape[0]):
+        j = lights[li]
+        for a in range(3):
+            lb[li, a] = rows[j, a]
+            if kinds[j] == 0:
+                lb[li, 3 + a] = rows[j, 3]
+            else:
+                lb[li, 3 + a] = abs(rows[j, 3 + a]) + abs(rows[j, 6 + a])
+        lb[li, 6] = math.sqrt(lb[li, 3] ** 2 + lb[li, 4] ** 2 + lb[li, 5] ** 2)
+    return rb, rule, lb, 1e-6 * (1.0 + big)
+
+
+@njit(inline="always", **_JIT)
+def _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz) -> int:
+    """Rows (into ``cand``, their count returned) that may block a shadow ray from ``q``
+    to any point of light ``li`` (row ``j``): conservative, so the visibility is the
+    same as testing every row.  A row is left out when its ball lies farther than its
+    radius + the light's ball radius from the segment ``q`` → light centre (then no
+    segment from ``q`` into the light's ball meets it); a plane when ``q`` and the
+    light's box lie strictly on one side; an inside box when ``q`` and the light's box
+    lie inside it."""
+    cx, cy, cz, rl = lb[li, 0], lb[li, 1], lb[li, 2], lb[li, 6]
+    sx, sy, sz = cx - qx, cy - qy, cz - qz
+    ss = sx * sx + sy * sy + sz * sz
+    nc = 0
+    for r in range(rows.shape[0]):
+        if r == j:
+            continue
+        ru = rule[r]
+        if ru == 0:
+            wx, wy, wz = rb[r, 0] - qx, rb[r, 1] - qy, rb[r, 2] - qz
+            u = (wx * sx + wy * sy + wz * sz) / ss if ss > 0 else 0.0
+            u = min(max(u, 0.0), 1.0)
+            ex, ey, ez = wx - u * sx, wy - u * sy, wz - u * sz
+            lim = rb[r, 3] + rl + margin
+            if ex * ex + ey * ey + ez * ez > lim * lim:
+                continue
+        elif ru == 1:
+            # the sign of plane_t's numerator is the side of q; the light's box spans
+            # n·c − k ± Σ|n_a| e_a
+            num = rows[r, 6] - (qx * rows[r, 3] + qy * rows[r, 4] + qz * rows[r, 5])
+            sl = cx * rows[r, 3] + cy * rows[r, 4] + cz * rows[r, 5] - rows[r, 6]
+            sp = (abs(rows[r, 3]) * lb[li, 3] + abs(rows[r, 4]) * lb[li, 4]
+                  + abs(rows[r, 5]) * lb[li, 5] + margin)  # fmt: skip
+            if (num < 0 and sl - sp > 0) or (num > 0 and sl + sp < 0):
+                continue
+        else:  # inside box: q strictly inside, the light's box inside by the margin
+            inside = True
+            for a in range(3):
+                qa = qx if a == 0 else (qy if a == 1 else qz)
+                lo, hi = rows[r, a], rows[r, 3 + a]
+                ca, ea = lb[li, a], lb[li, 3 + a] + margin
+                if not (lo < qa < hi and lo < ca - ea and ca + ea < hi):
+                    inside = False
+            if inside:
+                continue
+        cand[nc] = r
+        nc += 1
+    return nc
 
 
 @njit(**_JIT)
@@ -390,6 +487,8 @@ def surface(
         cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
         cn = math.sqrt(cx * cx + cy * cy + cz * cz)
         rn[li, 0], rn[li, 1], rn[li, 2], rn[li, 3] = cx / cn, cy / cn, cz / cn, 4.0 * cn
+    rb, rule, lb, margin = _bounds(rows, kinds, lights)
+    cand = np.empty(rows.shape[0], dtype=np.int64)
     for q in range(lo, hi):
         i = idx[q]
         ti = t[i]
@@ -419,6 +518,7 @@ def surface(
         for li in range(lights.shape[0]):
             j = lights[li]
             acc[:] = 0.0
+            nc = _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz)
             for s in range(kk):
                 u0 = (s // k + jitter[li, s, q, 0]) / k
                 u1 = (s % k + jitter[li, s, q, 1]) / k
@@ -454,7 +554,7 @@ def surface(
                     factor = cos_e * rn[li, 3] / (math.pi * dist * dist)
                 if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
                     continue
-                if not _sees(segs, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
+                if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
                     continue
                 fac[0] = fac[1] = fac[2] = factor
                 _course(acc, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,

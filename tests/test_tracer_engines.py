@@ -50,6 +50,30 @@ def _coincident_scene() -> S.Scene:
     )
 
 
+def _blockers_scene() -> S.Scene:
+    """Occluders at the edges of the shadow-ray culling (kernels._blockers): a sphere
+    and a box just under an emissive rect (inside its bounding ball), a rect grazing an
+    emissive sphere, a plane cutting through the room and the ceiling light, and an
+    emissive sphere outside the inside box (seen through a window): nothing may be
+    culled that blocks a shadow ray."""
+    d, e = S.Diffuse((0.6, 0.6, 0.6)), S.Emissive((4.0, 4.0, 4.0))
+    return S.Scene(
+        sky=S.GradientSky(),
+        ambient=(0.02, 0.02, 0.02),
+        objects=(
+            S.Box((-4, -1, -4), (4, 3, 4), True, d),
+            S.Rect((0, 2.9, 0), (0.8, 0, 0), (0, 0, 0.8), e),
+            S.Sphere((0.5, 2.6, 0.2), 0.25, d),
+            S.Box((-0.9, 2.5, -0.9), (-0.5, 2.85, -0.5), False, d),
+            S.Sphere((2.5, 0.5, 2.5), 0.3, e),
+            S.Rect((2.5, 0.5, 2.1), (0.3, 0, 0), (0, 0.3, 0), d),
+            S.Plane((0, 0.2, 0), (1, 0.3, 0), d),
+            S.Rect((4, 1, 0), (0, 1, 0), (0, 0, 1), window=True),
+            S.Sphere((5.5, 1, 0), 0.5, e),
+        ),
+    )
+
+
 def _rays(n: int) -> np.ndarray:
     """Random unit directions plus the six axis directions and the axis planes' diagonals
     (zero direction components: the slab test's 0·inf = NaN path)."""
@@ -59,12 +83,13 @@ def _rays(n: int) -> np.ndarray:
     return np.concatenate([d, axes, diag])
 
 
-SCENES = {name: get_scene for name in scene_names()} | {"coincident": None}
+SCENES = {name: get_scene for name in scene_names()} | {"coincident": _coincident_scene,
+                                                        "blockers": _blockers_scene}
 
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_numba_engine_matches_numpy_engine(name: str) -> None:
-    sc = _coincident_scene() if name == "coincident" else get_scene(name)
+    sc = SCENES[name]() if name in ("coincident", "blockers") else get_scene(name)
     d = _rays(6000)
     o = np.array([0.1, 0.5, -0.2])
     # chunk below the ray count: the random stream continues across chunks; threads=2
