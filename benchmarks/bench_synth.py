@@ -160,14 +160,15 @@ def compile_cost(cold: bool) -> list[dict]:
         if not cold:  # fill the cache untimed
             subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
                            capture_output=True)  # fmt: skip
-        for state in ("empty cache (compile)", "warm cache (load)")[0 if cold else 1 :]:
+        states = ("empty cache (compile)", "warm cache (load)")[0 if cold else 1 :]
+        for k, state in enumerate(states):
             r = subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
                                capture_output=True, text=True)  # fmt: skip
             laps = json.loads(r.stdout.strip().splitlines()[-1])
             for name, (w, c) in laps.items():
-                if name == "import numba" and rows:
-                    continue  # the same import both times: quoted once
-                label = name if name == "import numba" else f"{name}, {state}"
+                if name != "first trace" and k:
+                    continue  # the same import and compiled call both times: quoted once
+                label = f"{name}, {state}" if name == "first trace" else name
                 rows.append({"job": f"numba {label}", "wall_s": w, "cpu_s": c})
     return rows
 
