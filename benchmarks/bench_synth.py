@@ -153,13 +153,12 @@ def in_process(n: int, reps: int, threads: int) -> list[dict]:
 
 
 def compile_cost(cold: bool) -> list[dict]:
-    """numba's import and first-call cost in fresh processes: empty cache, then warm."""
+    """numba's import and first-call cost in fresh processes: an empty cache (a
+    temporary ``NUMBA_CACHE_DIR``), then warm; only warm when not ``cold``."""
     rows = []
     with tempfile.TemporaryDirectory() as cache:
-        env = os.environ | {"NUMBA_CACHE_DIR": cache}
-        if not cold:  # fill the cache untimed
-            subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
-                           capture_output=True)  # fmt: skip
+        # without the cold row (--quick): the cache this process has just used, warm
+        env = os.environ | {"NUMBA_CACHE_DIR": cache} if cold else dict(os.environ)
         states = ("empty cache (compile)", "warm cache (load)")[0 if cold else 1 :]
         for k, state in enumerate(states):
             r = subprocess.run([sys.executable, "-c", _COLD], env=env, cwd=ROOT, check=True,
@@ -224,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"numba rows: threads 1 and {threads}; load average {os.getloadavg()}")
     rows = in_process(n, reps, threads)
     rows += compile_cost(cold=not a.quick)
-    rows += processes(16 if a.quick else 256, demo=not a.quick, reps=1 if a.quick else 2)
+    rows += processes(8 if a.quick else 256, demo=not a.quick, reps=1 if a.quick else 2)
     print(f"{'job':64s} {'rays':>8s} {'wall s':>8s} {'CPU s':>8s} {'M rays/s':>9s} "
           f"{'/CPU s':>7s} {'vs numpy':>8s}")  # fmt: skip
     for r in rows:
