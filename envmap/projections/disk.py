@@ -22,6 +22,7 @@ from .diskmath import (
     nearest_disk_texel,
     rect_disk_area,
 )
+from .fastmath import atan2_f32
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,36 @@ class _Disk(Projection):
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         """Disk radius of directions at angle ``θ`` from F."""
         raise NotImplementedError
+
+    def _radius_over_rho(self, rho: NDArray, safe_rho: NDArray, z: NDArray) -> NDArray:
+        """Disk radius over ``ρ = sqrt(x² + y²)`` of unit directions (hot path of
+        :meth:`dir_to_atlas_xy`; ``safe_rho`` is ``ρ`` with 1 on the axis)."""
+        theta = atan2_f32(rho, z) if z.dtype == np.float32 else np.arctan2(rho, z)
+        return self._radius_of_angle(theta) / safe_rho
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        """Float32 directions ``(rows, n, 3)`` of disk coordinates ``a (1, n)``,
+        ``b (rows, 1)`` (float32) with ``r² = s/n²``, ``s (rows, n)`` float64 exact
+        integers, for :meth:`texel_dirs_block`."""
+        raise NotImplementedError
+
+    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+        """Float32 texel-centre directions of whole image rows, built separably and
+        without trigonometry where the projection allows (the same directions as
+        ``uv_to_dir`` to float32 rounding).  With ``c = 2i + 1 − n`` the centres are
+        ``a = c/n``, so ``s = n² r² = cᵢ² + c_j²`` is an exact integer and ``1 − r²``
+        or ``r`` are rounded once, even where ``1 − r²`` cancels (the rim).  Other
+        cases: the generic float64 rows (:class:`Projection`)."""
+        n = shape[0]
+        if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
+            return super().texel_dirs_block(shape, lo, hi, dtype)
+        c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
+        rows = c[lo // n : -(-hi // n)]
+        inv = np.float32(1.0 / n)
+        a = (c * inv).astype(np.float32)[None, :]
+        b = (-rows * inv).astype(np.float32)[:, None]  # b = 1 − 2v points up
+        s = (c * c)[None, :] + (rows * rows)[:, None]
+        return self._dirs_of_ab(a, b, s, n).reshape(-1, 3)
 
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
         """Whether disk coordinates ``(a, b)`` lie in the valid disk (the mask of
@@ -73,9 +104,8 @@ class _Disk(Projection):
         n = shape[0]
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         rho = np.sqrt(x * x + y * y)
-        k = self._radius_of_angle(np.arctan2(rho, z))
         on_axis = rho == 0
-        k /= np.where(on_axis, d.dtype.type(1), rho)
+        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho), z)
         out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         half = d.dtype.type(n / 2.0)
         c = d.dtype.type(n / 2.0 + pad - 0.5)
@@ -129,8 +159,14 @@ class _Disk(Projection):
 
 @functools.lru_cache(maxsize=16)
 def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
-    a, b = disk_ab(proj._row_uv(shape, slice(None)))
-    return readonly(np.asarray(proj._valid_ab(a, b)))
+    # separably: a per column, b per row, combined by the same elementwise operations
+    # as on the full (n, n) uv table (bit-identical mask, without the table)
+    uv = proj._row_uv(shape, slice(0, 1))[0]  # (n, 2): u per column, v of row 0
+    n = shape[0]
+    v = (np.arange(n, dtype=np.float64) + 0.5) / n
+    a, _ = disk_ab(uv)
+    b = 1.0 - 2.0 * v
+    return readonly(np.asarray(proj._valid_ab(a[None, :], b[:, None])))
 
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -177,6 +213,26 @@ class MirrorBall(_Disk):
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return np.sin(theta / 2.0)
 
+    def _radius_over_rho(self, rho: NDArray, safe_rho: NDArray, z: NDArray) -> NDArray:
+        # sin(θ/2)/ρ without trigonometry, each form where it does not cancel:
+        # 1/sqrt(2(1 + z)) in the front hemisphere, sqrt((1 − z)/2)/ρ behind
+        one = z.dtype.type(1)
+        front = one / np.sqrt(np.maximum(z + one, z.dtype.type(0.5)) * z.dtype.type(2))
+        back = np.sqrt((one - z) * z.dtype.type(0.5)) / safe_rho
+        return np.where(z >= 0, front, back)
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        # d = (2a·sqrt(1 − r²), 2b·sqrt(1 − r²), 1 − 2r²), unit by construction;
+        # outside the disk (q < 0) the formula's limit (0, 0, −1), as uv_to_dir gives
+        q = ((n * n - s) * (1.0 / (n * n))).astype(np.float32)
+        sq = np.sqrt(np.maximum(q, np.float32(0)))
+        sq *= np.float32(2)
+        d = np.empty(q.shape + (3,), dtype=np.float32)
+        np.multiply(a, sq, out=d[..., 0])
+        np.multiply(b, sq, out=d[..., 1])
+        np.maximum(q * np.float32(2) - np.float32(1), np.float32(-1), out=d[..., 2])
+        return d
+
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside: float32 arithmetic here costs ~2 ulp of uv, which the map's
         # conditioning turns into > 1e-6 rad (float32 round trip, docs/conventions.md §2)
@@ -220,6 +276,25 @@ class Angular(_Disk):
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        # d = (a·sin(πr)/r, b·sin(πr)/r, cos(πr)), unit by construction (uv_to_dir);
+        # r in float64, and beyond r = 1/2 through 1 − r: sin(πr) = sin(π(1 − r)),
+        # cos(πr) = −cos(π(1 − r)), so float32 rounding of π·r (2.4e-7 rad near the
+        # rim) never enters
+        r64 = np.sqrt(s) * (1.0 / n)
+        far = r64 > 0.5
+        ps = (np.where(far, 1.0 - r64, r64) * np.pi).astype(np.float32)
+        r = r64.astype(np.float32)
+        k = np.sin(ps)
+        np.divide(k, r, out=k, where=r > 0)
+        k[r == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
+        d = np.empty(s.shape + (3,), dtype=np.float32)
+        np.multiply(a, k, out=d[..., 0])
+        np.multiply(b, k, out=d[..., 1])
+        np.cos(ps, out=d[..., 2])
+        np.negative(d[..., 2], out=d[..., 2], where=far)
+        return d
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside (see MirrorBall._dir_to_uv)

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .base import Projection, Shape, as_float
+from .fastmath import atan2_f32
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,8 @@ class LatLong(Projection):
         # fused, in-place form of _dir_to_uv + uv_to_atlas_xy (the hot path of convert)
         h, w = shape
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        if d.dtype == np.float32:
+            return self._atlas_xy_f32(x, y, z, h, w, pad)
         out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         ux = out[..., 0]
         np.arctan2(x, z, out=ux)
@@ -107,6 +110,29 @@ class LatLong(Projection):
         np.arctan2(rho, y, out=vy)
         vy *= d.dtype.type(h / np.pi)
         out += d.dtype.type(pad - 0.5)
+        return out
+
+    @staticmethod
+    def _atlas_xy_f32(x: NDArray, y: NDArray, z: NDArray, h: int, w: int, pad: int) -> NDArray:
+        """Float32 atlas coordinates of unit directions with the vectorised
+        :func:`~envmap.projections.fastmath.atan2_f32` (≈ 4 ns instead of 30 per
+        element, the same angles to float rounding).  ``2πu = π − atan2(x, z)`` is the
+        angle of the vector ``(−z, x)``, which ``atan2_f32`` returns in ``[0, 2π)`` up to
+        its 2e-4 rad correction: ``u`` needs no wrap, and the few texels that land that
+        far past ``u = 0`` or ``1`` read the periodic padding (the same values)."""
+        f = np.float32
+        out = np.empty(x.shape + (2,), dtype=np.float32)
+        ux = out[..., 0]
+        ux[...] = atan2_f32(x, -z)
+        ux *= f(w / (2.0 * np.pi))
+        rho = x * x
+        rho += z * z
+        np.copyto(ux, f(w / 2.0), where=rho == 0)  # poles: u = 0.5
+        np.sqrt(rho, out=rho)
+        vy = out[..., 1]
+        vy[...] = atan2_f32(rho, y)
+        vy *= f(h / np.pi)
+        out += f(pad - 0.5)
         return out
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:

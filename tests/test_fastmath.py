@@ -1,0 +1,91 @@
+"""The float32 fast paths of map building (issue 18, first-call conversion) against
+float64 numpy: the vectorised atan2, the separable disk texel directions, the disk
+valid masks built without the uv table, and lat-long atlas coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envmap import projections
+from envmap.projections.fastmath import atan2_f32
+
+
+def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a − b| modulo 2π, in (−π, π]."""
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_atan2_f32_matches_float64():
+    rng = np.random.default_rng(5)
+    n = 200_000
+    x = rng.standard_normal(n).astype(np.float32)
+    y = rng.standard_normal(n).astype(np.float32)
+    # axes, signed zeros, tiny and unequal magnitudes
+    x[:10] = [0, 0, 1, -1, 1e-30, -1e-30, 1e-3, 3, -0.0, 1e20]
+    y[:10] = [1, -1, 0, 0, 0, 1e-30, 1e3, -1e-6, -1, 1e-20]
+    got = atan2_f32(y, x).astype(np.float64)
+    ref = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    err = _angle_diff(got, ref)
+    # measured 3.2e-7 rad, for angles near 2π (half a float32 ulp there is 2.4e-7;
+    # numpy's float32 arctan2, in (−π, π], 2.4e-7); 4e-7 leaves 25 % margin and is
+    # 400× below the 1.7e-4 of cv2.phase alone
+    assert err.max() < 4e-7
+    # the range is [0, 2π) up to the correction (< 2e-4 rad)
+    assert got.min() > -2e-4 and got.max() < 2 * np.pi + 2e-4
+    assert atan2_f32(np.zeros(3, np.float32), np.zeros(3, np.float32)).tolist() == [0, 0, 0]
+    assert atan2_f32(y[:6].reshape(2, 3), x[:6].reshape(2, 3)).shape == (2, 3)
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+@pytest.mark.parametrize("n", [7, 64, 1000])
+def test_disk_texel_dirs_block_float32(name, n):
+    proj = projections.get(name)
+    shape = (n, n)
+    ref, valid = proj.uv_to_dir(proj.texel_uv(shape))  # float64 (the generic rows)
+    lo, hi = n * (n // 3), n * n  # whole rows, not starting at row 0
+    got = proj.texel_dirs_block(shape, lo, hi, np.float32)
+    assert got.dtype == np.float32 and got.shape == (hi - lo, 3)
+    r = ref.reshape(-1, 3)[lo:hi]
+    g = got.astype(np.float64)
+    cos = np.sum(g * r, axis=-1) / np.linalg.norm(g, axis=-1)
+    ang = np.arccos(np.clip(cos, -1, 1))[valid.reshape(-1)[lo:hi]]
+    # measured ≤ 6.7e-8 (mirror ball) / 1.5e-7 rad (angular, sin/cos in float32) at
+    # n ≤ 4096, against 5e-8 for rounding the float64 directions to float32
+    assert ang.max() < 3e-7
+    assert np.abs(np.linalg.norm(g, axis=-1) - 1).max() < 5e-7  # unit to rounding
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+def test_disk_valid_mask_is_uv_to_dir_mask(name):
+    for n in (5, 6, 255, 256):
+        proj = projections.get(name)
+        _, valid = proj.uv_to_dir(proj.texel_uv((n, n)))
+        assert np.array_equal(proj.valid_mask((n, n)), valid)  # bit for bit
+
+
+@pytest.mark.parametrize("name", ["latlong", "mirror_ball", "angular"])
+def test_float32_atlas_xy(name):
+    """The float32 hot path (vectorised atan2; the mirror ball without trigonometry)
+    against the float64 dir_to_uv → uv_to_atlas_xy path."""
+    proj = projections.get(name)
+    shape, pad = proj.shape(512), 2
+    w = shape[-1]
+    rng = np.random.default_rng(2)
+    d = rng.standard_normal((50_000, 3))
+    # poles and the u = 0 seam of the lat-long; the disks' centre, rim and near-rim
+    d[:6] = [[0, 1, 0], [0, -1, 0], [0, 0, -1], [1e-9, 0, -1], [0, 0, 1], [1e-4, 0, -1]]
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    ref = proj.uv_to_atlas_xy(proj.dir_to_uv(d), shape, pad)
+    got = proj.dir_to_atlas_xy(d.astype(np.float32), shape, pad, trusted=True)
+    dx = np.abs(got[:, 0] - ref[:, 0])
+    if name == "latlong":  # u is periodic: pad columns read the same texels
+        dx = np.minimum(dx, np.abs(dx - w))
+    # float32 coordinates near 1024 have an ulp of 1.2e-4 texel; measured 1.5e-4
+    # (lat-long), 1.2e-4 / 1.1e-4 (disks), float32 rounding of the directions included
+    assert dx.max() < 3e-4
+    assert np.abs(got[:, 1] - ref[:, 1]).max() < 3e-4
+    if name == "latlong":
+        assert got[0, 0] == ref[0, 0] and got[1, 0] == ref[1, 0]  # poles: u = 0.5
+        # never more than the atan2 correction past the image columns (into the padding)
+        assert got[:, 0].min() > pad - 0.5 - 0.1 and got[:, 0].max() < w + pad - 0.5 + 0.1
