@@ -58,6 +58,13 @@ def ring_texels(h: int, w: int, pad: int) -> tuple[NDArray[np.int64], NDArray[np
     return ii.astype(np.int64), jj.astype(np.int64)
 
 
+def soa_dirs(d: NDArray) -> NDArray:
+    """Directions ``(3, …)`` (components apart) as a ``(n, 3)`` view whose components
+    ``d[:, k]`` are each contiguous: the ufuncs of map building then run their SIMD
+    loops (on the interleaved layout they run element by element, ~3× slower)."""
+    return np.moveaxis(d, 0, -1).reshape(-1, 3)
+
+
 def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
     """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), docs/conventions.md §0."""
     return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
@@ -170,13 +177,21 @@ class Projection(ABC):
         """Whether :meth:`texel_dirs` for this grid is already in the cache."""
         return _texel_dirs_cached.contains(self, tuple(shape), np.dtype(dtype).str)
 
-    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
         """Texel-centre directions ``(hi − lo, 3)`` of flat texels ``lo … hi − 1``
-        (C order).  Projections with separable grids override this to build a block
-        without the whole table.  The default slices :meth:`texel_dirs` when it is
-        cached; otherwise, for single images whose table is ``uv_to_dir(texel_uv)``,
-        it evaluates just the rows of the block in float64 and rounds them to ``dtype``
-        (the same numbers as the sliced table, without building it)."""
+        (C order); with ``ncols`` (whole rows only) just the first ``ncols`` columns of
+        each row, ``(rows · ncols, 3)`` (mirrored map building).  Projections with
+        separable grids override this to build a block without the whole table.  The
+        default slices :meth:`texel_dirs` when it is cached; otherwise, for single
+        images whose table is ``uv_to_dir(texel_uv)``, it evaluates just the rows of
+        the block in float64 and rounds them to ``dtype`` (the same numbers as the
+        sliced table, without building it)."""
+        if ncols is not None:
+            w = int(shape[-1])
+            full = self.texel_dirs_block(shape, lo, hi, dtype)
+            return full.reshape(-1, w, 3)[:, :ncols].reshape(-1, 3)
         rows = int(shape[-1])
         cls = type(self)
         plain = self.image_ndim == 2 and cls._texel_dirs is Projection._texel_dirs
@@ -190,6 +205,25 @@ class Projection(ABC):
         uu, vv = np.meshgrid(u, v)
         d = self.uv_to_dir(np.stack([uu, vv], axis=-1))[0]
         return np.ascontiguousarray(d.reshape(-1, 3), dtype=dtype)
+
+    #: axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is implemented
+    atlas_mirror_axes = frozenset()  # (a class attribute, not a dataclass field)
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        """Mirror symmetries of the texel grid, so that remap maps can be built for
+        half or a quarter of the texels (:func:`envmap.sampling.maps.point_maps`).
+
+        Returns ``{k: (rows, reversed)}``: in the 2-D remap grid ``H × W`` (cube faces
+        stacked), texel ``(rows[r], W − 1 − c if reversed else c)`` has the direction
+        of texel ``(r, c)`` with component ``k`` negated (``rows`` None: the same row);
+        each is an involution.  Default: none (every texel is computed)."""
+        return {}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        """In place: atlas coordinates ``xy (..., 2)`` of directions → those of the
+        same directions with component ``axis`` negated, for ``axis`` in
+        :attr:`atlas_mirror_axes` (equal to computing them anew, to float rounding)."""
+        raise NotImplementedError(f"{self.name}: no atlas mirror for axis {axis}")
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         """Uncached texel-centre directions (projections may override with a faster,

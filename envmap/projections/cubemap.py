@@ -19,6 +19,7 @@ from .base import (
     as_float,
     bilinear_taps,
     ring_texels,
+    soa_dirs,
     texel_centres,
     unit_dirs,
 )
@@ -40,6 +41,8 @@ FACE_SC = np.array([[0, 0, -1], [0, 0, 1], [1, 0, 0], [1, 0, 0], [1, 0, 0], [-1,
 FACE_TC = np.array([[0, -1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [0, -1, 0], [0, -1, 0]], float)
 FACE_AXIS = np.array([0, 0, 1, 1, 2, 2])
 FACE_NAMES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
+#: the face a mirror x → −x (row 0) or y → −y (row 1) takes each face to
+_MIRROR_FACE = np.array([[1, 0, 2, 3, 4, 5], [0, 1, 3, 2, 4, 5]], dtype=np.intp)
 
 
 def select_face(d: NDArray[np.floating]) -> NDArray[np.int64]:
@@ -99,6 +102,20 @@ def face_st_to_dir(f: NDArray, s: NDArray, t: NDArray) -> NDArray:
     for c in range(3):  # p_c = M[f, c, 0] α + M[f, c, 1] β + M[f, c, 2]; one gather each
         out[..., c] = (m[f, c, 0] * a + m[f, c, 1] * b + m[f, c, 2]) * inv
     return out
+
+
+def _mirror_tables(n: int, pad: int, axis: int, dtype: np.dtype) -> tuple[NDArray, NDArray]:
+    """Per face ``f``: ``K[f]`` with flipped coordinate ``c' = K[f] − c`` and the other
+    coordinate's shift ``D[f]`` for the mirror of ``axis`` (0: x, 1: y) in the
+    3 × 2 face atlas (:meth:`CubeMap.atlas_shape`)."""
+    m = n + 2 * pad
+    f = np.arange(6)
+    g = _MIRROR_FACE[axis]
+    pos = (f % 3, f // 3)  # (column, row) of each face block
+    gpos = (g % 3, g // 3)
+    k = (pos[axis] + gpos[axis]) * m + (2 * pad - 1 + n)
+    dk = (gpos[1 - axis] - pos[1 - axis]) * m
+    return k.astype(dtype), dk.astype(dtype)
 
 
 @dataclass(frozen=True)
@@ -234,6 +251,39 @@ class CubeMap(Projection):
         out[..., 1] += offy[f]
         return out
 
+    atlas_mirror_axes = frozenset({0, 1})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # in the stacked (6n, n) grid: x → −x swaps +X/−X and reverses every face's
+        # columns (s → 1 − s); y → −y swaps +Y/−Y and reverses every face's rows
+        n = int(shape[1])
+        face = np.arange(6 * n) // n
+        j = np.arange(6 * n) % n
+        rows_x = _MIRROR_FACE[0][face] * n + j
+        rows_y = _MIRROR_FACE[1][face] * n + (n - 1 - j)
+        return {0: (rows_x, True), 1: (rows_y, False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # the face from the atlas block of the position (column f % 3, row f // 3, side
+        # m), then within the mirrored face's block s → 1 − s (x) or t → 1 − t (y):
+        # c ↦ K[f] − c for the flipped coordinate, the other shifted by D[f] blocks
+        n = int(shape[1])
+        m = n + 2 * pad
+        x, y = xy[..., 0], xy[..., 1]
+        outside = (x < 0) | (y < 0)  # (non-finite directions were moved to −10)
+        inv = xy.dtype.type(1.0 / m)
+        f = (y * inv).astype(np.intp)
+        f *= 3
+        f += (x * inv).astype(np.intp)
+        np.clip(f, 0, 5, out=f)
+        k, dk = _mirror_tables(n, pad, axis, xy.dtype)
+        flip, other = xy[..., axis], xy[..., 1 - axis]
+        np.subtract(k[f], flip, out=flip)
+        if axis == 1:  # +Y and −Y sit in different atlas columns
+            other += dk[f]
+        if outside.any():
+            xy[outside] = -10.0
+
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
     ) -> NDArray:
@@ -243,29 +293,32 @@ class CubeMap(Projection):
         f, s, t = dir_to_face_st_fast(d)
         return self._face_xy(f, s, t, shape, pad)
 
-    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
         n = shape[1]
         if lo % n or hi % n:
-            return super().texel_dirs_block(shape, lo, hi, dtype)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
         # whole face rows: per face, outer products of column and row tables
         e = (2.0 * (np.arange(n) + 0.5) / n - 1.0).astype(dtype)
-        d = np.empty(((hi - lo) // n, n, 3), dtype=dtype)
+        nc = n if ncols is None else ncols
+        d = np.empty((3, (hi - lo) // n, nc), dtype=dtype)  # components apart (soa_dirs)
         r0 = lo // n
         for r_start in range(r0, hi // n):
             if r_start != r0 and r_start % n:
                 continue
             face = r_start // n
             r_stop = min(hi // n, (face + 1) * n)
-            a = e[None, :]
+            a = e[None, :nc]
             b = e[r_start % n : r_start % n + (r_stop - r_start), None]
             inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
             basis = (a * inv, b * inv, inv)
             m = FACE_FROM_AB[face]
-            out = d[r_start - r0 : r_stop - r0]
+            out = d[:, r_start - r0 : r_stop - r0]
             for c in range(3):
                 k = int(np.flatnonzero(m[c])[0])
-                np.multiply(basis[k], np.dtype(dtype).type(m[c][k]), out=out[..., c])
-        return d.reshape(-1, 3)
+                np.multiply(basis[k], np.dtype(dtype).type(m[c][k]), out=out[c])
+        return soa_dirs(d)
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         # every component of a face is ±α/|p|, ±β/|p| or ±1/|p|: build those once

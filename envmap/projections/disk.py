@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, readonly
+from .base import Projection, Shape, as_float, readonly, soa_dirs
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -49,12 +49,14 @@ class _Disk(Projection):
         return self._radius_of_angle(theta) / safe_rho
 
     def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
-        """Float32 directions ``(rows, n, 3)`` of disk coordinates ``a (1, n)``,
+        """Float32 directions ``(3, rows, n)`` (components apart) of disk coordinates ``a (1, n)``,
         ``b (rows, 1)`` (float32) with ``r² = s/n²``, ``s (rows, n)`` float64 exact
         integers, for :meth:`texel_dirs_block`."""
         raise NotImplementedError
 
-    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
         """Float32 texel-centre directions of whole image rows, built separably and
         without trigonometry where the projection allows (the same directions as
         ``uv_to_dir`` to float32 rounding).  With ``c = 2i + 1 − n`` the centres are
@@ -63,14 +65,15 @@ class _Disk(Projection):
         cases: the generic float64 rows (:class:`Projection`)."""
         n = shape[0]
         if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
-            return super().texel_dirs_block(shape, lo, hi, dtype)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
         c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
         rows = c[lo // n : -(-hi // n)]
+        c = c[:ncols]
         inv = np.float32(1.0 / n)
         a = (c * inv).astype(np.float32)[None, :]
         b = (-rows * inv).astype(np.float32)[:, None]  # b = 1 − 2v points up
         s = (c * c)[None, :] + (rows * rows)[:, None]
-        return self._dirs_of_ab(a, b, s, n).reshape(-1, 3)
+        return soa_dirs(self._dirs_of_ab(a, b, s, n))
 
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
         """Whether disk coordinates ``(a, b)`` lie in the valid disk (the mask of
@@ -117,6 +120,18 @@ class _Disk(Projection):
         out[..., 1] *= -half
         out += c
         return out
+
+    atlas_mirror_axes = frozenset({0, 1})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
+        # valid disk is symmetric)
+        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # a → −a or b → −b: atlas pixel c ↦ (n + 2 pad − 1) − c
+        c = xy[..., {0: 0, 1: 1}[axis]]
+        np.subtract(xy.dtype.type(int(shape[0]) + 2 * pad - 1), c, out=c)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the
@@ -227,10 +242,10 @@ class MirrorBall(_Disk):
         q = ((n * n - s) * (1.0 / (n * n))).astype(np.float32)
         sq = np.sqrt(np.maximum(q, np.float32(0)))
         sq *= np.float32(2)
-        d = np.empty(q.shape + (3,), dtype=np.float32)
-        np.multiply(a, sq, out=d[..., 0])
-        np.multiply(b, sq, out=d[..., 1])
-        np.maximum(q * np.float32(2) - np.float32(1), np.float32(-1), out=d[..., 2])
+        d = np.empty((3,) + q.shape, dtype=np.float32)
+        np.multiply(a, sq, out=d[0])
+        np.multiply(b, sq, out=d[1])
+        np.maximum(q * np.float32(2) - np.float32(1), np.float32(-1), out=d[2])
         return d
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
@@ -289,11 +304,11 @@ class Angular(_Disk):
         k = np.sin(ps)
         np.divide(k, r, out=k, where=r > 0)
         k[r == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
-        d = np.empty(s.shape + (3,), dtype=np.float32)
-        np.multiply(a, k, out=d[..., 0])
-        np.multiply(b, k, out=d[..., 1])
-        np.cos(ps, out=d[..., 2])
-        np.negative(d[..., 2], out=d[..., 2], where=far)
+        d = np.empty((3,) + s.shape, dtype=np.float32)
+        np.multiply(a, k, out=d[0])
+        np.multiply(b, k, out=d[1])
+        np.cos(ps, out=d[2])
+        np.negative(d[2], out=d[2], where=far)
         return d
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float
+from .base import Projection, Shape, as_float, soa_dirs
 from .fastmath import atan2_f32
 
 
@@ -71,19 +71,21 @@ class LatLong(Projection):
         d = np.stack([x, y, z], axis=-1)
         return d, np.ones((h, w), dtype=bool)
 
-    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
         h, w = shape
         if lo % w or (hi % w and hi != h * w):
-            return super().texel_dirs_block(shape, lo, hi, dtype)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
         # whole rows: outer products of per-row and per-column tables
-        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w)
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w if ncols is None else ncols) + 0.5) / w)
         theta = np.pi * (np.arange(lo // w, -(-hi // w)) + 0.5) / h
         st = np.sin(theta).astype(dtype)[:, None]
-        d = np.empty((theta.size, w, 3), dtype=dtype)
-        np.multiply(st, np.sin(lam).astype(dtype)[None, :], out=d[..., 0])
-        d[..., 1] = np.cos(theta).astype(dtype)[:, None]
-        np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[..., 2])
-        return d.reshape(-1, 3)
+        d = np.empty((3, theta.size, lam.size), dtype=dtype)  # components apart (soa_dirs)
+        np.multiply(st, np.sin(lam).astype(dtype)[None, :], out=d[0])
+        d[1] = np.cos(theta).astype(dtype)[:, None]
+        np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[2])
+        return soa_dirs(d)
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
@@ -134,6 +136,19 @@ class LatLong(Projection):
         vy *= f(h / np.pi)
         out += f(pad - 0.5)
         return out
+
+    atlas_mirror_axes = frozenset({0, 1})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # x → −x: λ → −λ, the columns reversed; y → −y: θ → π − θ, the rows reversed
+        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # x → −x: u → 1 − u; y → −y: v → 1 − v.  In atlas pixels c ↦ (size + 2 pad − 1) − c;
+        # u's seam needs no wrap: a coordinate past it lands in the periodic padding
+        k = {0: 0, 1: 1}[axis]
+        c = xy[..., k]
+        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         h, w = shape

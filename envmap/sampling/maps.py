@@ -164,14 +164,96 @@ def directions_to_atlas_xy(
         r[~np.isfinite(r)] = _OUTSIDE
         out[i : i + block] = r
 
-    starts = range(0, n, block)
-    if n >= 4 * block and _threads.threads() > 1:
-        # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
-        list(_pool().map(work, starts))
-    else:
-        for i in starts:
-            work(i)
+    _run(work, range(0, n, block), n)
     return out
+
+
+def _mirror_plan(src: Projection, dst: Projection, dst_shape: Shape):
+    """The target grid's mirrors that the source can apply to atlas coordinates: a
+    column mirror ``(axis, rows or None)`` and a row mirror ``(axis, rows)`` (either
+    None), and the rows of the fundamental domain (``r ≤ rows[r]`` of the row mirror,
+    closed under the column mirror's row map, or every row)."""
+    h = _remap_shape(dst, dst_shape)[0]
+    mirrors = dst.texel_mirrors(dst_shape)
+    ok = {k: v for k, v in mirrors.items() if k in src.atlas_mirror_axes}
+    col = next(((k, r) for k, (r, rev) in ok.items() if rev), None)
+    row = next(((k, r) for k, (r, rev) in ok.items() if not rev and r is not None), None)
+    rows = np.arange(h)
+    if row is not None:
+        rows = np.flatnonzero(rows <= row[1])
+    if col is not None and col[1] is not None:
+        inside = np.zeros(h, dtype=bool)
+        inside[rows] = True
+        if not inside[col[1][rows]].all():  # the column mirror leaves the domain
+            col = None
+    return col, row, rows
+
+
+def _row_runs(rows: NDArray) -> list[tuple[int, int]]:
+    """Sorted row indices as ``[start, stop)`` runs of consecutive rows."""
+    cut = np.flatnonzero(np.diff(rows) != 1) + 1
+    return [(int(r[0]), int(r[-1]) + 1) for r in np.split(rows, cut) if r.size]
+
+
+def _mirrored_atlas_xy(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, pad: int
+) -> NDArray[np.float32] | None:
+    """:func:`directions_to_atlas_xy` of the target's texel centres (no transform)
+    computed on the fundamental domain of the mirrors that both projections share
+    (a quarter of a lat-long or disk grid, half of a cube's) and mirrored to the rest
+    by :meth:`~envmap.projections.Projection.mirror_atlas_xy`: the same coordinates to
+    float rounding (the mirrored directions are exact, the coordinates' rounding is
+    not symmetric).  None when no mirror applies."""
+    col, row, rows = _mirror_plan(src, dst, dst_shape)
+    if col is None and row is None:
+        return None
+    h, w = _remap_shape(dst, dst_shape)
+    out = np.empty((h, w, 2), dtype=np.float32)
+    wd = (w + 1) // 2 if col is not None else w  # domain columns (with the middle one)
+    band = max(1, _BLOCK // w)
+    valid = None
+    if dst.has_invalid_texels:
+        valid = dst.valid_mask(dst_shape).reshape(h, w)
+    jobs = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+
+    def work(job: tuple[int, int]) -> None:
+        r0, r1 = job
+        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=wd)
+        r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, wd, 2)
+        r[~np.isfinite(r)] = _OUTSIDE
+        if valid is not None:  # invalid target texels read 0 (the mask is symmetric too)
+            np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, :wd, None])
+        out[r0:r1, :wd] = r
+
+    _run(work, jobs, rows.size * wd)
+    if col is not None:  # right half of the domain rows from the left half
+        k, rmap = col
+        cs = w // 2  # columns c < w − 1 − c (the middle column maps to itself)
+        for r0, r1 in jobs:
+            srows = slice(r0, r1) if rmap is None else rmap[r0:r1]
+            blk = out[srows, cs - 1 :: -1] if cs else out[srows, :0]
+            blk = blk.copy() if rmap is None else blk
+            src.mirror_atlas_xy(blk, src_shape, pad, k)
+            out[r0:r1, w - cs :] = blk
+    if row is not None:  # the other rows from the domain's
+        k, rmap = row
+        strict = rows[rows < rmap[rows]]
+        for i in range(0, strict.size, band):
+            part = strict[i : i + band]
+            blk = out[part]
+            src.mirror_atlas_xy(blk, src_shape, pad, k)
+            out[rmap[part]] = blk
+    return out.reshape(-1, 2)
+
+
+def _run(work, jobs: list, n: int) -> None:
+    """``work(job)`` for every job, on the map pool when ``n`` texels make it pay."""
+    if n >= 4 * _BLOCK and _threads.threads() > 1:
+        # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
+        list(_pool().map(work, jobs))
+    else:
+        for j in jobs:
+            work(j)
 
 
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
@@ -208,10 +290,13 @@ def point_maps(
     # full float32 table left in the cache by other code rounds differently in the last
     # bit, and a conversion must not depend on what an earlier call cached
     # (tests/test_convert_determinism.py)
-    xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
+    xy = None if m is not None else _mirrored_atlas_xy(src, src_shape, dst, dst_shape, filt.pad)
+    masked = xy is not None  # (the mirrored maps come with invalid texels outside)
+    if xy is None:
+        xy = directions_to_atlas_xy(src, src_shape, None, m, filt.pad, dst, dst_shape)
     if filt.snap:
         np.floor(xy + np.float32(0.5), out=xy)
-    if dst.has_invalid_texels:
+    if dst.has_invalid_texels and not masked:
         xy[~dst.valid_mask(dst_shape).ravel()] = _OUTSIDE
     xy = xy.reshape(_remap_shape(dst, dst_shape) + (2,))
     xy.setflags(write=False)

@@ -1,0 +1,76 @@
+"""Remap maps built on a quarter (lat-long, disks) or half (cube) of the target grid
+and mirrored to the rest (issue 18, first-call conversion): against the same maps
+computed texel by texel, and against the directions of the target texels."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from envmap import projections
+from envmap.sampling import filters
+from envmap.sampling.atlas import build_atlas, remap
+from envmap.sampling.maps import _mirror_plan, directions_to_atlas_xy, point_maps
+
+NAMES = ["latlong", "cubemap", "mirror_ball", "angular"]
+# odd sizes put a texel row / column on the mirror plane (it maps to itself)
+SIZES = {"latlong": (32, 31), "cubemap": (24, 13), "mirror_ball": (64, 47), "angular": (64, 47)}
+BILINEAR = filters.get("bilinear")
+
+
+def _cases():
+    for s, d in itertools.product(NAMES, NAMES):
+        for ss, ds in zip(SIZES[s], SIZES[d], strict=True):
+            yield s, ss, d, ds
+
+
+def _maps(s, ss, d, ds):
+    src, dst = projections.get(s), projections.get(d)
+    src_shape, dst_shape = src.shape(ss), dst.shape(ds)
+    mirrored = point_maps(src, src_shape, dst, dst_shape, None, BILINEAR)
+    direct = directions_to_atlas_xy(src, src_shape, None, None, 2, dst, dst_shape)
+    if dst.has_invalid_texels:
+        direct[~dst.valid_mask(dst_shape).ravel()] = -10.0
+    return src, src_shape, dst, dst_shape, mirrored, direct.reshape(mirrored.shape)
+
+
+@pytest.mark.parametrize(("s", "ss", "d", "ds"), list(_cases()))
+def test_mirrored_maps_match_direct(s, ss, d, ds):
+    src, src_shape, dst, dst_shape, mirrored, direct = _maps(s, ss, d, ds)
+    col, row, _ = _mirror_plan(src, dst, dst_shape)
+    assert col is not None or row is not None  # every pair here is mirrored
+    # both maps read a noise image: coordinates that differ by float rounding read
+    # values within ~1e-3 (the noise changes by ≤ 1 per texel; lat-long poles amplify
+    # the rounding to ~2e-3 texel); a wrong face, sign or offset reads other texels
+    rng = np.random.default_rng(0)
+    pix = rng.random(src_shape + (1,), dtype=np.float32)
+    atlas = build_atlas(pix, src, 2)
+    a = remap(atlas, mirrored, 1)
+    b = remap(atlas, direct, 1)
+    assert np.abs(a - b).max() < 5e-3
+    # invalid target texels read 0 in both
+    if dst.has_invalid_texels:
+        bad = ~dst.valid_mask(dst_shape).reshape(a.shape[:2])
+        assert not a[bad].any()
+
+
+@pytest.mark.parametrize(("s", "ss", "d", "ds"), list(_cases())[::2])
+def test_mirrored_maps_sample_directions(s, ss, d, ds):
+    """Independent of the direct maps: a source holding its own texel directions,
+    read through the mirrored maps, gives the target's texel directions."""
+    src, src_shape, dst, dst_shape, mirrored, _ = _maps(s, ss, d, ds)
+    dirs, _ = src.uv_to_dir(src.texel_uv(src_shape))
+    atlas = build_atlas(dirs.astype(np.float32), src, 2)
+    got = remap(atlas, mirrored, 1).reshape(dst_shape + (3,)).astype(np.float64)
+    want, valid = dst.uv_to_dir(dst.texel_uv(dst_shape))
+    valid = valid & dst.valid_mask(dst_shape)
+    if src.has_invalid_texels:  # a disk's texels grow without bound towards its rim
+        valid &= want[..., 2] > -0.5
+    err = np.linalg.norm(got - want, axis=-1)[valid]
+    # bilinear interpolation of a unit-vector field: chord error ≲ h²/8 per texel of
+    # angle h (h ≤ 0.2 rad: the lat-long's 32 rows, the disks up to 120° from F:
+    # ≤ 5e-3), measured ≤ 2.9e-3 over these pairs; 1e-2 leaves 3× margin, and a
+    # mirror error (wrong face, sign or block) is O(0.1–1)
+    assert err.max() < 1e-2
