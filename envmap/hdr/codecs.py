@@ -18,6 +18,7 @@ formats that use them are in :mod:`envmap.hdr.formats`.
 
 from __future__ import annotations
 
+import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -175,16 +176,36 @@ def _read_pfm(
         c = 3 if magic == b"PF" else 1
         f.seek(pos + 1)  # exactly one whitespace character ends the header
         need = w * h * c * 4
-        raw = f.read(need)
-    if len(raw) < need:
-        raise InputFileError(
-            f"{path}: truncated PFM: {len(raw)} of {need} bytes of pixel data present"
-        )
-    px = np.frombuffer(raw, dtype="<f4" if scale < 0 else ">f4").reshape(h, w, c)
+        # read straight into the pixel array and flip the rows in place: one copy of
+        # the image in memory (bytes + flipped copy were 2, issue 18's scale rows)
+        px = np.empty((h, w, c), dtype=np.float32)
+        got = f.readinto(memoryview(px.reshape(-1)).cast("B"))
+    if got < need:
+        raise InputFileError(f"{path}: truncated PFM: {got} of {need} bytes of pixel data present")
+    if (scale < 0) != (sys.byteorder == "little"):
+        px.byteswap(inplace=True)
+    _flip_rows_inplace(px)
     names = _WRITTEN_NAMES[c]
     idx = select_channels(names, channels, path)
-    px = np.ascontiguousarray(px[::-1][..., idx], dtype=np.float32)
+    if list(idx) != list(range(c)):
+        px = np.ascontiguousarray(px[..., idx])
     return px, {"_envmap_channels": tuple(names[i] for i in idx)}
+
+
+#: bytes of the row bands swapped by :func:`_flip_rows_inplace`
+_FLIP_BAND_BYTES = 8 << 20
+
+
+def _flip_rows_inplace(px: NDArray) -> None:
+    """Reverse the rows of ``px (h, …)`` in place, a band of rows at a time (PFM rows
+    run bottom → top)."""
+    h = px.shape[0]
+    band = max(1, _FLIP_BAND_BYTES // max(1, px[:1].nbytes))
+    for i in range(0, h // 2, band):
+        k = min(band, h // 2 - i)
+        top = px[i : i + k].copy()
+        px[i : i + k] = px[h - i - k : h - i][::-1]
+        px[h - i - k : h - i] = top[::-1]
 
 
 # -------------------------------------------------------------------------------------

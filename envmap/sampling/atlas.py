@@ -133,3 +133,84 @@ def remap_points(atlas: NDArray[np.float32], xy: NDArray, interpolation: int) ->
     grid[:n] = flat
     res = remap(atlas, grid.reshape(rows, w, 2), interpolation)
     return res.reshape(rows * w, -1)[:n].reshape(lead + (atlas.shape[-1],))
+
+
+#: bytes of one band of a :class:`BandedAtlas` (a few MiB: cache-friendly, and small
+#: next to the images it stands in for)
+_BAND_BYTES = 16 * 2**20
+#: atlas rows a band carries beyond its own on each side: every tap of a bicubic
+#: (−1 … +2) or bilinear footprint of a point in the band, after OpenCV's rounding of
+#: coordinates to 1/32 texel
+_BAND_MARGIN = 3
+
+
+def atlas_rows(
+    pixels: NDArray[np.float32], proj: Projection, pad: int, r0: int, r1: int
+) -> NDArray:
+    """Rows ``r0 … r1 − 1`` of :func:`build_atlas` ``(r1 − r0, Wa, C)``, the same
+    numbers, without building the other rows."""
+    shape = tuple(pixels.shape[:-1])
+    c = pixels.shape[-1]
+    plan = atlas_plan(proj, shape, pad)
+    wa = plan.atlas_shape[1]
+    alloc = np.empty if plan.covered else np.zeros
+    band = alloc((r1 - r0, wa, c), dtype=np.float32)
+    for src_sl, dst_sl in plan.blocks:
+        rows, cols = dst_sl
+        lo, hi = max(rows.start, r0), min(rows.stop, r1)
+        if lo < hi:
+            band[lo - r0 : hi - r0, cols] = pixels[src_sl][lo - rows.start : hi - rows.start]
+    if plan.fix_dst.size:
+        sel = np.flatnonzero((plan.fix_dst >= r0 * wa) & (plan.fix_dst < r1 * wa))
+        if sel.size:
+            flat_src = pixels.reshape(-1, c)
+            safe = np.maximum(plan.fix_src[sel], 0)
+            if plan.gather_only:
+                vals = flat_src[safe[:, 0]]
+            else:
+                w = plan.fix_w[sel]
+                vals = flat_src[safe[:, 0]] * w[:, :1]
+                for k in range(1, plan.fix_src.shape[1]):
+                    vals += flat_src[safe[:, k]] * w[:, k : k + 1]
+            band.reshape(-1, c)[plan.fix_dst[sel] - r0 * wa] = vals
+    return band
+
+
+@dataclass(frozen=True)
+class BandedAtlas:
+    """An atlas never built whole: :func:`remap_points` groups the points by atlas row
+    band and reads each from that band alone (:func:`atlas_rows`, a few MiB), so a
+    one-shot lookup into a large image holds no padded copy of it.  The results are
+    those of the whole atlas: a point's coordinates shift by a whole number of rows
+    (exact in float32), and its footprint lies inside its band."""
+
+    pixels: NDArray[np.float32]
+    projection: Projection
+    pad: int
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        plan = atlas_plan(self.projection, tuple(self.pixels.shape[:-1]), self.pad)
+        return plan.atlas_shape + (self.pixels.shape[-1],)
+
+    def lookup(self, xy: NDArray, interpolation: int) -> NDArray:
+        ha, wa, c = self.shape
+        flat = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
+        out = np.zeros((flat.shape[0], c), dtype=np.float32)
+        rows = max(8, _BAND_BYTES // max(1, wa * c * 4))
+        nb = -(-ha // rows)
+        y = np.nan_to_num(flat[:, 1], nan=-10.0, posinf=ha, neginf=-10.0)
+        key = np.clip(np.floor(y / rows), 0, nb - 1).astype(np.intp)
+        order = np.argsort(key, kind="stable")
+        cuts = np.searchsorted(key[order], np.arange(nb + 1))
+        for b in range(nb):
+            sel = order[cuts[b] : cuts[b + 1]]
+            if sel.size == 0:
+                continue  # rows no point reads are never built
+            r0 = max(0, b * rows - _BAND_MARGIN)
+            r1 = min(ha, (b + 1) * rows + _BAND_MARGIN)
+            band = atlas_rows(self.pixels, self.projection, self.pad, r0, r1)
+            pts = flat[sel]
+            pts[:, 1] -= np.float32(r0)
+            out[sel] = remap_points(band, pts, interpolation).reshape(-1, c)
+        return out.reshape(np.shape(xy)[:-1] + (c,))

@@ -12,7 +12,7 @@ from ..envmap import EnvMap
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
-from .atlas import build_atlas, remap_points
+from .atlas import BandedAtlas, build_atlas, remap_points
 from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
@@ -184,6 +184,27 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
     )
 
 
+#: a one-shot conversion (:meth:`MAP_CACHE.bypass`) reads a level whose padded atlas
+#: would be larger than this from row bands instead (:class:`~.atlas.BandedAtlas`): the
+#: working cube of an 8192×4096 chain input no longer holds a second 0.4 GB copy of it
+BANDED_ATLAS_BYTES = 64 * 2**20
+
+
+def _level_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray | BandedAtlas:
+    """:func:`mip_atlas`, or for a large level in a one-shot conversion a
+    :class:`~.atlas.BandedAtlas` of the level's pixels (the same lookups, no whole
+    padded copy; the pyramid's levels themselves are kept as before)."""
+    if MAP_CACHE.bypassed:
+        pixels = em.pixels
+        if level > 0:
+            pixels = em.derived(
+                ("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1)
+            )[level]
+        if pixels.nbytes > BANDED_ATLAS_BYTES:
+            return BandedAtlas(pixels, em.projection, pad)
+    return mip_atlas(em, level, top, pad)
+
+
 def _levels_needed(src: Projection, src_shape: Shape) -> int:
     """Levels :func:`mip_pyramid` can build: halve while both sides are even and the
     projection accepts the half shape (an octahedral 206² halves to 103², which it
@@ -223,12 +244,16 @@ def _footprint_resample(
     else:
         k, terms, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
         top = max((lev for lev, _, _, _ in terms), default=0)
-    atlases: dict[int, NDArray] = {}
+    atlases: dict[int, NDArray | BandedAtlas] = {}
     out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
     for lev, idx, xy, wt in terms:
         if lev not in atlases:
-            atlases[lev] = mip_atlas(em, lev, top, filt.pad)
-        res = remap_points(atlases[lev], xy, filt.interpolation)
+            atlases[lev] = _level_atlas(em, lev, top, filt.pad)
+        a = atlases[lev]
+        if isinstance(a, BandedAtlas):
+            res = a.lookup(xy, filt.interpolation)
+        else:
+            res = remap_points(a, xy, filt.interpolation)
         np.multiply(res, wt[:, None], out=res)
         out[idx] += res
     flat_norm = norm.reshape(-1)

@@ -1,0 +1,69 @@
+"""A one-shot ``area`` conversion reads large source levels from row bands of their
+atlas (:class:`envmap.sampling.atlas.BandedAtlas`, issue 18: the 8192×4096 chain's
+working cube held the input and its padded copy together): the same numbers as the
+whole atlas, for every projection's wrap rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import envmap
+from envmap import projections
+from envmap.sampling import MAP_CACHE, atlas, footprint
+from envmap.sampling.atlas import BandedAtlas, atlas_rows, build_atlas, remap_points
+
+SIZES = {"latlong": 32, "cubemap": 16, "mirror_ball": 32, "angular": 32,
+         "dual_paraboloid": 16, "octahedral": 32}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_atlas_rows_are_rows_of_the_atlas(name):
+    proj = projections.get(name)
+    shape = proj.shape(SIZES[name])
+    pix = np.random.default_rng(1).random(shape + (3,), dtype=np.float32)
+    whole = build_atlas(pix, proj, 2)
+    for r0, r1 in [(0, 5), (3, 11), (whole.shape[0] - 4, whole.shape[0])]:
+        assert np.array_equal(atlas_rows(pix, proj, 2, r0, r1), whole[r0:r1])
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+@pytest.mark.parametrize("interp", [1, 2])  # bilinear, bicubic (widest footprint)
+def test_banded_lookup_equals_whole_atlas(name, interp, monkeypatch):
+    proj = projections.get(name)
+    shape = proj.shape(SIZES[name])
+    pix = np.random.default_rng(2).random(shape + (3,), dtype=np.float32)
+    whole = build_atlas(pix, proj, 3)
+    rng = np.random.default_rng(3)
+    ha, wa = whole.shape[:2]
+    # points anywhere in the atlas, on band edges, outside it (read 0) and NaN
+    xy = np.stack([rng.uniform(-1, wa, 4000), rng.uniform(-1, ha, 4000)], -1)
+    xy[:50, 1] = np.arange(50) % 12 + 0.999  # straddling the 8-row band boundaries
+    xy[50:60] = -10.0
+    xy = xy.astype(np.float32)
+    monkeypatch.setattr(atlas, "_BAND_BYTES", 8 * wa * 3 * 4)  # 8-row bands
+    got = BandedAtlas(pix, proj, 3).lookup(xy, interp)
+    want = remap_points(whole, xy, interp)
+    assert np.array_equal(got, want)  # bit-identical: rows shift by whole numbers
+
+
+@pytest.mark.parametrize("name", ["latlong", "angular", "dual_paraboloid"])
+def test_one_shot_area_convert_is_unchanged(name, monkeypatch):
+    proj = projections.get(name)
+    pix = np.random.default_rng(4).random(proj.shape(64) + (3,), dtype=np.float32)
+    em = envmap.EnvMap(pix, name)
+    want = envmap.convert(em, "cubemap", 12, filter="area").pixels
+    calls = []
+    real = BandedAtlas.lookup
+
+    def spy(self, xy, interp):
+        calls.append(self.pixels.shape)
+        return real(self, xy, interp)
+
+    monkeypatch.setattr(footprint, "BANDED_ATLAS_BYTES", 0)  # band every level
+    monkeypatch.setattr(atlas, "_BAND_BYTES", 4096)
+    monkeypatch.setattr(BandedAtlas, "lookup", spy)
+    with MAP_CACHE.bypass():
+        got = envmap.convert(envmap.EnvMap(pix, name), "cubemap", 12, filter="area").pixels
+    assert calls  # the banded path ran
+    assert np.array_equal(got, want)
