@@ -1,4 +1,5 @@
-"""Scale: a 16384 × 8192 float32 lat-long (1.5 GiB) → cube 6 × 2048² and → mirror ball 4096².
+"""Scale: a 16384 × 8192 float32 lat-long (1.5 GiB) → cube 6 × 2048², → mirror ball 4096²
+and → a 9-level Phong chain 6 × 256² (``envmap prefilter``).
 
 Each conversion runs as ``envmap convert`` in a child process; its wall time and peak
 resident memory (``ru_maxrss`` of the child) are reported against the bound of issue 17,
@@ -8,7 +9,7 @@ info`` is no baseline: its solid-angle statistics took 12 GiB at this size).  Th
 synthetic sky written once as a PFM (raw float32, read without decompression).
 
 Command: ``uv run python benchmarks/bench_scale.py [--width 16384] [--out bench_out]``
-(``--width 4096`` for a quick run).
+(``--width 4096`` for a quick run; ``--cases chain`` for some of the cases).
 """
 
 from __future__ import annotations
@@ -51,11 +52,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--width", type=int, default=16384)
     ap.add_argument("--out", default="bench_out")
+    ap.add_argument("--cases", nargs="+", default=["load", "cube", "ball", "chain"],
+                    choices=["load", "cube", "ball", "chain"])  # fmt: skip
+    ap.add_argument("--threads", default="1", help="envmap --threads of the children")
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     src = os.path.join(a.out, f"scale_{a.width}.pfm")
     in_bytes = write_input(src, a.width)
-    env = [sys.executable, "-m", "envmap"]
+    env = [sys.executable, "-m", "envmap", "--threads", a.threads]
     n_cube, n_ball = a.width // 8, a.width // 4
     cases = [
         ("read only (envmap.load)", [sys.executable, "-c", f"import envmap; envmap.load({src!r})"],
@@ -64,7 +68,12 @@ def main(argv: list[str] | None = None) -> int:
          "--to", "cubemap", "--size", str(n_cube), "--force"], 6 * n_cube**2 * 3 * 4),
         (f"→ mirror_ball {n_ball}²", [*env, "convert", src, os.path.join(a.out, "scale_ball.exr"),
          "--to", "mirror_ball", "--size", str(n_ball), "--force"], n_ball**2 * 3 * 4),
+        ("→ chain 9 levels 6×256²", [*env, "prefilter", src, os.path.join(a.out, "scale_chain"),
+         "--levels", "9", "--size", "256", "--force"],
+         sum(6 * (256 >> k) ** 2 for k in range(9)) * 3 * 4),
     ]  # fmt: skip
+    keep = {"load": 0, "cube": 1, "ball": 2, "chain": 3}
+    cases = [cases[keep[c]] for c in dict.fromkeys(a.cases)]
     rows = []
     for name, cmd, out_bytes in cases:
         dt, peak, rc = run(cmd)
@@ -78,8 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     os.unlink(src)
     info = machine_info()
     print(machine_summary(info))
-    write_json(os.path.join(a.out, "bench_scale.json"),
-               {"machine": info, "date": now_iso(), "rows": rows})  # fmt: skip
+    load = os.getloadavg()
+    print(f"load average after the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
+          f"children run with envmap --threads {a.threads}")  # fmt: skip
+    write_json(os.path.join(a.out, f"bench_scale_{a.width}.json"),
+               {"machine": info, "date": now_iso(), "rows": rows, "threads": a.threads,
+                "load_after": load, "command": sys.argv})  # fmt: skip
     return 0
 
 

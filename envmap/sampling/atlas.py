@@ -11,7 +11,7 @@ reads only correct neighbours, and one ``cv2.remap`` call does all the filtering
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -142,6 +142,8 @@ _BAND_BYTES = 16 * 2**20
 #: (−1 … +2) or bilinear footprint of a point in the band, after OpenCV's rounding of
 #: coordinates to 1/32 texel
 _BAND_MARGIN = 3
+#: bands a :class:`BandedAtlas` keeps for the next lookup (4 × 16 MiB)
+_BAND_CACHE = 4
 
 
 def atlas_rows(
@@ -187,6 +189,18 @@ class BandedAtlas:
     pixels: NDArray[np.float32]
     projection: Projection
     pad: int
+    #: the bands built so far, most recent last (at most :data:`_BAND_CACHE` of them:
+    #: the terms of one level read the same rows again)
+    _bands: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def _band(self, r0: int, r1: int) -> NDArray:
+        band = self._bands.pop((r0, r1), None)
+        if band is None:
+            band = atlas_rows(self.pixels, self.projection, self.pad, r0, r1)
+        self._bands[(r0, r1)] = band
+        while len(self._bands) > _BAND_CACHE:
+            self._bands.pop(next(iter(self._bands)))
+        return band
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -200,7 +214,7 @@ class BandedAtlas:
         rows = max(8, _BAND_BYTES // max(1, wa * c * 4))
         nb = -(-ha // rows)
         y = np.nan_to_num(flat[:, 1], nan=-10.0, posinf=ha, neginf=-10.0)
-        key = np.clip(np.floor(y / rows), 0, nb - 1).astype(np.intp)
+        key = np.clip(np.floor(y / rows), 0, nb - 1).astype(np.uint16)  # (radix sort)
         order = np.argsort(key, kind="stable")
         cuts = np.searchsorted(key[order], np.arange(nb + 1))
         for b in range(nb):
@@ -209,7 +223,7 @@ class BandedAtlas:
                 continue  # rows no point reads are never built
             r0 = max(0, b * rows - _BAND_MARGIN)
             r1 = min(ha, (b + 1) * rows + _BAND_MARGIN)
-            band = atlas_rows(self.pixels, self.projection, self.pad, r0, r1)
+            band = self._band(r0, r1)
             pts = flat[sel]
             pts[:, 1] -= np.float32(r0)
             out[sel] = remap_points(band, pts, interpolation).reshape(-1, c)
