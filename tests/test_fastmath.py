@@ -89,3 +89,47 @@ def test_float32_atlas_xy(name):
         assert got[0, 0] == ref[0, 0] and got[1, 0] == ref[1, 0]  # poles: u = 0.5
         # never more than the atan2 correction past the image columns (into the padding)
         assert got[:, 0].min() > pad - 0.5 - 0.1 and got[:, 0].max() < w + pad - 0.5 + 0.1
+
+
+@pytest.mark.parametrize(("name", "size"), [("latlong", 33), ("cubemap", 17)])
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (0.25, -0.25)])
+def test_subtexel_samples_separable(name, size, offset):
+    """The separable supersample points of the ``area`` filter against float64
+    ``uv_to_dir`` / ``uv_density`` at the offset texel centres (written out here)."""
+    proj = projections.get(name)
+    shape = proj.shape(size)
+    d, valid, dens = proj.subtexel_samples(shape, offset)
+    gh, gw = proj.uv_grid_shape(shape)
+    u = (np.arange(gw) + 0.5 + offset[0]) / gw
+    v = (np.arange(gh) + 0.5 + offset[1]) / gh
+    uv = np.stack(np.meshgrid(u, v), -1)
+    if name == "cubemap":  # hstrip columns → faces (6, n, n)
+        uv = uv.reshape(gh, 6, size, 2).transpose(1, 0, 2, 3)
+    want, want_valid = proj.uv_to_dir(uv)
+    assert d.dtype == np.float32 and d.shape == shape + (3,)
+    assert np.array_equal(valid, want_valid)
+    # float32 rounding of unit vectors: ≤ 1 ulp of 1 per component, 2 for products
+    assert np.abs(d - want).max() < 2.5e-7
+    rel = np.abs(dens / proj.uv_density(uv) - 1.0)
+    assert rel.max() < 5e-7  # density rounded once (float32: 6e-8 relative per op)
+
+
+def test_latlong_uv_f32_matches_float64():
+    """Float32 lat-long ``uv`` (atan2_f32, the area filter's plan) against float64
+    ``arctan2`` written out here; poles and the −Z seam included."""
+    rng = np.random.default_rng(7)
+    d = rng.standard_normal((100_000, 3))
+    d[:6] = [[0, 1, 0], [0, -1, 0], [0, 0, -1], [1e-9, 0, -1], [-1e-9, 0, -1], [0, 0, 1]]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    got = projections.get("latlong")._dir_to_uv(d.astype(np.float32)).astype(np.float64)
+    x, y, z = d.T
+    rho = np.hypot(x, z)
+    u = np.where(rho == 0, 0.5, (0.5 - np.arctan2(x, z) / (2 * np.pi)) % 1.0)
+    v = np.arctan2(rho, y) / np.pi
+    du = np.abs(got[:, 0] - u)
+    du = np.minimum(du, 1.0 - du)  # u = 0 and u = 1 are the same seam
+    # atan2_f32 is within 4e-7 rad (6.4e-8 in u) plus float32 rounding of the inputs
+    # and of u, v (≤ 6e-8 each): measured 1.2e-7; 3e-7 leaves 2.5× margin
+    assert du.max() < 3e-7
+    assert np.abs(got[:, 1] - v).max() < 3e-7
+    assert got.min() >= 0.0 and got.max() <= 1.0

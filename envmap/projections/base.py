@@ -206,6 +206,22 @@ class Projection(ABC):
         d = self.uv_to_dir(np.stack([uu, vv], axis=-1))[0]
         return np.ascontiguousarray(d.reshape(-1, 3), dtype=dtype)
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        """The point ``offset = (ox, oy)`` texels (``|o| < 1/2``, x right, y down) from
+        every texel centre: float32 directions ``shape + (3,)``, validity ``shape`` and
+        the solid-angle density :meth:`uv_density` ``shape`` float32 (the ``area``
+        filter's supersamples, :mod:`envmap.sampling.footprint`).  Default: from the
+        float32 texel-centre ``uv`` (:meth:`uv_to_dir`); separable grids override it
+        with an evaluation that needs no full ``uv`` table (the same points to float32
+        rounding)."""
+        gh, gw = self.uv_grid_shape(shape)
+        ox, oy = offset
+        uv = self.texel_uv(shape, np.float32) + np.array([ox / gw, oy / gh], dtype=np.float32)
+        d, valid = self.uv_to_dir(uv)
+        return d, valid, np.asarray(self.uv_density(uv), dtype=np.float32)
+
     #: axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is implemented
     atlas_mirror_axes = frozenset()  # (a class attribute, not a dataclass field)
 

@@ -320,6 +320,27 @@ class CubeMap(Projection):
                 np.multiply(basis[k], np.dtype(dtype).type(m[c][k]), out=out[c])
         return soa_dirs(d)
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # separable per face: α per column, β per row (float64, rounded once), every
+        # component ±α/|p|, ±β/|p| or ±1/|p| (no face gathers); density 24/|p|³
+        n = shape[1]
+        ox, oy = offset
+        i = np.arange(n, dtype=np.float64) + 0.5
+        a = 2.0 * (i + ox) / n - 1.0
+        b = 2.0 * (i + oy) / n - 1.0
+        inv = 1.0 / np.sqrt(1.0 + a[None, :] ** 2 + b[:, None] ** 2)
+        basis = [(a[None, :] * inv).astype(np.float32), (b[:, None] * inv).astype(np.float32)]
+        basis.append(inv.astype(np.float32))
+        d = np.empty((3, 6, n, n), dtype=np.float32)  # components apart (soa_dirs)
+        for f in range(6):
+            for c in range(3):
+                k = int(np.flatnonzero(FACE_FROM_AB[f][c])[0])
+                np.multiply(basis[k], np.float32(FACE_FROM_AB[f][c][k]), out=d[c, f])
+        dens = np.broadcast_to((24.0 * inv**3).astype(np.float32), (6, n, n))
+        return np.moveaxis(d, 0, -1), np.ones((6, n, n), dtype=bool), dens
+
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         # every component of a face is ±α/|p|, ±β/|p| or ±1/|p|: build those once
         n = shape[1]

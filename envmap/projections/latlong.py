@@ -48,12 +48,36 @@ class LatLong(Projection):
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        if d.dtype == np.float32:
+            return self._uv_f32(x, y, z)
         u = 0.5 - np.arctan2(x, z) / (2.0 * np.pi)
         u = u - np.floor(u)
         rho = np.sqrt(x * x + z * z)
         u = np.where(rho == 0, 0.5, u).astype(d.dtype, copy=False)
         v = np.arctan2(rho, y) / np.pi
         return np.stack([u, v], axis=-1)
+
+    @staticmethod
+    def _uv_f32(x: NDArray, y: NDArray, z: NDArray) -> NDArray:
+        """Float32 ``uv`` of unit directions with
+        :func:`~envmap.projections.fastmath.atan2_f32` (the same angles as float32
+        ``arctan2`` to 4e-7 rad, ~7× faster: the ``area`` filter's plan evaluates this
+        for every supersample): ``2πu = π − atan2(x, z)``, the angle of ``(−z, x)``,
+        reduced to ``[0, 1)``."""
+        f = np.float32
+        out = np.empty(x.shape + (2,), dtype=np.float32)
+        u = out[..., 0]
+        u[...] = atan2_f32(x, -z)
+        u *= f(1.0 / (2.0 * np.pi))
+        u -= np.floor(u)  # atan2_f32 is within 2e-4 rad of [0, 2π)
+        rho = x * x
+        rho += z * z
+        np.copyto(u, f(0.5), where=rho == 0)  # poles: u = 0.5
+        np.sqrt(rho, out=rho)
+        v = out[..., 1]
+        v[...] = atan2_f32(rho, y)
+        v *= f(1.0 / np.pi)
+        return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
         uv = as_float(uv)
@@ -86,6 +110,24 @@ class LatLong(Projection):
         d[1] = np.cos(theta).astype(dtype)[:, None]
         np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[2])
         return soa_dirs(d)
+
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # separable: longitude per column, polar angle per row (float64, rounded once);
+        # density 2π² sin θ per row; every point valid (|oy| < 1/2 keeps v in [0, 1])
+        h, w = shape
+        ox, oy = offset
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5 + ox) / w)
+        theta = np.pi * np.clip((np.arange(h) + 0.5 + oy) / h, 0.0, 1.0)
+        st = np.sin(theta).astype(np.float32)[:, None]
+        d = np.empty((3, h, w), dtype=np.float32)  # components apart (soa_dirs)
+        np.multiply(st, np.sin(lam).astype(np.float32)[None, :], out=d[0])
+        d[1] = np.cos(theta).astype(np.float32)[:, None]
+        np.multiply(st, np.cos(lam).astype(np.float32)[None, :], out=d[2])
+        dens = (2.0 * np.pi**2 * np.sin(theta)).astype(np.float32)[:, None]
+        valid = np.ones((h, w), dtype=bool)
+        return np.moveaxis(d, 0, -1), valid, np.broadcast_to(dens, (h, w))
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False

@@ -96,8 +96,6 @@ def _plan_terms(
     accumulates the sample weights as they are made)."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
-    gh, gw = dst.uv_grid_shape(dst_shape)
-    uv0 = dst.texel_uv(dst_shape, np.float32)
     level_shapes = [
         src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
     ]
@@ -105,9 +103,8 @@ def _plan_terms(
     offs = (np.arange(k) + 0.5) / k - 0.5
     for oy in offs:
         for ox in offs:
-            uv = uv0 + np.array([ox / gw, oy / gh], dtype=np.float32)
-            d, valid = dst.uv_to_dir(uv)
-            w = np.where(valid, dst.uv_density(uv), 0.0).astype(np.float32)
+            d, valid, dens = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
+            w = np.where(valid, dens, np.float32(0))
             uv_s = src._dir_to_uv(_source_dirs(d, m))
             with np.errstate(divide="ignore", invalid="ignore"):
                 rho = foot / src.uv_density(uv_s)  # sample footprint / source texel

@@ -33,17 +33,24 @@ def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[
     c = pixels.shape[-1]
     p4 = pixels.reshape(lead + (h // 2, 2, w // 2, 2, c))
     wr = wgt.reshape(lead + (h // 2, 2, w // 2, 2))
-    ax = (len(lead) + 1, len(lead) + 3)
     out = np.empty(lead + (h // 2, w // 2, c), dtype=np.float32)
     # in bands of coarse rows (float64 temporaries of one band, not of the image); each
-    # coarse texel's sums are the same numbers as over the whole image at once
+    # coarse texel's sums are the same numbers as over the whole image at once.  The
+    # four taps are added one at a time (strided views, float64 products): a reduction
+    # over the two interleaved axes ran element by element, ~3× slower
     band = max(1, _BAND_ELEMS // max(1, int(np.prod(lead, dtype=np.int64)) * w * 2 * c))
     for r0 in range(0, h // 2, band):
-        rows = (Ellipsis, slice(r0, r0 + band), slice(None), slice(None), slice(None))
-        p = p4[rows + (slice(None),)].astype(np.float64)
-        wb = wr[rows]
-        num = np.sum(p * wb[..., None], axis=ax)
-        den = np.sum(wb, axis=ax)
+        sl = (Ellipsis, slice(r0, r0 + band))
+        num = den = None
+        for i in (0, 1):
+            for j in (0, 1):
+                wij = wr[sl + (i, slice(None), j)]
+                term = p4[sl + (i, slice(None), j, slice(None))] * wij[..., None]
+                if num is None:
+                    num, den = term, wij.astype(np.float64)
+                else:
+                    num += term
+                    den = den + wij
         with np.errstate(invalid="ignore", divide="ignore"):
             out[..., r0 : r0 + band, :, :] = np.where(den[..., None] > 0, num / den[..., None], 0.0)
     return out
