@@ -70,12 +70,7 @@ def _samples_per_axis(
 ) -> int:
     """``k = ceil(sqrt(r90))``, ``r90`` the 90th percentile of the target/source texel
     solid-angle ratio, in ``[1, max_samples]``."""
-    sgh, sgw = src.uv_grid_shape(src_shape)
-    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
-    d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
-    ds0 = _source_dirs(d0, m)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
+    ratio, valid0 = _footprint_ratio(src, src_shape, dst, dst_shape, m)
     finite = ratio[valid0 & np.isfinite(ratio)]
     r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
     return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
@@ -116,19 +111,27 @@ def _plan_terms(
             lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
             w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
             uv_flat = uv_s.reshape(-1, 2)
-            for lv in range(lo_min, min(lo_max + 2, n_levels)):
-                # the texels this level weights: lo == lv (1 − frac) or lo == lv − 1 (frac)
-                sel = ((lo_flat == lv) | (lo_flat == lv - 1)) & (w_flat > 0)
-                idx = np.flatnonzero(sel)
-                fr = frac_flat[idx]
-                wt = w_flat[idx] * np.where(lo_flat[idx] == lv, 1.0 - fr, fr)
-                keep = wt > 0
-                idx, wt = idx[keep], wt[keep]
+            lo_flat[w_flat <= 0] = -1  # (weightless samples read nothing)
+            for lv in range(lo_min, lo_max + 1):
+                # the texels whose sample reads levels lv (1 − frac) and lv + 1 (frac):
+                # two terms on one index array (the resampler sums them before adding
+                # them to the texels); each texel still reads level lo, then lo + 1
+                idx = np.flatnonzero(lo_flat == lv)
                 if idx.size == 0:
                     continue
-                xy = src.uv_to_atlas_xy(uv_flat[idx], level_shapes[lv], pad).astype(np.float32)
-                xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                yield lv, idx.astype(np.int64), xy, wt.astype(np.float32)
+                fr, wi, uvi = frac_flat[idx], w_flat[idx], uv_flat[idx]
+                for lev, wt in ((lv, wi * (np.float32(1) - fr)), (lv + 1, wi * fr)):
+                    if lev >= n_levels:
+                        break
+                    keep = wt > 0
+                    ii, uu = idx, uvi
+                    if not keep.all():
+                        ii, uu, wt = idx[keep], uvi[keep], wt[keep]
+                    if ii.size == 0:
+                        continue
+                    xy = src.uv_to_atlas_xy(uu, level_shapes[lev], pad).astype(np.float32)
+                    xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+                    yield lev, ii, xy, wt.astype(np.float32, copy=False)
 
 
 def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
@@ -160,14 +163,35 @@ def footprint_needed(
     hit = MAP_CACHE.get(key)
     if hit is not None:
         return bool(hit[0])
+    ratio, valid = _footprint_ratio(src, src_shape, dst, dst_shape, m)
+    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
+    if not need:
+        _LAST_RATIO[0] = None  # (no plan will ask for it)
+    MAP_CACHE.put(key, (np.array(need),))
+    return need
+
+
+#: the last :func:`_footprint_ratio` (key, ratio, valid): :func:`footprint_needed` and
+#: :func:`_samples_per_axis` of one conversion need the same target-sized table
+_LAST_RATIO: list = [None]
+
+
+def _footprint_ratio(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m: NDArray | None
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Target texel solid angle over the source texel's at the texel centres (float32,
+    target shape) and the target's validity (one entry kept, :data:`_LAST_RATIO`)."""
+    key = (src, src_shape, dst, dst_shape, _matrix_key(m))
+    last = _LAST_RATIO[0]
+    if last is not None and last[0] == key:
+        return last[1], last[2]
     d, valid = dst.texel_dirs(dst_shape, np.float32)
     gh, gw = src.uv_grid_shape(src_shape)
     om = dst.texel_solid_angle(dst_shape).astype(np.float32) * np.float32(gh * gw)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = om / src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
-    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
-    MAP_CACHE.put(key, (np.array(need),))
-    return need
+    _LAST_RATIO[0] = (key, ratio, valid)
+    return ratio, valid
 
 
 def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]:
@@ -243,6 +267,7 @@ def _footprint_resample(
         top = max((lev for lev, _, _, _ in terms), default=0)
     atlases: dict[int, NDArray | BandedAtlas] = {}
     out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
+    acc_idx, acc = None, None  # terms on one index array are summed, then added once
     for lev, idx, xy, wt in terms:
         if lev not in atlases:
             atlases[lev] = _level_atlas(em, lev, top, filt.pad)
@@ -252,7 +277,15 @@ def _footprint_resample(
         else:
             res = remap_points(a, xy, filt.interpolation)
         np.multiply(res, wt[:, None], out=res)
-        out[idx] += res
+        if idx is acc_idx:
+            acc += res
+            continue
+        if acc_idx is not None:
+            out[acc_idx] += acc
+        acc_idx, acc = idx, res
+    if acc_idx is not None:
+        out[acc_idx] += acc
+    _LAST_RATIO[0] = None  # (a target-sized table: not kept past the conversion)
     flat_norm = norm.reshape(-1)
     norm = norm.reshape(_remap_shape(dst, dst_shape))
     with np.errstate(invalid="ignore", divide="ignore"):
