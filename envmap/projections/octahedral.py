@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import UsageError
-from .base import Projection, Shape, as_float, sigma
+from .base import Projection, Shape, as_float, sigma, soa_dirs
 
 
 def _oct_point(p: NDArray, q: NDArray) -> NDArray:
@@ -67,6 +67,73 @@ class Octahedral(Projection):
         p = np.where(lower, (1.0 - np.abs(qp)) * sigma(pp), pp)
         q = np.where(lower, (1.0 - np.abs(pp)) * sigma(qp), qp)
         return np.stack([(p + 1.0) / 2.0, (q + 1.0) / 2.0], axis=-1).astype(d.dtype, copy=False)
+
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
+        """Float32 texel-centre directions of whole rows, separably from exact
+        integers: with ``c = 2i + 1 − n`` the centres are ``p = c/n``, so ``n·P(p, q)``
+        has integer components (``n − |cᵢ| − |c_j|`` and the folded ``±(n − |c|)``),
+        normalised in float64 and rounded once (the same directions as
+        :meth:`uv_to_dir` to float32 rounding)."""
+        n = shape[0]
+        if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+        c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
+        ci = c[:ncols][None, :]
+        cj = c[lo // n : -(-hi // n)][:, None]
+        h = n - np.abs(ci) - np.abs(cj)
+        lower = h < 0
+        px = np.where(lower, (n - np.abs(cj)) * np.sign(ci), ci)
+        pz = np.where(lower, (n - np.abs(ci)) * np.sign(cj), cj)
+        inv = 1.0 / np.sqrt(px * px + h * h + pz * pz)
+        d = np.empty((3,) + h.shape, dtype=np.float32)  # components apart (soa_dirs)
+        np.multiply(px, inv, out=d[0], casting="same_kind")
+        np.multiply(h, inv, out=d[1], casting="same_kind")
+        np.multiply(pz, inv, out=d[2], casting="same_kind")
+        return soa_dirs(d)
+
+    atlas_mirror_axes = frozenset({0, 2})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # x → −x: p → −p, the columns reversed; z → −z: q → −q, the rows reversed
+        # (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
+        return {0: (None, True), 2: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # p → −p or q → −q: atlas pixel c ↦ (n + 2 pad − 1) − c
+        c = xy[..., {0: 0, 2: 1}[axis]]
+        np.subtract(xy.dtype.type(int(shape[0]) + 2 * pad - 1), c, out=c)
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        d = as_float(dirs)
+        if not trusted or d.dtype != np.float32:
+            return super().dir_to_atlas_xy(d, shape, pad, trusted)
+        # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path)
+        f = np.float32
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        inv = np.abs(x)
+        inv += np.abs(y)
+        inv += np.abs(z)
+        np.divide(f(1), inv, out=inv)
+        pp = x * inv
+        qp = z * inv
+        lower = y < 0
+        fp = f(1) - np.abs(qp)  # the folded coordinates (1 − |q'|)σ(p'), (1 − |p'|)σ(q')
+        fq = f(1) - np.abs(pp)
+        np.negative(fp, out=fp, where=pp < 0)
+        np.negative(fq, out=fq, where=qp < 0)
+        np.copyto(pp, fp, where=lower)
+        np.copyto(qp, fq, where=lower)
+        half = f(shape[0] / 2.0)
+        off = f(shape[0] / 2.0 + pad - 0.5)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        np.multiply(pp, half, out=out[..., 0])
+        np.multiply(qp, half, out=out[..., 1])
+        out += off
+        return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
         uv = as_float(uv)
