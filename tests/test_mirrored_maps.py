@@ -14,11 +14,11 @@ from envmap.sampling import filters
 from envmap.sampling.atlas import build_atlas, remap
 from envmap.sampling.maps import _mirror_plan, directions_to_atlas_xy, point_maps
 
-NAMES = ["latlong", "cubemap", "mirror_ball", "angular", "octahedral"]
+NAMES = ["latlong", "cubemap", "mirror_ball", "angular", "octahedral", "dual_paraboloid"]
 # odd sizes put a texel row / column on the mirror plane (it maps to itself); the
 # octahedral map needs even sizes (no texel on its mirror planes)
 SIZES = {"latlong": (32, 31), "cubemap": (24, 13), "mirror_ball": (64, 47), "angular": (64, 47),
-         "octahedral": (64, 46)}  # fmt: skip
+         "octahedral": (64, 46), "dual_paraboloid": (32, 13)}  # fmt: skip
 BILINEAR = filters.get("bilinear")
 
 
@@ -75,8 +75,10 @@ def test_mirrored_maps_sample_directions(s, ss, d, ds):
     # angle h (h ≤ 0.2 rad: the lat-long's 32 rows, the disks up to 120° from F:
     # ≤ 5e-3), measured ≤ 2.9e-3 over these pairs; 1e-2 leaves 3× margin, and a
     # mirror error (wrong face, sign or block) is O(0.1–1)
-    # An octahedral source's direction field has creases (the fold |p| + |q| = 1 and
-    # the axes), where bilinear interpolation errs to first order: ≈ h/4 for its
-    # 64² texels of h ≈ 0.05 rad, measured ≤ 1.8e-2; 3e-2 is still far below a mirror error
-    tol = 3e-2 if s == "octahedral" else 1e-2
+    # Octahedral and dual paraboloid sources have creases in their direction fields
+    # (the fold |p| + |q| = 1 and the axes; the rim seam between the halves, read
+    # through the atlas's interpolated taps), where bilinear interpolation errs to
+    # first order: ≈ h/4 for texels of h ≈ 0.05–0.1 rad, measured ≤ 1.8e-2 (octahedral
+    # 64²) and ≤ 2.2e-2 (dual paraboloid 32 × 64); 3e-2 is still far below a mirror error
+    tol = 3e-2 if s in ("octahedral", "dual_paraboloid") else 1e-2
     assert err.max() < tol

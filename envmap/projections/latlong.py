@@ -48,7 +48,7 @@ class LatLong(Projection):
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
-        if d.dtype == np.float32:
+        if d.dtype == np.float32 and d.ndim > 1:
             return self._uv_f32(x, y, z)
         u = 0.5 - np.arctan2(x, z) / (2.0 * np.pi)
         u = u - np.floor(u)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, bilinear_taps, readonly
+from .base import Projection, Shape, as_float, bilinear_taps, readonly, soa_dirs
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
 
 
@@ -59,6 +59,71 @@ class DualParaboloid(Projection):
         if self.texel_dirs_cached(shape):
             return self.texel_dirs(shape)[1]
         return _valid_cached(self, self.check_shape(shape))
+
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
+        """Float32 texel-centre directions of whole rows from exact integers: with
+        ``c = 2i + 1 − n`` per half (columns) and row, ``(a, b) = (c_i, −c_j)/n`` and
+        ``s = n² r² = c_i² + c_j²``, ``d = (±2 n c_i, −2 n c_j, ±(n² − s))/(n² + s)``
+        (front +, back −), evaluated in float64 and rounded once (the directions of
+        :meth:`uv_to_dir` to float32 rounding)."""
+        h, w = shape
+        if np.dtype(dtype) != np.float32 or lo % w or (hi % w and hi != h * w):
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+        n = h
+        col = np.arange(w if ncols is None else ncols)
+        back = col >= n
+        ci = (2.0 * np.where(back, col - n, col) + 1.0 - n)[None, :]
+        sgn = np.where(back, -1.0, 1.0)[None, :]
+        cj = (2.0 * np.arange(lo // w, -(-hi // w)) + 1.0 - n)[:, None]
+        s = ci * ci + cj * cj
+        inv = 1.0 / (n * n + s)
+        d = np.empty((3,) + s.shape, dtype=np.float32)  # components apart (soa_dirs)
+        np.multiply((2.0 * n) * sgn * ci, inv, out=d[0], casting="same_kind")
+        np.multiply((-2.0 * n) * cj, inv, out=d[1], casting="same_kind")
+        np.multiply(sgn * (n * n - s), inv, out=d[2], casting="same_kind")
+        return soa_dirs(d)
+
+    atlas_mirror_axes = frozenset({1, 2})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # z → −z: the other half at the same (−a for the back's mirrored view) — the
+        # whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
+        return {2: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # z → −z: u → 1 − u; y → −y: v → 1 − v.  Atlas pixel c ↦ (size + 2 pad − 1) − c
+        k = {2: 0, 1: 1}[axis]
+        c = xy[..., k]
+        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        d = as_float(dirs)
+        if not trusted or d.dtype != np.float32:
+            return super().dir_to_atlas_xy(d, shape, pad, trusted)
+        # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path):
+        # x_atlas = (1 + a)·W/4 (+ W/2 behind) + pad − ½, y_atlas = (1 − b)·H/2 + pad − ½
+        f = np.float32
+        h, w = shape
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        back = z < 0
+        inv = np.abs(z)
+        inv += f(1)
+        np.divide(f(1), inv, out=inv)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        ox, oy = out[..., 0], out[..., 1]
+        np.multiply(x, inv, out=ox)
+        np.negative(ox, out=ox, where=back)
+        ox *= f(w / 4.0)
+        ox += f(w / 4.0 + pad - 0.5)
+        np.add(ox, f(w / 2.0), out=ox, where=back)
+        np.multiply(y, inv, out=oy)
+        oy *= f(-h / 2.0)
+        oy += f(h / 2.0 + pad - 0.5)
+        return out
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
