@@ -25,11 +25,15 @@ def _q(x: NDArray, y: NDArray) -> NDArray:
 
 @functools.lru_cache(maxsize=16)
 def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
-    uv = proj.texel_uv(shape)  # the expressions of DualParaboloid.uv_to_dir
-    back = uv[..., 0] >= 0.5
-    up = np.where(back, 2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 0])
-    a = 2.0 * up - 1.0
-    b = 1.0 - 2.0 * uv[..., 1]
+    # the expressions of DualParaboloid.uv_to_dir at the texel centres, separably (u per
+    # column, v per row: the same numbers as on the full uv table)
+    h, w = shape
+    u = (np.arange(w, dtype=np.float64) + 0.5) / w
+    v = (np.arange(h, dtype=np.float64) + 0.5) / h
+    back = u >= 0.5
+    up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
+    a = (2.0 * up - 1.0)[None, :]
+    b = (1.0 - 2.0 * v)[:, None]
     return readonly(np.asarray(a * a + b * b <= 1.0))
 
 
@@ -162,10 +166,14 @@ class DualParaboloid(Projection):
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """The padding and the texels outside each half's disk."""
         h, w = shape
-        jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
-        a, b = self._local_ab(ii, jj, shape)
-        inside = (a * a + b * b <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
-        return ii[~inside], jj[~inside]
+        ii, jj = np.arange(-pad, w + pad), np.arange(-pad, h + pad)
+        # separably: a per column, b per row (the same numbers as on the full grid)
+        a = self._local_ab(ii, np.zeros(1), shape)[0][None, :]
+        b = self._local_ab(np.zeros(1), jj, shape)[1][:, None]
+        inside = (a * a + b * b <= 1.0) & ((ii >= 0) & (ii < w))[None, :]
+        inside &= ((jj >= 0) & (jj < h))[:, None]
+        r, c = np.nonzero(~inside)  # row-major, as the full grid's mask
+        return ii[c], jj[r]
 
     @staticmethod
     def _local_ab(ii: NDArray, jj: NDArray, shape: Shape) -> tuple[NDArray, NDArray]:
