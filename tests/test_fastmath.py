@@ -133,3 +133,19 @@ def test_latlong_uv_f32_matches_float64():
     assert du.max() < 3e-7
     assert np.abs(got[:, 1] - v).max() < 3e-7
     assert got.min() >= 0.0 and got.max() <= 1.0
+
+
+@pytest.mark.parametrize("n", [7, 16, 33])
+def test_mirrored_disk_quadrature(n):
+    """The quadrant-and-mirror texel integration of a radial density (the angular
+    map's solid angles) against the full integration and the closed total 4π."""
+    from envmap.projections.diskmath import integrate_over_disk_texels
+
+    def dens(a, b):
+        return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))  # the angular map's dω/(da db)
+
+    full = integrate_over_disk_texels(n, dens)
+    quad = integrate_over_disk_texels(n, dens, mirrored=True)
+    # float64 rounding of sums taken in another order: measured ≤ 5.5e-15 relative
+    assert np.abs(quad - full).max() <= 1e-13 * full.max()
+    assert abs(quad.sum() - 4 * np.pi) < 1e-9  # the quadrature's own budget is 1e-5/texel

@@ -326,4 +326,4 @@ class Angular(_Disk):
         def density(a, b):
             return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))
 
-        return integrate_over_disk_texels(shape[0], density)
+        return integrate_over_disk_texels(shape[0], density, mirrored=True)

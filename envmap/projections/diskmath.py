@@ -57,9 +57,19 @@ def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 
 def integrate_over_disk_texels(
-    n: int, density, rmax: float = 1.0, order: int = 8, rim_order: int = 24
+    n: int,
+    density,
+    rmax: float = 1.0,
+    order: int = 8,
+    rim_order: int = 24,
+    mirrored: bool = False,
 ) -> NDArray[np.float64]:
     """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
+
+    ``mirrored=True`` declares ``density(±a, ±b) = density(a, b)`` (every radial
+    density): only the top-left quadrant of texels is integrated and mirrored to the
+    others (4× less work: the angular map's 1024² table took 3.5 s; the same numbers
+    to float64 rounding, the mirrored Gauss nodes being summed in reverse order).
 
     Interior texels use ``order × order`` Gauss–Legendre; texels cut by the rim use
     Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
@@ -79,6 +89,10 @@ def integrate_over_disk_texels(
     nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
     interior = fa * fa + fb * fb <= rmax * rmax
     rim = ~interior & (na * na + nb * nb < rmax * rmax)
+    if mirrored:  # the quadrant a ≤ 0, b ≥ 0 (with the middle row / column, n odd)
+        q = (np.arange(n) < (n + 1) // 2)
+        quad = q[:, None] & q[None, :]
+        interior, rim = interior & quad, rim & quad
     out = np.zeros((n, n), dtype=np.float64)
 
     x, w = gauss_legendre(order)
@@ -123,6 +137,10 @@ def integrate_over_disk_texels(
                     inner += wb * density(aa, blo + length * xb)
                 acc += wa * inner * length * (s1 - s0)
         out[idx] = acc
+    if mirrored:
+        h = n // 2  # columns / rows c < n − 1 − c, mirrored onto n − 1 − c
+        out[:, n - h :] = out[:, :h][:, ::-1]
+        out[n - h :, :] = out[:h, :][::-1, :]
     return out
 
 

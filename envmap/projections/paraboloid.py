@@ -159,7 +159,9 @@ class DualParaboloid(Projection):
         fa = np.maximum(np.abs(a0), np.abs(a1))
         fb = np.maximum(np.abs(b0), np.abs(b1))
         interior = fa * fa + fb * fb <= 1.0
-        rim = integrate_over_disk_texels(n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2)
+        rim = integrate_over_disk_texels(
+            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True
+        )
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
 
