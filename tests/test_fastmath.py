@@ -149,3 +149,29 @@ def test_mirrored_disk_quadrature(n):
     # float64 rounding of sums taken in another order: measured ≤ 5.5e-15 relative
     assert np.abs(quad - full).max() <= 1e-13 * full.max()
     assert abs(quad.sum() - 4 * np.pi) < 1e-9  # the quadrature's own budget is 1e-5/texel
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_disk_subtexel_samples_bit_identical(name, offset):
+    """The separable disk supersamples repeat the float32 operations of ``uv_to_dir``
+    and ``uv_density`` on the full uv table (the base class's evaluation)."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get(name)
+    for n in (17, 64):
+        got = proj.subtexel_samples((n, n), offset)
+        want = Projection.subtexel_samples(proj, (n, n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and np.array_equal(g, w)
+    # and the points are the offset texel centres (float64, written out here)
+    n = 33
+    d, valid, _ = proj.subtexel_samples((n, n), offset)
+    c = (np.arange(n) + 0.5) / n
+    uv = np.stack(np.meshgrid(c + offset[0] / n, c + offset[1] / n), -1)
+    ref, ref_valid = proj.uv_to_dir(uv)
+    # away from the rim (the −Z singularity, where any uv rounding is amplified without
+    # bound): float32 uv (6e-8) times the mirror ball's dθ/dr = 2/sqrt(1 − r²) ≤ 20
+    # gives ≤ 1.2e-6 per component; 5e-6 leaves 4× margin
+    ok = valid & ref_valid & (ref[..., 2] > -0.98)
+    assert np.abs(d - ref)[ok].max() < 5e-6

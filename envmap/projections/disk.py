@@ -75,6 +75,32 @@ class _Disk(Projection):
         s = (c * c)[None, :] + (rows * rows)[:, None]
         return soa_dirs(self._dirs_of_ab(a, b, s, n))
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # the default's float32 expressions, separably: u (so a) per column, v (so b)
+        # per row, broadcast — the same numbers without the uv table, and directions
+        # with components apart (no reductions over the interleaved last axis)
+        n = shape[0]
+        ox, oy = offset
+        f = np.float32
+        u = (np.arange(n, dtype=np.float64) + 0.5) / n
+        u = u.astype(np.float32) + f(ox / n)
+        v = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32) + f(oy / n)
+        a = (f(2.0) * u - f(1.0))[None, :]
+        b = (f(1.0) - f(2.0) * v)[:, None]
+        d = self._dirs_ab_f32(a, b)
+        return np.moveaxis(d, 0, -1), self._valid_ab(a, b), self._density_ab_f32(a, b)
+
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        """Float32 :meth:`uv_to_dir` directions ``(3, rows, cols)`` of disk coordinates
+        ``a (1, cols)``, ``b (rows, 1)`` (its operations, in the same order)."""
+        raise NotImplementedError
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        """Float32 :meth:`uv_density` of disk coordinates (its operations)."""
+        raise NotImplementedError
+
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
         """Whether disk coordinates ``(a, b)`` lie in the valid disk (the mask of
         :meth:`uv_to_dir`)."""
@@ -172,6 +198,17 @@ class _Disk(Projection):
         return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
 
 
+def _normalised(d: NDArray) -> NDArray:
+    """``d / |d|`` of float32 directions ``(3, …)`` with components apart: the numbers
+    of ``d / sqrt(sum(d * d, axis=-1))`` on the interleaved layout (the same sum order)."""
+    n2 = d[0] * d[0]
+    n2 += d[1] * d[1]
+    n2 += d[2] * d[2]
+    np.sqrt(n2, out=n2)
+    d /= n2
+    return d
+
+
 @functools.lru_cache(maxsize=16)
 def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
     # separably: a per column, b per row, combined by the same elementwise operations
@@ -227,6 +264,18 @@ class MirrorBall(_Disk):
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return np.sin(theta / 2.0)
+
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r2 = a * a + b * b
+        sq = np.sqrt(np.maximum(np.float32(1.0) - r2, np.float32(0.0)))
+        d = np.empty((3,) + r2.shape, dtype=np.float32)
+        np.multiply(np.float32(2.0) * a, sq, out=d[0])
+        np.multiply(np.float32(2.0) * b, sq, out=d[1])
+        np.subtract(np.float32(1.0), np.float32(2.0) * r2, out=d[2])
+        return _normalised(d)
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        return np.where(a * a + b * b <= self.rmax**2, np.float32(16.0), np.float32(0.0))
 
     def _radius_over_rho(self, rho: NDArray, safe_rho: NDArray, z: NDArray) -> NDArray:
         # sin(θ/2)/ρ without trigonometry, each form where it does not cancel:
@@ -291,6 +340,19 @@ class Angular(_Disk):
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
+
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r = np.sqrt(a * a + b * b)
+        k = np.pi * np.sinc(r)
+        d = np.empty((3,) + r.shape, dtype=np.float32)
+        np.multiply(a, k, out=d[0])
+        np.multiply(b, k, out=d[1])
+        np.cos(np.pi * r, out=d[2])
+        return _normalised(d)
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r = np.sqrt(a * a + b * b)
+        return np.where(r <= 1.0, 4.0 * np.pi**2 * np.sinc(r), 0.0).astype(np.float32)
 
     def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
         # d = (a·sin(πr)/r, b·sin(πr)/r, cos(πr)), unit by construction (uv_to_dir);
