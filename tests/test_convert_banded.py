@@ -67,3 +67,39 @@ def test_one_shot_area_convert_is_unchanged(name, monkeypatch):
         got = envmap.convert(envmap.EnvMap(pix, name), "cubemap", 12, filter="area").pixels
     assert calls  # the banded path ran
     assert np.array_equal(got, want)
+
+
+def test_plan_too_large_for_the_cache_is_streamed(monkeypatch):
+    """A plan the cache would refuse is applied term by term (never held whole) and
+    reads large levels from bands: the same numbers as the cached plan."""
+    pix = np.random.default_rng(5).random((64, 128, 3), dtype=np.float32)
+    want = envmap.convert(envmap.EnvMap(pix, "latlong"), "cubemap", 12, filter="area").pixels
+    MAP_CACHE.clear()
+    monkeypatch.setattr(MAP_CACHE, "max_bytes", 1024)  # every plan is too large
+    monkeypatch.setattr(footprint, "BANDED_ATLAS_BYTES", 0)
+    monkeypatch.setattr(atlas, "_BAND_BYTES", 4096)
+    seen = []
+    real = footprint._plan_terms
+
+    def spy(*a, **k):
+        seen.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(footprint, "_plan_terms", spy)
+    monkeypatch.setattr(footprint, "footprint_plan", None)  # the whole-plan path is not taken
+    got = envmap.convert(envmap.EnvMap(pix, "latlong"), "cubemap", 12, filter="area").pixels
+    assert seen
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", ["latlong", "cubemap", "mirror_ball"])
+def test_plan_in_chunks_is_unchanged(name, monkeypatch):
+    """The plan built over chunks of target rows / faces gives the same numbers as one
+    pass over the whole target (each texel's terms in the same order)."""
+    pix = np.random.default_rng(6).random((64, 128, 3), dtype=np.float32)
+    size = {"latlong": 24, "cubemap": 12, "mirror_ball": 40}[name]
+    want = envmap.convert(envmap.EnvMap(pix, "latlong"), name, size, filter="area").pixels
+    MAP_CACHE.clear()
+    monkeypatch.setattr(footprint, "_PLAN_CHUNK", 100)  # a few rows / one face per chunk
+    got = envmap.convert(envmap.EnvMap(pix, "latlong"), name, size, filter="area").pixels
+    assert np.array_equal(got, want)

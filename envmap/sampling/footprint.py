@@ -96,42 +96,67 @@ def _plan_terms(
     ]
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
+    # target texels in chunks of whole leading-axis slices (rows, cube faces): the
+    # per-sample temporaries stay ~100 MB for any target; each texel's terms and their
+    # order are those of one pass over the whole target
+    per = int(np.prod(dst_shape[1:]))
+    step = max(1, _PLAN_CHUNK // max(1, per))
     for oy in offs:
         for ox in offs:
-            d, valid, dens = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
-            w = np.where(valid, dens, np.float32(0))
-            uv_s = src._dir_to_uv(_source_dirs(d, m))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
-                lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
-            lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
-            lo = np.floor(lod)
-            frac = lod - lo
-            norm += w
-            lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
-            w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
-            uv_flat = uv_s.reshape(-1, 2)
-            lo_flat[w_flat <= 0] = -1  # (weightless samples read nothing)
-            for lv in range(lo_min, lo_max + 1):
-                # the texels whose sample reads levels lv (1 − frac) and lv + 1 (frac):
-                # two terms on one index array (the resampler sums them before adding
-                # them to the texels); each texel still reads level lo, then lo + 1
-                idx = np.flatnonzero(lo_flat == lv)
-                if idx.size == 0:
-                    continue
-                fr, wi, uvi = frac_flat[idx], w_flat[idx], uv_flat[idx]
-                for lev, wt in ((lv, wi * (np.float32(1) - fr)), (lv + 1, wi * fr)):
-                    if lev >= n_levels:
-                        break
-                    keep = wt > 0
-                    ii, uu = idx, uvi
-                    if not keep.all():
-                        ii, uu, wt = idx[keep], uvi[keep], wt[keep]
-                    if ii.size == 0:
-                        continue
-                    xy = src.uv_to_atlas_xy(uu, level_shapes[lev], pad).astype(np.float32)
-                    xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                    yield lev, ii, xy, wt.astype(np.float32, copy=False)
+            d_all, valid_all, dens_all = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
+            w_all = np.where(valid_all, dens_all, np.float32(0))
+            norm += w_all
+            for r0 in range(0, dst_shape[0], step):
+                base = r0 * per
+                rs = slice(r0, r0 + step)
+                yield from _sample_terms(
+                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad, base
+                )
+
+
+def _sample_terms(
+    src: Projection,
+    d: NDArray,
+    w: NDArray,
+    foot: NDArray,
+    m: NDArray | None,
+    n_levels: int,
+    level_shapes: list,
+    pad: int,
+    base: int,
+) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
+    """The terms of one supersample over a chunk of target texels (flat indices from
+    ``base``): source mip level from the sample footprint, trilinear between levels."""
+    uv_s = src._dir_to_uv(_source_dirs(d, m))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
+        lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
+    lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
+    lo = np.floor(lod)
+    frac = lod - lo
+    lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+    w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
+    uv_flat = uv_s.reshape(-1, 2)
+    lo_flat[w_flat <= 0] = -1  # (weightless samples read nothing)
+    for lv in range(lo_min, lo_max + 1):
+        # the texels whose sample reads levels lv (1 − frac) and lv + 1 (frac):
+        # two terms on one index array (the resampler sums them before adding
+        # them to the texels); each texel still reads level lo, then lo + 1
+        idx = np.flatnonzero(lo_flat == lv)
+        if idx.size == 0:
+            continue
+        fr, wi, uvi = frac_flat[idx], w_flat[idx], uv_flat[idx]
+        if base:
+            idx += base
+        for lev, wt in ((lv, wi * (np.float32(1) - fr)), (lv + 1, wi * fr)):
+            # both terms on ``idx`` itself, zero weights included (the resampler reads
+            # only the weighted points): each texel's sum is then the same whatever
+            # the chunking (weights > 0 everywhere would decide it per chunk)
+            if lev >= n_levels or not wt.any():
+                break
+            xy = src.uv_to_atlas_xy(uvi, level_shapes[lev], pad).astype(np.float32)
+            xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+            yield lev, idx, xy, wt.astype(np.float32, copy=False)
 
 
 def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
@@ -205,17 +230,27 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
     )
 
 
-#: a one-shot conversion (:meth:`MAP_CACHE.bypass`) reads a level whose padded atlas
+#: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries)
+_PLAN_CHUNK = 1 << 20
+
+#: bytes of the ``area`` plan per target texel and supersample (an int64 index and two
+#: levels' float32 coordinates and weights)
+_PLAN_BYTES_PER_SAMPLE = 32
+
+#: a one-shot conversion (:meth:`MAP_CACHE.bypass`, or a plan too large for the cache)
+#: reads a level whose padded atlas
 #: would be larger than this from row bands instead (:class:`~.atlas.BandedAtlas`): the
 #: working cube of an 8192×4096 chain input no longer holds a second 0.4 GB copy of it
 BANDED_ATLAS_BYTES = 64 * 2**20
 
 
-def _level_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray | BandedAtlas:
-    """:func:`mip_atlas`, or for a large level in a one-shot conversion a
-    :class:`~.atlas.BandedAtlas` of the level's pixels (the same lookups, no whole
-    padded copy; the pyramid's levels themselves are kept as before)."""
-    if MAP_CACHE.bypassed:
+def _level_atlas(
+    em: EnvMap, level: int, top: int, pad: int, one_shot: bool
+) -> NDArray | BandedAtlas:
+    """:func:`mip_atlas`, or for a large level in a one-shot conversion (its plan not
+    kept) a :class:`~.atlas.BandedAtlas` of the level's pixels (the same lookups, no
+    whole padded copy; the pyramid's levels themselves are kept as before)."""
+    if one_shot:
         pixels = em.pixels
         if level > 0:
             pixels = em.derived(
@@ -253,12 +288,15 @@ def _footprint_resample(
     src, src_shape = em.projection, em.shape
     n_levels = _levels_needed(src, src_shape)
     args = (src, src_shape, dst, dst_shape, m)
-    if (
-        MAP_CACHE.bypassed
-        and MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None
-    ):
-        # nothing will be kept: apply each term as it is made (the plan never whole)
+    one_shot = False
+    if MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None:
         k = _samples_per_axis(*args, max_samples)
+        plan_bytes = k * k * int(np.prod(dst_shape)) * _PLAN_BYTES_PER_SAMPLE
+        # nothing will be kept (a one-shot block, or a plan the cache would refuse:
+        # an 8192×4096 → 6×1024² plan is ~2 GB)
+        one_shot = MAP_CACHE.bypassed or plan_bytes > MAP_CACHE.max_bytes // 2
+    if one_shot:
+        # apply each term as it is made (the plan is never whole)
         norm = np.zeros(dst_shape, dtype=np.float32)
         terms: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
         top = n_levels - 1  # the pyramid's levels do not depend on how many are built
@@ -270,16 +308,27 @@ def _footprint_resample(
     acc_idx, acc = None, None  # terms on one index array are summed, then added once
     for lev, idx, xy, wt in terms:
         if lev not in atlases:
-            atlases[lev] = _level_atlas(em, lev, top, filt.pad)
+            atlases[lev] = _level_atlas(em, lev, top, filt.pad, one_shot or MAP_CACHE.bypassed)
         a = atlases[lev]
+        sel = None
+        if not wt.all():  # (an upper level where some samples read only the lower)
+            sel = np.flatnonzero(wt)
+            xy, wt = xy[sel], wt[sel]
         if isinstance(a, BandedAtlas):
             res = a.lookup(xy, filt.interpolation)
         else:
             res = remap_points(a, xy, filt.interpolation)
         np.multiply(res, wt[:, None], out=res)
         if idx is acc_idx:
-            acc += res
+            if sel is None:
+                acc += res
+            else:
+                acc[sel] += res
             continue
+        if sel is not None:  # (a term of its own with zero weights: not from the plan)
+            full = np.zeros((idx.size, res.shape[1]), dtype=np.float32)
+            full[sel] = res
+            res = full
         if acc_idx is not None:
             out[acc_idx] += acc
         acc_idx, acc = idx, res
