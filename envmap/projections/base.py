@@ -348,9 +348,11 @@ class Projection(ABC):
         """Continuous atlas pixel coordinates ``(..., 2)`` (x right, y down) of ``uv``,
         in the convention of ``cv2.remap`` (integer = texel centre)."""
         h, w = shape
-        x = uv[..., 0] * w + (pad - 0.5)
-        y = uv[..., 1] * h + (pad - 0.5)
-        return np.stack([x, y], axis=-1)
+        out = np.empty(np.shape(uv), dtype=np.result_type(uv, np.float32))
+        np.multiply(uv[..., 0], w, out=out[..., 0])
+        np.multiply(uv[..., 1], h, out=out[..., 1])
+        out += out.dtype.type(pad - 0.5)
+        return out
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False

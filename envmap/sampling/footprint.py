@@ -96,21 +96,22 @@ def _plan_terms(
     ]
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
-    # target texels in chunks of whole leading-axis slices (rows, cube faces): the
-    # per-sample temporaries stay ~100 MB for any target; each texel's terms and their
+    # target texels in chunks of whole rows of the remap grid (cube faces stacked): the
+    # per-sample temporaries stay ~30 MB for any target; each texel's terms and their
     # order are those of one pass over the whole target
-    per = int(np.prod(dst_shape[1:]))
+    rows, per = _remap_shape(dst, dst_shape)  # (cube faces stacked: views, no copies)
     step = max(1, _PLAN_CHUNK // max(1, per))
+    foot = foot.reshape(rows, per)
     for oy in offs:
         for ox in offs:
             d_all, valid_all, dens_all = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
             w_all = np.where(valid_all, dens_all, np.float32(0))
             norm += w_all
-            for r0 in range(0, dst_shape[0], step):
-                base = r0 * per
+            d_all, w_all = d_all.reshape(rows, per, 3), w_all.reshape(rows, per)
+            for r0 in range(0, rows, step):
                 rs = slice(r0, r0 + step)
                 yield from _sample_terms(
-                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad, base
+                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad, r0 * per
                 )
 
 
@@ -154,8 +155,10 @@ def _sample_terms(
             # the chunking (weights > 0 everywhere would decide it per chunk)
             if lev >= n_levels or not wt.any():
                 break
-            xy = src.uv_to_atlas_xy(uvi, level_shapes[lev], pad).astype(np.float32)
-            xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
+            xy = src.uv_to_atlas_xy(uvi, level_shapes[lev], pad).astype(np.float32, copy=False)
+            bad = ~np.isfinite(xy[:, 0] + xy[:, 1])  # (either non-finite; no reduction)
+            if bad.any():
+                xy[bad] = _OUTSIDE
             yield lev, idx, xy, wt.astype(np.float32, copy=False)
 
 
@@ -231,7 +234,7 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
 
 
 #: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries)
-_PLAN_CHUNK = 1 << 20
+_PLAN_CHUNK = 1 << 18
 
 #: bytes of the ``area`` plan per target texel and supersample (an int64 index and two
 #: levels' float32 coordinates and weights)
