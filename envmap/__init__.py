@@ -12,15 +12,12 @@ Frame: right-handed, +Y up, forward F = +Z (``docs/conventions.md``).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from . import projections
-from .envmap import EnvMap
 from .errors import EnvmapError, InputFileError, OutputFileError, UsageError
-from .sampling import FILTERS, convert, sample
-from .view.reprs import envmap_repr_png as _envmap_repr_png
 
-EnvMap._repr_png_ = _envmap_repr_png  # notebook display (envmap/view/reprs.py says why here)
+if TYPE_CHECKING:
+    from .envmap import EnvMap
 
 __version__ = "0.1.0"
 
@@ -40,8 +37,11 @@ def save(em: EnvMap, path: Any, **options: Any) -> list[str]:
     return _save(em, path, **options)
 
 
-#: subpackages loaded on first attribute access (``import envmap`` stays fast)
+#: subpackages loaded on first attribute access: ``import envmap`` imports neither numpy
+#: nor any algorithm (issue 18; ``tests/test_lazy_imports.py``)
 _SUBPACKAGES = (
+    "projections",
+    "sampling",
     "prefilter",
     "metrics",
     "hdr",
@@ -54,13 +54,18 @@ _SUBPACKAGES = (
     "progress",
     "export",
 )
-#: curated functions of those subpackages: name → (module, attribute)
+#: curated functions (and the EnvMap class) of those subpackages: name → (module, attribute)
 _FUNCTIONS = {
+    "EnvMap": (".envmap", "EnvMap"),
+    "convert": (".sampling.resample", "convert"),
+    "sample": (".sampling.resample", "sample"),
     "sh": (".prefilter.sh", "sh_project"),
     "shade": (".shading.render", "render"),
     "statistics": (".hdr.stats", "statistics"),
     "tonemap": (".hdr.tonemap", "tonemap"),
 }
+#: curated registries: name → (module, attribute)
+_VALUES = {"FILTERS": (".sampling.filters", "FILTERS")}
 
 
 def __getattr__(name: str) -> Any:
@@ -69,8 +74,8 @@ def __getattr__(name: str) -> Any:
 
     if name in _SUBPACKAGES:
         return importlib.import_module(f".{name}", __name__)
-    if name in _FUNCTIONS:
-        module, attr = _FUNCTIONS[name]
+    if name in _FUNCTIONS or name in _VALUES:
+        module, attr = _FUNCTIONS.get(name) or _VALUES[name]
         return getattr(importlib.import_module(module, __name__), attr)
     raise AttributeError(f"module 'envmap' has no attribute {name!r}")
 

@@ -14,9 +14,22 @@ from .errors import UsageError
 from .projections.base import Projection
 
 #: The functions :class:`EnvMap`'s convenience methods delegate to, added by the modules
-#: that define them (``convert``: :mod:`envmap.sampling.resample`, loaded by ``import
-#: envmap``), so that the value never imports the algorithms built on it.
+#: that define them, so that the value never imports the algorithms built on it (they
+#: import it: no import cycle, tests/test_import_structure.py).
 DELEGATES: dict[str, Callable[..., Any]] = {}
+#: the module that adds each delegate, imported on the first call that needs it
+#: (``import envmap`` loads no algorithm and not numpy's dependants: issue 18)
+DELEGATE_MODULES = {"convert": "envmap.sampling.resample", "repr_png": "envmap.view.notebook"}
+
+
+def _delegate(name: str) -> Callable[..., Any]:
+    """The function of :data:`DELEGATES` called ``name``, its module loaded if needed."""
+    if name not in DELEGATES:
+        import importlib
+
+        importlib.import_module(DELEGATE_MODULES[name])
+    return DELEGATES[name]
+
 
 #: metadata keys with a defined meaning (others are carried along untouched)
 KNOWN_META = {
@@ -175,7 +188,7 @@ class EnvMap:
     def to(self, to: str | Projection, **kwargs: Any) -> EnvMap:
         """Shorthand for :func:`envmap.convert` ``(self, to, **kwargs)`` (``to``: the
         target projection)."""
-        return DELEGATES["convert"](self, to, **kwargs)
+        return _delegate("convert")(self, to, **kwargs)
 
     def flux(self) -> NDArray[np.float64]:
         """``Σ Ω_i L_i`` per channel over valid texels (≈ ∫ L dω), float64
@@ -183,6 +196,11 @@ class EnvMap:
         w = self.solid_angle * self.valid
         p = np.nan_to_num(self.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
         return np.tensordot(w, p, axes=w.ndim)
+
+    def _repr_png_(self) -> tuple[bytes, dict[str, Any]]:
+        """Notebook display: a small tone-mapped PNG and its alt text
+        (:func:`envmap.view.notebook.envmap_repr_png`, loaded on first display)."""
+        return _delegate("repr_png")(self)
 
     def __repr__(self) -> str:
         return (

@@ -1,6 +1,8 @@
 """Import graph of the fast paths (issue 18): ``import envmap``, ``envmap --help``,
 ``envmap CMD --help`` for every command and ``envmap sh`` load none of the heavy
-modules until a computation needs them.
+modules until a computation needs them; ``import envmap`` and every ``--help`` load
+not even numpy (the help's registry names come from ``envmap/cli/_names_snapshot.py``,
+checked here against the live registries).
 
 Each check runs in a fresh interpreter and reads ``sys.modules`` afterwards (the
 import graph, not a time: times depend on the machine's load).  All ``--help`` calls
@@ -35,6 +37,9 @@ HEAVY = (
     "numba",
     "probes_synth",
 )
+#: not loaded by ``import envmap`` nor by any ``--help`` (numpy alone is 0.1–0.4 s of
+#: CPU here, most of the start-up)
+HELP_HEAVY = HEAVY + ("numpy",)
 
 _SCRIPT = """
 import json, sys
@@ -42,13 +47,16 @@ HEAVY = {heavy!r}
 def loaded():
     return [m for m in HEAVY if m in sys.modules]
 report = {{}}
+HELP_HEAVY = {help_heavy!r}
+def loaded_for_help():
+    return [m for m in HELP_HEAVY if m in sys.modules]
 {body}
 print(json.dumps(report))
 """
 
 
 def _run(body: str) -> dict:
-    code = _SCRIPT.format(heavy=HEAVY, body=body)
+    code = _SCRIPT.format(heavy=HEAVY, help_heavy=HELP_HEAVY, body=body)
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
     )
@@ -57,8 +65,39 @@ def _run(body: str) -> dict:
 
 
 def test_import_envmap_loads_no_heavy_module() -> None:
-    report = _run("import envmap\nreport['import envmap'] = loaded()")
+    report = _run("import envmap\nreport['import envmap'] = loaded_for_help()")
     assert report == {"import envmap": []}
+
+
+def test_lazy_names_resolve_on_first_use() -> None:
+    # the attributes ``import envmap`` no longer imports still work, and a map read
+    # without ``envmap.convert`` ever touched converts (EnvMap.to loads its delegate)
+    body = "\n".join(
+        [
+            "import envmap",
+            "from envmap.envmap import EnvMap",
+            "import numpy as np",
+            "em = EnvMap(np.ones((4, 8, 3), np.float32), 'latlong')",
+            "report['to'] = list(em.to('cubemap', size=2).shape)",
+            "report['names'] = [envmap.EnvMap is EnvMap, callable(envmap.convert),",
+            "                   callable(envmap.sample), 'area' in envmap.FILTERS.names(),",
+            "                   envmap.projections.get('cube').name == 'cubemap']",
+            "report['repr'] = hasattr(EnvMap, '_repr_png_')",
+        ]
+    )
+    report = _run(body)
+    assert report == {"to": [6, 2, 2], "names": [True] * 5, "repr": True}
+
+
+def test_help_names_snapshot_matches_the_registries() -> None:
+    # the help lists these names without importing their registries: a registry that
+    # gains, loses or renames an entry must be re-snapshotted (python -m envmap.cli.names)
+    from envmap.cli._names_snapshot import SNAPSHOT
+    from envmap.cli.names import KEYS, summary
+
+    assert list(SNAPSHOT) == list(KEYS)
+    stale = {key: summary(key) for key in KEYS if summary(key) != SNAPSHOT[key]}
+    assert not stale, f"rerun `python -m envmap.cli.names`; changed: {stale}"
 
 
 def test_help_of_every_command_loads_no_heavy_module() -> None:
@@ -72,16 +111,16 @@ def test_help_of_every_command_loads_no_heavy_module() -> None:
             "    with contextlib.redirect_stdout(io.StringIO()):",
             "        rc = main(argv)",
             "    assert rc == 0, (argv, rc)",
-            "    report[' '.join(argv)] = loaded()",
+            "    report[' '.join(argv)] = loaded_for_help()",
         ]
     )
-    # `synth --help` lists the scenes of probes_synth (the command's own package), so it
-    # runs last and may load that one
+    # `synth --help` lists the scenes of probes_synth (the command's own package, which
+    # imports numpy), so it runs last and may load those two
     names = sorted(COMMANDS.names(), key=lambda name: name == "synth")
     argvs = [["--help"]] + [[name, "--help"] for name in names]
     report = _run(f"ARGVS = {argvs!r}\n{body}")
     assert len(report) == len(names) + 1
-    allowed = {"synth --help": ["probes_synth"]}
+    allowed = {"synth --help": ["probes_synth", "numpy"]}
     first = {cmd: mods for cmd, mods in report.items() if mods and mods != allowed.get(cmd)}
     assert not first, f"heavy modules loaded (cumulative, first culprit first): {first}"
 

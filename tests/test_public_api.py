@@ -16,6 +16,15 @@ def test_lazy_functions_resolve(name):
     assert callable(f) and f.__name__ == attr
 
 
+@pytest.mark.parametrize("name", sorted(envmap._VALUES))
+def test_lazy_values_resolve(name):
+    # FILTERS: the registry object of its module, not a copy
+    import importlib
+
+    module, attr = envmap._VALUES[name]
+    assert getattr(envmap, name) is getattr(importlib.import_module(module, "envmap"), attr)
+
+
 @pytest.mark.parametrize("name", envmap._SUBPACKAGES)
 def test_lazy_subpackages_resolve(name):
     assert getattr(envmap, name).__name__ == f"envmap.{name}"

@@ -20,6 +20,7 @@ from ..registry import Registry
 
 if TYPE_CHECKING:
     from ..envmap import EnvMap
+    from .names import LazyRegistry
 
 #: subcommand name → module (each has HELP, add_arguments(parser), run(args) -> int)
 COMMANDS: Registry[str] = Registry("command")
@@ -99,9 +100,10 @@ def cli_words(message: str) -> str:
     return message
 
 
-def registry_choice(registry: Registry) -> object:
+def registry_choice(registry: Registry | LazyRegistry) -> object:
     """argparse ``type=`` that resolves names and aliases through a registry, with the
-    registry's "did you mean" message on a miss."""
+    registry's "did you mean" message on a miss (a :class:`~envmap.cli.names.LazyRegistry`
+    imports its registry only then)."""
 
     def parse(value: str) -> str:
         try:
@@ -122,25 +124,25 @@ def add_input_options(
     computes with the pixels; ``envmap info`` reads with ``keep`` so it can count them.
     ``negative_default`` is ``clamp`` where negatives would reach a filtered or shaded
     result (``prefilter``), ``keep`` where the values pass through (``convert``)."""
-    from .. import projections
-    from ..conventions import CONVENTIONS
-    from ..hdr.policy import NONFINITE_POLICIES
+    from .names import registry
 
+    projections = registry("envmap.projections:PROJECTIONS")
+    conventions = registry("envmap.conventions:CONVENTIONS")
     p.add_argument("input", metavar="IN", help="input image (EXR, HDR, PFM, TIFF, PNG, JPEG)")
     p.add_argument(
         "--from",
         dest="source",
-        type=registry_choice(projections.PROJECTIONS),
+        type=registry_choice(projections),
         metavar="PROJECTION",
         help="source projection (default: file metadata, else the image shape; square "
         "images need it): " + ", ".join(projections.names()),
     )
     p.add_argument(
         "--input-convention",
-        type=registry_choice(CONVENTIONS),
+        type=registry_choice(conventions),
         metavar="CONVENTION",
         help="convention of the input (default: from its metadata): "
-        + ", ".join(CONVENTIONS.names()),
+        + ", ".join(conventions.names()),
     )
     p.add_argument(
         "--part",
@@ -156,7 +158,7 @@ def add_input_options(
     p.add_argument(
         "--nonfinite",
         default=nonfinite_default,
-        type=registry_choice(NONFINITE_POLICIES),
+        type=registry_choice(registry("envmap.hdr.policy:NONFINITE_POLICIES")),
         metavar="POLICY",
         help=f"NaN/Inf in the input (default {nonfinite_default}): error (with the count "
         "and first positions), repair (fill with the solid-angle weighted mean of the "
@@ -167,13 +169,13 @@ def add_input_options(
 
 def add_negative_option(p: argparse.ArgumentParser, default: str, flag: str = "--negative") -> None:
     """The ``--negative keep|clamp`` value policy option (:data:`NEGATIVE_POLICIES`)."""
-    from ..hdr.policy import NEGATIVE_POLICIES
+    from .names import registry
 
     p.add_argument(
         flag,
         dest="negative",
         default=default,
-        type=registry_choice(NEGATIVE_POLICIES),
+        type=registry_choice(registry("envmap.hdr.policy:NEGATIVE_POLICIES")),
         metavar="POLICY",
         help=f"negative values in the input: keep or clamp (to 0, with a warning giving "
         f"their count and the flux removed); default {default}",
@@ -278,15 +280,16 @@ def add_output_options(
 ) -> None:
     """``OUT``, ``--to``, ``--size``, ``--layout`` and ``--force``: how every command that
     writes a map names and shapes it (``--to`` is required unless ``to_default``)."""
-    from .. import projections
-    from ..layouts import LAYOUTS
+    from .names import registry
 
+    projections = registry("envmap.projections:PROJECTIONS")
+    layouts = registry("envmap.layouts:LAYOUTS")
     p.add_argument("output", metavar="OUT", help="output image; the extension picks the format")
     p.add_argument(
         "--to",
         required=to_default is None,
         default=to_default,
-        type=registry_choice(projections.PROJECTIONS),
+        type=registry_choice(projections),
         metavar="PROJECTION",
         help="projection of the output"
         + (f" (default {to_default})" if to_default else "")
@@ -296,9 +299,9 @@ def add_output_options(
     p.add_argument("--size", type=int, help=size_help or "height in texels (cube: face size)")
     p.add_argument(
         "--layout",
-        type=registry_choice(LAYOUTS),
+        type=registry_choice(layouts),
         metavar="LAYOUT",
-        help="cube layout of the output (default hstrip): " + ", ".join(LAYOUTS.names()),
+        help="cube layout of the output (default hstrip): " + ", ".join(layouts.names()),
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing output")
 
@@ -306,15 +309,16 @@ def add_output_options(
 def registry_epilog(p: argparse.ArgumentParser | None = None) -> str:
     """The projection and filter lists, for a subcommand only those its options take
     (``--from``/``--to``: projections, ``--filter``: filters); none for ``bench``."""
-    from .. import projections
-    from ..sampling import FILTERS
+    from .names import registry
 
+    projections = registry("envmap.projections:PROJECTIONS")
+    filters = registry("envmap.sampling.filters:FILTERS")
     opts = None if p is None else set(p._option_string_actions)
     lines = []
     if opts is None or opts & {"--from", "--to"}:
         lines.append(f"projections: {', '.join(projections.names())}")
     if opts is None or "--filter" in opts:
-        lines.append(f"filters: {', '.join(FILTERS.names())}")
+        lines.append(f"filters: {', '.join(filters.names())}")
     return "\n".join(lines)
 
 

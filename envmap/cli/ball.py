@@ -17,10 +17,12 @@ def _pair(text: str) -> tuple[float, float]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..layouts import LAYOUTS
-    from ..sampling import FILTERS
     from . import registry_choice
+    from .names import registry
+
+    FILTERS = registry("envmap.sampling.filters:FILTERS")
+    LAYOUTS = registry("envmap.layouts:LAYOUTS")
+    PROJECTIONS = registry("envmap.projections:PROJECTIONS")
 
     p.add_argument(
         "photos", nargs="+", metavar="PHOTO", help="photos of the ball (linear HDR or sRGB)"
@@ -29,9 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--to",
         required=True,
-        type=registry_choice(projections.PROJECTIONS),
+        type=registry_choice(PROJECTIONS),
         metavar="PROJECTION",
-        help="projection of the output: " + ", ".join(projections.names()),
+        help="projection of the output: " + ", ".join(PROJECTIONS.names()),
     )
     p.add_argument("--size", type=int, help="output height in texels (cube: face size)")
     p.add_argument(

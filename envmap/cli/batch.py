@@ -13,10 +13,14 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..batch.steps import STEPS
-    from ..conventions import CONVENTIONS
+    from ..batch.steps import STEPS  # imports no numpy
     from . import registry_choice
+    from .names import registry
+
+    CONVENTIONS = registry("envmap.conventions:CONVENTIONS")
+    NEGATIVE_POLICIES = registry("envmap.hdr.policy:NEGATIVE_POLICIES")
+    NONFINITE_POLICIES = registry("envmap.hdr.policy:NONFINITE_POLICIES")
+    PROJECTIONS = registry("envmap.projections:PROJECTIONS")
 
     p.add_argument(
         "target",
@@ -43,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--from",
         dest="source",
-        type=registry_choice(projections.PROJECTIONS),
+        type=registry_choice(PROJECTIONS),
         metavar="PROJECTION",
         help="projection of the inputs (default: inferred)",
     )
@@ -53,7 +57,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="CONVENTION",
         help="convention of the inputs (default: from their metadata)",
     )
-    from ..hdr.policy import NEGATIVE_POLICIES, NONFINITE_POLICIES
 
     p.add_argument(
         "--nonfinite",

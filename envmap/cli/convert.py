@@ -9,9 +9,11 @@ HELP = "convert an environment map to another projection, size, layout or conven
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..conventions import CONVENTIONS
-    from ..sampling import FILTERS
     from . import add_input_options, add_output_options, registry_choice
+    from .names import registry
+
+    CONVENTIONS = registry("envmap.conventions:CONVENTIONS")
+    FILTERS = registry("envmap.sampling.filters:FILTERS")
 
     add_input_options(p)
     add_output_options(

@@ -26,9 +26,12 @@ def _levels(value: str) -> int | str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..export import ENCODINGS, EXPORT_FORMATS
-    from ..prefilter import GGX_METHODS
     from . import add_input_options, registry_choice
+    from .names import registry
+
+    ENCODINGS = registry("envmap.export.encodings:ENCODINGS")
+    EXPORT_FORMATS = registry("envmap.export.targets:EXPORT_FORMATS")
+    GGX_METHODS = registry("envmap.prefilter.methods:GGX_METHODS")
 
     add_input_options(p)
     p.add_argument("output", metavar="OUT", help="output file (.ktx2 .dds .ktx .gltf) or folder")

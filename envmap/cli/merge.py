@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from fractions import Fraction
 
 HELP = "merge bracketed 8-bit exposures into one HDR image (camera response recovered)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..capture.merge import MERGE_METHODS
     from . import registry_choice
+    from .names import registry
+
+    MERGE_METHODS = registry("envmap.capture.merge:MERGE_METHODS")
 
     p.add_argument("images", nargs="+", metavar="IMG", help="8-bit exposures of one view")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output image (EXR …)")
@@ -28,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=registry_choice(MERGE_METHODS),
         metavar="METHOD",
         help="(default %(default)s) "
-        + "; ".join(f"{n}: {m.description}" for n, m in MERGE_METHODS.items()),
+        + "; ".join(f"{n}: {d}" for n, d in MERGE_METHODS.descriptions().items()),
     )
     p.add_argument("--align", action="store_true", help="align the images first (OpenCV MTB)")
     p.add_argument(
@@ -38,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _parse_time(text: str) -> float:
+    from fractions import Fraction
+
     from ..errors import UsageError
 
     try:

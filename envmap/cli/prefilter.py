@@ -10,11 +10,15 @@ HELP = "write a prefiltered radiance mip chain (a folder + manifest.json, or a m
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .. import projections
-    from ..layouts import LAYOUTS
-    from ..prefilter import LOBES, PREFILTER_METHODS
-    from ..prefilter.mipchain import DEFAULT_SUN, SUN_MODES
     from . import add_input_options, registry_choice
+    from .names import registry, snapshot
+
+    DEFAULT_SUN = snapshot("envmap.prefilter.mipchain:DEFAULT_SUN")
+    LAYOUTS = registry("envmap.layouts:LAYOUTS")
+    LOBES = registry("envmap.prefilter.lobes:LOBES")
+    PREFILTER_METHODS = registry("envmap.prefilter.methods:PREFILTER_METHODS")
+    PROJECTIONS = registry("envmap.projections:PROJECTIONS")
+    SUN_MODES = registry("envmap.prefilter.mipchain:SUN_MODES")
 
     add_input_options(p, negative_default="clamp")
     p.add_argument(
@@ -50,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--to",
-        type=registry_choice(projections.PROJECTIONS),
+        type=registry_choice(PROJECTIONS),
         default="cubemap",
         metavar="PROJECTION",
         help="projection of the levels (default cubemap)",

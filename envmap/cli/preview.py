@@ -9,9 +9,11 @@ HELP = "write a tone-mapped 8-bit sRGB preview (PNG/JPEG) of an environment map"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..hdr.tonemap import TONEMAPS
-    from ..layouts import LAYOUTS
     from . import add_input_options, registry_choice
+    from .names import registry
+
+    LAYOUTS = registry("envmap.layouts:LAYOUTS")
+    TONEMAPS = registry("envmap.hdr.tonemap:TONEMAPS")
 
     add_input_options(p)
     p.add_argument("output", metavar="OUT", help="preview image (.png, .jpg, .jpeg)")

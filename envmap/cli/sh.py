@@ -10,8 +10,10 @@ HELP = "project an environment map onto real spherical harmonics and print the c
 
 def add_sh_options(p: argparse.ArgumentParser, order_flag: str = "--order") -> None:
     """``--order`` and ``--window`` (shared with ``envmap irradiance``)."""
-    from ..prefilter import SH_WINDOWS
     from . import registry_choice
+    from .names import registry
+
+    SH_WINDOWS = registry("envmap.prefilter.sh:SH_WINDOWS")
 
     p.add_argument(
         order_flag,

@@ -14,8 +14,10 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..shading.figures import FIGURES
     from . import registry_choice
+    from .names import registry
+
+    FIGURES = registry("envmap.shading.figures:FIGURES")
 
     p.add_argument("scene", nargs="?", metavar="SCENE", help="scene file (.toml or .json)")
     p.add_argument("-o", "--output", metavar="OUT", help="output HDR image (e.g. out.exr)")

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..envmap import EnvMap
+from ..envmap import DELEGATES, EnvMap
 from ..metrics import REC709_Y
 
 #: width in pixels of the notebook preview of one map
@@ -102,6 +102,9 @@ def envmap_repr_png(em: EnvMap) -> tuple[bytes, dict[str, Any]]:
     """IPython's ``(data, metadata)`` pair for ``EnvMap._repr_png_``: the preview PNG and
     ``{"alt": alt_text(em)}``."""
     return preview_png(em), {"alt": alt_text(em)}
+
+
+DELEGATES["repr_png"] = envmap_repr_png  # EnvMap._repr_png_
 
 
 def mipchain_repr_html(chain: Any) -> str:
