@@ -114,14 +114,13 @@ def test_help_of_every_command_loads_no_heavy_module() -> None:
             "    report[' '.join(argv)] = loaded_for_help()",
         ]
     )
-    # `synth --help` lists the scenes of probes_synth (the command's own package, which
-    # imports numpy), so it runs last and may load those two
-    names = sorted(COMMANDS.names(), key=lambda name: name == "synth")
+    # `synth --help` lists probes_synth's scenes from the snapshot too (probes_synth
+    # imports numpy and envmap.shading: 0.8 s of start-up before)
+    names = COMMANDS.names()
     argvs = [["--help"]] + [[name, "--help"] for name in names]
     report = _run(f"ARGVS = {argvs!r}\n{body}")
     assert len(report) == len(names) + 1
-    allowed = {"synth --help": ["probes_synth", "numpy"]}
-    first = {cmd: mods for cmd, mods in report.items() if mods and mods != allowed.get(cmd)}
+    first = {cmd: mods for cmd, mods in report.items() if mods}
     assert not first, f"heavy modules loaded (cumulative, first culprit first): {first}"
 
 

@@ -147,4 +147,14 @@ SNAPSHOT = {
             "envmap_vs_raytrace",
         ),
     ),
+    "probes_synth.scenes:SCENES": ("scene",
+        (
+            "sky_sun",
+            "studio",
+            "room",
+            "checker",
+            "axes",
+            "furnace",
+        ),
+    ),
 }  # fmt: skip

@@ -42,6 +42,7 @@ KEYS = (
     "envmap.export.encodings:ENCODINGS",
     "envmap.capture.merge:MERGE_METHODS",
     "envmap.shading.figures:FIGURES",
+    "probes_synth.scenes:SCENES",
 )
 #: the keys whose entries' ``description`` the help shows too
 DESCRIBED = ("envmap.capture.merge:MERGE_METHODS",)

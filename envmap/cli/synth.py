@@ -21,13 +21,10 @@ def _vec3(text: str) -> tuple[float, float, float]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from . import add_output_options
+    from .names import registry
 
-    try:
-        from probes_synth import scene_names
-
-        names = ", ".join(scene_names())
-    except ImportError:  # pragma: no cover - probes_synth ships with envmap
-        names = "?"
+    # the snapshot's scene names: probes_synth imports numpy and the shading package
+    names = ", ".join(registry("probes_synth.scenes:SCENES").names())
     p.add_argument("scene", metavar="SCENE", help=f"built-in scene ({names}) or a .toml/.json file")
     add_output_options(p, size_help="height in texels (default 256)")
     p.add_argument(
