@@ -6,7 +6,15 @@ Run::
 
     uv run python benchmarks/bench_process.py                  # 2048×1024 input, all rows
     uv run python benchmarks/bench_process.py --quick          # 512×256, no sweep (smoke)
-    uv run python benchmarks/bench_process.py --sweep 64 256 1024 2048 4096
+    uv run python benchmarks/bench_process.py --parts sweep --big   # sweep 16² … 16384²
+
+It prints ONE table at the end (``| where | job | tool | threads | wall | CPU | RSS |
+load | × baseline |``): the process rows (envmap, cmgen, and a ``cv2`` floor process
+that reads the same HDR with ``cv2.imread``, remaps it to the cube with maps built in
+numpy and writes the faces with ``cv2.imwrite``) and the in-process rows (envmap's first
+and second ``convert`` call, ``cv2.remap`` alone on the same maps).  Each row's ratio is
+to the baseline of the same job in the same run: cmgen where it has the job, else the
+cv2 floor; in process, ``cv2.remap``.  Then the source-size sweep as its own table.
 
 Input: the real ``esplanade`` probe (``tests/data/probes``) resampled bilinearly to a
 ``--width × width/2`` lat-long Radiance HDR (what users have); the cube-source row
@@ -17,15 +25,20 @@ envmap gets ``--threads`` (default 1 on a 2-core machine with another job: the f
 cores, as the CLI would choose); cmgen uses its own job system (all cores).
 
 cmgen rows (Debian ``libfilament-tools``): ``--sh=3`` (order 2, 9 coefficients per
-channel), ``--ibl-ld`` (GGX, 1024 samples, 256² → 16²) and ``--extract`` of the
-resampled cube; skipped — and said so — when ``cmgen`` is not on ``PATH``.
+channel), ``--ibl-irradiance`` (irradiance cube, ``-s 256``), ``--ibl-ld`` (GGX, 1024
+samples, 256² → 16²) and ``--extract`` of the resampled cube; skipped — and said so —
+when ``cmgen`` is not on ``PATH``.  Threads per row: envmap ``--threads N`` (BLAS,
+OpenCV and envmap's pools at N), the cv2 floor ``cv2.setNumThreads(N)`` and
+``OPENBLAS_NUM_THREADS=N``, cmgen its own job system on every core (no option).
 
 In-process rows (``envmap.convert``, fresh caches each time: remap maps, texel tables,
 atlas plans; one process for all): first call and second call against ``cv2.remap`` on
 the same maps, for lat-long ↔ cube, lat-long → mirror ball / angular and back.
 
-Charts (``--sweep``, matplotlib): CPU seconds vs source texels for ``convert``,
-``prefilter`` and ``sh`` processes, log–log, PNG next to the JSON.
+Sweep (``--sweep W ...``, default 16 64 256 1024 4096; ``--big`` adds 8192 and 16384,
+minutes and ~5 GB): process CPU seconds and peak RSS of ``convert`` (→ cube
+``min(256, W/8)``), a 4-level ``prefilter`` chain and ``sh --order 2`` from a W×W/2
+lat-long HDR, as a table and a log–log chart (matplotlib, PNG next to the JSON).
 """
 
 from __future__ import annotations
@@ -84,6 +97,44 @@ def run_process(cmd: list[str], repeat: int) -> dict:
             "runs": len(walls)}  # fmt: skip
 
 
+def cv2_floor(src: str, out_dir: str, size: int, threads: int) -> None:
+    """The floor of ``convert → cube``: read the lat-long HDR with ``cv2.imread``, build
+    the 6 faces' bilinear maps in numpy (+Y up, +Z forward, faces +X −X +Y −Y +Z −Z),
+    ``cv2.remap`` each, write each with ``cv2.imwrite`` (Radiance HDR)."""
+    os.environ["OPENBLAS_NUM_THREADS"] = str(threads)
+    import cv2
+    import numpy as np
+
+    cv2.setNumThreads(threads)
+    img = cv2.imread(src, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_COLOR)
+    if img is None:
+        raise SystemExit(f"{src}: cv2 cannot read it")
+    h, w = img.shape[:2]
+    t = (np.arange(size, dtype=np.float32) + 0.5) * (2.0 / size) - 1.0
+    a, b = np.meshgrid(t, -t)  # a: right, b: up on the face
+    one = np.ones_like(a)
+    faces = [(one, b, -a), (-one, b, a), (a, one, -b), (a, -one, b), (a, b, one), (-a, b, -one)]
+    for i, (x, y, z) in enumerate(faces):
+        lon = np.arctan2(x, z)
+        lat = np.arctan2(y, np.hypot(x, z))
+        mx = ((lon / (2 * np.pi) + 0.5) * w - 0.5).astype(np.float32)
+        my = ((0.5 - lat / np.pi) * h - 0.5).astype(np.float32)
+        face = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        if not cv2.imwrite(str(Path(out_dir) / f"face{i}.hdr"), face):
+            raise SystemExit(f"{out_dir}: cv2 cannot write face {i}")
+
+
+def threads_note(tool: str, threads: int) -> str:
+    """The thread settings of a row, as recorded in the table."""
+    if tool == "envmap":
+        return f"--threads {threads} (BLAS, OpenCV, pools)"
+    if tool == "cv2":
+        return f"cv2.setNumThreads({threads}), OpenBLAS {threads}"
+    if tool == "cmgen":
+        return f"own job system, all {os.cpu_count()} cores"
+    return "1 (interpreter)"
+
+
 def make_input(width: int, folder: Path) -> Path:
     import envmap
 
@@ -108,6 +159,9 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
         ("convert → cube 6×256² (bilinear)", "envmap",
          [*ENVMAP, *th, "convert", str(src), f"{out}_c.exr", "--to", "cubemap", "--size",
           "256", "--force"]),
+        ("convert → cube 6×256² (bilinear)", "cv2",
+         [sys.executable, __file__, "--cv2-floor", str(src), str(tmp), "256",
+          str(args.threads)]),
         ("convert → cube 6×256² (area)", "envmap",
          [*ENVMAP, *th, "convert", str(src), f"{out}_ca.exr", "--to", "cubemap", "--size",
           "256", "--filter", "area", "--force"]),
@@ -128,6 +182,8 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
     if cmgen:
         jobs += [
             ("SH order 2", "cmgen", [cmgen, "-q", "--sh=3", f"--sh-output={out}_sh.txt", str(src)]),
+            ("irradiance cube 6×256²", "cmgen",
+             [cmgen, "-q", "-s", "256", f"--ibl-irradiance={tmp}", str(src)]),
             ("GGX 5 levels 256→16 (fis)", "cmgen",
              [cmgen, "-q", "-s", "256", f"--ibl-ld={tmp}", "--ibl-samples=1024", str(src)]),
             ("convert → cube 6×256² (bilinear)", "cmgen",
@@ -140,7 +196,7 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
         if args.quick and ("chain" in job or "GGX" in job):
             continue
         r = run_process(cmd, args.repeat)
-        r.update(job=job, tool=tool, threads=args.threads if tool == "envmap" else None)
+        r.update(job=job, tool=tool, where="process", threads=threads_note(tool, args.threads))
         rows.append(r)
         print(f"  {tool:7s} {job:48s} {r['wall_s']:7.2f} s wall {r['cpu_s']:7.2f} s CPU "
               f"{r['peak_rss_mb']:6.0f} MB  load {r['load']:.1f}", flush=True)  # fmt: skip
@@ -187,6 +243,7 @@ def in_process_rows(width: int) -> list[dict]:
                 times.append(time.perf_counter() - t0)
             floor = statistics.median(times)
             rows.append({"pair": f"{sp} {list(src.shape)} → {dp} {ds}", "filter": filt,
+                         "load": os.getloadavg()[0],
                          "first_s": first, "second_s": second, "remap_s": floor,
                          "first_over_remap": first / floor,
                          "second_over_remap": second / floor})  # fmt: skip
@@ -212,11 +269,53 @@ def sweep_rows(widths: list[int], tmp: Path, args: argparse.Namespace) -> list[d
         }  # fmt: skip
         for job, cmd in jobs.items():
             r = run_process(cmd, 1)
-            r.update(job=job, width=w, texels=w * w // 2, target=size)
+            r.update(job=job, width=w, texels=w * w // 2, target=size,
+                     threads=threads_note("envmap", args.threads))  # fmt: skip
             rows.append(r)
             print(f"  sweep {job:9s} {w:6d}×{w // 2:<6d} → {size:4d}: {r['cpu_s']:7.2f} s CPU "
                   f"{r['peak_rss_mb']:6.0f} MB", flush=True)  # fmt: skip
     return rows
+
+
+def one_table(procs: list[dict], inproc: list[dict], threads: int) -> list[str]:
+    """Every process and in-process row as one Markdown table; an envmap row's ratio is
+    to the same job's baselines of this run (process: CPU seconds of cmgen and of the cv2
+    floor, where they have the job; in process: ``cv2.remap`` on the same maps)."""
+    lines = ["| where | job | tool | threads | wall s | CPU s | peak RSS MB | load 1 min "
+             "| × baseline (same run) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in procs:
+        base = {x["tool"]: x for x in procs if x["job"] == r["job"] and x["tool"] != r["tool"]}
+        ratio = "—"
+        if r["tool"] == "envmap" and base:
+            ratio = ", ".join(f"{r['cpu_s'] / base[t]['cpu_s']:.2f}× {t}"
+                              for t in ("cmgen", "cv2") if t in base) + " (CPU)"  # fmt: skip
+        lines.append(f"| process | {r['job']} | {r['tool']} | {r['threads']} | "
+                     f"{r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['peak_rss_mb']:.0f} | "
+                     f"{r['load']:.1f} | {ratio} |")  # fmt: skip
+    note = threads_note("envmap", threads)
+    for r in inproc:
+        job = f"convert {r['pair']} {r['filter']}"
+        for tool, key, ratio in (("envmap 1st call", "first_s", "first_over_remap"),
+                                 ("envmap 2nd call", "second_s", "second_over_remap"),
+                                 ("cv2.remap", "remap_s", None)):  # fmt: skip
+            rat = f"{r[ratio]:.2f}× remap" if ratio else "1 (floor)"
+            lines.append(f"| in process | {job} | {tool} | {note} | {r[key]:.3f} | — | — | "
+                         f"{r['load']:.1f} | {rat} |")  # fmt: skip
+    return lines
+
+
+def sweep_table(rows: list[dict]) -> list[str]:
+    """The sweep as ``source | convert | prefilter | sh`` (CPU s / peak RSS MB)."""
+    jobs = ("convert", "prefilter", "sh")
+    lines = ["| source (lat-long) | → cube | " + " | ".join(f"{j} CPU s / RSS" for j in jobs)
+             + " |", "|---|---|" + "---|" * len(jobs)]  # fmt: skip
+    for w in sorted({r["width"] for r in rows}):
+        by = {r["job"]: r for r in rows if r["width"] == w}
+        cells = [f"{by[j]['cpu_s']:.2f} s / {by[j]['peak_rss_mb']:.0f} MB" if j in by else "—"
+                 for j in jobs]  # fmt: skip
+        target = next(iter(by.values()))["target"]
+        lines.append(f"| {w}×{w // 2} | 6×{target}² | " + " | ".join(cells) + " |")
+    return lines
 
 
 def chart(rows: list[dict], path: Path) -> Path | None:
@@ -248,14 +347,23 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=2048)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--sweep", type=int, nargs="*", default=[64, 256, 1024, 2048])
+    ap.add_argument("--sweep", type=int, nargs="*", default=[16, 64, 256, 1024, 4096])
+    ap.add_argument("--big", action="store_true",
+                    help="add 8192 and 16384 to the sweep (minutes, ~5 GB)")  # fmt: skip
     ap.add_argument("--quick", action="store_true", help="512×256, one run, no chains/sweep")
+    ap.add_argument("--cv2-floor", nargs=4, metavar=("SRC", "DIR", "SIZE", "THREADS"),
+                    help=argparse.SUPPRESS)  # the cv2 floor process row (internal)
     ap.add_argument("--parts", nargs="+", default=["process", "inproc", "sweep"],
                     choices=["process", "inproc", "sweep"], help="sections to run")  # fmt: skip
     ap.add_argument("--out", default="bench_out/process")
     args = ap.parse_args()
+    if args.cv2_floor:
+        src, folder, size, threads = args.cv2_floor
+        return cv2_floor(src, folder, int(size), int(threads))
     if args.quick:
         args.width, args.repeat, args.sweep = 512, 1, []
+    if args.big:
+        args.sweep = sorted(set(args.sweep) | {8192, 16384})
     info = machine_info()
     print(f"# bench_process {now_iso()}; {machine_summary(info)}")
     print(f"# envmap --threads {args.threads}; OPENBLAS/OpenCV set by it per command")
@@ -274,11 +382,20 @@ def main() -> None:
         inproc = []
         if "inproc" in args.parts:
             print("## in process: envmap.convert first / second call vs cv2.remap")
-            inproc = in_process_rows(args.width)
+            from envmap.threads import limit_threads
+
+            with limit_threads(args.threads):  # BLAS, OpenCV and envmap's pools
+                inproc = in_process_rows(args.width)
         sweep = []
         if args.sweep and "sweep" in args.parts:
             print("## sweep: process CPU vs source size")
             sweep = sweep_rows(args.sweep, tmp, args)
+    print(f"## one table ({args.width}×{args.width // 2} HDR; load average at the end "
+          f"{os.getloadavg()})")  # fmt: skip
+    print("\n".join(one_table(procs, inproc, args.threads)))
+    if sweep:
+        print("## sweep: process CPU s / peak RSS vs source size")
+        print("\n".join(sweep_table(sweep)))
     png = chart(sweep, out / "process_sweep.png") if sweep else None
     name = "process" if args.parts == ["process", "inproc", "sweep"] else "_".join(args.parts)
     path = write_json(out / f"{name}.json", {"when": now_iso(), "machine": info,
