@@ -4,6 +4,7 @@ Filament's roughness ↔ level map, constant environments, fis / cube vs brute."
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from envmap.prefilter.ggx import (
     prefilter_ggx_brute_at,
     prefilter_ggx_cube,
     prefilter_ggx_fis,
+    prefilter_ggx_multires,
     roughness_level,
 )
 from envmap.prefilter.mipchain import build_mipchain, load_mipchain, save_mipchain
@@ -136,6 +138,60 @@ def test_cube_and_fis_against_brute(probe, alpha):
     at = prefilter_ggx_brute_at(probe, r, d, normalization=mode)
     # the same sums, float32 storage of the map: measured ≤ 5.7e-8 relative; bound 2 ulp
     assert np.allclose(at, ref.pixels.reshape(-1, 3)[::97], rtol=2.4e-7, atol=0)
+
+
+@pytest.fixture(scope="module")
+def probe64():
+    return ps.render(ps.DEFAULT_PROBE, "cubemap", 64, samples_per_axis=2)
+
+
+@pytest.mark.parametrize("r", [0.5, 1.0])
+def test_multires_against_brute(probe64, r):
+    """The mip-level (multires) GGX filter, 6×64² → 6×16², against the brute-force sum
+    over every source texel written out here (kernel ``_ggx_k``, I by quadrature; the
+    same normalisation mode as the filter chose).  The default probe's sun (60 vs a
+    mean of 0.48) is summed at full resolution, the rest read from level 1 beyond
+    ``t_1`` (r = 1: levels 1 and 2 only): measured relative RMS 6.9e-5 / 1.4e-4, max
+    |Δ|/mean 3.1e-4 / 8.8e-4 (r = 0.5 / 1); bounds 2× (the coarse levels' quadrature
+    error, (h_k/θ)²-small; the plain cut-off integral is within 1e-6 here, so the
+    bounds see the mip reads)."""
+    alpha = r * r
+    m = prefilter_ggx_multires(probe64, r, 16)
+    step = m.meta["provenance"][-1]
+    read = [int(x) for x in re.search(r"mip levels \[([\d, ]+)\]", step).group(1).split(",")]
+    assert max(read) >= 1  # a coarse level was read
+    i_num = quad(lambda t: _ggx_k(math.cos(t), alpha) * 2 * math.pi * math.sin(t), 0.0,
+                 math.pi / 2, points=[min(alpha, 0.7)], limit=200, epsabs=1e-14)[0]  # fmt: skip
+    src = probe64.directions().reshape(-1, 3).astype(np.float64)
+    om = probe64.solid_angle.reshape(-1)
+    px = probe64.pixels.reshape(-1, probe64.pixels.shape[-1]).astype(np.float64)
+    k = _ggx_k(m.directions().reshape(-1, 3).astype(np.float64) @ src.T, alpha) * om
+    den = i_num if "normalization=analytic" in step else k.sum(axis=1, keepdims=True)
+    want = (k @ px) / den
+    got = m.pixels.reshape(want.shape).astype(np.float64)
+    rel_rms = math.sqrt(float(np.mean((got - want) ** 2)) / float(np.mean(want**2)))
+    worst = float(np.abs(got - want).max()) / float(want.mean())
+    assert rel_rms <= {0.5: 1.4e-4, 1.0: 2.8e-4}[r]
+    assert worst <= {0.5: 6.2e-4, 1.0: 1.8e-3}[r]
+
+
+def test_multires_falls_back_to_the_cutoff_integral(probe64):
+    """No coarse level to read (a 6×32² source at r = 0.1: t_1 beyond the cut-off), an
+    odd target, or more bright texels than ``max_bright``: the plain cut-off integral,
+    bit for bit; the ``auto`` GGX method is the multires filter for cube → cube."""
+    from envmap.prefilter.methods import GGX_METHODS
+    from envmap.projections import get
+
+    def same(a, b):
+        return np.array_equal(a.pixels, b.pixels)
+
+    for em, r, n, kw in ((ps.render(ps.DEFAULT_PROBE, "cubemap", 32, samples_per_axis=1),
+                          0.1, 16, {}), (probe64, 0.7, 15, {}),
+                         (probe64, 0.7, 16, {"max_bright": 0})):  # fmt: skip
+        assert same(prefilter_ggx_multires(em, r, n, **kw), prefilter_ggx_cube(em, r, n))
+    auto = GGX_METHODS.get("auto")(probe64, 0.7, get("cubemap"), 16)
+    assert same(auto, prefilter_ggx_multires(probe64, 0.7, 16))
+    assert "multires" in auto.meta["provenance"][-1]
 
 
 def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):

@@ -94,9 +94,9 @@ def _ggx_cube(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
 
 
 def _ggx_auto(src: EnvMap, roughness: float, proj, size: int) -> EnvMap:
-    if proj.name == "cubemap" and src.projection.name == "cubemap":
-        return _ggx_cube(src, roughness, proj, size)
-    return _ggx_brute(src, roughness, proj, size)
+    from .ggx import prefilter_ggx_auto
+
+    return prefilter_ggx_auto(src, roughness, proj, size)
 
 
 GGX_METHODS.add("brute", _ggx_brute)
