@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import os
 import re
 import sys
@@ -394,6 +393,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser.parse_args(argv)
         except SystemExit as e:  # --help / --version
             return int(e.code or 0)
+        import logging  # after parsing: --help does not need it (traceback, threading …)
+
         logging.basicConfig(
             level=logging.INFO if args.verbose else logging.WARNING,
             format="envmap: %(message)s",

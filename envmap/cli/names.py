@@ -12,7 +12,6 @@ the registry itself, imported when the option is parsed (:class:`LazyRegistry`).
 from __future__ import annotations
 
 import importlib
-import json
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -124,6 +123,8 @@ def write_snapshot(path: Path | None = None) -> Path:
         "",
         "SNAPSHOT = {",
     ]
+
+    import json  # the help reads the snapshot only
 
     def q(x: str) -> str:
         return json.dumps(x, ensure_ascii=False)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 
 HELP = "view probes, mip chains and shading scenes in the browser (a local, offline page)"
@@ -44,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
     except OSError as e:
         raise UsageError(f"--port {args.port}: cannot listen on 127.0.0.1 ({e.strerror})") from e
     url = f"http://127.0.0.1:{server.server_address[1]}/"
+    import signal  # not needed by envmap --help, which imports every command module
+
     signal.signal(signal.SIGTERM, _stop)
     try:  # from here on Ctrl-C stops cleanly
         viewer.preload()
