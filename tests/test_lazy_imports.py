@@ -126,7 +126,8 @@ def test_help_of_every_command_loads_no_heavy_module() -> None:
 
 @pytest.mark.skipif(not PROBE.exists(), reason="test probe missing")
 def test_sh_loads_only_the_exr_reader(tmp_path: Path) -> None:
-    # `envmap sh` reads one EXR (OpenImageIO) and projects it: nothing else heavy
+    # `envmap sh` reads one EXR (OpenImageIO) and projects it: nothing else heavy, and of
+    # envmap.prefilter only the SH modules
     body = "\n".join(
         [
             "import contextlib, io",
@@ -136,9 +137,16 @@ def test_sh_loads_only_the_exr_reader(tmp_path: Path) -> None:
             f"    rc = main(['sh', {str(PROBE)!r}, '--order', '2', '--json'])",
             "assert rc == 0, rc",
             "report['sh'] = loaded()",
+            "report['prefilter'] = sorted(m for m in sys.modules",
+            "                             if m.startswith('envmap.prefilter.'))",
+            "report['polynomial'] = 'numpy.polynomial' in sys.modules",
             "report['out'] = buf.getvalue()",
         ]
     )
     report = _run(body)
     assert report["sh"] == ["OpenImageIO"]
+    # the prefilter package loads only what SH needs (not the chain builder, the
+    # planner, the sun extractor … nor numpy.polynomial, which they import)
+    assert report["prefilter"] == ["envmap.prefilter.sh", "envmap.prefilter.sh_export"]
+    assert report["polynomial"] is False
     assert report["out"].strip()  # it did compute and print the coefficients

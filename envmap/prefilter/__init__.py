@@ -3,50 +3,90 @@
 
 from __future__ import annotations
 
-from .blinn import BlinnTable, blinn_exact_at, build_blinn_table
-from .brute import prefilter_brute, prefilter_brute_at
-from .cubesym import prefilter_cube
-from .fis import prefilter_fis
-from .ggx import (
-    level_roughness,
-    prefilter_ggx_brute,
-    prefilter_ggx_cube,
-    prefilter_ggx_fis,
-    roughness_level,
-)
-from .lobes import LOBES, Lobe, get_lobe
-from .mipchain import (
-    GGX_METHODS,
-    PREFILTER_METHODS,
-    SUN_MODES,
-    MipChain,
-    build_mipchain,
-    load_mipchain,
-    save_mipchain,
-)
-from .mipchain_exr import load_mipchain_exr, save_mipchain_exr
-from .planner import plan_level, prefilter_auto
-from .sh import (
-    SH,
-    SH_METHODS,
-    SH_WINDOWS,
-    band_of,
-    cos_power_integrals,
-    irradiance_band_factors,
-    n_coeffs,
-    sh_basis,
-    sh_convolve_cos_power,
-    sh_evaluate,
-    sh_irradiance_map,
-    sh_project,
-    sh_to_diffuse,
-    sh_to_irradiance,
-    sh_window,
-)
-from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
-from .shfilter import prefilter_sh, sh_order_for
-from .spatial import prefilter_spatial
-from .sun import DirectionalLight, extract_sun, extract_suns, irradiance_with_sun
+import importlib
+import importlib.util
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names the package exports, loaded on first use (below)
+    from .blinn import BlinnTable, blinn_exact_at, build_blinn_table
+    from .brute import prefilter_brute, prefilter_brute_at
+    from .cubesym import prefilter_cube
+    from .fis import prefilter_fis
+    from .ggx import (
+        level_roughness,
+        prefilter_ggx_brute,
+        prefilter_ggx_cube,
+        prefilter_ggx_fis,
+        roughness_level,
+    )
+    from .lobes import LOBES, Lobe, get_lobe
+    from .methods import GGX_METHODS, PREFILTER_METHODS
+    from .mipchain import SUN_MODES, MipChain, build_mipchain, load_mipchain, save_mipchain
+    from .mipchain_exr import load_mipchain_exr, save_mipchain_exr
+    from .planner import plan_level, prefilter_auto
+    from .sh import (
+        SH,
+        SH_METHODS,
+        SH_WINDOWS,
+        band_of,
+        cos_power_integrals,
+        irradiance_band_factors,
+        n_coeffs,
+        sh_basis,
+        sh_convolve_cos_power,
+        sh_evaluate,
+        sh_irradiance_map,
+        sh_project,
+        sh_to_diffuse,
+        sh_to_irradiance,
+        sh_window,
+    )
+    from .sh_export import sh_to_filament, sh_to_json, sh_to_threejs
+    from .shfilter import prefilter_sh, sh_order_for
+    from .spatial import prefilter_spatial
+    from .sun import DirectionalLight, extract_sun, extract_suns, irradiance_with_sun
+
+#: submodule → the names the package exports from it, loaded on first use (and
+#: ``_LAZY``, name → submodule): ``envmap sh`` reads ``envmap.prefilter.sh_project``
+#: without loading the chain builder, the planner, numpy.polynomial … (issue 18)
+_EXPORTS = {
+    "blinn": "BlinnTable blinn_exact_at build_blinn_table",
+    "brute": "prefilter_brute prefilter_brute_at",
+    "cubesym": "prefilter_cube",
+    "fis": "prefilter_fis",
+    "ggx": "level_roughness prefilter_ggx_brute prefilter_ggx_cube prefilter_ggx_fis "
+           "roughness_level",
+    "lobes": "LOBES Lobe get_lobe",
+    "methods": "GGX_METHODS PREFILTER_METHODS",
+    "mipchain": "SUN_MODES MipChain build_mipchain load_mipchain save_mipchain",
+    "mipchain_exr": "load_mipchain_exr save_mipchain_exr",
+    "planner": "plan_level prefilter_auto",
+    "sh": "SH SH_METHODS SH_WINDOWS band_of cos_power_integrals irradiance_band_factors n_coeffs "
+          "sh_basis sh_convolve_cos_power sh_evaluate sh_irradiance_map sh_project sh_to_diffuse "
+          "sh_to_irradiance sh_window",
+    "sh_export": "sh_to_filament sh_to_json sh_to_threejs",
+    "shfilter": "prefilter_sh sh_order_for",
+    "spatial": "prefilter_spatial",
+    "sun": "DirectionalLight extract_sun extract_suns irradiance_with_sun",
+}
+_LAZY = {name: mod for mod, names in _EXPORTS.items() for name in names.split()}
+
+
+def __getattr__(name: str) -> Any:
+    """An exported name (:data:`_LAZY`) or a submodule, imported on first use."""
+    mod = _LAZY.get(name)
+    if mod is not None:
+        value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}"):
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "SUN_MODES",
@@ -125,6 +165,7 @@ def prefilter(em, *args, negative: str = "clamp", **kwargs):  # type: ignore[no-
     MipChain
     """
     from ..hdr.policy import check_values
+    from .mipchain import build_mipchain
 
     em = check_values(em, nonfinite="keep", negative=negative, where=_source_name(em))
     return build_mipchain(em, *args, **kwargs)
@@ -136,17 +177,11 @@ def _source_name(em) -> str:  # type: ignore[no-untyped-def]
     return str(src) if isinstance(src, str) else ""
 
 
-class _CallablePackage(__import__("types").ModuleType):
-    """``envmap.prefilter(em, ...)`` is :func:`prefilter` (build_mipchain after the
-    negative value policy) — the package stays importable as ``envmap.prefilter``."""
-
-    def __call__(self, em, *args, **kwargs):  # type: ignore[no-untyped-def]
-        return prefilter(em, *args, **kwargs)
-
-
 def _call_signature():  # type: ignore[no-untyped-def]
     """``build_mipchain``'s signature plus ``negative='clamp'`` (keyword-only)."""
     import inspect
+
+    from .mipchain import build_mipchain
 
     sig = inspect.signature(build_mipchain)
     params = list(sig.parameters.values())
@@ -157,18 +192,33 @@ def _call_signature():  # type: ignore[no-untyped-def]
     return sig.replace(parameters=params)
 
 
+#: the package's own docstring (``__doc__`` below leads it with the call signature)
+_CONTENTS = __doc__
+
+
 def _package_doc() -> str:
     """The package docstring led by the callable's signature and parameters, so that
     ``help(envmap.prefilter)`` shows how to call it before the package contents."""
     import inspect
 
-    call = f"envmap.prefilter{__signature__}"
+    call = f"envmap.prefilter{_call_signature()}"
     return (f"{call}\n\n{inspect.cleandoc(prefilter.__doc__ or '')}\n\n"
-            f"Package contents\n----------------\n{__doc__}")  # fmt: skip
+            f"Package contents\n----------------\n{_CONTENTS}")  # fmt: skip
 
 
-#: ``inspect.signature(envmap.prefilter)`` (the module object is the callable)
-__signature__ = _call_signature()
-prefilter.__signature__ = __signature__  # type: ignore[attr-defined]
-__doc__ = _package_doc()
+class _CallablePackage(__import__("types").ModuleType):
+    """``envmap.prefilter(em, ...)`` is :func:`prefilter` (build_mipchain after the
+    negative value policy) — the package stays importable as ``envmap.prefilter``.
+    Its ``__signature__`` (what ``inspect.signature`` shows) and ``__doc__`` are made
+    on first access: they read :func:`build_mipchain`, which loads the chain code."""
+
+    def __call__(self, em, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return prefilter(em, *args, **kwargs)
+
+    @property
+    def __signature__(self):  # type: ignore[no-untyped-def]
+        return _call_signature()
+
+
+_CallablePackage.__doc__ = property(lambda self: _package_doc())  # type: ignore[assignment]
 __import__("sys").modules[__name__].__class__ = _CallablePackage
