@@ -277,8 +277,9 @@ def prefilter_ggx_cube(
 #: :func:`prefilter_ggx_multires` starts to read that level (blended in over a further
 #: factor :data:`BLEND_WIDTH`).  12: on the esplanade probe (2048×1024 → 6×256², GGX 5
 #: levels 256→16) the levels' errors vs the full-resolution integral are those of the
-#: plain cut-off integral within 1.2× (16: 1.05×, 8: 2.5× at level 3), at 0.57× the
-#: time of 16 for level 1 (benchmarks/bench_ggx.py, BENCHMARKS.md "GGX")
+#: plain cut-off integral within 1.2× at levels 1–3 (16: 1.05×, 8: 2.5× at level 3) and
+#: 2.1× at level 4 (1.9e-4 vs 9.1e-5), at 0.57× the time of 16 for level 1
+#: (benchmarks/bench_ggx.py, BENCHMARKS.md "GGX")
 DEFAULT_RING_TEXELS = 12.0
 
 
@@ -492,7 +493,8 @@ def prefilter_ggx_auto(em: EnvMap, roughness: float, to=None, size: int | None =
     the plain cut-off integral), any other pair by brute force.  Measured on the
     esplanade probe (2048×1024 → working cube 6×256², levels 128² … 16²): relative RMS
     vs the full-resolution integral 4.0e-3 (level 1, the working cube's resolution; the
-    plain cut-off integral has the same) to 1.3e-4, at 0.4× (level 1), 0.36× (level 2)
+    plain cut-off integral has the same) to 1.3e-4 (level 4: 1.9e-4, the plain integral
+    9.1e-5), at 0.4× (level 1), 0.36× (level 2)
     and 0.25× (level 3) the plain cut-off integral's CPU time (one thread, loaded
     2-core VM, in process)."""
     dst = em.projection if to is None else projections.get(to)
