@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench_process import ENVMAP, make_input, run_process, threads_note  # noqa: E402
+from bench_process import ENVMAP, bytecode_env, make_input, run_process, threads_note  # noqa: E402
 from common import machine_info, machine_summary, now_iso, write_json  # noqa: E402
 
 #: cmgen's GGX levels end at 16² (``--ibl-ld``): N0 = 256 gives 5 levels
@@ -85,6 +85,7 @@ def main() -> None:
                     "--samples 256'")  # fmt: skip
     ap.add_argument("--out", default="bench_out/ggx.json")
     args = ap.parse_args()
+    bytecode_env(Path(args.out).parent / "pycache")  # as bench_process: .pyc cached
     import envmap
     from envmap.prefilter import load_mipchain
     from envmap.prefilter.ggx import level_roughness

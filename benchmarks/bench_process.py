@@ -64,6 +64,30 @@ PROBE = ROOT / "tests" / "data" / "probes" / "esplanade.exr"
 ENVMAP = [sys.executable, "-m", "envmap"]
 
 
+#: importing every envmap module once (children run with this bytecode cache)
+_WARM = ("import importlib, pkgutil, envmap, probes_synth\n"
+         "for pkg in (envmap, probes_synth):\n"
+         "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+         "        try:\n"
+         "            importlib.import_module(m.name)\n"
+         "        except Exception:\n"
+         "            pass\n")  # fmt: skip
+
+
+def bytecode_env(folder: Path) -> None:
+    """The children's environment: compiled bytecode cached under ``folder``
+    (``PYTHONPYCACHEPREFIX``), as an installed package has it.  Where
+    ``PYTHONDONTWRITEBYTECODE`` is set (this project's VM) and the virtual environment
+    holds no ``.pyc`` (uv's default), every start would compile numpy's and envmap's
+    sources again (≈ 0.3 s CPU of a process's start-up here).  One warm-up process
+    imports every envmap and probes_synth module, filling the cache.  Sets this
+    process's environment, which every child inherits."""
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    os.environ["PYTHONPYCACHEPREFIX"] = str(folder.resolve())
+    subprocess.run([sys.executable, "-c", _WARM], cwd=ROOT, check=False,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+
+
 def run_process(cmd: list[str], repeat: int) -> dict:
     """Median wall / CPU / peak RSS of ``cmd`` over ``repeat`` runs (output discarded;
     one run when the first takes over 10 s).  Through GNU ``/usr/bin/time`` where it
@@ -152,13 +176,15 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
         ("--help", "envmap", [*ENVMAP, "--help"]),
         ("prefilter --help", "envmap", [*ENVMAP, "prefilter", "--help"]),
         ("import envmap", "python", [sys.executable, "-c", "import envmap"]),
+        ("python -c pass (floor of every start)", "python", [sys.executable, "-c", "pass"]),
+        ("import numpy", "python", [sys.executable, "-c", "import numpy"]),
         ("SH order 2", "envmap", [*ENVMAP, *th, "sh", str(src), "--order", "2", "--json"]),
         ("irradiance cube 6×256²", "envmap",
          [*ENVMAP, *th, "irradiance", str(src), f"{out}_irr.exr", "--to", "cubemap",
           "--size", "256", "--force"]),
         ("convert → cube 6×256² (bilinear)", "envmap",
          [*ENVMAP, *th, "convert", str(src), f"{out}_c.exr", "--to", "cubemap", "--size",
-          "256", "--force"]),
+          "256", "--filter", "bilinear", "--force"]),
         ("convert → cube 6×256² (bilinear)", "cv2",
          [sys.executable, __file__, "--cv2-floor", str(src), str(tmp), "256",
           str(args.threads)]),
@@ -356,6 +382,8 @@ def main() -> None:
     ap.add_argument("--parts", nargs="+", default=["process", "inproc", "sweep"],
                     choices=["process", "inproc", "sweep"], help="sections to run")  # fmt: skip
     ap.add_argument("--out", default="bench_out/process")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="run the children in this environment as it is (see bytecode_env)")
     args = ap.parse_args()
     if args.cv2_floor:
         src, folder, size, threads = args.cv2_floor
@@ -369,6 +397,13 @@ def main() -> None:
     print(f"# envmap --threads {args.threads}; OPENBLAS/OpenCV set by it per command")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if not args.no_bytecode_cache:
+        bytecode_env(out / "pycache")
+        print(f"# children: bytecode cached in {out / 'pycache'} (PYTHONPYCACHEPREFIX; "
+              "PYTHONDONTWRITEBYTECODE unset), warmed by importing every module once")
+    else:
+        print(f"# children: environment as is (PYTHONDONTWRITEBYTECODE="
+              f"{os.environ.get('PYTHONDONTWRITEBYTECODE')})")
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         src = make_input(args.width, tmp)
