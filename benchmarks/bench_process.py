@@ -309,8 +309,11 @@ def one_table(procs: list[dict], inproc: list[dict], threads: int) -> list[str]:
     floor, where they have the job; in process: ``cv2.remap`` on the same maps)."""
     lines = ["| where | job | tool | threads | wall s | CPU s | peak RSS MB | load 1 min "
              "| × baseline (same run) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    def group(r: dict) -> str:  # the GGX rows of every method share cmgen's baseline
+        return "GGX" if r["job"].startswith("GGX") else r["job"]
+
     for r in procs:
-        base = {x["tool"]: x for x in procs if x["job"] == r["job"] and x["tool"] != r["tool"]}
+        base = {x["tool"]: x for x in procs if group(x) == group(r) and x["tool"] != r["tool"]}
         ratio = "—"
         if r["tool"] == "envmap" and base:
             ratio = ", ".join(f"{r['cpu_s'] / base[t]['cpu_s']:.2f}× {t}"
