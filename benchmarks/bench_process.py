@@ -7,6 +7,7 @@ Run::
     uv run python benchmarks/bench_process.py                  # 2048×1024 input, all rows
     uv run python benchmarks/bench_process.py --quick          # 512×256, no sweep (smoke)
     uv run python benchmarks/bench_process.py --parts sweep --big   # sweep 16² … 16384²
+    uv run python benchmarks/bench_process.py --parts startup       # best of 10 of each --help
 
 It prints ONE table at the end (``| where | job | tool | threads | wall | CPU | RSS |
 load | × baseline |``): the process rows (envmap, cmgen, and a ``cv2`` floor process
@@ -229,6 +230,34 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
     return rows
 
 
+def startup_rows(repeat: int = 10) -> list[dict]:
+    """Best-of-``repeat`` wall time of ``python -c pass``, ``import numpy``, ``import
+    envmap``, ``envmap --help`` and every ``envmap CMD --help``, each run ``repeat``
+    times in a row, with its ratio to ``python -c pass`` (the floor of any start)."""
+    from envmap.cli import COMMANDS
+
+    cmds = {"python -c pass": [sys.executable, "-c", "pass"],
+            "import numpy": [sys.executable, "-c", "import numpy"],
+            "import envmap": [sys.executable, "-c", "import envmap"],
+            "envmap --help": [*ENVMAP, "--help"]}  # fmt: skip
+    cmds.update({f"envmap {c} --help": [*ENVMAP, c, "--help"] for c in COMMANDS.names()})
+    rows = []
+    for name, cmd in cmds.items():
+        load = os.getloadavg()[0]
+        walls = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+            walls.append(time.perf_counter() - t0)
+        rows.append({"job": name, "best_wall_s": min(walls), "load": load})
+    floor = rows[0]["best_wall_s"]
+    for r in rows:
+        r["over_pass"] = r["best_wall_s"] / floor
+        print(f"  {r['job']:28s} best of {repeat} {r['best_wall_s'] * 1e3:6.0f} ms wall "
+              f"{r['over_pass']:5.2f}× python -c pass  load {r['load']:.1f}")  # fmt: skip
+    return rows
+
+
 def in_process_rows(width: int) -> list[dict]:
     """First / second ``envmap.convert`` call vs ``cv2.remap`` on the same maps."""
     import cv2
@@ -382,8 +411,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="512×256, one run, no chains/sweep")
     ap.add_argument("--cv2-floor", nargs=4, metavar=("SRC", "DIR", "SIZE", "THREADS"),
                     help=argparse.SUPPRESS)  # the cv2 floor process row (internal)
-    ap.add_argument("--parts", nargs="+", default=["process", "inproc", "sweep"],
-                    choices=["process", "inproc", "sweep"], help="sections to run")  # fmt: skip
+    ap.add_argument("--parts", nargs="+", default=["startup", "process", "inproc", "sweep"],
+                    choices=["startup", "process", "inproc", "sweep"],
+                    help="sections to run (startup: best of 10 of every --help)")  # fmt: skip
     ap.add_argument("--out", default="bench_out/process")
     ap.add_argument("--no-bytecode-cache", action="store_true",
                     help="run the children in this environment as it is (see bytecode_env)")
@@ -414,6 +444,10 @@ def main() -> None:
 
         cube = tmp / "cube256.exr"
         envmap.save(envmap.load(src).to("cubemap", size=256, filter="area"), cube)
+        starts = []
+        if "startup" in args.parts:
+            print("## start-up: best of 10 wall, ratio to python -c pass")
+            starts = startup_rows()
         print(f"## processes ({args.width}×{args.width // 2} HDR, median of {args.repeat})")
         print(f"# load average {os.getloadavg()}")
         procs = process_rows(src, cube, tmp, args) if "process" in args.parts else []
@@ -435,9 +469,10 @@ def main() -> None:
         print("## sweep: process CPU s / peak RSS vs source size")
         print("\n".join(sweep_table(sweep)))
     png = chart(sweep, out / "process_sweep.png") if sweep else None
-    name = "process" if args.parts == ["process", "inproc", "sweep"] else "_".join(args.parts)
+    name = "process" if len(args.parts) == 4 else "_".join(args.parts)
     path = write_json(out / f"{name}.json", {"when": now_iso(), "machine": info,
-                                             "args": vars(args), "processes": procs,
+                                             "args": vars(args), "startup": starts,
+                                             "processes": procs,
                                              "in_process": inproc, "sweep": sweep,
                                              "chart": str(png) if png else None})  # fmt: skip
     print(f"# wrote {path}" + (f" and {png}" if png else ""))
