@@ -147,16 +147,16 @@ def probe64():
 
 @pytest.mark.parametrize("r", [0.5, 1.0])
 def test_multires_against_brute(probe64, r):
-    """The mip-level (multires) GGX filter, 6×64² → 6×16², against the brute-force sum
+    """The mip-level (multires) GGX filter, 6×64² → 6×8², against the brute-force sum
     over every source texel written out here (kernel ``_ggx_k``, I by quadrature; the
     same normalisation mode as the filter chose).  The default probe's sun (60 vs a
     mean of 0.48) is summed at full resolution, the rest read from level 1 beyond
-    ``t_1`` (r = 1: levels 1 and 2 only): measured relative RMS 6.9e-5 / 1.4e-4, max
-    |Δ|/mean 3.1e-4 / 8.8e-4 (r = 0.5 / 1); bounds 2× (the coarse levels' quadrature
+    ``t_1`` (r = 1: levels 1 and 2 only): measured relative RMS 5.5e-5 / 1.3e-4, max
+    |Δ|/mean 2.0e-4 / 7.8e-4 (r = 0.5 / 1); bounds 2× (the coarse levels' quadrature
     error, (h_k/θ)²-small; the plain cut-off integral is within 1e-6 here, so the
     bounds see the mip reads)."""
     alpha = r * r
-    m = prefilter_ggx_multires(probe64, r, 16)
+    m = prefilter_ggx_multires(probe64, r, 8)
     step = m.meta["provenance"][-1]
     read = [int(x) for x in re.search(r"mip levels \[([\d, ]+)\]", step).group(1).split(",")]
     assert max(read) >= 1  # a coarse level was read
@@ -165,33 +165,38 @@ def test_multires_against_brute(probe64, r):
     src = probe64.directions().reshape(-1, 3).astype(np.float64)
     om = probe64.solid_angle.reshape(-1)
     px = probe64.pixels.reshape(-1, probe64.pixels.shape[-1]).astype(np.float64)
-    k = _ggx_k(m.directions().reshape(-1, 3).astype(np.float64) @ src.T, alpha) * om
-    den = i_num if "normalization=analytic" in step else k.sum(axis=1, keepdims=True)
-    want = (k @ px) / den
+    dt = m.directions().reshape(-1, 3).astype(np.float64)
+    num, wsum = np.zeros((dt.shape[0], px.shape[1])), np.zeros((dt.shape[0], 1))
+    for lo in range(0, dt.shape[0], 128):  # 128 targets × 24 576 sources at a time
+        k = _ggx_k(dt[lo : lo + 128] @ src.T, alpha) * om
+        num[lo : lo + 128], wsum[lo : lo + 128, 0] = k @ px, k.sum(axis=1)
+    want = num / (i_num if "normalization=analytic" in step else wsum)
     got = m.pixels.reshape(want.shape).astype(np.float64)
     rel_rms = math.sqrt(float(np.mean((got - want) ** 2)) / float(np.mean(want**2)))
     worst = float(np.abs(got - want).max()) / float(want.mean())
-    assert rel_rms <= {0.5: 1.4e-4, 1.0: 2.8e-4}[r]
-    assert worst <= {0.5: 6.2e-4, 1.0: 1.8e-3}[r]
+    assert rel_rms <= {0.5: 1.1e-4, 1.0: 2.7e-4}[r]
+    assert worst <= {0.5: 4.1e-4, 1.0: 1.6e-3}[r]
 
 
-def test_multires_falls_back_to_the_cutoff_integral(probe64):
-    """No coarse level to read (a 6×32² source at r = 0.1: t_1 beyond the cut-off), an
-    odd target, or more bright texels than ``max_bright``: the plain cut-off integral,
-    bit for bit; the ``auto`` GGX method is the multires filter for cube → cube."""
+def test_multires_falls_back_to_the_cutoff_integral(probe):
+    """No coarse level to read (6×32² at r = 0.1: t_1 beyond the cut-off), an odd
+    target, or more bright texels than ``max_bright`` (the probe's sun: > 0 of them):
+    the plain cut-off integral, bit for bit; the ``auto`` GGX method is the multires
+    filter for cube → cube (at r = 0.3 it reads level 1)."""
+    from envmap.prefilter.ggx import ggx_cutoff, ring_starts
     from envmap.prefilter.methods import GGX_METHODS
     from envmap.projections import get
 
     def same(a, b):
         return np.array_equal(a.pixels, b.pixels)
 
-    for em, r, n, kw in ((ps.render(ps.DEFAULT_PROBE, "cubemap", 32, samples_per_axis=1),
-                          0.1, 16, {}), (probe64, 0.7, 15, {}),
-                         (probe64, 0.7, 16, {"max_bright": 0})):  # fmt: skip
-        assert same(prefilter_ggx_multires(em, r, n, **kw), prefilter_ggx_cube(em, r, n))
-    auto = GGX_METHODS.get("auto")(probe64, 0.7, get("cubemap"), 16)
-    assert same(auto, prefilter_ggx_multires(probe64, 0.7, 16))
-    assert "multires" in auto.meta["provenance"][-1]
+    assert ring_starts(0.01, 32, ggx_cutoff(0.01)) == [(0, 0.0)]
+    assert np.max(probe.pixels) > 16 * np.mean(probe.pixels)  # bright texels exist
+    for r, n, kw in ((0.1, 16, {}), (0.3, 15, {}), (0.3, 16, {"max_bright": 0})):
+        assert same(prefilter_ggx_multires(probe, r, n, **kw), prefilter_ggx_cube(probe, r, n))
+    auto = GGX_METHODS.get("auto")(probe, 0.3, get("cubemap"), 16)
+    assert same(auto, prefilter_ggx_multires(probe, 0.3, 16))
+    assert "multires ggx α=0.09 eps=0.0001 mip levels [0, 1]" in auto.meta["provenance"][-1]
 
 
 def test_ggx_chain_roughness_manifest_and_lookup(probe, tmp_path):
