@@ -14,12 +14,24 @@ area light contributes ``dC_L = L_e cos θ_e dA/(π d²)``.
 
 Ray–object intersection is :mod:`envmap.raytrace` (the kernels are re-exported here);
 :func:`pack` adds this tracer's per-object material tables to the packed geometry.
+
+Two engines (:data:`ENGINES`, ``trace(engine=…)``) run the same shading with the same
+random numbers: ``numba``, the compiled per-ray kernels of :mod:`probes_synth.kernels`
+(numba is imported on the first compiled trace, never by ``import probes_synth``), and
+``numpy``, array passes over :mod:`envmap.raytrace` (6–10× slower per ray, but nothing to
+load; kept as the benchmark baseline and the tests' independent implementation).  They
+agree to ~1e-12 relative; the default ``auto`` (:func:`auto_engine`) takes numpy for a
+small job in a process that has not loaded numba yet, numba otherwise.  Python keeps
+the bookkeeping (misses and the sky, emitters, mirrors, textures, the random draws, in
+the same order as before).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +54,7 @@ from envmap.raytrace.primitives import (
     rect_t,
     sphere_t,
 )
+from envmap.registry import Registry
 
 from .scene import Scene, course_of, material_role
 
@@ -86,6 +99,11 @@ class Packed:
     blinn: NDArray[np.bool_]
     reflectance: F64
     textures: tuple[tuple[int, Any], ...]
+
+    @property
+    def role_of_hit(self) -> I64:
+        """Role code per object id, and −1 for id −1 (a miss) as the last entry."""
+        return np.append(self.role, -1)
 
 
 @functools.lru_cache(maxsize=16)
@@ -141,10 +159,11 @@ def _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn) -> F64:
     return np.where(cos_a[:, None] > 0, out, 0.0)
 
 
-def _strata(rng: np.random.Generator, n: int, k: int) -> F64:
-    """Jittered ``k × k`` strata in [0, 1)² for each of ``n`` points: ``(k², n, 2)``."""
+def _strata(jitter: F64, k: int) -> F64:
+    """Jittered ``k × k`` strata in [0, 1)²: ``(g + jitter) / k`` for uniform
+    ``jitter (k², n, 2)``, ``g`` stratum ``s``'s cell ``(s // k, s % k)``."""
     g = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), -1).reshape(-1, 1, 2)
-    return (g + rng.random((k * k, n, 2))) / k
+    return (g + jitter) / k
 
 
 def _area_lights(packed: Packed) -> list[tuple[str, int, int]]:
@@ -184,69 +203,207 @@ def _sample_light(cls, arrs, j, p, uv) -> tuple[F64, F64, F64]:
     return wl, dist, cos_e * area / (math.pi * dist * dist)
 
 
-def _direct(scene, packed, p, n, e, obj, rng, area_samples) -> F64:
-    """Ambient + sun + area-light radiance of course-model surfaces at points ``p``."""
-    cm = packed.course[obj]
-    cd = cm[:, 0:3].copy()
-    for i, tex in packed.textures:
-        m = obj == i
-        if m.any():
-            cd[m] = tex(p[m])
-    cs, ka, kd, ks, h = cm[:, 3:6], cm[:, 6], cm[:, 7], cm[:, 8], cm[:, 9]
-    blinn = packed.blinn[obj]
-    out = np.asarray(scene.ambient, dtype=np.float64) * cd * ka[:, None]
-    po = _offset(p, n)
+def _sun_light(scene: Scene) -> tuple[F64, F64] | None:
+    """The sun's unit direction and ``C_L = L_s Ω_s / π`` (None without a sun)."""
     sun = scene.sun
-    if sun is not None:
-        wl = np.broadcast_to(np.asarray(sun.direction, dtype=np.float64), p.shape)
-        lit = _rowdot(n, wl) > 0
-        vis = np.zeros(len(p), dtype=bool)
-        if lit.any():
-            vis[lit] = ~np.isfinite(intersect(packed.geometry, po[lit], wl[lit]).t)
-        c_l = np.asarray(sun.radiance) * sun.solid_angle / math.pi
-        terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
-        out = out + np.where(vis[:, None], c_l * terms, 0.0)
-    k = max(1, int(math.ceil(math.sqrt(area_samples))))
-    for cls, j, oid in _area_lights(packed):
-        arrs = packed.geometry.kinds[cls][1]
-        strata = _strata(rng, len(p), k)
-        acc = np.zeros_like(p)
-        for uv in strata:
-            wl, dist, factor = _sample_light(cls, arrs, j, p, uv)
-            ok = (factor > 0) & (_rowdot(n, wl) > 0)
-            if ok.any():
-                hit = intersect(packed.geometry, po[ok], wl[ok])
-                ok[ok] = hit.obj == oid
+    if sun is None:
+        return None
+    c_l = np.asarray(sun.radiance, dtype=np.float64) * sun.solid_angle / math.pi
+    return np.asarray(sun.direction, dtype=np.float64), c_l
+
+
+class _NumpyEngine:
+    """The array-pass engine: :func:`envmap.raytrace.intersect` for every ray batch
+    (primary, reflected, shadow), one pass per primitive kind and light sample."""
+
+    def __init__(self, scene: Scene, packed: Packed, threads: int) -> None:
+        self.scene, self.packed = scene, packed
+
+    def hits(self, o: F64, d: F64) -> Hit:
+        return intersect(self.packed.geometry, o, d)
+
+    def surface(self, o, d, hit, m, cd, jitter, out) -> None:
+        """``out[m]``: the direct light of surface hits ``m`` (see :func:`_surface`)."""
+        dm = d[m]
+        p = o[m] + hit.t[m, None] * dm
+        obj = hit.obj[m]
+        if cd is None:
+            cd = self.packed.course[obj][:, 0:3].copy()
+        out[m] = self.direct(p, hit.normal[m], -dm, obj, cd, jitter)
+
+    def direct(self, p, n, e, obj, cd, jitter) -> F64:
+        """Ambient + sun + area-light radiance (``jitter (L, k², m, 2)``: uniform
+        numbers for the stratified samples of the area lights of :func:`_area_lights`)."""
+        scene, packed = self.scene, self.packed
+        cm = packed.course[obj]
+        cs, ka, kd, ks, h = cm[:, 3:6], cm[:, 6], cm[:, 7], cm[:, 8], cm[:, 9]
+        blinn = packed.blinn[obj]
+        out = np.asarray(scene.ambient, dtype=np.float64) * cd * ka[:, None]
+        po = _offset(p, n)
+        sun = _sun_light(scene)
+        if sun is not None:
+            wl = np.broadcast_to(sun[0], p.shape)
+            lit = _rowdot(n, wl) > 0
+            vis = np.zeros(len(p), dtype=bool)
+            if lit.any():
+                vis[lit] = ~np.isfinite(intersect(packed.geometry, po[lit], wl[lit]).t)
             terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
-            acc += np.where(ok[:, None], factor[:, None] * terms, 0.0)
-        out = out + packed.emission[oid] * acc / (k * k)
-    return out
+            out = out + np.where(vis[:, None], sun[1] * terms, 0.0)
+        k = math.isqrt(jitter.shape[1])
+        for (cls, j, oid), jit in zip(_area_lights(packed), jitter, strict=True):
+            arrs = packed.geometry.kinds[cls][1]
+            acc = np.zeros_like(p)
+            st = _strata(jit, k)
+            for uv in st:
+                wl, dist, factor = _sample_light(cls, arrs, j, p, uv)
+                ok = (factor > 0) & (_rowdot(n, wl) > 0)
+                if ok.any():
+                    hit = intersect(packed.geometry, po[ok], wl[ok])
+                    ok[ok] = hit.obj == oid
+                terms = _course_terms(n, wl, e, cd, cs, kd, ks, h, blinn)
+                acc += np.where(ok[:, None], factor[:, None] * terms, 0.0)
+            out = out + packed.emission[oid] * acc / len(st)
+        return out
 
 
-def _shade(scene, packed, o, d, rng, depth, area_samples) -> F64:
-    hit = intersect(packed.geometry, o, d)
-    out = np.zeros_like(o)
-    miss = hit.obj < 0
-    if miss.any():
+@functools.lru_cache(maxsize=16)
+def _flat(scene: Scene) -> tuple[Any, ...]:
+    """The compiled kernels' geometry of ``scene`` (:func:`probes_synth.kernels.flatten`)
+    and the rows of its area lights (in :func:`_area_lights` order)."""
+    from . import kernels
+
+    packed = pack(scene)
+    segs, rows, kinds, oids, windows, first = kernels.flatten(packed.geometry)
+    lights = np.array([first[cls] + j for cls, j, _ in _area_lights(packed)], dtype=np.int64)
+    emission = packed.emission[[oid for _, _, oid in _area_lights(packed)]].reshape(-1, 3)
+    return segs, rows, kinds, oids, windows, lights, emission
+
+
+class _CompiledEngine:
+    """The numba engine (:mod:`probes_synth.kernels`): one ray at a time, shadow rays
+    stop at their first occluder; batches split over ``threads`` (the kernels release
+    the GIL).  Same operations and the same random numbers as :class:`_NumpyEngine`."""
+
+    #: rays below which a batch runs on the calling thread (a pool round trip costs more)
+    MIN_SPLIT = 4096
+
+    def __init__(self, scene: Scene, packed: Packed, threads: int) -> None:
+        from . import kernels
+
+        self.k = kernels
+        self.scene, self.packed, self.threads = scene, packed, threads
+        self.geo = _flat(scene)
+        self.pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        sun = _sun_light(scene)
+        self.sun = np.zeros(7) if sun is None else np.concatenate([[1.0], *sun])
+
+    def _run(self, fn: Any, n: int, *args: Any) -> None:
+        if self.pool is None or n < self.MIN_SPLIT:
+            fn(*args, 0, n)
+            return
+        b = [n * i // self.threads for i in range(self.threads + 1)]
+        list(self.pool.map(lambda i: fn(*args, b[i], b[i + 1]), range(self.threads)))
+
+    def hits(self, o: F64, d: F64) -> Hit:
+        segs, rows, kinds, oids, windows = self.geo[:5]
+        n = len(o)
+        t, nrm, obj = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.int64)
+        self._run(self.k.hits, n, segs, rows, kinds, oids, windows, o, d, t, nrm, obj)
+        return Hit(t, nrm, obj)
+
+    def surface(self, o, d, hit, m, cd, jitter, out) -> None:
+        """``out[m]``: the direct light of surface hits ``m`` (see :func:`_surface`),
+        one fused kernel (:func:`probes_synth.kernels.surface`): no gathered copies."""
+        segs, rows, kinds, _, windows, lights, emission = self.geo
+        packed = self.packed
+        cd = np.zeros((0, 3)) if cd is None else np.ascontiguousarray(cd)
+        args = (segs, rows, kinds, windows, o, d, hit.t, hit.normal, hit.obj, m, cd,
+                packed.course, packed.blinn, np.asarray(self.scene.ambient, dtype=np.float64),
+                self.sun, lights, emission, jitter, out)  # fmt: skip
+        self._run(self.k.surface, len(m), *args)
+
+    def close(self) -> None:
+        global _COMPILED_LOADED
+        _COMPILED_LOADED = True
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+#: tracer engines: ``numba`` (compiled kernels, the default) and ``numpy`` (array
+#: passes; the baseline of benchmarks/bench_synth.py)
+ENGINES: Registry[type] = Registry("tracer engine")
+ENGINES.add("numba", _CompiledEngine)
+ENGINES.add("numpy", _NumpyEngine)
+
+
+def _surface(packed, o, d, hit, m, rng, area_samples, engine, out) -> None:
+    """``out[m]``: ambient + sun + area-light radiance of the course-model surface hits
+    ``m`` (indices into the rays ``o, d`` and their ``hit``)."""
+    cd = None
+    if packed.textures:
+        obj = hit.obj[m]
+        p = o[m] + hit.t[m, None] * d[m]
+        cd = packed.course[obj][:, 0:3].copy()
+        for i, tex in packed.textures:
+            sel = obj == i
+            if sel.any():
+                cd[sel] = tex(p[sel])
+    k = max(1, int(math.ceil(math.sqrt(area_samples))))
+    # one draw per light, in light order (the stream of one (k², n, 2) draw per light)
+    jitter = rng.random((len(_area_lights(packed)), k * k, len(m), 2))
+    engine.surface(o, d, hit, m, cd, jitter, out)
+
+
+def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
+    o, d = np.ascontiguousarray(o), np.ascontiguousarray(d)
+    hit = engine.hits(o, d)
+    out = np.empty_like(o)
+    role = packed.role_of_hit[hit.obj]  # obj −1 (miss) → role −1
+    miss = np.flatnonzero(role < 0)
+    if miss.size:
         out[miss] = scene.radiance_distant(d[miss])
-    role = np.append(packed.role, -1)[hit.obj]  # obj −1 (miss) → role −1
-    p = o + np.where(miss, 0.0, hit.t)[:, None] * d
-    m = role == ROLE_CODE["emit"]
+    m = np.flatnonzero(role == ROLE_CODE["emit"])
     out[m] = packed.emission[hit.obj[m]]
-    m = role == ROLE_CODE["surface"]
-    if m.any():
-        out[m] = _direct(scene, packed, p[m], hit.normal[m], -d[m], hit.obj[m], rng,
-                         area_samples)  # fmt: skip
-    m = role == ROLE_CODE["mirror"]
-    if m.any():
+    m = np.flatnonzero(role == ROLE_CODE["surface"])
+    if m.size:
+        _surface(packed, o, d, hit, m, rng, area_samples, engine, out)
+    m = np.flatnonzero(role == ROLE_CODE["mirror"])
+    if m.size:
         nn, dd = hit.normal[m], d[m]
+        p = o[m] + hit.t[m, None] * dd
         r = dd - 2.0 * _rowdot(dd, nn)[:, None] * nn
         if depth > 0:
-            val = _shade(scene, packed, _offset(p[m], nn), r, rng, depth - 1, area_samples)
+            val = _shade(scene, packed, _offset(p, nn), r, rng, depth - 1, area_samples,
+                         engine)  # fmt: skip
         else:
             val = scene.radiance_distant(r)
         out[m] = packed.reflectance[hit.obj[m]] * val
     return out
+
+
+#: rays from which ``engine="auto"`` picks the compiled engine in a process that has not
+#: run it yet.  Loading numba and the cached kernels costs ≈ 2.1 s CPU once (import
+#: 1.0 s, first kernel call 1.1 s; a first call ever, with an empty cache, compiles for
+#: ≈ 13 s), and the numba engine saves ≈ 6–9 µs CPU per ray of a shaded scene (numpy
+#: engine 6–11 µs per ray, numba ≈ 1 µs; benchmarks/bench_synth.py, BENCHMARKS.md), so
+#: it pays from ≈ 300 k rays on
+AUTO_RAYS = 1 << 18
+#: ``PROBES_SYNTH_ENGINE=numba|numpy`` in the environment overrides ``engine="auto"``
+#: (the benchmark's per-process baseline)
+ENGINE_ENV = "PROBES_SYNTH_ENGINE"
+_COMPILED_LOADED = False
+
+
+def auto_engine(rays: int) -> str:
+    """The engine ``engine="auto"`` uses for ``rays`` rays: :data:`ENGINE_ENV` if set,
+    else ``numba`` once it has run in this process or for ≥ :data:`AUTO_RAYS` rays,
+    else ``numpy`` (same results to ~1e-12 either way).  Callers that trace many
+    batches (:func:`probes_synth.render_probe`) decide once from their total."""
+    forced = os.environ.get(ENGINE_ENV, "").strip()
+    if forced:
+        ENGINES.get(forced)  # an unknown name: the registry's error, naming the choices
+        return forced
+    return "numba" if _COMPILED_LOADED or rays >= AUTO_RAYS else "numpy"
 
 
 def trace(
@@ -258,6 +415,8 @@ def trace(
     area_samples: int = 4,
     mirror_depth: int = 1,
     chunk: int = 1 << 16,
+    engine: str = "auto",
+    threads: int | None = None,
 ) -> F64:
     """Radiance ``(n, 3)`` float64 arriving at ``origins`` from directions ``dirs``.
 
@@ -277,19 +436,38 @@ def trace(
         environment only.
     chunk : int
         Rays per batch (bounds memory).
+    engine : str
+        ``numba`` (compiled kernels, :mod:`probes_synth.kernels`), ``numpy`` (array
+        passes, 6–10× slower per ray but nothing to load) or ``auto``
+        (:func:`auto_engine` of this call's ray count); all draw the same random
+        numbers and agree to rounding.
+    threads : int, optional
+        Threads of the ``numba`` engine (default :func:`envmap.threads.threads`: the
+        CLI's ``--threads``, else the usable cores).
     """
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng or 0)
     d = np.asarray(dirs, dtype=np.float64).reshape(-1, 3)
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), d.shape)
     with np.errstate(invalid="ignore", divide="ignore"):
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    good = np.all(np.isfinite(d), axis=1) & np.all(np.isfinite(o), axis=1)
+    good = np.isfinite(d).all(axis=1) & np.isfinite(o).all(axis=1)
     packed = pack(scene)
     out = np.zeros(d.shape)
     idx = np.flatnonzero(good)
-    for s in range(0, len(idx), chunk):
-        sel = idx[s : s + chunk]
-        out[sel] = _shade(scene, packed, o[sel], d[sel], rng, mirror_depth, area_samples)
+    make = ENGINES.get(auto_engine(len(idx)) if engine == "auto" else engine)
+    if not idx.size:
+        return out
+    from envmap.threads import threads as default_threads
+
+    eng = make(scene, packed, max(1, int(threads or default_threads())))
+    every = len(idx) == len(d)  # all rays valid: slices, no gathered copies
+    try:
+        for s in range(0, len(idx), chunk):
+            sel = slice(s, s + chunk) if every else idx[s : s + chunk]
+            out[sel] = _shade(scene, packed, o[sel], d[sel], rng, mirror_depth, area_samples,
+                              eng)  # fmt: skip
+    finally:
+        getattr(eng, "close", lambda: None)()
     return out
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, readonly
+from .base import Projection, Shape, as_float, readonly, soa_dirs
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -22,6 +22,7 @@ from .diskmath import (
     nearest_disk_texel,
     rect_disk_area,
 )
+from .fastmath import atan2_f32
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,65 @@ class _Disk(Projection):
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         """Disk radius of directions at angle ``θ`` from F."""
+        raise NotImplementedError
+
+    def _radius_over_rho(self, rho: NDArray, safe_rho: NDArray, z: NDArray) -> NDArray:
+        """Disk radius over ``ρ = sqrt(x² + y²)`` of unit directions (hot path of
+        :meth:`dir_to_atlas_xy`; ``safe_rho`` is ``ρ`` with 1 on the axis)."""
+        theta = atan2_f32(rho, z) if z.dtype == np.float32 else np.arctan2(rho, z)
+        return self._radius_of_angle(theta) / safe_rho
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        """Float32 directions ``(3, rows, n)`` (components apart) of disk coordinates ``a (1, n)``,
+        ``b (rows, 1)`` (float32) with ``r² = s/n²``, ``s (rows, n)`` float64 exact
+        integers, for :meth:`texel_dirs_block`."""
+        raise NotImplementedError
+
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
+        """Float32 texel-centre directions of whole image rows, built separably and
+        without trigonometry where the projection allows (the same directions as
+        ``uv_to_dir`` to float32 rounding).  With ``c = 2i + 1 − n`` the centres are
+        ``a = c/n``, so ``s = n² r² = cᵢ² + c_j²`` is an exact integer and ``1 − r²``
+        or ``r`` are rounded once, even where ``1 − r²`` cancels (the rim).  Other
+        cases: the generic float64 rows (:class:`Projection`)."""
+        n = shape[0]
+        if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+        c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
+        rows = c[lo // n : -(-hi // n)]
+        c = c[:ncols]
+        inv = np.float32(1.0 / n)
+        a = (c * inv).astype(np.float32)[None, :]
+        b = (-rows * inv).astype(np.float32)[:, None]  # b = 1 − 2v points up
+        s = (c * c)[None, :] + (rows * rows)[:, None]
+        return soa_dirs(self._dirs_of_ab(a, b, s, n))
+
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # the default's float32 expressions, separably: u (so a) per column, v (so b)
+        # per row, broadcast — the same numbers without the uv table, and directions
+        # with components apart (no reductions over the interleaved last axis)
+        n = shape[0]
+        ox, oy = offset
+        f = np.float32
+        u = (np.arange(n, dtype=np.float64) + 0.5) / n
+        u = u.astype(np.float32) + f(ox / n)
+        v = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32) + f(oy / n)
+        a = (f(2.0) * u - f(1.0))[None, :]
+        b = (f(1.0) - f(2.0) * v)[:, None]
+        d = self._dirs_ab_f32(a, b)
+        return np.moveaxis(d, 0, -1), self._valid_ab(a, b), self._density_ab_f32(a, b)
+
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        """Float32 :meth:`uv_to_dir` directions ``(3, rows, cols)`` of disk coordinates
+        ``a (1, cols)``, ``b (rows, 1)`` (its operations, in the same order)."""
+        raise NotImplementedError
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        """Float32 :meth:`uv_density` of disk coordinates (its operations)."""
         raise NotImplementedError
 
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
@@ -73,9 +133,8 @@ class _Disk(Projection):
         n = shape[0]
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         rho = np.sqrt(x * x + y * y)
-        k = self._radius_of_angle(np.arctan2(rho, z))
         on_axis = rho == 0
-        k /= np.where(on_axis, d.dtype.type(1), rho)
+        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho), z)
         out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         half = d.dtype.type(n / 2.0)
         c = d.dtype.type(n / 2.0 + pad - 0.5)
@@ -87,6 +146,18 @@ class _Disk(Projection):
         out[..., 1] *= -half
         out += c
         return out
+
+    atlas_mirror_axes = frozenset({0, 1})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
+        # valid disk is symmetric)
+        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # a → −a or b → −b: atlas pixel c ↦ (n + 2 pad − 1) − c
+        c = xy[..., {0: 0, 1: 1}[axis]]
+        np.subtract(xy.dtype.type(int(shape[0]) + 2 * pad - 1), c, out=c)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the
@@ -127,10 +198,27 @@ class _Disk(Projection):
         return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
 
 
+def _normalised(d: NDArray) -> NDArray:
+    """``d / |d|`` of float32 directions ``(3, …)`` with components apart: the numbers
+    of ``d / sqrt(sum(d * d, axis=-1))`` on the interleaved layout (the same sum order)."""
+    n2 = d[0] * d[0]
+    n2 += d[1] * d[1]
+    n2 += d[2] * d[2]
+    np.sqrt(n2, out=n2)
+    d /= n2
+    return d
+
+
 @functools.lru_cache(maxsize=16)
 def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
-    a, b = disk_ab(proj._row_uv(shape, slice(None)))
-    return readonly(np.asarray(proj._valid_ab(a, b)))
+    # separably: a per column, b per row, combined by the same elementwise operations
+    # as on the full (n, n) uv table (bit-identical mask, without the table)
+    uv = proj._row_uv(shape, slice(0, 1))[0]  # (n, 2): u per column, v of row 0
+    n = shape[0]
+    v = (np.arange(n, dtype=np.float64) + 0.5) / n
+    a, _ = disk_ab(uv)
+    b = 1.0 - 2.0 * v
+    return readonly(np.asarray(proj._valid_ab(a[None, :], b[:, None])))
 
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -177,6 +265,38 @@ class MirrorBall(_Disk):
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return np.sin(theta / 2.0)
 
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r2 = a * a + b * b
+        sq = np.sqrt(np.maximum(np.float32(1.0) - r2, np.float32(0.0)))
+        d = np.empty((3,) + r2.shape, dtype=np.float32)
+        np.multiply(np.float32(2.0) * a, sq, out=d[0])
+        np.multiply(np.float32(2.0) * b, sq, out=d[1])
+        np.subtract(np.float32(1.0), np.float32(2.0) * r2, out=d[2])
+        return _normalised(d)
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        return np.where(a * a + b * b <= self.rmax**2, np.float32(16.0), np.float32(0.0))
+
+    def _radius_over_rho(self, rho: NDArray, safe_rho: NDArray, z: NDArray) -> NDArray:
+        # sin(θ/2)/ρ without trigonometry, each form where it does not cancel:
+        # 1/sqrt(2(1 + z)) in the front hemisphere, sqrt((1 − z)/2)/ρ behind
+        one = z.dtype.type(1)
+        front = one / np.sqrt(np.maximum(z + one, z.dtype.type(0.5)) * z.dtype.type(2))
+        back = np.sqrt((one - z) * z.dtype.type(0.5)) / safe_rho
+        return np.where(z >= 0, front, back)
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        # d = (2a·sqrt(1 − r²), 2b·sqrt(1 − r²), 1 − 2r²), unit by construction;
+        # outside the disk (q < 0) the formula's limit (0, 0, −1), as uv_to_dir gives
+        q = ((n * n - s) * (1.0 / (n * n))).astype(np.float32)
+        sq = np.sqrt(np.maximum(q, np.float32(0)))
+        sq *= np.float32(2)
+        d = np.empty((3,) + q.shape, dtype=np.float32)
+        np.multiply(a, sq, out=d[0])
+        np.multiply(b, sq, out=d[1])
+        np.maximum(q * np.float32(2) - np.float32(1), np.float32(-1), out=d[2])
+        return d
+
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside: float32 arithmetic here costs ~2 ulp of uv, which the map's
         # conditioning turns into > 1e-6 rad (float32 round trip, docs/conventions.md §2)
@@ -221,6 +341,38 @@ class Angular(_Disk):
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
 
+    def _dirs_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r = np.sqrt(a * a + b * b)
+        k = np.pi * np.sinc(r)
+        d = np.empty((3,) + r.shape, dtype=np.float32)
+        np.multiply(a, k, out=d[0])
+        np.multiply(b, k, out=d[1])
+        np.cos(np.pi * r, out=d[2])
+        return _normalised(d)
+
+    def _density_ab_f32(self, a: NDArray, b: NDArray) -> NDArray:
+        r = np.sqrt(a * a + b * b)
+        return np.where(r <= 1.0, 4.0 * np.pi**2 * np.sinc(r), 0.0).astype(np.float32)
+
+    def _dirs_of_ab(self, a: NDArray, b: NDArray, s: NDArray, n: int) -> NDArray:
+        # d = (a·sin(πr)/r, b·sin(πr)/r, cos(πr)), unit by construction (uv_to_dir);
+        # r in float64, and beyond r = 1/2 through 1 − r: sin(πr) = sin(π(1 − r)),
+        # cos(πr) = −cos(π(1 − r)), so float32 rounding of π·r (2.4e-7 rad near the
+        # rim) never enters
+        r64 = np.sqrt(s) * (1.0 / n)
+        far = r64 > 0.5
+        ps = (np.where(far, 1.0 - r64, r64) * np.pi).astype(np.float32)
+        r = r64.astype(np.float32)
+        k = np.sin(ps)
+        np.divide(k, r, out=k, where=r > 0)
+        k[r == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
+        d = np.empty((3,) + s.shape, dtype=np.float32)
+        np.multiply(a, k, out=d[0])
+        np.multiply(b, k, out=d[1])
+        np.cos(ps, out=d[2])
+        np.negative(d[2], out=d[2], where=far)
+        return d
+
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         # float64 inside (see MirrorBall._dir_to_uv)
         c, s, theta = _azimuth(d.astype(np.float64, copy=False))
@@ -236,4 +388,4 @@ class Angular(_Disk):
         def density(a, b):
             return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))
 
-        return integrate_over_disk_texels(shape[0], density)
+        return integrate_over_disk_texels(shape[0], density, mirrored=True)

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float
+from .base import Projection, Shape, as_float, soa_dirs
+from .fastmath import atan2_f32
 
 
 @dataclass(frozen=True)
@@ -47,12 +48,36 @@ class LatLong(Projection):
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        if d.dtype == np.float32 and d.ndim > 1:
+            return self._uv_f32(x, y, z)
         u = 0.5 - np.arctan2(x, z) / (2.0 * np.pi)
         u = u - np.floor(u)
         rho = np.sqrt(x * x + z * z)
         u = np.where(rho == 0, 0.5, u).astype(d.dtype, copy=False)
         v = np.arctan2(rho, y) / np.pi
         return np.stack([u, v], axis=-1)
+
+    @staticmethod
+    def _uv_f32(x: NDArray, y: NDArray, z: NDArray) -> NDArray:
+        """Float32 ``uv`` of unit directions with
+        :func:`~envmap.projections.fastmath.atan2_f32` (the same angles as float32
+        ``arctan2`` to 4e-7 rad, ~7× faster: the ``area`` filter's plan evaluates this
+        for every supersample): ``2πu = π − atan2(x, z)``, the angle of ``(−z, x)``,
+        reduced to ``[0, 1)``."""
+        f = np.float32
+        out = np.empty(x.shape + (2,), dtype=np.float32)
+        u = out[..., 0]
+        u[...] = atan2_f32(x, -z)
+        u *= f(1.0 / (2.0 * np.pi))
+        u -= np.floor(u)  # atan2_f32 is within 2e-4 rad of [0, 2π)
+        rho = x * x
+        rho += z * z
+        np.copyto(u, f(0.5), where=rho == 0)  # poles: u = 0.5
+        np.sqrt(rho, out=rho)
+        v = out[..., 1]
+        v[...] = atan2_f32(rho, y)
+        v *= f(1.0 / np.pi)
+        return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
         uv = as_float(uv)
@@ -70,19 +95,39 @@ class LatLong(Projection):
         d = np.stack([x, y, z], axis=-1)
         return d, np.ones((h, w), dtype=bool)
 
-    def texel_dirs_block(self, shape: Shape, lo: int, hi: int, dtype: type) -> NDArray:
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
         h, w = shape
         if lo % w or (hi % w and hi != h * w):
-            return super().texel_dirs_block(shape, lo, hi, dtype)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
         # whole rows: outer products of per-row and per-column tables
-        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5) / w)
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w if ncols is None else ncols) + 0.5) / w)
         theta = np.pi * (np.arange(lo // w, -(-hi // w)) + 0.5) / h
         st = np.sin(theta).astype(dtype)[:, None]
-        d = np.empty((theta.size, w, 3), dtype=dtype)
-        np.multiply(st, np.sin(lam).astype(dtype)[None, :], out=d[..., 0])
-        d[..., 1] = np.cos(theta).astype(dtype)[:, None]
-        np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[..., 2])
-        return d.reshape(-1, 3)
+        d = np.empty((3, theta.size, lam.size), dtype=dtype)  # components apart (soa_dirs)
+        np.multiply(st, np.sin(lam).astype(dtype)[None, :], out=d[0])
+        d[1] = np.cos(theta).astype(dtype)[:, None]
+        np.multiply(st, np.cos(lam).astype(dtype)[None, :], out=d[2])
+        return soa_dirs(d)
+
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # separable: longitude per column, polar angle per row (float64, rounded once);
+        # density 2π² sin θ per row; every point valid (|oy| < 1/2 keeps v in [0, 1])
+        h, w = shape
+        ox, oy = offset
+        lam = np.pi * (1.0 - 2.0 * (np.arange(w) + 0.5 + ox) / w)
+        theta = np.pi * np.clip((np.arange(h) + 0.5 + oy) / h, 0.0, 1.0)
+        st = np.sin(theta).astype(np.float32)[:, None]
+        d = np.empty((3, h, w), dtype=np.float32)  # components apart (soa_dirs)
+        np.multiply(st, np.sin(lam).astype(np.float32)[None, :], out=d[0])
+        d[1] = np.cos(theta).astype(np.float32)[:, None]
+        np.multiply(st, np.cos(lam).astype(np.float32)[None, :], out=d[2])
+        dens = (2.0 * np.pi**2 * np.sin(theta)).astype(np.float32)[:, None]
+        valid = np.ones((h, w), dtype=bool)
+        return np.moveaxis(d, 0, -1), valid, np.broadcast_to(dens, (h, w))
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
@@ -93,6 +138,8 @@ class LatLong(Projection):
         # fused, in-place form of _dir_to_uv + uv_to_atlas_xy (the hot path of convert)
         h, w = shape
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        if d.dtype == np.float32:
+            return self._atlas_xy_f32(x, y, z, h, w, pad)
         out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         ux = out[..., 0]
         np.arctan2(x, z, out=ux)
@@ -108,6 +155,42 @@ class LatLong(Projection):
         vy *= d.dtype.type(h / np.pi)
         out += d.dtype.type(pad - 0.5)
         return out
+
+    @staticmethod
+    def _atlas_xy_f32(x: NDArray, y: NDArray, z: NDArray, h: int, w: int, pad: int) -> NDArray:
+        """Float32 atlas coordinates of unit directions with the vectorised
+        :func:`~envmap.projections.fastmath.atan2_f32` (≈ 4 ns instead of 30 per
+        element, the same angles to float rounding).  ``2πu = π − atan2(x, z)`` is the
+        angle of the vector ``(−z, x)``, which ``atan2_f32`` returns in ``[0, 2π)`` up to
+        its 2e-4 rad correction: ``u`` needs no wrap, and the few texels that land that
+        far past ``u = 0`` or ``1`` read the periodic padding (the same values)."""
+        f = np.float32
+        out = np.empty(x.shape + (2,), dtype=np.float32)
+        ux = out[..., 0]
+        ux[...] = atan2_f32(x, -z)
+        ux *= f(w / (2.0 * np.pi))
+        rho = x * x
+        rho += z * z
+        np.copyto(ux, f(w / 2.0), where=rho == 0)  # poles: u = 0.5
+        np.sqrt(rho, out=rho)
+        vy = out[..., 1]
+        vy[...] = atan2_f32(rho, y)
+        vy *= f(h / np.pi)
+        out += f(pad - 0.5)
+        return out
+
+    atlas_mirror_axes = frozenset({0, 1})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # x → −x: λ → −λ, the columns reversed; y → −y: θ → π − θ, the rows reversed
+        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # x → −x: u → 1 − u; y → −y: v → 1 − v.  In atlas pixels c ↦ (size + 2 pad − 1) − c;
+        # u's seam needs no wrap: a coordinate past it lands in the periodic padding
+        k = {0: 0, 1: 1}[axis]
+        c = xy[..., k]
+        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         h, w = shape

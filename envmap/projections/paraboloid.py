@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, bilinear_taps, readonly
+from .base import Projection, Shape, as_float, bilinear_taps, readonly, soa_dirs
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
 
 
@@ -25,11 +25,15 @@ def _q(x: NDArray, y: NDArray) -> NDArray:
 
 @functools.lru_cache(maxsize=16)
 def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
-    uv = proj.texel_uv(shape)  # the expressions of DualParaboloid.uv_to_dir
-    back = uv[..., 0] >= 0.5
-    up = np.where(back, 2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 0])
-    a = 2.0 * up - 1.0
-    b = 1.0 - 2.0 * uv[..., 1]
+    # the expressions of DualParaboloid.uv_to_dir at the texel centres, separably (u per
+    # column, v per row: the same numbers as on the full uv table)
+    h, w = shape
+    u = (np.arange(w, dtype=np.float64) + 0.5) / w
+    v = (np.arange(h, dtype=np.float64) + 0.5) / h
+    back = u >= 0.5
+    up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
+    a = (2.0 * up - 1.0)[None, :]
+    b = (1.0 - 2.0 * v)[:, None]
     return readonly(np.asarray(a * a + b * b <= 1.0))
 
 
@@ -59,6 +63,71 @@ class DualParaboloid(Projection):
         if self.texel_dirs_cached(shape):
             return self.texel_dirs(shape)[1]
         return _valid_cached(self, self.check_shape(shape))
+
+    def texel_dirs_block(
+        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+    ) -> NDArray:
+        """Float32 texel-centre directions of whole rows from exact integers: with
+        ``c = 2i + 1 − n`` per half (columns) and row, ``(a, b) = (c_i, −c_j)/n`` and
+        ``s = n² r² = c_i² + c_j²``, ``d = (±2 n c_i, −2 n c_j, ±(n² − s))/(n² + s)``
+        (front +, back −), evaluated in float64 and rounded once (the directions of
+        :meth:`uv_to_dir` to float32 rounding)."""
+        h, w = shape
+        if np.dtype(dtype) != np.float32 or lo % w or (hi % w and hi != h * w):
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+        n = h
+        col = np.arange(w if ncols is None else ncols)
+        back = col >= n
+        ci = (2.0 * np.where(back, col - n, col) + 1.0 - n)[None, :]
+        sgn = np.where(back, -1.0, 1.0)[None, :]
+        cj = (2.0 * np.arange(lo // w, -(-hi // w)) + 1.0 - n)[:, None]
+        s = ci * ci + cj * cj
+        inv = 1.0 / (n * n + s)
+        d = np.empty((3,) + s.shape, dtype=np.float32)  # components apart (soa_dirs)
+        np.multiply((2.0 * n) * sgn * ci, inv, out=d[0], casting="same_kind")
+        np.multiply((-2.0 * n) * cj, inv, out=d[1], casting="same_kind")
+        np.multiply(sgn * (n * n - s), inv, out=d[2], casting="same_kind")
+        return soa_dirs(d)
+
+    atlas_mirror_axes = frozenset({1, 2})
+
+    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
+        # z → −z: the other half at the same (−a for the back's mirrored view) — the
+        # whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
+        return {2: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        # z → −z: u → 1 − u; y → −y: v → 1 − v.  Atlas pixel c ↦ (size + 2 pad − 1) − c
+        k = {2: 0, 1: 1}[axis]
+        c = xy[..., k]
+        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
+
+    def dir_to_atlas_xy(
+        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
+    ) -> NDArray:
+        d = as_float(dirs)
+        if not trusted or d.dtype != np.float32:
+            return super().dir_to_atlas_xy(d, shape, pad, trusted)
+        # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path):
+        # x_atlas = (1 + a)·W/4 (+ W/2 behind) + pad − ½, y_atlas = (1 − b)·H/2 + pad − ½
+        f = np.float32
+        h, w = shape
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        back = z < 0
+        inv = np.abs(z)
+        inv += f(1)
+        np.divide(f(1), inv, out=inv)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        ox, oy = out[..., 0], out[..., 1]
+        np.multiply(x, inv, out=ox)
+        np.negative(ox, out=ox, where=back)
+        ox *= f(w / 4.0)
+        ox += f(w / 4.0 + pad - 0.5)
+        np.add(ox, f(w / 2.0), out=ox, where=back)
+        np.multiply(y, inv, out=oy)
+        oy *= f(-h / 2.0)
+        oy += f(h / 2.0 + pad - 0.5)
+        return out
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
@@ -90,17 +159,23 @@ class DualParaboloid(Projection):
         fa = np.maximum(np.abs(a0), np.abs(a1))
         fb = np.maximum(np.abs(b0), np.abs(b1))
         interior = fa * fa + fb * fb <= 1.0
-        rim = integrate_over_disk_texels(n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2)
+        rim = integrate_over_disk_texels(
+            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True
+        )
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """The padding and the texels outside each half's disk."""
         h, w = shape
-        jj, ii = np.meshgrid(np.arange(-pad, h + pad), np.arange(-pad, w + pad), indexing="ij")
-        a, b = self._local_ab(ii, jj, shape)
-        inside = (a * a + b * b <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
-        return ii[~inside], jj[~inside]
+        ii, jj = np.arange(-pad, w + pad), np.arange(-pad, h + pad)
+        # separably: a per column, b per row (the same numbers as on the full grid)
+        a = self._local_ab(ii, np.zeros(1), shape)[0][None, :]
+        b = self._local_ab(np.zeros(1), jj, shape)[1][:, None]
+        inside = (a * a + b * b <= 1.0) & ((ii >= 0) & (ii < w))[None, :]
+        inside &= ((jj >= 0) & (jj < h))[:, None]
+        r, c = np.nonzero(~inside)  # row-major, as the full grid's mask
+        return ii[c], jj[r]
 
     @staticmethod
     def _local_ab(ii: NDArray, jj: NDArray, shape: Shape) -> tuple[NDArray, NDArray]:

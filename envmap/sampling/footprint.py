@@ -12,7 +12,7 @@ from ..envmap import EnvMap
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
-from .atlas import build_atlas, remap_points
+from .atlas import BandedAtlas, build_atlas, remap_points
 from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
@@ -70,12 +70,7 @@ def _samples_per_axis(
 ) -> int:
     """``k = ceil(sqrt(r90))``, ``r90`` the 90th percentile of the target/source texel
     solid-angle ratio, in ``[1, max_samples]``."""
-    sgh, sgw = src.uv_grid_shape(src_shape)
-    om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
-    d0, valid0 = dst.texel_dirs(dst_shape, np.float32)
-    ds0 = _source_dirs(d0, m)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = om_dst * (sgh * sgw) / src.uv_density(src._dir_to_uv(ds0))
+    ratio, valid0 = _footprint_ratio(src, src_shape, dst, dst_shape, m)
     finite = ratio[valid0 & np.isfinite(ratio)]
     r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
     return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
@@ -96,42 +91,75 @@ def _plan_terms(
     accumulates the sample weights as they are made)."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
-    gh, gw = dst.uv_grid_shape(dst_shape)
-    uv0 = dst.texel_uv(dst_shape, np.float32)
     level_shapes = [
         src_shape[:-2] + (src_shape[-2] >> lv, src_shape[-1] >> lv) for lv in range(n_levels)
     ]
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
+    # target texels in chunks of whole rows of the remap grid (cube faces stacked): the
+    # per-sample temporaries stay ~30 MB for any target; each texel's terms and their
+    # order are those of one pass over the whole target
+    rows, per = _remap_shape(dst, dst_shape)  # (cube faces stacked: views, no copies)
+    step = max(1, _PLAN_CHUNK // max(1, per))
+    foot = foot.reshape(rows, per)
     for oy in offs:
         for ox in offs:
-            uv = uv0 + np.array([ox / gw, oy / gh], dtype=np.float32)
-            d, valid = dst.uv_to_dir(uv)
-            w = np.where(valid, dst.uv_density(uv), 0.0).astype(np.float32)
-            uv_s = src._dir_to_uv(_source_dirs(d, m))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
-                lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
-            lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
-            lo = np.floor(lod)
-            frac = lod - lo
-            norm += w
-            lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
-            w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
-            uv_flat = uv_s.reshape(-1, 2)
-            for lv in range(lo_min, min(lo_max + 2, n_levels)):
-                # the texels this level weights: lo == lv (1 − frac) or lo == lv − 1 (frac)
-                sel = ((lo_flat == lv) | (lo_flat == lv - 1)) & (w_flat > 0)
-                idx = np.flatnonzero(sel)
-                fr = frac_flat[idx]
-                wt = w_flat[idx] * np.where(lo_flat[idx] == lv, 1.0 - fr, fr)
-                keep = wt > 0
-                idx, wt = idx[keep], wt[keep]
-                if idx.size == 0:
-                    continue
-                xy = src.uv_to_atlas_xy(uv_flat[idx], level_shapes[lv], pad).astype(np.float32)
-                xy[~np.all(np.isfinite(xy), axis=-1)] = _OUTSIDE
-                yield lv, idx.astype(np.int64), xy, wt.astype(np.float32)
+            d_all, valid_all, dens_all = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
+            w_all = np.where(valid_all, dens_all, np.float32(0))
+            norm += w_all
+            d_all, w_all = d_all.reshape(rows, per, 3), w_all.reshape(rows, per)
+            for r0 in range(0, rows, step):
+                rs = slice(r0, r0 + step)
+                yield from _sample_terms(
+                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad, r0 * per
+                )
+
+
+def _sample_terms(
+    src: Projection,
+    d: NDArray,
+    w: NDArray,
+    foot: NDArray,
+    m: NDArray | None,
+    n_levels: int,
+    level_shapes: list,
+    pad: int,
+    base: int,
+) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
+    """The terms of one supersample over a chunk of target texels (flat indices from
+    ``base``): source mip level from the sample footprint, trilinear between levels."""
+    uv_s = src._dir_to_uv(_source_dirs(d, m))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
+        lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
+    lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
+    lo = np.floor(lod)
+    frac = lod - lo
+    lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
+    w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
+    uv_flat = uv_s.reshape(-1, 2)
+    lo_flat[w_flat <= 0] = -1  # (weightless samples read nothing)
+    for lv in range(lo_min, lo_max + 1):
+        # the texels whose sample reads levels lv (1 − frac) and lv + 1 (frac):
+        # two terms on one index array (the resampler sums them before adding
+        # them to the texels); each texel still reads level lo, then lo + 1
+        idx = np.flatnonzero(lo_flat == lv)
+        if idx.size == 0:
+            continue
+        fr, wi, uvi = frac_flat[idx], w_flat[idx], uv_flat[idx]
+        if base:
+            idx += base
+        for lev, wt in ((lv, wi * (np.float32(1) - fr)), (lv + 1, wi * fr)):
+            # both terms on ``idx`` itself, zero weights included (the resampler reads
+            # only the weighted points): each texel's sum is then the same whatever
+            # the chunking (weights > 0 everywhere would decide it per chunk)
+            if lev >= n_levels or not wt.any():
+                break
+            xy = src.uv_to_atlas_xy(uvi, level_shapes[lev], pad).astype(np.float32, copy=False)
+            bad = ~np.isfinite(xy[:, 0] + xy[:, 1])  # (either non-finite; no reduction)
+            if bad.any():
+                xy[bad] = _OUTSIDE
+            yield lev, idx, xy, wt.astype(np.float32, copy=False)
 
 
 def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
@@ -163,14 +191,35 @@ def footprint_needed(
     hit = MAP_CACHE.get(key)
     if hit is not None:
         return bool(hit[0])
+    ratio, valid = _footprint_ratio(src, src_shape, dst, dst_shape, m)
+    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
+    if not need:
+        _LAST_RATIO[0] = None  # (no plan will ask for it)
+    MAP_CACHE.put(key, (np.array(need),))
+    return need
+
+
+#: the last :func:`_footprint_ratio` (key, ratio, valid): :func:`footprint_needed` and
+#: :func:`_samples_per_axis` of one conversion need the same target-sized table
+_LAST_RATIO: list = [None]
+
+
+def _footprint_ratio(
+    src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m: NDArray | None
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Target texel solid angle over the source texel's at the texel centres (float32,
+    target shape) and the target's validity (one entry kept, :data:`_LAST_RATIO`)."""
+    key = (src, src_shape, dst, dst_shape, _matrix_key(m))
+    last = _LAST_RATIO[0]
+    if last is not None and last[0] == key:
+        return last[1], last[2]
     d, valid = dst.texel_dirs(dst_shape, np.float32)
     gh, gw = src.uv_grid_shape(src_shape)
     om = dst.texel_solid_angle(dst_shape).astype(np.float32) * np.float32(gh * gw)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = om / src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
-    need = bool(np.any((ratio > 1.0 + 1e-6) & valid))
-    MAP_CACHE.put(key, (np.array(need),))
-    return need
+    _LAST_RATIO[0] = (key, ratio, valid)
+    return ratio, valid
 
 
 def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]:
@@ -182,6 +231,37 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
     return em.derived(
         ("mip_atlas", level, pad), lambda: build_atlas(pyramid[level], em.projection, pad)
     )
+
+
+#: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries)
+_PLAN_CHUNK = 1 << 18
+
+#: bytes of the ``area`` plan per target texel and supersample (an int64 index and two
+#: levels' float32 coordinates and weights)
+_PLAN_BYTES_PER_SAMPLE = 32
+
+#: a one-shot conversion (:meth:`MAP_CACHE.bypass`, or a plan too large for the cache)
+#: reads a level whose padded atlas
+#: would be larger than this from row bands instead (:class:`~.atlas.BandedAtlas`): the
+#: working cube of an 8192×4096 chain input no longer holds a second 0.4 GB copy of it
+BANDED_ATLAS_BYTES = 64 * 2**20
+
+
+def _level_atlas(
+    em: EnvMap, level: int, top: int, pad: int, one_shot: bool
+) -> NDArray | BandedAtlas:
+    """:func:`mip_atlas`, or for a large level in a one-shot conversion (its plan not
+    kept) a :class:`~.atlas.BandedAtlas` of the level's pixels (the same lookups, no
+    whole padded copy; the pyramid's levels themselves are kept as before)."""
+    if one_shot:
+        pixels = em.pixels
+        if level > 0:
+            pixels = em.derived(
+                ("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1)
+            )[level]
+        if pixels.nbytes > BANDED_ATLAS_BYTES:
+            return BandedAtlas(pixels, em.projection, pad)
+    return mip_atlas(em, level, top, pad)
 
 
 def _levels_needed(src: Projection, src_shape: Shape) -> int:
@@ -211,26 +291,53 @@ def _footprint_resample(
     src, src_shape = em.projection, em.shape
     n_levels = _levels_needed(src, src_shape)
     args = (src, src_shape, dst, dst_shape, m)
-    if (
-        MAP_CACHE.bypassed
-        and MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None
-    ):
-        # nothing will be kept: apply each term as it is made (the plan never whole)
+    one_shot = False
+    if MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None:
         k = _samples_per_axis(*args, max_samples)
+        plan_bytes = k * k * int(np.prod(dst_shape)) * _PLAN_BYTES_PER_SAMPLE
+        # nothing will be kept (a one-shot block, or a plan the cache would refuse:
+        # an 8192×4096 → 6×1024² plan is ~2 GB)
+        one_shot = MAP_CACHE.bypassed or plan_bytes > MAP_CACHE.max_bytes // 2
+    if one_shot:
+        # apply each term as it is made (the plan is never whole)
         norm = np.zeros(dst_shape, dtype=np.float32)
         terms: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
         top = n_levels - 1  # the pyramid's levels do not depend on how many are built
     else:
         k, terms, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
         top = max((lev for lev, _, _, _ in terms), default=0)
-    atlases: dict[int, NDArray] = {}
+    atlases: dict[int, NDArray | BandedAtlas] = {}
     out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
+    acc_idx, acc = None, None  # terms on one index array are summed, then added once
     for lev, idx, xy, wt in terms:
         if lev not in atlases:
-            atlases[lev] = mip_atlas(em, lev, top, filt.pad)
-        res = remap_points(atlases[lev], xy, filt.interpolation)
+            atlases[lev] = _level_atlas(em, lev, top, filt.pad, one_shot or MAP_CACHE.bypassed)
+        a = atlases[lev]
+        sel = None
+        if not wt.all():  # (an upper level where some samples read only the lower)
+            sel = np.flatnonzero(wt)
+            xy, wt = xy[sel], wt[sel]
+        if isinstance(a, BandedAtlas):
+            res = a.lookup(xy, filt.interpolation)
+        else:
+            res = remap_points(a, xy, filt.interpolation)
         np.multiply(res, wt[:, None], out=res)
-        out[idx] += res
+        if idx is acc_idx:
+            if sel is None:
+                acc += res
+            else:
+                acc[sel] += res
+            continue
+        if sel is not None:  # (a term of its own with zero weights: not from the plan)
+            full = np.zeros((idx.size, res.shape[1]), dtype=np.float32)
+            full[sel] = res
+            res = full
+        if acc_idx is not None:
+            out[acc_idx] += acc
+        acc_idx, acc = idx, res
+    if acc_idx is not None:
+        out[acc_idx] += acc
+    _LAST_RATIO[0] = None  # (a target-sized table: not kept past the conversion)
     flat_norm = norm.reshape(-1)
     norm = norm.reshape(_remap_shape(dst, dst_shape))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -1,0 +1,177 @@
+"""The float32 fast paths of map building (issue 18, first-call conversion) against
+float64 numpy: the vectorised atan2, the separable disk texel directions, the disk
+valid masks built without the uv table, and lat-long atlas coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envmap import projections
+from envmap.projections.fastmath import atan2_f32
+
+
+def _angle_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a − b| modulo 2π, in (−π, π]."""
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_atan2_f32_matches_float64():
+    rng = np.random.default_rng(5)
+    n = 200_000
+    x = rng.standard_normal(n).astype(np.float32)
+    y = rng.standard_normal(n).astype(np.float32)
+    # axes, signed zeros, tiny and unequal magnitudes
+    x[:10] = [0, 0, 1, -1, 1e-30, -1e-30, 1e-3, 3, -0.0, 1e20]
+    y[:10] = [1, -1, 0, 0, 0, 1e-30, 1e3, -1e-6, -1, 1e-20]
+    got = atan2_f32(y, x).astype(np.float64)
+    ref = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    err = _angle_diff(got, ref)
+    # measured 3.2e-7 rad, for angles near 2π (half a float32 ulp there is 2.4e-7;
+    # numpy's float32 arctan2, in (−π, π], 2.4e-7); 4e-7 leaves 25 % margin and is
+    # 400× below the 1.7e-4 of cv2.phase alone
+    assert err.max() < 4e-7
+    # the range is [0, 2π) up to the correction (< 2e-4 rad)
+    assert got.min() > -2e-4 and got.max() < 2 * np.pi + 2e-4
+    assert atan2_f32(np.zeros(3, np.float32), np.zeros(3, np.float32)).tolist() == [0, 0, 0]
+    assert atan2_f32(y[:6].reshape(2, 3), x[:6].reshape(2, 3)).shape == (2, 3)
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+@pytest.mark.parametrize("n", [7, 64, 1000])
+def test_disk_texel_dirs_block_float32(name, n):
+    proj = projections.get(name)
+    shape = (n, n)
+    ref, valid = proj.uv_to_dir(proj.texel_uv(shape))  # float64 (the generic rows)
+    lo, hi = n * (n // 3), n * n  # whole rows, not starting at row 0
+    got = proj.texel_dirs_block(shape, lo, hi, np.float32)
+    assert got.dtype == np.float32 and got.shape == (hi - lo, 3)
+    r = ref.reshape(-1, 3)[lo:hi]
+    g = got.astype(np.float64)
+    cos = np.sum(g * r, axis=-1) / np.linalg.norm(g, axis=-1)
+    ang = np.arccos(np.clip(cos, -1, 1))[valid.reshape(-1)[lo:hi]]
+    # measured ≤ 6.7e-8 (mirror ball) / 1.5e-7 rad (angular, sin/cos in float32) at
+    # n ≤ 4096, against 5e-8 for rounding the float64 directions to float32
+    assert ang.max() < 3e-7
+    assert np.abs(np.linalg.norm(g, axis=-1) - 1).max() < 5e-7  # unit to rounding
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+def test_disk_valid_mask_is_uv_to_dir_mask(name):
+    for n in (5, 6, 255, 256):
+        proj = projections.get(name)
+        _, valid = proj.uv_to_dir(proj.texel_uv((n, n)))
+        assert np.array_equal(proj.valid_mask((n, n)), valid)  # bit for bit
+
+
+@pytest.mark.parametrize("name", ["latlong", "mirror_ball", "angular"])
+def test_float32_atlas_xy(name):
+    """The float32 hot path (vectorised atan2; the mirror ball without trigonometry)
+    against the float64 dir_to_uv → uv_to_atlas_xy path."""
+    proj = projections.get(name)
+    shape, pad = proj.shape(512), 2
+    w = shape[-1]
+    rng = np.random.default_rng(2)
+    d = rng.standard_normal((50_000, 3))
+    # poles and the u = 0 seam of the lat-long; the disks' centre, rim and near-rim
+    d[:6] = [[0, 1, 0], [0, -1, 0], [0, 0, -1], [1e-9, 0, -1], [0, 0, 1], [1e-4, 0, -1]]
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    ref = proj.uv_to_atlas_xy(proj.dir_to_uv(d), shape, pad)
+    got = proj.dir_to_atlas_xy(d.astype(np.float32), shape, pad, trusted=True)
+    dx = np.abs(got[:, 0] - ref[:, 0])
+    if name == "latlong":  # u is periodic: pad columns read the same texels
+        dx = np.minimum(dx, np.abs(dx - w))
+    # float32 coordinates near 1024 have an ulp of 1.2e-4 texel; measured 1.5e-4
+    # (lat-long), 1.2e-4 / 1.1e-4 (disks), float32 rounding of the directions included
+    assert dx.max() < 3e-4
+    assert np.abs(got[:, 1] - ref[:, 1]).max() < 3e-4
+    if name == "latlong":
+        assert got[0, 0] == ref[0, 0] and got[1, 0] == ref[1, 0]  # poles: u = 0.5
+        # never more than the atan2 correction past the image columns (into the padding)
+        assert got[:, 0].min() > pad - 0.5 - 0.1 and got[:, 0].max() < w + pad - 0.5 + 0.1
+
+
+@pytest.mark.parametrize(("name", "size"), [("latlong", 33), ("cubemap", 17)])
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (0.25, -0.25)])
+def test_subtexel_samples_separable(name, size, offset):
+    """The separable supersample points of the ``area`` filter against float64
+    ``uv_to_dir`` / ``uv_density`` at the offset texel centres (written out here)."""
+    proj = projections.get(name)
+    shape = proj.shape(size)
+    d, valid, dens = proj.subtexel_samples(shape, offset)
+    gh, gw = proj.uv_grid_shape(shape)
+    u = (np.arange(gw) + 0.5 + offset[0]) / gw
+    v = (np.arange(gh) + 0.5 + offset[1]) / gh
+    uv = np.stack(np.meshgrid(u, v), -1)
+    if name == "cubemap":  # hstrip columns → faces (6, n, n)
+        uv = uv.reshape(gh, 6, size, 2).transpose(1, 0, 2, 3)
+    want, want_valid = proj.uv_to_dir(uv)
+    assert d.dtype == np.float32 and d.shape == shape + (3,)
+    assert np.array_equal(valid, want_valid)
+    # float32 rounding of unit vectors: ≤ 1 ulp of 1 per component, 2 for products
+    assert np.abs(d - want).max() < 2.5e-7
+    rel = np.abs(dens / proj.uv_density(uv) - 1.0)
+    assert rel.max() < 5e-7  # density rounded once (float32: 6e-8 relative per op)
+
+
+def test_latlong_uv_f32_matches_float64():
+    """Float32 lat-long ``uv`` (atan2_f32, the area filter's plan) against float64
+    ``arctan2`` written out here; poles and the −Z seam included."""
+    rng = np.random.default_rng(7)
+    d = rng.standard_normal((100_000, 3))
+    d[:6] = [[0, 1, 0], [0, -1, 0], [0, 0, -1], [1e-9, 0, -1], [-1e-9, 0, -1], [0, 0, 1]]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    got = projections.get("latlong")._dir_to_uv(d.astype(np.float32)).astype(np.float64)
+    x, y, z = d.T
+    rho = np.hypot(x, z)
+    u = np.where(rho == 0, 0.5, (0.5 - np.arctan2(x, z) / (2 * np.pi)) % 1.0)
+    v = np.arctan2(rho, y) / np.pi
+    du = np.abs(got[:, 0] - u)
+    du = np.minimum(du, 1.0 - du)  # u = 0 and u = 1 are the same seam
+    # atan2_f32 is within 4e-7 rad (6.4e-8 in u) plus float32 rounding of the inputs
+    # and of u, v (≤ 6e-8 each): measured 1.2e-7; 3e-7 leaves 2.5× margin
+    assert du.max() < 3e-7
+    assert np.abs(got[:, 1] - v).max() < 3e-7
+    assert got.min() >= 0.0 and got.max() <= 1.0
+
+
+@pytest.mark.parametrize("n", [7, 16, 33])
+def test_mirrored_disk_quadrature(n):
+    """The quadrant-and-mirror texel integration of a radial density (the angular
+    map's solid angles) against the full integration and the closed total 4π."""
+    from envmap.projections.diskmath import integrate_over_disk_texels
+
+    def dens(a, b):
+        return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))  # the angular map's dω/(da db)
+
+    full = integrate_over_disk_texels(n, dens)
+    quad = integrate_over_disk_texels(n, dens, mirrored=True)
+    # float64 rounding of sums taken in another order: measured ≤ 5.5e-15 relative
+    assert np.abs(quad - full).max() <= 1e-13 * full.max()
+    assert abs(quad.sum() - 4 * np.pi) < 1e-9  # the quadrature's own budget is 1e-5/texel
+
+
+@pytest.mark.parametrize("name", ["mirror_ball", "angular"])
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_disk_subtexel_samples_bit_identical(name, offset):
+    """The separable disk supersamples repeat the float32 operations of ``uv_to_dir``
+    and ``uv_density`` on the full uv table (the base class's evaluation)."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get(name)
+    for n in (17, 64):
+        got = proj.subtexel_samples((n, n), offset)
+        want = Projection.subtexel_samples(proj, (n, n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and np.array_equal(g, w)
+    # and the points are the offset texel centres (float64, written out here)
+    n = 33
+    d, valid, _ = proj.subtexel_samples((n, n), offset)
+    c = (np.arange(n) + 0.5) / n
+    uv = np.stack(np.meshgrid(c + offset[0] / n, c + offset[1] / n), -1)
+    ref, ref_valid = proj.uv_to_dir(uv)
+    # away from the rim (the −Z singularity, where any uv rounding is amplified without
+    # bound): float32 uv (6e-8) times the mirror ball's dθ/dr = 2/sqrt(1 − r²) ≤ 20
+    # gives ≤ 1.2e-6 per component; 5e-6 leaves 4× margin
+    ok = valid & ref_valid & (ref[..., 2] > -0.98)
+    assert np.abs(d - ref)[ok].max() < 5e-6
