@@ -267,7 +267,7 @@ class ReducedSources:
 
 #: how a level's source is made (:attr:`ChainDesign.source_kinds`): name →
 #: ``(sources, filt, n, size, source size, design) → level``
-SOURCE_KINDS: Registry = Registry("auto-chain level source")
+SOURCE_KINDS: Registry = Registry("auto-chain level source kind")
 SOURCE_KINDS.add("full", ReducedSources._full)
 SOURCE_KINDS.add("box", ReducedSources._box)
 SOURCE_KINDS.add("moments", ReducedSources._moment)
