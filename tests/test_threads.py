@@ -34,6 +34,7 @@ def test_free_cores_subtracts_the_rounded_load() -> None:
 
 _SCRIPT = """
 import json, sys
+import numpy  # the caller has numpy (and its OpenBLAS) loaded; envmap.cli does not
 from threadpoolctl import threadpool_info
 from envmap.cli import main
 def blas():

@@ -147,6 +147,12 @@ SNAPSHOT = {
             "envmap_vs_raytrace",
         ),
     ),
+    "envmap.shading.specular_integrals:SPECULAR_INTEGRALS": ("specular integral",
+        (
+            "exact",
+            "chain",
+        ),
+    ),
     "probes_synth.scenes:SCENES": ("scene",
         (
             "sky_sun",

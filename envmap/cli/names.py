@@ -41,6 +41,7 @@ KEYS = (
     "envmap.export.encodings:ENCODINGS",
     "envmap.capture.merge:MERGE_METHODS",
     "envmap.shading.figures:FIGURES",
+    "envmap.shading.specular_integrals:SPECULAR_INTEGRALS",
     "probes_synth.scenes:SCENES",
 )
 #: the keys whose entries' ``description`` the help shows too

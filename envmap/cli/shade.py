@@ -41,8 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-layers", action="store_true", help="do not write per-term layers")
     p.add_argument("--exposure", type=float, default=0.0, help="preview exposure in stops")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    from ..shading.specular_integrals import SPECULAR_INTEGRALS
-
+    SPECULAR_INTEGRALS = registry("envmap.shading.specular_integrals:SPECULAR_INTEGRALS")
     p.add_argument(
         "--specular-integral",
         type=registry_choice(SPECULAR_INTEGRALS),
