@@ -36,7 +36,7 @@ from full_res_reference import ggx_kernel, mean_radiance, texels
 import envmap
 import probes_synth as ps
 from envmap.prefilter import GGX_METHODS, PREFILTER_METHODS
-from envmap.prefilter.mipchain import source_size_for
+from envmap.prefilter.lobes import source_size_for
 from envmap.projections import get as get_projection
 from probes_synth.scene import DaylightSky, Scene, Sun
 
@@ -165,15 +165,18 @@ def ggx_refs(probe):
 # GGX levels 1–3 (α = 0.034, 0.18, 1; level 0 is the input resampled): bound ≈ 1.5 × the
 # measured max relative error of the new chain (2 × below 1e-5):
 #   brute      5.6e-8 / 5.8e-8 / 5.7e-8   (float32 rounding)
-#   cube, auto 1.06e-3 / 5.5e-5 / 2.5e-4  (the cut-off keeps all but 1e-4 of the lobe's mass;
+#   cube       1.06e-3 / 5.5e-5 / 2.5e-4  (the cut-off keeps all but 1e-4 of the lobe's mass;
 #              GGX's long tails drop a little of the 1000× sun: cube's own error)
+#   auto       1.27e-4 / 2.64e-4 / 3.32e-4 (prefilter_ggx_multires: the lobe's far parts
+#              read from the source's mip levels; level 1 keeps more of the tail than the
+#              plain cut-off, levels 2–3 pay the mip reads)
 #   fis        0.46 / 0.38 / 0.56         (64 samples on mip reads)
 # old chains (≥ 8 texels per HWHM of the equal-width Phong lobe): α = 1 from 16²: 6.6e-3
 # for brute / cube / auto, fis 0.559 (its own error dominates; not asserted to fail)
 GGX_BOUNDS = {
     "brute": (2e-7, 2e-7, 2e-7),
     "cube": (1.6e-3, 1e-4, 4e-4),
-    "auto": (1.6e-3, 1e-4, 4e-4),
+    "auto": (2e-4, 4e-4, 5e-4),
     "fis": (0.7, 0.58, 0.84),
 }
 GGX_OLD_FAILS = {"brute", "cube", "auto"}

@@ -13,7 +13,7 @@ import envmap
 import probes_synth as ps
 from envmap.errors import OutputFileError, UsageError
 from envmap.prefilter.brute import DEFAULT_KERNEL_TOL, kernel_sum_deviation, prefilter_brute
-from envmap.prefilter.lobes import LOBES, get_lobe, phong_cutoff, phong_hwhm
+from envmap.prefilter.lobes import LOBES, get_lobe, phong_cutoff, phong_hwhm, source_size_for
 from envmap.prefilter.mipchain import (
     MipChain,
     build_mipchain,
@@ -21,7 +21,6 @@ from envmap.prefilter.mipchain import (
     load_mipchain,
     material_exponent_level,
     save_mipchain,
-    source_size_for,
 )
 
 #: float32 storage of values O(1): a few ulps

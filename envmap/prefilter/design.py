@@ -177,9 +177,9 @@ def cutoff_eps(tolerance: float) -> float:
 def source_size(lobe_exponent: float, size: int, texels_per_hwhm: float) -> int:
     """Face size of the box-reduced source of a level: ``size`` halved while the coarse
     face-centre texel spans at most ``θ½ / k_s`` (``k_s = texels_per_hwhm``;
-    :func:`~envmap.prefilter.mipchain.source_size_for`, the same rule), never below 32
+    :func:`~envmap.prefilter.lobes.source_size_for`, the same rule), never below 32
     (the n ≈ 1 lobe's kink at the horizon needs texels there); ``inf`` gives ``size``."""
-    from .mipchain import source_size_for
+    from .lobes import source_size_for
 
     s = source_size_for(float(lobe_exponent), int(size), float(texels_per_hwhm))
     while s < 32 and s < size:

@@ -550,35 +550,6 @@ def _equivalent_cube_size(em: EnvMap) -> int:
     return max(1, int(round(math.sqrt(int(em.valid.sum()) / 6.0))))
 
 
-def source_size_for(lobe_exponent: float, max_size: int, texels_per_hwhm: float = 4.0) -> int:
-    """Cube face size of a reduced source for a level with Phong lobe exponent
-    ``n = lobe_exponent`` — the rule :func:`build_mipchain` used before it filtered every
-    level from the full-resolution input (kept for benchmarks and to measure what such a
-    reduction costs in accuracy, docs/prefilter.md "Every level from the full-resolution
-    source").
-
-    Rule: the largest (centre) texel of the face, ``atan(2/N)``, spans at most
-    ``1/texels_per_hwhm`` of the lobe HWHM θ½ (§3.2), ``N ≥ k / tan(θ½ / 2)`` with
-    ``k = texels_per_hwhm`` (default 4); and ``N`` is the input's size halved a whole
-    number of times (``max_size >> j``), so the antialiased downsampling is an exact
-    solid-angle-weighted box average.  Never above ``max_size``; ``k = ∞`` gives
-    ``max_size``.  The box average keeps each coarse texel's flux but moves it to the
-    texel centre — up to half a coarse texel for a compact sun — so the filtered levels
-    are off the full-resolution integral by a first-order error that does not shrink
-    with the sun's size (a 2° sun at 1000 × the sky, 6×64² input, k = 4: 2.3e-3 at
-    n = 8 from 32², 4.7e-2 at n = 1 from 8², ``tests/test_chain_fullres.py``; 31 % at
-    n = 1 near the terminator on a real probe).
-    """
-    if not math.isfinite(texels_per_hwhm):
-        return int(max_size)
-    half = float(phong_hwhm(lobe_exponent)) / 2.0
-    need = math.ceil(texels_per_hwhm / math.tan(half)) if half > 0 else max_size
-    size = int(max_size)
-    while size % 2 == 0 and size // 2 >= max(1, need):
-        size //= 2
-    return size
-
-
 #: methods whose runner needs a cube-map source (``cube``; ``auto``, whose cheapest
 #: candidate is ``cube``): a non-cube input is resampled once to a working cube map
 #: (``filter='area'``, :func:`working_cube_size`) when the target is a cube map.  Every
@@ -735,8 +706,9 @@ def build_mipchain(
     chain, docs/prefilter.md "The working cube of a non-cube input" for its accuracy cost).
     Otherwise no level is filtered from a downsampled source, so no reduction error is added
     to the method's own (docs/prefilter.md, "Every level from the full-resolution source":
-    the old area reduction at 4 texels per HWHM, :func:`source_size_for`, put a 2° sun's n =
-    1 level 4.7e-2 off; measured there, per method, each method's own error against the
+    the old area reduction at 4 texels per HWHM,
+    :func:`~envmap.prefilter.lobes.source_size_for`, put a 2° sun's n = 1 level 4.7e-2
+    off; measured there, per method, each method's own error against the
     full-resolution integral).  The cost stays that of level 0: level ``m`` has ``4^{-m}``
     of its targets, so a ``T·S`` method (``brute``) costs at most 4/3 of level 0 for the
     whole chain.  Levels whose lobe is narrower than the input allows fall back to the
