@@ -263,16 +263,23 @@ def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
     :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
     the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
     the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
-    light, :func:`_blockers`)."""
-    ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
+    light, :func:`_blockers`).  ``j`` is a sphere or a rect, so the inverse direction
+    (boxes only) is computed when a box is tested."""
     od = ox * dx + oy * dy + oz * dz
     oo = ox * ox + oy * oy + oz * oz
-    tj = _row_t(kinds[j], rows, j, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, np.inf)
+    if kinds[j] == 0:
+        tj = _sphere_t(rows, j, ox, oy, oz, dx, dy, dz, od, oo)
+    else:
+        tj = _rect_t(rows, j, ox, oy, oz, dx, dy, dz)
     if not tj < np.inf:
         return False
     for c in range(nc):
         i = cand[c]
-        t = _row_t(kinds[i], rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, tj)
+        kind = kinds[i]
+        if kind == 2:
+            t = _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, 1.0 / dx, 1.0 / dy, 1.0 / dz, tj)
+        else:
+            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, od, oo, tj)
         if t < tj or (t == tj and i < j):
             return False
     return True
@@ -414,12 +421,12 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 # direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
 # ------------------------------------------------------------------------------------
 @njit(inline="always", **_JIT)
-def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn, s):
-    """Add ``s ·`` (course diffuse + specular per unit ``C_L``, §5.1) of material row
-    ``m`` to ``out (3,)``; nothing where ``N·L ≤ 0`` (scale ``s (3,)``)."""
+def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn):
+    """Course diffuse + specular per unit ``C_L`` (§5.1) of material row ``m``, per
+    channel; 0 where ``N·L ≤ 0``."""
     cos_a = nx * lx + ny * ly + nz * lz
     if not cos_a > 0:
-        return
+        return 0.0, 0.0, 0.0
     kd, ks = course[m, 7], course[m, 8]
     if ks != 0.0:
         if blinn[m]:
@@ -432,13 +439,11 @@ def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, b
             rz = 2.0 * cos_a * nz - lz
             c = rx * ex + ry * ey + rz * ez
         spec = max(c, 0.0) ** course[m, 9]
-        out[0] += s[0] * (kd * cd0 * cos_a + ks * course[m, 3] * spec)
-        out[1] += s[1] * (kd * cd1 * cos_a + ks * course[m, 4] * spec)
-        out[2] += s[2] * (kd * cd2 * cos_a + ks * course[m, 5] * spec)
-    else:  # k_S = 0 (diffuse): the specular term adds exactly 0
-        out[0] += s[0] * (kd * cd0 * cos_a)
-        out[1] += s[1] * (kd * cd1 * cos_a)
-        out[2] += s[2] * (kd * cd2 * cos_a)
+        return (kd * cd0 * cos_a + ks * course[m, 3] * spec,
+                kd * cd1 * cos_a + ks * course[m, 4] * spec,
+                kd * cd2 * cos_a + ks * course[m, 5] * spec)  # fmt: skip
+    # k_S = 0 (diffuse): the specular term adds exactly 0
+    return kd * cd0 * cos_a, kd * cd1 * cos_a, kd * cd2 * cos_a
 
 
 @njit(**_JIT)
@@ -471,9 +476,6 @@ def surface(
     """
     kk = jitter.shape[1]
     k = round(math.sqrt(kk))
-    acc = np.empty(3)
-    val = np.empty(3)
-    fac = np.empty(3)
     c_sun = sun[4:7].copy()
     tex = cd.shape[0] > 0
     # per rect light: unit normal u × v / |u × v| and area 4 |u × v|
@@ -501,9 +503,9 @@ def surface(
         else:
             cd0, cd1, cd2 = course[m, 0], course[m, 1], course[m, 2]
         ka = course[m, 6]
-        val[0] = ambient[0] * cd0 * ka
-        val[1] = ambient[1] * cd1 * ka
-        val[2] = ambient[2] * cd2 * ka
+        v0 = ambient[0] * cd0 * ka
+        v1 = ambient[1] * cd1 * ka
+        v2 = ambient[2] * cd2 * ka
         # offset off the surface (tracer._offset)
         eps = 1e-7 * (1.0 + max(abs(px), abs(py), abs(pz)))
         qx, qy, qz = px + nx * eps, py + ny * eps, pz + nz * eps
@@ -513,37 +515,55 @@ def surface(
                 nx * lx + ny * ly + nz * lz > 0
                 and _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, True)[1] < 0
             ):
-                _course(val, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
-                        blinn, c_sun)  # fmt: skip
+                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
+                                     course, blinn)  # fmt: skip
+                v0 += c_sun[0] * c0
+                v1 += c_sun[1] * c1
+                v2 += c_sun[2] * c2
         for li in range(lights.shape[0]):
             j = lights[li]
-            acc[:] = 0.0
+            a0 = a1 = a2 = 0.0
             nc = _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz)
-            for s in range(kk):
-                u0 = (s // k + jitter[li, s, q, 0]) / k
-                u1 = (s % k + jitter[li, s, q, 1]) / k
-                if kinds[j] == 0:  # sphere: uniform in the cone it subtends
-                    rad = rows[j, 3]
-                    wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
-                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-                    wx, wy, wz = wx / dist, wy / dist, wz / dist
-                    sin2 = min((rad / dist) ** 2, 1.0)
-                    cmax = math.sqrt(1.0 - sin2)
+            if kinds[j] == 0:  # sphere: uniform in the cone it subtends
+                # the cone and its frame depend on the point only: once per light
+                rad = rows[j, 3]
+                wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
+                dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+                wx, wy, wz = wx / dist, wy / dist, wz / dist
+                sin2 = min((rad / dist) ** 2, 1.0)
+                cmax = math.sqrt(1.0 - sin2)
+                factor = 2.0 * (1.0 - cmax) if dist > rad else 0.0  # Ω/π
+                if not factor > 0:
+                    continue  # inside the light: every sample is dropped (adds 0)
+                # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
+                sg = 1.0 if wz >= 0 else -1.0
+                a = -1.0 / (sg + wz)
+                b = wx * wy * a
+                t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
+                t2x, t2y, t2z = b, sg + wy**2 * a, -wy
+                for s in range(kk):
+                    u0 = (s // k + jitter[li, s, q, 0]) / k
+                    u1 = (s % k + jitter[li, s, q, 1]) / k
                     ct = 1.0 - u0 * (1.0 - cmax)
                     st = math.sqrt(max(1.0 - ct * ct, 0.0))
                     ph = 2 * math.pi * u1
-                    # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
-                    sg = 1.0 if wz >= 0 else -1.0
-                    a = -1.0 / (sg + wz)
-                    b = wx * wy * a
-                    t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
-                    t2x, t2y, t2z = b, sg + wy**2 * a, -wy
                     cp, sp = st * math.cos(ph), st * math.sin(ph)
                     lx = cp * t1x + sp * t2x + ct * wx
                     ly = cp * t1y + sp * t2y + ct * wy
                     lz = cp * t1z + sp * t2z + ct * wz
-                    factor = 2.0 * (1.0 - cmax) if dist > rad else 0.0  # Ω/π
-                else:  # rect: uniform in area
+                    if not nx * lx + ny * ly + nz * lz > 0:
+                        continue
+                    if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
+                        continue
+                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
+                                          course, blinn)  # fmt: skip
+                    a0 += factor * c0
+                    a1 += factor * c1
+                    a2 += factor * c2
+            else:  # rect: uniform in area
+                for s in range(kk):
+                    u0 = (s // k + jitter[li, s, q, 0]) / k
+                    u1 = (s % k + jitter[li, s, q, 1]) / k
                     fu, fv = 2 * u0 - 1, 2 * u1 - 1
                     wx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
                     wy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
@@ -552,13 +572,16 @@ def surface(
                     lx, ly, lz = wx / dist, wy / dist, wz / dist
                     cos_e = abs(lx * rn[li, 0] + ly * rn[li, 1] + lz * rn[li, 2])
                     factor = cos_e * rn[li, 3] / (math.pi * dist * dist)
-                if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
-                    continue
-                if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
-                    continue
-                fac[0] = fac[1] = fac[2] = factor
-                _course(acc, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
-                        blinn, fac)  # fmt: skip
-            for ch in range(3):
-                val[ch] += emission[li, ch] * acc[ch] / kk
-        out[i, 0], out[i, 1], out[i, 2] = val[0], val[1], val[2]
+                    if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
+                        continue
+                    if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
+                        continue
+                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
+                                          course, blinn)  # fmt: skip
+                    a0 += factor * c0
+                    a1 += factor * c1
+                    a2 += factor * c2
+            v0 += emission[li, 0] * a0 / kk
+            v1 += emission[li, 1] * a1 / kk
+            v2 += emission[li, 2] * a2 / kk
+        out[i, 0], out[i, 1], out[i, 2] = v0, v1, v2
