@@ -209,3 +209,25 @@ def test_kernel_cache_falls_back_to_the_user_cache_dir(tmp_path) -> None:
     assert path.startswith(str(tmp_path / "nc")), path
     # writable (this checkout): next to the module
     assert _fresh(code.replace("C.InTree", "# C.InTree")).endswith("probes_synth/__pycache__")
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_invalid_rays_give_zero_and_leave_the_others_alone(engine: str) -> None:
+    """A zero, NaN or infinite direction, or a non-finite origin, gives radiance 0
+    (trace's contract); the valid rays get what they get traced alone (the invalid ones
+    draw no random numbers), and a direction's length does not matter."""
+    sc = get_scene("room")
+    d = _rays(200)
+    o = np.tile([0.1, 0.5, -0.2], (len(d), 1))
+    want = T.trace(sc, o, d, engine=engine, rng=3)
+    bad_d, bad_o = [5, 17, 40], [60, 99]
+    d2, o2 = d * 4.0, o.copy()  # scaled by a power of two: normalised to the same bits
+    d2[5], d2[17], d2[40] = 0.0, (np.nan, 0, 1), (np.inf, 0, 0)
+    o2[60], o2[99] = (np.nan, 0, 0), (0, -np.inf, 0)
+    with np.errstate(invalid="ignore"):
+        got = T.trace(sc, o2, d2, engine=engine, rng=3)
+    assert np.all(got[bad_d + bad_o] == 0)
+    keep = np.setdiff1d(np.arange(len(d)), bad_d + bad_o)
+    alone = T.trace(sc, o[keep], d[keep], engine=engine, rng=3)
+    assert np.array_equal(got[keep], alone)
+    assert np.count_nonzero(want) > 0
