@@ -257,22 +257,15 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
     return best, k
 
 
-@njit(inline="always", **_JIT)
-def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
-    """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
-    :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
-    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
-    the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
-    light, :func:`_blockers`).  ``j`` is a sphere or a rect, so the inverse direction
-    (boxes only) is computed when a box is tested."""
+@njit(**_JIT)
+def _blocked(cand, nc, rows, kinds, wins, j, tj, ox, oy, oz, dx, dy, dz) -> bool:
+    """Whether one of the rows ``cand[:nc]`` blocks the ray's hit of row ``j`` at
+    ``tj``, with :func:`_scan`'s tie rule (a row before ``j`` at ``t ≤ t_j``, after it at
+    ``t < t_j``), stopping at the first blocker.  Not inlined: the per-kind tests kept
+    out of the sample loop leave its registers alone (measured 15 % faster), and most
+    shadow rays have no candidate (:func:`_blockers`) and make no call."""
     od = ox * dx + oy * dy + oz * dz
     oo = ox * ox + oy * oy + oz * oz
-    if kinds[j] == 0:
-        tj = _sphere_t(rows, j, ox, oy, oz, dx, dy, dz, od, oo)
-    else:
-        tj = _rect_t(rows, j, ox, oy, oz, dx, dy, dz)
-    if not tj < np.inf:
-        return False
     for c in range(nc):
         i = cand[c]
         kind = kinds[i]
@@ -281,8 +274,27 @@ def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
         else:
             t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, od, oo, tj)
         if t < tj or (t == tj and i < j):
-            return False
-    return True
+            return True
+    return False
+
+
+@njit(inline="always", **_JIT)
+def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
+    """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
+    :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
+    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
+    the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
+    light, :func:`_blockers`).  ``j`` is a sphere or a rect, so the inverse direction
+    (boxes only) is computed when a box is tested."""
+    if kinds[j] == 0:
+        od = ox * dx + oy * dy + oz * dz
+        oo = ox * ox + oy * oy + oz * oz
+        tj = _sphere_t(rows, j, ox, oy, oz, dx, dy, dz, od, oo)
+    else:
+        tj = _rect_t(rows, j, ox, oy, oz, dx, dy, dz)
+    if not tj < np.inf:
+        return False
+    return nc == 0 or not _blocked(cand, nc, rows, kinds, wins, j, tj, ox, oy, oz, dx, dy, dz)
 
 
 @njit(**_JIT)
@@ -329,52 +341,102 @@ def _bounds(rows, kinds, lights):
     return rb, rule, lb, 1e-6 * (1.0 + big)
 
 
+#: cull-list entry codes (:func:`_cull_lists`): a ball tested against the capsule; a
+#: plane left out when the point lies on the light's side (>, <); an inside box left
+#: out when the point lies inside it; a row that is always tested
+BALL, PLANE_POS, PLANE_NEG, INSIDE_BOX, ALWAYS = 0, 1, 2, 3, 4
+
+
+@njit(**_JIT)
+def _cull_lists(rows, kinds, lights):
+    """Per light ``li`` the rows other than its own that may block its shadow rays, as
+    ``(code, row, params (4,))`` entries ``[0, count[li])`` of ``code (L, m)``, ``row
+    (L, m)``, ``par (L, m, 4)``: what :func:`_blockers` tests per shading point, with the
+    light's part of every rule (:func:`_bounds`) evaluated once.  A ball: its centre and
+    its radius + the light's ball radius + the margin; a plane: its unit normal and
+    ``point·normal``, coded by the side the light's box lies strictly on (a plane
+    through the light's box: ``ALWAYS``); an inside box that holds the light's box by
+    the margin: ``INSIDE_BOX`` (else ``ALWAYS``).  Entries are grouped by code."""
+    rb, rule, lb, margin = _bounds(rows, kinds, lights)
+    nl, nr = lights.shape[0], rows.shape[0]
+    code = np.zeros((nl, nr), dtype=np.int64)
+    row = np.zeros((nl, nr), dtype=np.int64)
+    par = np.zeros((nl, nr, 4))
+    count = np.zeros(nl, dtype=np.int64)
+    lc = np.zeros((nl, 4))
+    for li in range(nl):
+        j = lights[li]
+        cx, cy, cz, rl = lb[li, 0], lb[li, 1], lb[li, 2], lb[li, 6]
+        lc[li, 0], lc[li, 1], lc[li, 2] = cx, cy, cz
+        for want in range(5):  # grouped by code: one branch per group
+            for r in range(nr):
+                if r == j:
+                    continue
+                ru = rule[r]
+                if ru == 0:
+                    c = BALL
+                elif ru == 1:
+                    sl = cx * rows[r, 3] + cy * rows[r, 4] + cz * rows[r, 5] - rows[r, 6]
+                    sp = (abs(rows[r, 3]) * lb[li, 3] + abs(rows[r, 4]) * lb[li, 4]
+                          + abs(rows[r, 5]) * lb[li, 5] + margin)  # fmt: skip
+                    c = PLANE_POS if sl - sp > 0 else (PLANE_NEG if sl + sp < 0 else ALWAYS)
+                else:
+                    c = INSIDE_BOX
+                    for ax in range(3):
+                        lo, hi = rows[r, ax], rows[r, 3 + ax]
+                        ca, ea = lb[li, ax], lb[li, 3 + ax] + margin
+                        if not (lo < ca - ea and ca + ea < hi):
+                            c = ALWAYS
+                if c != want:
+                    continue
+                n = count[li]
+                code[li, n], row[li, n] = c, r
+                if c == BALL:
+                    par[li, n, 0], par[li, n, 1], par[li, n, 2] = rb[r, 0], rb[r, 1], rb[r, 2]
+                    par[li, n, 3] = rb[r, 3] + rl + margin
+                elif c == PLANE_POS or c == PLANE_NEG:
+                    par[li, n, 0], par[li, n, 1], par[li, n, 2] = rows[r, 3], rows[r, 4], rows[r, 5]
+                    par[li, n, 3] = rows[r, 6]
+                count[li] = n + 1
+    return code, row, par, count, lc
+
+
 @njit(inline="always", **_JIT)
-def _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz) -> int:
+def _blockers(cand, rows, code, row, par, count, lc, li, qx, qy, qz) -> int:
     """Rows (into ``cand``, their count returned) that may block a shadow ray from ``q``
-    to any point of light ``li`` (row ``j``): conservative, so the visibility is the
-    same as testing every row.  A row is left out when its ball lies farther than its
-    radius + the light's ball radius from the segment ``q`` → light centre (then no
-    segment from ``q`` into the light's ball meets it); a plane when ``q`` and the
-    light's box lie strictly on one side; an inside box when ``q`` and the light's box
-    lie inside it."""
-    cx, cy, cz, rl = lb[li, 0], lb[li, 1], lb[li, 2], lb[li, 6]
-    sx, sy, sz = cx - qx, cy - qy, cz - qz
+    to any point of light ``li``: conservative, so the visibility is the same as testing
+    every row.  Of the light's cull list (:func:`_cull_lists`) a ball is left out when
+    it lies farther than its radius + the light's ball radius from the segment ``q`` →
+    light centre (then no segment from ``q`` into the light's ball meets it); a plane
+    when ``q`` lies strictly on the light's side; an inside box when ``q`` lies inside
+    it.  Branch-free appends (every entry is written, the count advanced when kept)."""
+    sx, sy, sz = lc[li, 0] - qx, lc[li, 1] - qy, lc[li, 2] - qz
     ss = sx * sx + sy * sy + sz * sz
+    inv = 1.0 / ss if ss > 0 else 0.0  # rounding far below the margin in the ball radii
     nc = 0
-    for r in range(rows.shape[0]):
-        if r == j:
-            continue
-        ru = rule[r]
-        if ru == 0:
-            wx, wy, wz = rb[r, 0] - qx, rb[r, 1] - qy, rb[r, 2] - qz
-            u = (wx * sx + wy * sy + wz * sz) / ss if ss > 0 else 0.0
-            u = min(max(u, 0.0), 1.0)
+    for c in range(count[li]):
+        cd = code[li, c]
+        r = row[li, c]
+        if cd == BALL:
+            wx, wy, wz = par[li, c, 0] - qx, par[li, c, 1] - qy, par[li, c, 2] - qz
+            u = min(max((wx * sx + wy * sy + wz * sz) * inv, 0.0), 1.0)
             ex, ey, ez = wx - u * sx, wy - u * sy, wz - u * sz
-            lim = rb[r, 3] + rl + margin
-            if ex * ex + ey * ey + ez * ez > lim * lim:
-                continue
-        elif ru == 1:
-            # the sign of plane_t's numerator is the side of q; the light's box spans
-            # n·c − k ± Σ|n_a| e_a
-            num = rows[r, 6] - (qx * rows[r, 3] + qy * rows[r, 4] + qz * rows[r, 5])
-            sl = cx * rows[r, 3] + cy * rows[r, 4] + cz * rows[r, 5] - rows[r, 6]
-            sp = (abs(rows[r, 3]) * lb[li, 3] + abs(rows[r, 4]) * lb[li, 4]
-                  + abs(rows[r, 5]) * lb[li, 5] + margin)  # fmt: skip
-            if (num < 0 and sl - sp > 0) or (num > 0 and sl + sp < 0):
-                continue
-        else:  # inside box: q strictly inside, the light's box inside by the margin
-            inside = True
-            for a in range(3):
-                qa = qx if a == 0 else (qy if a == 1 else qz)
-                lo, hi = rows[r, a], rows[r, 3 + a]
-                ca, ea = lb[li, a], lb[li, 3 + a] + margin
-                if not (lo < qa < hi and lo < ca - ea and ca + ea < hi):
-                    inside = False
-            if inside:
-                continue
+            lim = par[li, c, 3]
+            keep = not (ex * ex + ey * ey + ez * ez > lim * lim)
+        elif cd == PLANE_POS or cd == PLANE_NEG:
+            # the sign of plane_t's numerator is the side of q
+            num = par[li, c, 3] - (qx * par[li, c, 0] + qy * par[li, c, 1] + qz * par[li, c, 2])
+            keep = not (num < 0) if cd == PLANE_POS else not (num > 0)
+        elif cd == INSIDE_BOX:  # left out when q is strictly inside
+            keep = not (
+                rows[r, 0] < qx < rows[r, 3]
+                and rows[r, 1] < qy < rows[r, 4]
+                and rows[r, 2] < qz < rows[r, 5]
+            )
+        else:
+            keep = True
         cand[nc] = r
-        nc += 1
+        nc += keep
     return nc
 
 
@@ -421,15 +483,16 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 # direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
 # ------------------------------------------------------------------------------------
 @njit(inline="always", **_JIT)
-def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn):
-    """Course diffuse + specular per unit ``C_L`` (§5.1) of material row ``m``, per
-    channel; 0 where ``N·L ≤ 0``."""
+def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat):
+    """Course diffuse + specular per unit ``C_L`` (§5.1), per channel; 0 where
+    ``N·L ≤ 0``.  ``mat``: the material's ``(k_D, k_S, C_S (3), h, blinn)``, scalars
+    (an array argument of an inlined function costs a reference count per call)."""
     cos_a = nx * lx + ny * ly + nz * lz
     if not cos_a > 0:
         return 0.0, 0.0, 0.0
-    kd, ks = course[m, 7], course[m, 8]
+    kd, ks, cs0, cs1, cs2, h, blinn = mat
     if ks != 0.0:
-        if blinn[m]:
+        if blinn:
             hx, hy, hz = lx + ex, ly + ey, lz + ez
             hn = max(math.sqrt(hx * hx + hy * hy + hz * hz), 1e-300)
             c = nx * (hx / hn) + ny * (hy / hn) + nz * (hz / hn)
@@ -438,10 +501,10 @@ def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn)
             ry = 2.0 * cos_a * ny - ly
             rz = 2.0 * cos_a * nz - lz
             c = rx * ex + ry * ey + rz * ez
-        spec = max(c, 0.0) ** course[m, 9]
-        return (kd * cd0 * cos_a + ks * course[m, 3] * spec,
-                kd * cd1 * cos_a + ks * course[m, 4] * spec,
-                kd * cd2 * cos_a + ks * course[m, 5] * spec)  # fmt: skip
+        spec = max(c, 0.0) ** h
+        return (kd * cd0 * cos_a + ks * cs0 * spec,
+                kd * cd1 * cos_a + ks * cs1 * spec,
+                kd * cd2 * cos_a + ks * cs2 * spec)  # fmt: skip
     # k_S = 0 (diffuse): the specular term adds exactly 0
     return kd * cd0 * cos_a, kd * cd1 * cos_a, kd * cd2 * cos_a
 
@@ -476,6 +539,12 @@ def surface(
     """
     kk = jitter.shape[1]
     k = round(math.sqrt(kk))
+    kf = float(k)
+    # each stratum's cell (s // k, s % k) as floats, once: two integer divisions per
+    # sample were a tenth of the kernel's time
+    cell = np.empty((kk, 2))
+    for s in range(kk):
+        cell[s, 0], cell[s, 1] = s // k, s % k
     c_sun = sun[4:7].copy()
     tex = cd.shape[0] > 0
     # per rect light: unit normal u × v / |u × v| and area 4 |u × v|
@@ -489,7 +558,7 @@ def surface(
         cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
         cn = math.sqrt(cx * cx + cy * cy + cz * cz)
         rn[li, 0], rn[li, 1], rn[li, 2], rn[li, 3] = cx / cn, cy / cn, cz / cn, 4.0 * cn
-    rb, rule, lb, margin = _bounds(rows, kinds, lights)
+    code, row, par, count, lc = _cull_lists(rows, kinds, lights)
     cand = np.empty(rows.shape[0], dtype=np.int64)
     for q in range(lo, hi):
         i = idx[q]
@@ -503,6 +572,8 @@ def surface(
         else:
             cd0, cd1, cd2 = course[m, 0], course[m, 1], course[m, 2]
         ka = course[m, 6]
+        mat = (course[m, 7], course[m, 8], course[m, 3], course[m, 4], course[m, 5],
+               course[m, 9], blinn[m])  # fmt: skip
         v0 = ambient[0] * cd0 * ka
         v1 = ambient[1] * cd1 * ka
         v2 = ambient[2] * cd2 * ka
@@ -515,15 +586,14 @@ def surface(
                 nx * lx + ny * ly + nz * lz > 0
                 and _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, True)[1] < 0
             ):
-                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
-                                     course, blinn)  # fmt: skip
+                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
                 v0 += c_sun[0] * c0
                 v1 += c_sun[1] * c1
                 v2 += c_sun[2] * c2
         for li in range(lights.shape[0]):
             j = lights[li]
             a0 = a1 = a2 = 0.0
-            nc = _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz)
+            nc = _blockers(cand, rows, code, row, par, count, lc, li, qx, qy, qz)
             if kinds[j] == 0:  # sphere: uniform in the cone it subtends
                 # the cone and its frame depend on the point only: once per light
                 rad = rows[j, 3]
@@ -542,8 +612,8 @@ def surface(
                 t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
                 t2x, t2y, t2z = b, sg + wy**2 * a, -wy
                 for s in range(kk):
-                    u0 = (s // k + jitter[li, s, q, 0]) / k
-                    u1 = (s % k + jitter[li, s, q, 1]) / k
+                    u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
+                    u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
                     ct = 1.0 - u0 * (1.0 - cmax)
                     st = math.sqrt(max(1.0 - ct * ct, 0.0))
                     ph = 2 * math.pi * u1
@@ -555,15 +625,14 @@ def surface(
                         continue
                     if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
                         continue
-                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
-                                          course, blinn)  # fmt: skip
+                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
                     a0 += factor * c0
                     a1 += factor * c1
                     a2 += factor * c2
             else:  # rect: uniform in area
                 for s in range(kk):
-                    u0 = (s // k + jitter[li, s, q, 0]) / k
-                    u1 = (s % k + jitter[li, s, q, 1]) / k
+                    u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
+                    u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
                     fu, fv = 2 * u0 - 1, 2 * u1 - 1
                     wx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
                     wy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
@@ -576,8 +645,7 @@ def surface(
                         continue
                     if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
                         continue
-                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m,
-                                          course, blinn)  # fmt: skip
+                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
                     a0 += factor * c0
                     a1 += factor * c1
                     a2 += factor * c2
