@@ -145,12 +145,17 @@ def _cut(wins, px, py, pz) -> bool:
     return False
 
 
+# Every helper below takes scalars (a row's fields as a tuple): an array argument of a
+# numba-inlined function can cost an atomic incref / decref pair per call, which the
+# reference-count pruning does not always remove (perf: NRT_incref / NRT_decref were
+# 16 % of the surface kernel's time); the kernels read the rows themselves.
 @njit(inline="always", **_JIT)
-def _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo) -> float:
-    """Distance to sphere row ``i`` (inf = miss): nearest root beyond TMIN
-    (``primitives.sphere_t``; ``od = o·d``, ``oo = o·o``)."""
-    b = od - (dx * rows[i, 0] + dy * rows[i, 1] + dz * rows[i, 2])
-    c = oo - 2.0 * (ox * rows[i, 0] + oy * rows[i, 1] + oz * rows[i, 2]) + rows[i, 4]
+def _sphere_t(s, ox, oy, oz, dx, dy, dz, od, oo) -> float:
+    """Distance to the sphere ``s = (c (3), |c|² − r²)`` (inf = miss): nearest root
+    beyond TMIN (``primitives.sphere_t``; ``od = o·d``, ``oo = o·o``)."""
+    cx, cy, cz, c4 = s
+    b = od - (dx * cx + dy * cy + dz * cz)
+    c = oo - 2.0 * (ox * cx + oy * cy + oz * cz) + c4
     disc = b * b - c
     if not disc >= 0:
         return np.inf
@@ -162,46 +167,43 @@ def _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo) -> float:
 
 
 @njit(inline="always", **_JIT)
-def _plane_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
-    """Distance to two-sided plane row ``i`` (``primitives.plane_t``)."""
-    den = dx * rows[i, 3] + dy * rows[i, 4] + dz * rows[i, 5]
-    t = (rows[i, 6] - (ox * rows[i, 3] + oy * rows[i, 4] + oz * rows[i, 5])) / den
+def _plane_t(p, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to the two-sided plane ``p = (unit normal (3), point·normal)``
+    (``primitives.plane_t``)."""
+    n0, n1, n2, k = p
+    den = dx * n0 + dy * n1 + dz * n2
+    t = (k - (ox * n0 + oy * n1 + oz * n2)) / den
     return t if t > TMIN else np.inf
 
 
 @njit(inline="always", **_JIT)
-def _rect_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
-    """Distance to two-sided parallelogram row ``i`` (``primitives.rect_t``)."""
-    den = dx * rows[i, 9] + dy * rows[i, 10] + dz * rows[i, 11]
-    t = (rows[i, 18] - (ox * rows[i, 9] + oy * rows[i, 10] + oz * rows[i, 11])) / den
+def _rect_t(r, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to the two-sided parallelogram ``r = (unit normal (3), du (3), dv (3),
+    c·n, c·du, c·dv)`` (``primitives.rect_t``)."""
+    n0, n1, n2, u0, u1, u2, v0, v1, v2, cn, cu, cv = r
+    den = dx * n0 + dy * n1 + dz * n2
+    t = (cn - (ox * n0 + oy * n1 + oz * n2)) / den
     if not t > TMIN or t == np.inf:
         return np.inf
-    a = (
-        (ox * rows[i, 12] + oy * rows[i, 13] + oz * rows[i, 14])
-        - rows[i, 19]
-        + t * (dx * rows[i, 12] + dy * rows[i, 13] + dz * rows[i, 14])
-    )
+    a = (ox * u0 + oy * u1 + oz * u2) - cu + t * (dx * u0 + dy * u1 + dz * u2)
     if not abs(a) <= 1:
         return np.inf
-    b = (
-        (ox * rows[i, 15] + oy * rows[i, 16] + oz * rows[i, 17])
-        - rows[i, 20]
-        + t * (dx * rows[i, 15] + dy * rows[i, 16] + dz * rows[i, 17])
-    )
+    b = (ox * v0 + oy * v1 + oz * v2) - cv + t * (dx * v0 + dy * v1 + dz * v2)
     return t if abs(b) <= 1 else np.inf
 
 
 @njit(inline="always", **_JIT)
-def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim) -> float:
-    """Distance to box row ``i`` (slab method, inverse direction ``ix, iy, iz``); an
-    inside box is hit on its inner faces, blocked at once when the origin lies on a
-    face plane it leaves through, and cut by the window rects (``primitives.box_t``,
-    ``_cut_windows``) unless ``t > lim`` (a hit farther than ``lim`` decides nothing:
-    the window test is skipped and ``t`` returned as is)."""
-    inside = rows[i, 6] != 0.0
-    t1x, t2x = (rows[i, 0] - ox) * ix, (rows[i, 3] - ox) * ix
-    t1y, t2y = (rows[i, 1] - oy) * iy, (rows[i, 4] - oy) * iy
-    t1z, t2z = (rows[i, 2] - oz) * iz, (rows[i, 5] - oz) * iz
+def _box_t(bx, ox, oy, oz, dx, dy, dz, ix, iy, iz):
+    """``(t, on_inside)``: distance to the box ``bx = (min (3), max (3), inside flag)``
+    (slab method, inverse direction ``ix, iy, iz``; inf = miss) and whether it is an
+    inside box's hit, which the caller cuts by the window rects (:func:`_cut`) where
+    it matters.  An inside box is hit on its inner faces and blocked at once when the
+    origin lies on a face plane it leaves through (``primitives.box_t``)."""
+    lo0, lo1, lo2, hi0, hi1, hi2, flag = bx
+    inside = flag != 0.0
+    t1x, t2x = (lo0 - ox) * ix, (hi0 - ox) * ix
+    t1y, t2y = (lo1 - oy) * iy, (hi1 - oy) * iy
+    t1z, t2z = (lo2 - oz) * iz, (hi2 - oz) * iz
     if t1x == t1x and t2x == t2x and t1y == t1y and t2y == t2y and t1z == t1z and t2z == t2z:
         # no NaN (the usual case): np.fmin / np.fmax are min / max
         tnear = max(max(min(t1x, t2x), min(t1y, t2y)), min(t1z, t2z))
@@ -213,23 +215,43 @@ def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim) -> float:
     if inside and tfar <= TMIN and tfar > -EDGE_EPS:
         t = 2.0 * TMIN
     if not (tnear <= tfar and t > TMIN):
-        return np.inf
-    if inside and t <= lim and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz):
+        return np.inf, False
+    return t, inside
+
+
+@njit(**_JIT)
+def _row_t(rows, kinds, wins, i, ox, oy, oz, dx, dy, dz, od, oo, lim) -> float:
+    """Distance along the ray to row ``i`` (inf = miss; ``od = o·d``, ``oo = o·o``),
+    cut by the window rects unless ``t > lim`` (a hit farther than ``lim`` decides
+    nothing: the window test is skipped and ``t`` returned as is).  Not inlined: the
+    shadow rays' few candidate rows call it."""
+    kind = kinds[i]
+    if kind == 0:
+        return _sphere_t((rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]),
+                         ox, oy, oz, dx, dy, dz, od, oo)  # fmt: skip
+    if kind == 1:
+        return _plane_t((rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]), ox, oy, oz, dx, dy, dz)
+    if kind == 3:
+        return _rect_t(_rect_row(rows, i), ox, oy, oz, dx, dy, dz)
+    t, on_inside = _box_t(_box_row(rows, i), ox, oy, oz, dx, dy, dz, 1 / dx, 1 / dy, 1 / dz)
+    if on_inside and t <= lim and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy,
+                                                         oz + t * dz):  # fmt: skip
         return np.inf
     return t
 
 
-@njit(inline="always", **_JIT)
-def _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, lim) -> float:
-    """Distance along the ray to primitive row ``i`` of ``kind`` (inf = miss); a value
-    above ``lim`` may be a box hit that a window would cut (see :func:`_box_t`)."""
-    if kind == 0:
-        return _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo)
-    if kind == 1:
-        return _plane_t(rows, i, ox, oy, oz, dx, dy, dz)
-    if kind == 3:
-        return _rect_t(rows, i, ox, oy, oz, dx, dy, dz)
-    return _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim)
+@njit(**_JIT)
+def _rect_row(rows, i):
+    """Rect row ``i`` as :func:`_rect_t`'s tuple."""
+    return (rows[i, 9], rows[i, 10], rows[i, 11], rows[i, 12], rows[i, 13], rows[i, 14],
+            rows[i, 15], rows[i, 16], rows[i, 17], rows[i, 18], rows[i, 19],
+            rows[i, 20])  # fmt: skip
+
+
+@njit(**_JIT)
+def _box_row(rows, i):
+    """Box row ``i`` as :func:`_box_t`'s tuple."""
+    return (rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6])
 
 
 @njit(**_JIT)
@@ -248,7 +270,23 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
     for s in range(segs.shape[0]):
         kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
         for i in range(a, b):
-            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, best)
+            if kind == 0:
+                t = _sphere_t((rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]),
+                              ox, oy, oz, dx, dy, dz, od, oo)  # fmt: skip
+            elif kind == 1:
+                t = _plane_t((rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]),
+                             ox, oy, oz, dx, dy, dz)  # fmt: skip
+            elif kind == 3:
+                t = _rect_t((rows[i, 9], rows[i, 10], rows[i, 11], rows[i, 12], rows[i, 13],
+                             rows[i, 14], rows[i, 15], rows[i, 16], rows[i, 17], rows[i, 18],
+                             rows[i, 19], rows[i, 20]), ox, oy, oz, dx, dy, dz)  # fmt: skip
+            else:
+                t, on_inside = _box_t(
+                    (rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], rows[i, 4], rows[i, 5],
+                     rows[i, 6]), ox, oy, oz, dx, dy, dz, ix, iy, iz)  # fmt: skip
+                if (on_inside and t < best and wins.shape[0]
+                        and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz)):  # fmt: skip
+                    t = np.inf
             if t < best:
                 best = t
                 k = i
@@ -258,45 +296,47 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
 
 
 @njit(**_JIT)
-def _blocked(cand, nc, rows, kinds, wins, j, tj, ox, oy, oz, dx, dy, dz) -> bool:
-    """Whether one of the rows ``cand[:nc]`` blocks the ray's hit of row ``j`` at
-    ``tj``, with :func:`_scan`'s tie rule (a row before ``j`` at ``t ≤ t_j``, after it at
-    ``t < t_j``), stopping at the first blocker.  Not inlined: the per-kind tests kept
-    out of the sample loop leave its registers alone (measured 15 % faster), and most
-    shadow rays have no candidate (:func:`_blockers`) and make no call."""
-    od = ox * dx + oy * dy + oz * dz
-    oo = ox * ox + oy * oy + oz * oz
-    for c in range(nc):
-        i = cand[c]
-        kind = kinds[i]
-        if kind == 2:
-            t = _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, 1.0 / dx, 1.0 / dy, 1.0 / dz, tj)
-        else:
-            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, 0.0, 0.0, 0.0, od, oo, tj)
-        if t < tj or (t == tj and i < j):
-            return True
-    return False
+def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> None:
+    """Nearest hits of rays ``o, d (n, 3)`` (``d`` unit), rays ``lo … hi − 1``: distance
+    ``t_out (n,)`` (inf = miss), normal ``n_out (n, 3)`` facing the ray (0 on a miss),
+    object id ``obj_out (n,)`` (−1 = miss); as :func:`envmap.raytrace.intersect`."""
+    for i in range(lo, hi):
+        ox, oy, oz, dx, dy, dz = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
+        t, k = _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, False)
+        nx = ny = nz = 0.0
+        if k >= 0:
+            tf = t if t < np.inf else 0.0
+            px, py, pz = ox + tf * dx, oy + tf * dy, oz + tf * dz
+            kind = kinds[k]
+            if kind == 0:
+                r = rows[k, 3]
+                nx, ny, nz = (px - rows[k, 0]) / r, (py - rows[k, 1]) / r, (pz - rows[k, 2]) / r
+            elif kind == 1:
+                nx, ny, nz = rows[k, 3], rows[k, 4], rows[k, 5]
+            elif kind == 3:
+                nx, ny, nz = rows[k, 9], rows[k, 10], rows[k, 11]
+            else:  # box: the face nearest to p (first of −x −y −z +x +y +z on ties)
+                f = 0
+                best = abs(px - rows[k, 0])
+                for q in range(1, 6):
+                    dq = abs((px, py, pz)[q % 3] - rows[k, q])
+                    if dq < best:
+                        best = dq
+                        f = q
+                s = -1.0 if f < 3 else 1.0
+                nx = s if f % 3 == 0 else 0.0
+                ny = s if f % 3 == 1 else 0.0
+                nz = s if f % 3 == 2 else 0.0
+            if nx * dx + ny * dy + nz * dz > 0:
+                nx, ny, nz = -nx, -ny, -nz
+        t_out[i] = t
+        n_out[i, 0], n_out[i, 1], n_out[i, 2] = nx, ny, nz
+        obj_out[i] = oids[k] if k >= 0 else -1
 
 
-@njit(inline="always", **_JIT)
-def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
-    """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
-    :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
-    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
-    the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
-    light, :func:`_blockers`).  ``j`` is a sphere or a rect, so the inverse direction
-    (boxes only) is computed when a box is tested."""
-    if kinds[j] == 0:
-        od = ox * dx + oy * dy + oz * dz
-        oo = ox * ox + oy * oy + oz * oz
-        tj = _sphere_t(rows, j, ox, oy, oz, dx, dy, dz, od, oo)
-    else:
-        tj = _rect_t(rows, j, ox, oy, oz, dx, dy, dz)
-    if not tj < np.inf:
-        return False
-    return nc == 0 or not _blocked(cand, nc, rows, kinds, wins, j, tj, ox, oy, oz, dx, dy, dz)
-
-
+# ------------------------------------------------------------------------------------
+# direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
+# ------------------------------------------------------------------------------------
 @njit(**_JIT)
 def _bounds(rows, kinds, lights):
     """Bounds for :func:`_blockers`: per row ``(centre (3), radius)`` of a ball around
@@ -402,87 +442,6 @@ def _cull_lists(rows, kinds, lights):
 
 
 @njit(inline="always", **_JIT)
-def _blockers(cand, rows, code, row, par, count, lc, li, qx, qy, qz) -> int:
-    """Rows (into ``cand``, their count returned) that may block a shadow ray from ``q``
-    to any point of light ``li``: conservative, so the visibility is the same as testing
-    every row.  Of the light's cull list (:func:`_cull_lists`) a ball is left out when
-    it lies farther than its radius + the light's ball radius from the segment ``q`` →
-    light centre (then no segment from ``q`` into the light's ball meets it); a plane
-    when ``q`` lies strictly on the light's side; an inside box when ``q`` lies inside
-    it.  Branch-free appends (every entry is written, the count advanced when kept)."""
-    sx, sy, sz = lc[li, 0] - qx, lc[li, 1] - qy, lc[li, 2] - qz
-    ss = sx * sx + sy * sy + sz * sz
-    inv = 1.0 / ss if ss > 0 else 0.0  # rounding far below the margin in the ball radii
-    nc = 0
-    for c in range(count[li]):
-        cd = code[li, c]
-        r = row[li, c]
-        if cd == BALL:
-            wx, wy, wz = par[li, c, 0] - qx, par[li, c, 1] - qy, par[li, c, 2] - qz
-            u = min(max((wx * sx + wy * sy + wz * sz) * inv, 0.0), 1.0)
-            ex, ey, ez = wx - u * sx, wy - u * sy, wz - u * sz
-            lim = par[li, c, 3]
-            keep = not (ex * ex + ey * ey + ez * ez > lim * lim)
-        elif cd == PLANE_POS or cd == PLANE_NEG:
-            # the sign of plane_t's numerator is the side of q
-            num = par[li, c, 3] - (qx * par[li, c, 0] + qy * par[li, c, 1] + qz * par[li, c, 2])
-            keep = not (num < 0) if cd == PLANE_POS else not (num > 0)
-        elif cd == INSIDE_BOX:  # left out when q is strictly inside
-            keep = not (
-                rows[r, 0] < qx < rows[r, 3]
-                and rows[r, 1] < qy < rows[r, 4]
-                and rows[r, 2] < qz < rows[r, 5]
-            )
-        else:
-            keep = True
-        cand[nc] = r
-        nc += keep
-    return nc
-
-
-@njit(**_JIT)
-def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> None:
-    """Nearest hits of rays ``o, d (n, 3)`` (``d`` unit), rays ``lo … hi − 1``: distance
-    ``t_out (n,)`` (inf = miss), normal ``n_out (n, 3)`` facing the ray (0 on a miss),
-    object id ``obj_out (n,)`` (−1 = miss); as :func:`envmap.raytrace.intersect`."""
-    for i in range(lo, hi):
-        ox, oy, oz, dx, dy, dz = o[i, 0], o[i, 1], o[i, 2], d[i, 0], d[i, 1], d[i, 2]
-        t, k = _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, False)
-        nx = ny = nz = 0.0
-        if k >= 0:
-            tf = t if t < np.inf else 0.0
-            px, py, pz = ox + tf * dx, oy + tf * dy, oz + tf * dz
-            kind = kinds[k]
-            if kind == 0:
-                r = rows[k, 3]
-                nx, ny, nz = (px - rows[k, 0]) / r, (py - rows[k, 1]) / r, (pz - rows[k, 2]) / r
-            elif kind == 1:
-                nx, ny, nz = rows[k, 3], rows[k, 4], rows[k, 5]
-            elif kind == 3:
-                nx, ny, nz = rows[k, 9], rows[k, 10], rows[k, 11]
-            else:  # box: the face nearest to p (first of −x −y −z +x +y +z on ties)
-                f = 0
-                best = abs(px - rows[k, 0])
-                for q in range(1, 6):
-                    dq = abs((px, py, pz)[q % 3] - rows[k, q])
-                    if dq < best:
-                        best = dq
-                        f = q
-                s = -1.0 if f < 3 else 1.0
-                nx = s if f % 3 == 0 else 0.0
-                ny = s if f % 3 == 1 else 0.0
-                nz = s if f % 3 == 2 else 0.0
-            if nx * dx + ny * dy + nz * dz > 0:
-                nx, ny, nz = -nx, -ny, -nz
-        t_out[i] = t
-        n_out[i, 0], n_out[i, 1], n_out[i, 2] = nx, ny, nz
-        obj_out[i] = oids[k] if k >= 0 else -1
-
-
-# ------------------------------------------------------------------------------------
-# direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
-# ------------------------------------------------------------------------------------
-@njit(inline="always", **_JIT)
 def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat):
     """Course diffuse + specular per unit ``C_L`` (§5.1), per channel; 0 where
     ``N·L ≤ 0``.  ``mat``: the material's ``(k_D, k_S, C_S (3), h, blinn)``, scalars
@@ -580,6 +539,7 @@ def surface(
         # offset off the surface (tracer._offset)
         eps = 1e-7 * (1.0 + max(abs(px), abs(py), abs(pz)))
         qx, qy, qz = px + nx * eps, py + ny * eps, pz + nz * eps
+        oo = qx * qx + qy * qy + qz * qz
         if sun[0] != 0.0:
             lx, ly, lz = sun[1], sun[2], sun[3]
             if (
@@ -592,10 +552,38 @@ def surface(
                 v2 += c_sun[2] * c2
         for li in range(lights.shape[0]):
             j = lights[li]
+            sphere = kinds[j] == 0
+            # the rows that may block a shadow ray from q into the light (conservative,
+            # so the visibility is that of testing every row): of the light's cull list
+            # (_cull_lists) a ball is left out when it lies farther than its radius +
+            # the light's ball radius from the segment q → light centre (then no segment
+            # from q into the light's ball meets it); a plane when q lies strictly on the
+            # light's side; an inside box when q lies inside it.  Branch-free appends.
+            sx, sy, sz = lc[li, 0] - qx, lc[li, 1] - qy, lc[li, 2] - qz
+            ss = sx * sx + sy * sy + sz * sz
+            inv = 1.0 / ss if ss > 0 else 0.0  # rounding far below the balls' margin
+            nc = 0
+            for c in range(count[li]):
+                cc, r = code[li, c], row[li, c]
+                if cc == BALL:
+                    wx, wy, wz = par[li, c, 0] - qx, par[li, c, 1] - qy, par[li, c, 2] - qz
+                    u = min(max((wx * sx + wy * sy + wz * sz) * inv, 0.0), 1.0)
+                    fx, fy, fz = wx - u * sx, wy - u * sy, wz - u * sz
+                    keep = not (fx * fx + fy * fy + fz * fz > par[li, c, 3] * par[li, c, 3])
+                elif cc == PLANE_POS or cc == PLANE_NEG:  # plane_t's numerator: q's side
+                    num = par[li, c, 3] - (qx * par[li, c, 0] + qy * par[li, c, 1]
+                                           + qz * par[li, c, 2])  # fmt: skip
+                    keep = not (num < 0) if cc == PLANE_POS else not (num > 0)
+                elif cc == INSIDE_BOX:
+                    keep = not (rows[r, 0] < qx < rows[r, 3] and rows[r, 1] < qy < rows[r, 4]
+                                and rows[r, 2] < qz < rows[r, 5])  # fmt: skip
+                else:
+                    keep = True
+                cand[nc] = r
+                nc += keep
             a0 = a1 = a2 = 0.0
-            nc = _blockers(cand, rows, code, row, par, count, lc, li, qx, qy, qz)
-            if kinds[j] == 0:  # sphere: uniform in the cone it subtends
-                # the cone and its frame depend on the point only: once per light
+            if sphere:  # uniform in the cone it subtends: cone and frame once per point
+                sph = (rows[j, 0], rows[j, 1], rows[j, 2], rows[j, 4])
                 rad = rows[j, 3]
                 wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
                 dist = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -607,13 +595,18 @@ def surface(
                     continue  # inside the light: every sample is dropped (adds 0)
                 # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
                 sg = 1.0 if wz >= 0 else -1.0
-                a = -1.0 / (sg + wz)
-                b = wx * wy * a
-                t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
-                t2x, t2y, t2z = b, sg + wy**2 * a, -wy
-                for s in range(kk):
-                    u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
-                    u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
+                fa = -1.0 / (sg + wz)
+                fb = wx * wy * fa
+                t1x, t1y, t1z = 1.0 + sg * wx**2 * fa, sg * fb, -sg * wx
+                t2x, t2y, t2z = fb, sg + wy**2 * fa, -wy
+            else:  # rect: uniform in area
+                rct = (rows[j, 9], rows[j, 10], rows[j, 11], rows[j, 12], rows[j, 13],
+                       rows[j, 14], rows[j, 15], rows[j, 16], rows[j, 17], rows[j, 18],
+                       rows[j, 19], rows[j, 20])  # fmt: skip
+            for s in range(kk):
+                u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
+                u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
+                if sphere:
                     ct = 1.0 - u0 * (1.0 - cmax)
                     st = math.sqrt(max(1.0 - ct * ct, 0.0))
                     ph = 2 * math.pi * u1
@@ -621,34 +614,42 @@ def surface(
                     lx = cp * t1x + sp * t2x + ct * wx
                     ly = cp * t1y + sp * t2y + ct * wy
                     lz = cp * t1z + sp * t2z + ct * wz
-                    if not nx * lx + ny * ly + nz * lz > 0:
-                        continue
-                    if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
-                        continue
-                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
-                    a0 += factor * c0
-                    a1 += factor * c1
-                    a2 += factor * c2
-            else:  # rect: uniform in area
-                for s in range(kk):
-                    u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
-                    u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
+                else:
                     fu, fv = 2 * u0 - 1, 2 * u1 - 1
-                    wx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
-                    wy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
-                    wz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
-                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-                    lx, ly, lz = wx / dist, wy / dist, wz / dist
+                    gx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
+                    gy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
+                    gz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
+                    dist = math.sqrt(gx * gx + gy * gy + gz * gz)
+                    lx, ly, lz = gx / dist, gy / dist, gz / dist
                     cos_e = abs(lx * rn[li, 0] + ly * rn[li, 1] + lz * rn[li, 2])
                     factor = cos_e * rn[li, 3] / (math.pi * dist * dist)
-                    if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
+                    if not factor > 0:
                         continue
-                    if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
-                        continue
-                    c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
-                    a0 += factor * c0
-                    a1 += factor * c1
-                    a2 += factor * c2
+                if not nx * lx + ny * ly + nz * lz > 0:
+                    continue
+                # the shadow ray: its nearest hit must be the light (row j at tj) with
+                # _scan's tie rule: no earlier row at t ≤ tj, no later row at t < tj;
+                # only the candidates can block it, the first blocker decides
+                od = qx * lx + qy * ly + qz * lz
+                if sphere:
+                    tj = _sphere_t(sph, qx, qy, qz, lx, ly, lz, od, oo)
+                else:
+                    tj = _rect_t(rct, qx, qy, qz, lx, ly, lz)
+                if not tj < np.inf:
+                    continue
+                seen = True
+                for c in range(nc):
+                    r = cand[c]
+                    tr = _row_t(rows, kinds, wins, r, qx, qy, qz, lx, ly, lz, od, oo, tj)
+                    if tr < tj or (tr == tj and r < j):
+                        seen = False
+                        break
+                if not seen:
+                    continue
+                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
+                a0 += factor * c0
+                a1 += factor * c1
+                a2 += factor * c2
             v0 += emission[li, 0] * a0 / kk
             v1 += emission[li, 1] * a1 / kk
             v2 += emission[li, 2] * a2 / kk
