@@ -4,7 +4,10 @@ The same operations as the numpy path of :mod:`probes_synth.tracer` and
 :mod:`envmap.raytrace.primitives`, one ray at a time instead of one array pass per
 primitive kind and light sample: the numpy tracer spends most of its time building
 ``(n, m)`` distance matrices for every shadow ray batch (≈ 10 batches per shaded ray),
-here a shadow ray stops at its first occluder.
+here a shadow ray stops at its first occluder, and an area light's shadow rays test
+only the rows that can block them from the shading point (per light and point: a row's
+bounding ball against the capsule around the segment to the light's ball, a plane by
+the side of the point, an inside box by whether the point lies inside it).
 
 Layout (built by :func:`flatten` from :class:`envmap.raytrace.PackedShapes`): every
 primitive is one row of ``rows (m, 24)`` float64 with its kind in ``kinds (m,)`` and
@@ -339,9 +342,10 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 # ------------------------------------------------------------------------------------
 @njit(**_JIT)
 def _bounds(rows, kinds, lights):
-    """Bounds for :func:`_blockers`: per row ``(centre (3), radius)`` of a ball around
-    it and its cull rule (0 ball, 1 plane, 2 inside box); per light the centre and half
-    extents of its axis-aligned box; and a margin far above rounding."""
+    """Bounds for the shadow-ray cull (:func:`_cull_lists`): per row ``(centre (3),
+    radius)`` of a ball around it and its cull rule (0 ball, 1 plane, 2 inside box); per
+    light the centre and half extents of its axis-aligned box; and a margin far above
+    rounding."""
     nr = rows.shape[0]
     rb = np.zeros((nr, 4))
     rule = np.zeros(nr, dtype=np.int64)
@@ -391,7 +395,7 @@ BALL, PLANE_POS, PLANE_NEG, INSIDE_BOX, ALWAYS = 0, 1, 2, 3, 4
 def _cull_lists(rows, kinds, lights):
     """Per light ``li`` the rows other than its own that may block its shadow rays, as
     ``(code, row, params (4,))`` entries ``[0, count[li])`` of ``code (L, m)``, ``row
-    (L, m)``, ``par (L, m, 4)``: what :func:`_blockers` tests per shading point, with the
+    (L, m)``, ``par (L, m, 4)``: what :func:`surface` tests per shading point, with the
     light's part of every rule (:func:`_bounds`) evaluated once.  A ball: its centre and
     its radius + the light's ball radius + the margin; a plane: its unit normal and
     ``point·normal``, coded by the side the light's box lies strictly on (a plane

@@ -51,11 +51,11 @@ def _coincident_scene() -> S.Scene:
 
 
 def _blockers_scene() -> S.Scene:
-    """Occluders at the edges of the shadow-ray culling (kernels._blockers): a sphere
-    and a box just under an emissive rect (inside its bounding ball), a rect grazing an
-    emissive sphere, a plane cutting through the room and the ceiling light, and an
-    emissive sphere outside the inside box (seen through a window): nothing may be
-    culled that blocks a shadow ray."""
+    """Occluders at the edges of the shadow-ray culling (kernels._cull_lists, applied in
+    kernels.surface): a sphere and a box just under an emissive rect (inside its
+    bounding ball), a rect grazing an emissive sphere, a plane cutting through the room
+    and the ceiling light, and an emissive sphere outside the inside box (seen through a
+    window): nothing may be culled that blocks a shadow ray."""
     d, e = S.Diffuse((0.6, 0.6, 0.6)), S.Emissive((4.0, 4.0, 4.0))
     return S.Scene(
         sky=S.GradientSky(),
