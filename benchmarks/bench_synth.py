@@ -93,6 +93,13 @@ def ten_object_scene() -> S.Scene:
     )  # fmt: skip
 
 
+def _git_head() -> str:
+    """The checkout's commit (``+dirty`` with uncommitted changes), for the results."""
+    r = subprocess.run(["git", "describe", "--always", "--dirty=+dirty"], cwd=ROOT,
+                       capture_output=True, text=True)  # fmt: skip
+    return r.stdout.strip() or "unknown"
+
+
 def _clock(fn) -> tuple[float, float]:
     """(wall s, CPU s of this process, all threads) of one call."""
     w, c = time.perf_counter(), time.process_time()
@@ -220,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     threads = a.threads or max(2, default_threads())
     info = machine_info()
     print(machine_summary(info))
+    print(f"git {_git_head()}, {now_iso()}")
     print(f"numba rows: threads 1 and {threads}; load average {os.getloadavg()}")
     rows = in_process(n, reps, threads)
     rows += compile_cost(cold=not a.quick)
@@ -231,8 +239,9 @@ def main(argv: list[str] | None = None) -> int:
         per_cpu = f"{r['rays_per_cpu_s'] / 1e6:7.3f}" if "rays" in r else " " * 7
         sp = f"{r['speedup_vs_numpy']:7.1f}×" if "speedup_vs_numpy" in r else ""
         ok = ""
-        if "numba" in r["job"] and "rays" in r:
-            ok = " PASS" if r["rays_per_s"] >= TARGET else " MISS"
+        if "numba" in r["job"] and "rays" in r:  # the target per wall and per CPU second
+            ok = (f" wall {'PASS' if r['rays_per_s'] >= TARGET else 'MISS'},"
+                  f" CPU {'PASS' if r['rays_per_cpu_s'] >= TARGET else 'MISS'}")  # fmt: skip
         print(f"{r['job']:64s} {r.get('rays', ''):>8} {r['wall_s']:8.3f} {r['cpu_s']:8.3f} "
               f"{rate} {per_cpu} {sp:>8s}{ok}")  # fmt: skip
         if "max_rel_diff_vs_numpy_image" in r:
@@ -241,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average at the end {os.getloadavg()}")
     out = write_json(Path(a.out) / "bench_synth.json", {
         "date": now_iso(), "machine": info, "threads": threads, "repeats": reps,
+        "git": _git_head(),
         "loadavg_at_end": os.getloadavg(), "target_shaded_rays_per_s": TARGET,
         "results": rows})  # fmt: skip
     print(f"wrote {out}")
