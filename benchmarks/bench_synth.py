@@ -6,6 +6,8 @@ Run::
 
     uv run python benchmarks/bench_synth.py            # full (≈ 5 min on 2 busy cores)
     uv run python benchmarks/bench_synth.py --quick    # small sizes, no cold compile
+    uv run python benchmarks/bench_synth.py --baseline-rev bb9b6e9  # + that revision's
+                                                       # numba engine, same run
 
 A **shaded ray** is one camera / probe ray fully shaded: its nearest hit; on a
 course-model surface the sun's shadow ray and, per area light, ``area_samples`` (4)
@@ -120,8 +122,28 @@ def _process(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int]:
     return wall, cpu, r.returncode
 
 
-def in_process(n: int, reps: int, threads: int) -> list[dict]:
-    """Primary hits and shaded rays of both engines, interleaved repeat by repeat."""
+def baseline_tracer(rev: str, tmp: str):
+    """The ``probes_synth.tracer`` module of git revision ``rev`` (the package extracted
+    with ``git archive`` into ``tmp`` and imported as ``probes_synth_<rev>``: its
+    kernels compile into their own cache there), for a same-run baseline of the numba
+    engine before a change."""
+    import importlib
+    import io
+    import tarfile
+
+    tar = subprocess.run(["git", "archive", rev, "probes_synth"], cwd=ROOT, check=True,
+                         capture_output=True).stdout  # fmt: skip
+    name = f"probes_synth_{rev}".replace("-", "_").replace(".", "_")
+    with tarfile.open(fileobj=io.BytesIO(tar)) as tf:
+        tf.extractall(tmp, filter="data")
+    os.rename(os.path.join(tmp, "probes_synth"), os.path.join(tmp, name))
+    sys.path.insert(0, tmp)
+    return importlib.import_module(f"{name}.tracer")
+
+
+def in_process(n: int, reps: int, threads: int, base=None, rev: str = "") -> list[dict]:
+    """Primary hits and shaded rays of both engines, interleaved repeat by repeat; with
+    ``base`` (:func:`baseline_tracer`) also its numba engine on 1 thread."""
     d = S.normalize(np.random.default_rng(0).normal(size=(n, 3)))
     ten = ten_object_scene()
     o10 = np.array([0.0, 0.5, 0.0])
@@ -135,6 +157,10 @@ def in_process(n: int, reps: int, threads: int) -> list[dict]:
     for name, sc, o in (("10 objects", ten, o10), ("room", get_scene("room"), np.zeros(3))):
         jobs[f"{name}: trace, numpy engine"] = (
             lambda sc=sc, o=o: T.trace(sc, o, d[:n_np], engine="numpy"), n_np)
+        if base is not None:  # the scene rebuilt from the baseline's own classes
+            bsc = base_scene(base, name)
+            jobs[f"{name}: trace, numba engine of git {rev}, 1 thread"] = (
+                lambda bsc=bsc, o=o: base.trace(bsc, o, d, engine="numba", threads=1), n)
         for th in sorted({1, threads}):
             jobs[f"{name}: trace, numba engine, {th} thread{'s' * (th > 1)}"] = (
                 lambda sc=sc, o=o, th=th: T.trace(sc, o, d, engine="numba", threads=th), n)
@@ -152,11 +178,36 @@ def in_process(n: int, reps: int, threads: int) -> list[dict]:
                      "rays_per_cpu_s": count / c})  # fmt: skip
     by_job = {r["job"]: r for r in rows}
     for r in rows:  # same-run ratio against the numpy engine of the same scene
-        base = by_job.get(r["job"].split(":")[0] + ": trace, numpy engine")
-        if base is not None and "numba" in r["job"]:
-            r["speedup_vs_numpy"] = r["rays_per_s"] / base["rays_per_s"]
-            r["cpu_speedup_vs_numpy"] = r["rays_per_cpu_s"] / base["rays_per_cpu_s"]
+        scene = r["job"].split(":")[0]
+        ref = by_job.get(scene + ": trace, numpy engine")
+        if ref is not None and "numba" in r["job"]:
+            r["speedup_vs_numpy"] = r["rays_per_s"] / ref["rays_per_s"]
+            r["cpu_speedup_vs_numpy"] = r["rays_per_cpu_s"] / ref["rays_per_cpu_s"]
+        old = by_job.get(f"{scene}: trace, numba engine of git {rev}, 1 thread")
+        if old is not None and r["job"].endswith("numba engine, 1 thread"):
+            r[f"cpu_speedup_vs_git_{rev}"] = r["rays_per_cpu_s"] / old["rays_per_cpu_s"]
+            # the same radiance as before? (the same random draws: identical or rounding)
+            a, b = jobs[old["job"]][0](), jobs[r["job"]][0]()
+            r[f"max_rel_diff_vs_git_{rev}"] = float(
+                np.max(np.abs(b - a) / np.maximum(np.abs(a), 1e-12)))
     return rows
+
+
+def base_scene(base, name: str):
+    """This benchmark's scene ``name`` built from the baseline package's classes (its
+    tracer caches packed scenes by value and checks their types)."""
+    import importlib
+
+    pkg = base.__name__.rsplit(".", 1)[0]
+    if name == "room":
+        return importlib.import_module(pkg).get_scene("room")
+    bs = importlib.import_module(f"{pkg}.scene")
+    global S
+    saved, S = S, bs
+    try:
+        return ten_object_scene()
+    finally:
+        S = saved
 
 
 def compile_cost(cold: bool) -> list[dict]:
@@ -219,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--threads", type=int, default=None, help="threads of the numba rows")
     ap.add_argument("--out", default="bench_out")
+    ap.add_argument("--baseline-rev", default=None,
+                    help="also time the numba engine of this git revision (same run)")
     a = ap.parse_args(argv)
     from envmap.threads import threads as default_threads
 
@@ -229,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
     print(machine_summary(info))
     print(f"git {_git_head()}, {now_iso()}")
     print(f"numba rows: threads 1 and {threads}; load average {os.getloadavg()}")
-    rows = in_process(n, reps, threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        base = baseline_tracer(a.baseline_rev, tmp) if a.baseline_rev else None
+        rows = in_process(n, reps, threads, base, a.baseline_rev or "")
     rows += compile_cost(cold=not a.quick)
     rows += processes(8 if a.quick else 256, demo=not a.quick, reps=1 if a.quick else 2)
     print(f"{'job':64s} {'rays':>8s} {'wall s':>8s} {'CPU s':>8s} {'M rays/s':>9s} "
@@ -244,6 +299,12 @@ def main(argv: list[str] | None = None) -> int:
                   f" CPU {'PASS' if r['rays_per_cpu_s'] >= TARGET else 'MISS'}")  # fmt: skip
         print(f"{r['job']:64s} {r.get('rays', ''):>8} {r['wall_s']:8.3f} {r['cpu_s']:8.3f} "
               f"{rate} {per_cpu} {sp:>8s}{ok}")  # fmt: skip
+        for key in r:
+            if key.startswith("cpu_speedup_vs_git_"):
+                rev = key.removeprefix("cpu_speedup_vs_git_")
+                print(f"    CPU s per shaded ray: {r[key]:.2f}× fewer than git {rev}'s numba "
+                      f"engine; radiance max relative difference "
+                      f"{r['max_rel_diff_vs_git_' + rev]:.1e}")  # fmt: skip
         if "max_rel_diff_vs_numpy_image" in r:
             print(f"    image vs numpy engine: max relative difference "
                   f"{r['max_rel_diff_vs_numpy_image']:.2e}")  # fmt: skip
