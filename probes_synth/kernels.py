@@ -227,8 +227,7 @@ def _row_t(rows, kinds, wins, i, ox, oy, oz, dx, dy, dz, od, oo, lim) -> float:
     """Distance along the ray to row ``i`` (inf = miss; ``od = o·d``, ``oo = o·o``),
     cut by the window rects unless ``t > lim`` (a hit farther than ``lim`` decides
     nothing: the window test is skipped and ``t`` returned as is).  Inlined into the
-    shadow rays' candidate loop (measured 8-10 % faster than a call; its three array
-    arguments cost no reference counts there)."""
+    shadow rays' candidate loop (measured 8–10 % faster than a call)."""
     kind = kinds[i]
     if kind == 0:
         return _sphere_t((rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]),
