@@ -24,8 +24,9 @@ tie rule (``argmin`` within a kind, strict ``<`` across kinds in order).  Row fi
 Window rects cut ``inside`` boxes (``windows (w, 13)``: centre, unit normal, du, dv,
 tolerance).  Every kernel takes a ``[lo, hi)`` range of its rays, so callers split the
 work over threads (the kernels release the GIL); compiled code is cached on disk
-(``cache=True``): the first call in a process loads it (≈ 1.1 s CPU, after numba's
-own import ≈ 1.0 s), the first ever compiles it (≈ 13 s CPU; benchmarks/bench_synth.py).
+(``cache=True``): the first call in a process loads it (≈ 1.0–1.2 s CPU, after numba's
+own import ≈ 0.7–1.2 s), the first ever compiles it (≈ 12–15 s CPU;
+benchmarks/bench_synth.py).
 The cache lives in ``NUMBA_CACHE_DIR`` when set, else next to this file
 (``__pycache__``), else, when the package directory is read-only, in the user cache
 dir (``$XDG_CACHE_HOME/numba``, default ``~/.cache/numba``): numba's own fallback order

@@ -18,7 +18,7 @@ Ray–object intersection is :mod:`envmap.raytrace` (the kernels are re-exported
 Two engines (:data:`ENGINES`, ``trace(engine=…)``) run the same shading with the same
 random numbers: ``numba``, the compiled per-ray kernels of :mod:`probes_synth.kernels`
 (numba is imported on the first compiled trace, never by ``import probes_synth``), and
-``numpy``, array passes over :mod:`envmap.raytrace` (6–10× slower per ray, but nothing to
+``numpy``, array passes over :mod:`envmap.raytrace` (≈ 13× slower per ray, but nothing to
 load; kept as the benchmark baseline and the tests' independent implementation).  They
 agree to ~1e-12 relative; the default ``auto`` (:func:`auto_engine`) takes numpy for a
 small job in a process that has not loaded numba yet, numba otherwise.  Python keeps
@@ -382,11 +382,11 @@ def _shade(scene, packed, o, d, rng, depth, area_samples, engine) -> F64:
 
 
 #: rays from which ``engine="auto"`` picks the compiled engine in a process that has not
-#: run it yet.  Loading numba and the cached kernels costs ≈ 2.1 s CPU once (import
-#: 1.0 s, first kernel call 1.1 s; a first call ever, with an empty cache, compiles for
-#: ≈ 13 s), and the numba engine saves ≈ 6–9 µs CPU per ray of a shaded scene (numpy
-#: engine 6–11 µs per ray, numba ≈ 1 µs; benchmarks/bench_synth.py, BENCHMARKS.md), so
-#: it pays from ≈ 300 k rays on
+#: run it yet.  Loading numba and the cached kernels costs ≈ 1.7–2.2 s CPU once (import
+#: 0.7–1.2 s, first kernel call 1.0–1.2 s; a first call ever, with an empty cache,
+#: compiles for ≈ 12–15 s), and the numba engine saves ≈ 4.5–9 µs CPU per ray of a shaded
+#: scene (numpy engine 5–10 µs per ray, numba 0.4–0.7 µs; benchmarks/bench_synth.py,
+#: BENCHMARKS.md), so it pays from ≈ 200–500 k rays on
 AUTO_RAYS = 1 << 18
 #: ``PROBES_SYNTH_ENGINE=numba|numpy`` in the environment overrides ``engine="auto"``
 #: (the benchmark's per-process baseline)
@@ -438,7 +438,7 @@ def trace(
         Rays per batch (bounds memory).
     engine : str
         ``numba`` (compiled kernels, :mod:`probes_synth.kernels`), ``numpy`` (array
-        passes, 6–10× slower per ray but nothing to load) or ``auto``
+        passes, ≈ 13× slower per ray but nothing to load) or ``auto``
         (:func:`auto_engine` of this call's ray count); all draw the same random
         numbers and agree to rounding.
     threads : int, optional
