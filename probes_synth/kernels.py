@@ -504,8 +504,8 @@ def surface(
     kk = jitter.shape[1]
     k = round(math.sqrt(kk))
     kf = float(k)
-    # each stratum's cell (s // k, s % k) as floats, once: two integer divisions per
-    # sample were a tenth of the kernel's time
+    # each stratum's cell (s // k, s % k) as floats, once (not two integer divisions per
+    # sample; the same values, no measurable change in time)
     cell = np.empty((kk, 2))
     for s in range(kk):
         cell[s, 0], cell[s, 1] = s // k, s % k
