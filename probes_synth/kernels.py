@@ -149,10 +149,11 @@ def _cut(wins, px, py, pz) -> bool:
     return False
 
 
-# Every helper below takes scalars (a row's fields as a tuple): an array argument of a
-# numba-inlined function can cost an atomic incref / decref pair per call, which the
-# reference-count pruning does not always remove (perf: NRT_incref / NRT_decref were
-# 16 % of the surface kernel's time); the kernels read the rows themselves.
+# The primitive tests take scalars (a row's fields as a tuple, read by the small
+# ``_*_row`` functions): an array argument of a numba-inlined function with branches can
+# cost an atomic incref / decref pair per call, which the reference-count pruning does
+# not always remove (perf: NRT_incref / NRT_decref were 16 % of the surface kernel's
+# time before); the straight-line row readers cost nothing measurable.
 @njit(inline="always", **_JIT)
 def _sphere_t(s, ox, oy, oz, dx, dy, dz, od, oo) -> float:
     """Distance to the sphere ``s = (c (3), |c|² − r²)`` (inf = miss): nearest root
@@ -231,10 +232,9 @@ def _row_t(rows, kinds, wins, i, ox, oy, oz, dx, dy, dz, od, oo, lim) -> float:
     shadow rays' candidate loop (measured 8–10 % faster than a call)."""
     kind = kinds[i]
     if kind == 0:
-        return _sphere_t((rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]),
-                         ox, oy, oz, dx, dy, dz, od, oo)  # fmt: skip
+        return _sphere_t(_sphere_row(rows, i), ox, oy, oz, dx, dy, dz, od, oo)
     if kind == 1:
-        return _plane_t((rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]), ox, oy, oz, dx, dy, dz)
+        return _plane_t(_plane_row(rows, i), ox, oy, oz, dx, dy, dz)
     if kind == 3:
         return _rect_t(_rect_row(rows, i), ox, oy, oz, dx, dy, dz)
     t, on_inside = _box_t(_box_row(rows, i), ox, oy, oz, dx, dy, dz, 1 / dx, 1 / dy, 1 / dz)
@@ -242,6 +242,18 @@ def _row_t(rows, kinds, wins, i, ox, oy, oz, dx, dy, dz, od, oo, lim) -> float:
                                                          oz + t * dz):  # fmt: skip
         return np.inf
     return t
+
+
+@njit(**_JIT)
+def _sphere_row(rows, i):
+    """Sphere row ``i`` as :func:`_sphere_t`'s tuple."""
+    return rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]
+
+
+@njit(**_JIT)
+def _plane_row(rows, i):
+    """Plane row ``i`` as :func:`_plane_t`'s tuple."""
+    return rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]
 
 
 @njit(**_JIT)
@@ -275,19 +287,13 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
         kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
         for i in range(a, b):
             if kind == 0:
-                t = _sphere_t((rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]),
-                              ox, oy, oz, dx, dy, dz, od, oo)  # fmt: skip
+                t = _sphere_t(_sphere_row(rows, i), ox, oy, oz, dx, dy, dz, od, oo)
             elif kind == 1:
-                t = _plane_t((rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]),
-                             ox, oy, oz, dx, dy, dz)  # fmt: skip
+                t = _plane_t(_plane_row(rows, i), ox, oy, oz, dx, dy, dz)
             elif kind == 3:
-                t = _rect_t((rows[i, 9], rows[i, 10], rows[i, 11], rows[i, 12], rows[i, 13],
-                             rows[i, 14], rows[i, 15], rows[i, 16], rows[i, 17], rows[i, 18],
-                             rows[i, 19], rows[i, 20]), ox, oy, oz, dx, dy, dz)  # fmt: skip
+                t = _rect_t(_rect_row(rows, i), ox, oy, oz, dx, dy, dz)
             else:
-                t, on_inside = _box_t(
-                    (rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], rows[i, 4], rows[i, 5],
-                     rows[i, 6]), ox, oy, oz, dx, dy, dz, ix, iy, iz)  # fmt: skip
+                t, on_inside = _box_t(_box_row(rows, i), ox, oy, oz, dx, dy, dz, ix, iy, iz)
                 if (on_inside and t < best and wins.shape[0]
                         and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz)):  # fmt: skip
                     t = np.inf
@@ -588,7 +594,7 @@ def surface(
                 nc += keep
             a0 = a1 = a2 = 0.0
             if sphere:  # uniform in the cone it subtends: cone and frame once per point
-                sph = (rows[j, 0], rows[j, 1], rows[j, 2], rows[j, 4])
+                sph = _sphere_row(rows, j)
                 rad = rows[j, 3]
                 wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
                 dist = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -605,9 +611,7 @@ def surface(
                 t1x, t1y, t1z = 1.0 + sg * wx**2 * fa, sg * fb, -sg * wx
                 t2x, t2y, t2z = fb, sg + wy**2 * fa, -wy
             else:  # rect: uniform in area
-                rct = (rows[j, 9], rows[j, 10], rows[j, 11], rows[j, 12], rows[j, 13],
-                       rows[j, 14], rows[j, 15], rows[j, 16], rows[j, 17], rows[j, 18],
-                       rows[j, 19], rows[j, 20])  # fmt: skip
+                rct = _rect_row(rows, j)
             for s in range(kk):
                 u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
                 u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
