@@ -4,7 +4,10 @@ The same operations as the numpy path of :mod:`probes_synth.tracer` and
 :mod:`envmap.raytrace.primitives`, one ray at a time instead of one array pass per
 primitive kind and light sample: the numpy tracer spends most of its time building
 ``(n, m)`` distance matrices for every shadow ray batch (≈ 10 batches per shaded ray),
-here a shadow ray stops at its first occluder.
+here a shadow ray stops at its first occluder, and an area light's shadow rays test
+only the rows that can block them from the shading point (per light and point: a row's
+bounding ball against the capsule around the segment to the light's ball, a plane by
+the side of the point, an inside box by whether the point lies inside it).
 
 Layout (built by :func:`flatten` from :class:`envmap.raytrace.PackedShapes`): every
 primitive is one row of ``rows (m, 24)`` float64 with its kind in ``kinds (m,)`` and
@@ -21,8 +24,9 @@ tie rule (``argmin`` within a kind, strict ``<`` across kinds in order).  Row fi
 Window rects cut ``inside`` boxes (``windows (w, 13)``: centre, unit normal, du, dv,
 tolerance).  Every kernel takes a ``[lo, hi)`` range of its rays, so callers split the
 work over threads (the kernels release the GIL); compiled code is cached on disk
-(``cache=True``): the first call in a process loads it (≈ 1.1 s CPU, after numba's
-own import ≈ 1.0 s), the first ever compiles it (≈ 13 s CPU; benchmarks/bench_synth.py).
+(``cache=True``): the first call in a process loads it (≈ 1.0–1.2 s CPU, after numba's
+own import ≈ 0.7–1.2 s), the first ever compiles it (≈ 12–15 s CPU;
+benchmarks/bench_synth.py).
 The cache lives in ``NUMBA_CACHE_DIR`` when set, else next to this file
 (``__pycache__``), else, when the package directory is read-only, in the user cache
 dir (``$XDG_CACHE_HOME/numba``, default ``~/.cache/numba``): numba's own fallback order
@@ -145,12 +149,18 @@ def _cut(wins, px, py, pz) -> bool:
     return False
 
 
+# The primitive tests take scalars (a row's fields as a tuple, read by the small
+# ``_*_row`` functions): an array argument of a numba-inlined function with branches can
+# cost an atomic incref / decref pair per call, which the reference-count pruning does
+# not always remove (perf: NRT_incref / NRT_decref were 16 % of the surface kernel's
+# time before); the straight-line row readers cost nothing measurable.
 @njit(inline="always", **_JIT)
-def _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo) -> float:
-    """Distance to sphere row ``i`` (inf = miss): nearest root beyond TMIN
-    (``primitives.sphere_t``; ``od = o·d``, ``oo = o·o``)."""
-    b = od - (dx * rows[i, 0] + dy * rows[i, 1] + dz * rows[i, 2])
-    c = oo - 2.0 * (ox * rows[i, 0] + oy * rows[i, 1] + oz * rows[i, 2]) + rows[i, 4]
+def _sphere_t(s, ox, oy, oz, dx, dy, dz, od, oo) -> float:
+    """Distance to the sphere ``s = (c (3), |c|² − r²)`` (inf = miss): nearest root
+    beyond TMIN (``primitives.sphere_t``; ``od = o·d``, ``oo = o·o``)."""
+    cx, cy, cz, c4 = s
+    b = od - (dx * cx + dy * cy + dz * cz)
+    c = oo - 2.0 * (ox * cx + oy * cy + oz * cz) + c4
     disc = b * b - c
     if not disc >= 0:
         return np.inf
@@ -162,46 +172,43 @@ def _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo) -> float:
 
 
 @njit(inline="always", **_JIT)
-def _plane_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
-    """Distance to two-sided plane row ``i`` (``primitives.plane_t``)."""
-    den = dx * rows[i, 3] + dy * rows[i, 4] + dz * rows[i, 5]
-    t = (rows[i, 6] - (ox * rows[i, 3] + oy * rows[i, 4] + oz * rows[i, 5])) / den
+def _plane_t(p, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to the two-sided plane ``p = (unit normal (3), point·normal)``
+    (``primitives.plane_t``)."""
+    n0, n1, n2, k = p
+    den = dx * n0 + dy * n1 + dz * n2
+    t = (k - (ox * n0 + oy * n1 + oz * n2)) / den
     return t if t > TMIN else np.inf
 
 
 @njit(inline="always", **_JIT)
-def _rect_t(rows, i, ox, oy, oz, dx, dy, dz) -> float:
-    """Distance to two-sided parallelogram row ``i`` (``primitives.rect_t``)."""
-    den = dx * rows[i, 9] + dy * rows[i, 10] + dz * rows[i, 11]
-    t = (rows[i, 18] - (ox * rows[i, 9] + oy * rows[i, 10] + oz * rows[i, 11])) / den
+def _rect_t(r, ox, oy, oz, dx, dy, dz) -> float:
+    """Distance to the two-sided parallelogram ``r = (unit normal (3), du (3), dv (3),
+    c·n, c·du, c·dv)`` (``primitives.rect_t``)."""
+    n0, n1, n2, u0, u1, u2, v0, v1, v2, cn, cu, cv = r
+    den = dx * n0 + dy * n1 + dz * n2
+    t = (cn - (ox * n0 + oy * n1 + oz * n2)) / den
     if not t > TMIN or t == np.inf:
         return np.inf
-    a = (
-        (ox * rows[i, 12] + oy * rows[i, 13] + oz * rows[i, 14])
-        - rows[i, 19]
-        + t * (dx * rows[i, 12] + dy * rows[i, 13] + dz * rows[i, 14])
-    )
+    a = (ox * u0 + oy * u1 + oz * u2) - cu + t * (dx * u0 + dy * u1 + dz * u2)
     if not abs(a) <= 1:
         return np.inf
-    b = (
-        (ox * rows[i, 15] + oy * rows[i, 16] + oz * rows[i, 17])
-        - rows[i, 20]
-        + t * (dx * rows[i, 15] + dy * rows[i, 16] + dz * rows[i, 17])
-    )
+    b = (ox * v0 + oy * v1 + oz * v2) - cv + t * (dx * v0 + dy * v1 + dz * v2)
     return t if abs(b) <= 1 else np.inf
 
 
 @njit(inline="always", **_JIT)
-def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim) -> float:
-    """Distance to box row ``i`` (slab method, inverse direction ``ix, iy, iz``); an
-    inside box is hit on its inner faces, blocked at once when the origin lies on a
-    face plane it leaves through, and cut by the window rects (``primitives.box_t``,
-    ``_cut_windows``) unless ``t > lim`` (a hit farther than ``lim`` decides nothing:
-    the window test is skipped and ``t`` returned as is)."""
-    inside = rows[i, 6] != 0.0
-    t1x, t2x = (rows[i, 0] - ox) * ix, (rows[i, 3] - ox) * ix
-    t1y, t2y = (rows[i, 1] - oy) * iy, (rows[i, 4] - oy) * iy
-    t1z, t2z = (rows[i, 2] - oz) * iz, (rows[i, 5] - oz) * iz
+def _box_t(bx, ox, oy, oz, dx, dy, dz, ix, iy, iz):
+    """``(t, on_inside)``: distance to the box ``bx = (min (3), max (3), inside flag)``
+    (slab method, inverse direction ``ix, iy, iz``; inf = miss) and whether it is an
+    inside box's hit, which the caller cuts by the window rects (:func:`_cut`) where
+    it matters.  An inside box is hit on its inner faces and blocked at once when the
+    origin lies on a face plane it leaves through (``primitives.box_t``)."""
+    lo0, lo1, lo2, hi0, hi1, hi2, flag = bx
+    inside = flag != 0.0
+    t1x, t2x = (lo0 - ox) * ix, (hi0 - ox) * ix
+    t1y, t2y = (lo1 - oy) * iy, (hi1 - oy) * iy
+    t1z, t2z = (lo2 - oz) * iz, (hi2 - oz) * iz
     if t1x == t1x and t2x == t2x and t1y == t1y and t2y == t2y and t1z == t1z and t2z == t2z:
         # no NaN (the usual case): np.fmin / np.fmax are min / max
         tnear = max(max(min(t1x, t2x), min(t1y, t2y)), min(t1z, t2z))
@@ -213,23 +220,54 @@ def _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim) -> float:
     if inside and tfar <= TMIN and tfar > -EDGE_EPS:
         t = 2.0 * TMIN
     if not (tnear <= tfar and t > TMIN):
-        return np.inf
-    if inside and t <= lim and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz):
+        return np.inf, False
+    return t, inside
+
+
+@njit(inline="always", **_JIT)
+def _row_t(rows, kinds, wins, i, ox, oy, oz, dx, dy, dz, od, oo, lim) -> float:
+    """Distance along the ray to row ``i`` (inf = miss; ``od = o·d``, ``oo = o·o``),
+    cut by the window rects unless ``t > lim`` (a hit farther than ``lim`` decides
+    nothing: the window test is skipped and ``t`` returned as is).  Inlined into the
+    shadow rays' candidate loop (measured 8–10 % faster than a call)."""
+    kind = kinds[i]
+    if kind == 0:
+        return _sphere_t(_sphere_row(rows, i), ox, oy, oz, dx, dy, dz, od, oo)
+    if kind == 1:
+        return _plane_t(_plane_row(rows, i), ox, oy, oz, dx, dy, dz)
+    if kind == 3:
+        return _rect_t(_rect_row(rows, i), ox, oy, oz, dx, dy, dz)
+    t, on_inside = _box_t(_box_row(rows, i), ox, oy, oz, dx, dy, dz, 1 / dx, 1 / dy, 1 / dz)
+    if on_inside and t <= lim and wins.shape[0] and _cut(wins, ox + t * dx, oy + t * dy,
+                                                         oz + t * dz):  # fmt: skip
         return np.inf
     return t
 
 
-@njit(inline="always", **_JIT)
-def _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, lim) -> float:
-    """Distance along the ray to primitive row ``i`` of ``kind`` (inf = miss); a value
-    above ``lim`` may be a box hit that a window would cut (see :func:`_box_t`)."""
-    if kind == 0:
-        return _sphere_t(rows, i, ox, oy, oz, dx, dy, dz, od, oo)
-    if kind == 1:
-        return _plane_t(rows, i, ox, oy, oz, dx, dy, dz)
-    if kind == 3:
-        return _rect_t(rows, i, ox, oy, oz, dx, dy, dz)
-    return _box_t(rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, lim)
+@njit(**_JIT)
+def _sphere_row(rows, i):
+    """Sphere row ``i`` as :func:`_sphere_t`'s tuple."""
+    return rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 4]
+
+
+@njit(**_JIT)
+def _plane_row(rows, i):
+    """Plane row ``i`` as :func:`_plane_t`'s tuple."""
+    return rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6]
+
+
+@njit(**_JIT)
+def _rect_row(rows, i):
+    """Rect row ``i`` as :func:`_rect_t`'s tuple."""
+    return (rows[i, 9], rows[i, 10], rows[i, 11], rows[i, 12], rows[i, 13], rows[i, 14],
+            rows[i, 15], rows[i, 16], rows[i, 17], rows[i, 18], rows[i, 19],
+            rows[i, 20])  # fmt: skip
+
+
+@njit(**_JIT)
+def _box_row(rows, i):
+    """Box row ``i`` as :func:`_box_t`'s tuple."""
+    return (rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], rows[i, 4], rows[i, 5], rows[i, 6])
 
 
 @njit(**_JIT)
@@ -248,127 +286,23 @@ def _scan(segs, rows, wins, ox, oy, oz, dx, dy, dz, any_hit):
     for s in range(segs.shape[0]):
         kind, a, b = segs[s, 0], segs[s, 1], segs[s, 2]
         for i in range(a, b):
-            t = _row_t(kind, rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, best)
+            if kind == 0:
+                t = _sphere_t(_sphere_row(rows, i), ox, oy, oz, dx, dy, dz, od, oo)
+            elif kind == 1:
+                t = _plane_t(_plane_row(rows, i), ox, oy, oz, dx, dy, dz)
+            elif kind == 3:
+                t = _rect_t(_rect_row(rows, i), ox, oy, oz, dx, dy, dz)
+            else:
+                t, on_inside = _box_t(_box_row(rows, i), ox, oy, oz, dx, dy, dz, ix, iy, iz)
+                if (on_inside and t < best and wins.shape[0]
+                        and _cut(wins, ox + t * dx, oy + t * dy, oz + t * dz)):  # fmt: skip
+                    t = np.inf
             if t < best:
                 best = t
                 k = i
                 if any_hit:
                     return best, k
     return best, k
-
-
-@njit(inline="always", **_JIT)
-def _sees_among(cand, nc, rows, kinds, wins, j, ox, oy, oz, dx, dy, dz) -> bool:
-    """Whether the ray's nearest hit is row ``j`` (an area light's shadow ray), with
-    :func:`_scan`'s tie rule, stopping at the first blocker: row ``j`` at ``t_j`` is
-    the nearest iff no earlier row has ``t ≤ t_j`` and no later row ``t < t_j``.  Only
-    the rows ``cand[:nc]`` are tested (the others cannot cross the segment to the
-    light, :func:`_blockers`)."""
-    ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
-    od = ox * dx + oy * dy + oz * dz
-    oo = ox * ox + oy * oy + oz * oz
-    tj = _row_t(kinds[j], rows, j, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, np.inf)
-    if not tj < np.inf:
-        return False
-    for c in range(nc):
-        i = cand[c]
-        t = _row_t(kinds[i], rows, i, wins, ox, oy, oz, dx, dy, dz, ix, iy, iz, od, oo, tj)
-        if t < tj or (t == tj and i < j):
-            return False
-    return True
-
-
-@njit(**_JIT)
-def _bounds(rows, kinds, lights):
-    """Bounds for :func:`_blockers`: per row ``(centre (3), radius)`` of a ball around
-    it and its cull rule (0 ball, 1 plane, 2 inside box); per light the centre and half
-    extents of its axis-aligned box; and a margin far above rounding."""
-    nr = rows.shape[0]
-    rb = np.zeros((nr, 4))
-    rule = np.zeros(nr, dtype=np.int64)
-    big = 0.0
-    for r in range(nr):
-        kd = kinds[r]
-        if kd == 0:
-            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]
-        elif kd == 3:
-            nu = math.sqrt(rows[r, 3] ** 2 + rows[r, 4] ** 2 + rows[r, 5] ** 2)
-            nv = math.sqrt(rows[r, 6] ** 2 + rows[r, 7] ** 2 + rows[r, 8] ** 2)
-            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], nu + nv
-        elif kd == 2 and rows[r, 6] != 0.0:
-            rule[r] = 2
-        elif kd == 2:
-            for a in range(3):
-                rb[r, a] = 0.5 * (rows[r, a] + rows[r, 3 + a])
-            rb[r, 3] = 0.5 * math.sqrt(
-                (rows[r, 3] - rows[r, 0]) ** 2 + (rows[r, 4] - rows[r, 1]) ** 2
-                + (rows[r, 5] - rows[r, 2]) ** 2
-            )  # fmt: skip
-        else:
-            rule[r] = 1
-        for a in range(6 if kd == 2 else 3):
-            big = max(big, abs(rows[r, a]))
-        big = max(big, abs(rb[r, 3]))
-    lb = np.zeros((lights.shape[0], 7))
-    for li in range(lights.shape[0]):
-        j = lights[li]
-        for a in range(3):
-            lb[li, a] = rows[j, a]
-            if kinds[j] == 0:
-                lb[li, 3 + a] = rows[j, 3]
-            else:
-                lb[li, 3 + a] = abs(rows[j, 3 + a]) + abs(rows[j, 6 + a])
-        lb[li, 6] = math.sqrt(lb[li, 3] ** 2 + lb[li, 4] ** 2 + lb[li, 5] ** 2)
-    return rb, rule, lb, 1e-6 * (1.0 + big)
-
-
-@njit(inline="always", **_JIT)
-def _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz) -> int:
-    """Rows (into ``cand``, their count returned) that may block a shadow ray from ``q``
-    to any point of light ``li`` (row ``j``): conservative, so the visibility is the
-    same as testing every row.  A row is left out when its ball lies farther than its
-    radius + the light's ball radius from the segment ``q`` → light centre (then no
-    segment from ``q`` into the light's ball meets it); a plane when ``q`` and the
-    light's box lie strictly on one side; an inside box when ``q`` and the light's box
-    lie inside it."""
-    cx, cy, cz, rl = lb[li, 0], lb[li, 1], lb[li, 2], lb[li, 6]
-    sx, sy, sz = cx - qx, cy - qy, cz - qz
-    ss = sx * sx + sy * sy + sz * sz
-    nc = 0
-    for r in range(rows.shape[0]):
-        if r == j:
-            continue
-        ru = rule[r]
-        if ru == 0:
-            wx, wy, wz = rb[r, 0] - qx, rb[r, 1] - qy, rb[r, 2] - qz
-            u = (wx * sx + wy * sy + wz * sz) / ss if ss > 0 else 0.0
-            u = min(max(u, 0.0), 1.0)
-            ex, ey, ez = wx - u * sx, wy - u * sy, wz - u * sz
-            lim = rb[r, 3] + rl + margin
-            if ex * ex + ey * ey + ez * ez > lim * lim:
-                continue
-        elif ru == 1:
-            # the sign of plane_t's numerator is the side of q; the light's box spans
-            # n·c − k ± Σ|n_a| e_a
-            num = rows[r, 6] - (qx * rows[r, 3] + qy * rows[r, 4] + qz * rows[r, 5])
-            sl = cx * rows[r, 3] + cy * rows[r, 4] + cz * rows[r, 5] - rows[r, 6]
-            sp = (abs(rows[r, 3]) * lb[li, 3] + abs(rows[r, 4]) * lb[li, 4]
-                  + abs(rows[r, 5]) * lb[li, 5] + margin)  # fmt: skip
-            if (num < 0 and sl - sp > 0) or (num > 0 and sl + sp < 0):
-                continue
-        else:  # inside box: q strictly inside, the light's box inside by the margin
-            inside = True
-            for a in range(3):
-                qa = qx if a == 0 else (qy if a == 1 else qz)
-                lo, hi = rows[r, a], rows[r, 3 + a]
-                ca, ea = lb[li, a], lb[li, 3 + a] + margin
-                if not (lo < qa < hi and lo < ca - ea and ca + ea < hi):
-                    inside = False
-            if inside:
-                continue
-        cand[nc] = r
-        nc += 1
-    return nc
 
 
 @njit(**_JIT)
@@ -413,16 +347,122 @@ def hits(segs, rows, kinds, oids, wins, o, d, t_out, n_out, obj_out, lo, hi) -> 
 # ------------------------------------------------------------------------------------
 # direct light of course-model surfaces (tracer._NumpyEngine.direct, per hit)
 # ------------------------------------------------------------------------------------
+@njit(**_JIT)
+def _bounds(rows, kinds, lights):
+    """Bounds for the shadow-ray cull (:func:`_cull_lists`): per row ``(centre (3),
+    radius)`` of a ball around it and its cull rule (0 ball, 1 plane, 2 inside box); per
+    light the centre and half extents of its axis-aligned box; and a margin far above
+    rounding."""
+    nr = rows.shape[0]
+    rb = np.zeros((nr, 4))
+    rule = np.zeros(nr, dtype=np.int64)
+    big = 0.0
+    for r in range(nr):
+        kd = kinds[r]
+        if kd == 0:
+            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]
+        elif kd == 3:
+            nu = math.sqrt(rows[r, 3] ** 2 + rows[r, 4] ** 2 + rows[r, 5] ** 2)
+            nv = math.sqrt(rows[r, 6] ** 2 + rows[r, 7] ** 2 + rows[r, 8] ** 2)
+            rb[r, 0], rb[r, 1], rb[r, 2], rb[r, 3] = rows[r, 0], rows[r, 1], rows[r, 2], nu + nv
+        elif kd == 2 and rows[r, 6] != 0.0:
+            rule[r] = 2
+        elif kd == 2:
+            for a in range(3):
+                rb[r, a] = 0.5 * (rows[r, a] + rows[r, 3 + a])
+            rb[r, 3] = 0.5 * math.sqrt(
+                (rows[r, 3] - rows[r, 0]) ** 2 + (rows[r, 4] - rows[r, 1]) ** 2
+                + (rows[r, 5] - rows[r, 2]) ** 2
+            )  # fmt: skip
+        else:
+            rule[r] = 1
+        for a in range(6 if kd == 2 else 3):
+            big = max(big, abs(rows[r, a]))
+        big = max(big, abs(rb[r, 3]))
+    lb = np.zeros((lights.shape[0], 7))
+    for li in range(lights.shape[0]):
+        j = lights[li]
+        for a in range(3):
+            lb[li, a] = rows[j, a]
+            if kinds[j] == 0:
+                lb[li, 3 + a] = rows[j, 3]
+            else:
+                lb[li, 3 + a] = abs(rows[j, 3 + a]) + abs(rows[j, 6 + a])
+        lb[li, 6] = math.sqrt(lb[li, 3] ** 2 + lb[li, 4] ** 2 + lb[li, 5] ** 2)
+    return rb, rule, lb, 1e-6 * (1.0 + big)
+
+
+#: cull-list entry codes (:func:`_cull_lists`): a ball tested against the capsule; a
+#: plane left out when the point lies on the light's side (>, <); an inside box left
+#: out when the point lies inside it; a row that is always tested
+BALL, PLANE_POS, PLANE_NEG, INSIDE_BOX, ALWAYS = 0, 1, 2, 3, 4
+
+
+@njit(**_JIT)
+def _cull_lists(rows, kinds, lights):
+    """Per light ``li`` the rows other than its own that may block its shadow rays, as
+    ``(code, row, params (4,))`` entries ``[0, count[li])`` of ``code (L, m)``, ``row
+    (L, m)``, ``par (L, m, 4)``: what :func:`surface` tests per shading point, with the
+    light's part of every rule (:func:`_bounds`) evaluated once.  A ball: its centre and
+    its radius + the light's ball radius + the margin; a plane: its unit normal and
+    ``point·normal``, coded by the side the light's box lies strictly on (a plane
+    through the light's box: ``ALWAYS``); an inside box that holds the light's box by
+    the margin: ``INSIDE_BOX`` (else ``ALWAYS``).  Entries are grouped by code."""
+    rb, rule, lb, margin = _bounds(rows, kinds, lights)
+    nl, nr = lights.shape[0], rows.shape[0]
+    code = np.zeros((nl, nr), dtype=np.int64)
+    row = np.zeros((nl, nr), dtype=np.int64)
+    par = np.zeros((nl, nr, 4))
+    count = np.zeros(nl, dtype=np.int64)
+    lc = np.zeros((nl, 4))
+    for li in range(nl):
+        j = lights[li]
+        cx, cy, cz, rl = lb[li, 0], lb[li, 1], lb[li, 2], lb[li, 6]
+        lc[li, 0], lc[li, 1], lc[li, 2] = cx, cy, cz
+        for want in range(5):  # grouped by code: one branch per group
+            for r in range(nr):
+                if r == j:
+                    continue
+                ru = rule[r]
+                if ru == 0:
+                    c = BALL
+                elif ru == 1:
+                    sl = cx * rows[r, 3] + cy * rows[r, 4] + cz * rows[r, 5] - rows[r, 6]
+                    sp = (abs(rows[r, 3]) * lb[li, 3] + abs(rows[r, 4]) * lb[li, 4]
+                          + abs(rows[r, 5]) * lb[li, 5] + margin)  # fmt: skip
+                    c = PLANE_POS if sl - sp > 0 else (PLANE_NEG if sl + sp < 0 else ALWAYS)
+                else:
+                    c = INSIDE_BOX
+                    for ax in range(3):
+                        lo, hi = rows[r, ax], rows[r, 3 + ax]
+                        ca, ea = lb[li, ax], lb[li, 3 + ax] + margin
+                        if not (lo < ca - ea and ca + ea < hi):
+                            c = ALWAYS
+                if c != want:
+                    continue
+                n = count[li]
+                code[li, n], row[li, n] = c, r
+                if c == BALL:
+                    par[li, n, 0], par[li, n, 1], par[li, n, 2] = rb[r, 0], rb[r, 1], rb[r, 2]
+                    par[li, n, 3] = rb[r, 3] + rl + margin
+                elif c == PLANE_POS or c == PLANE_NEG:
+                    par[li, n, 0], par[li, n, 1], par[li, n, 2] = rows[r, 3], rows[r, 4], rows[r, 5]
+                    par[li, n, 3] = rows[r, 6]
+                count[li] = n + 1
+    return code, row, par, count, lc
+
+
 @njit(inline="always", **_JIT)
-def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, blinn, s):
-    """Add ``s ·`` (course diffuse + specular per unit ``C_L``, §5.1) of material row
-    ``m`` to ``out (3,)``; nothing where ``N·L ≤ 0`` (scale ``s (3,)``)."""
+def _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat):
+    """Course diffuse + specular per unit ``C_L`` (§5.1), per channel; 0 where
+    ``N·L ≤ 0``.  ``mat``: the material's ``(k_D, k_S, C_S (3), h, blinn)``, scalars
+    (an array argument of an inlined function costs a reference count per call)."""
     cos_a = nx * lx + ny * ly + nz * lz
     if not cos_a > 0:
-        return
-    kd, ks = course[m, 7], course[m, 8]
+        return 0.0, 0.0, 0.0
+    kd, ks, cs0, cs1, cs2, h, blinn = mat
     if ks != 0.0:
-        if blinn[m]:
+        if blinn:
             hx, hy, hz = lx + ex, ly + ey, lz + ez
             hn = max(math.sqrt(hx * hx + hy * hy + hz * hz), 1e-300)
             c = nx * (hx / hn) + ny * (hy / hn) + nz * (hz / hn)
@@ -431,14 +471,12 @@ def _course(out, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course, b
             ry = 2.0 * cos_a * ny - ly
             rz = 2.0 * cos_a * nz - lz
             c = rx * ex + ry * ey + rz * ez
-        spec = max(c, 0.0) ** course[m, 9]
-        out[0] += s[0] * (kd * cd0 * cos_a + ks * course[m, 3] * spec)
-        out[1] += s[1] * (kd * cd1 * cos_a + ks * course[m, 4] * spec)
-        out[2] += s[2] * (kd * cd2 * cos_a + ks * course[m, 5] * spec)
-    else:  # k_S = 0 (diffuse): the specular term adds exactly 0
-        out[0] += s[0] * (kd * cd0 * cos_a)
-        out[1] += s[1] * (kd * cd1 * cos_a)
-        out[2] += s[2] * (kd * cd2 * cos_a)
+        spec = max(c, 0.0) ** h
+        return (kd * cd0 * cos_a + ks * cs0 * spec,
+                kd * cd1 * cos_a + ks * cs1 * spec,
+                kd * cd2 * cos_a + ks * cs2 * spec)  # fmt: skip
+    # k_S = 0 (diffuse): the specular term adds exactly 0
+    return kd * cd0 * cos_a, kd * cd1 * cos_a, kd * cd2 * cos_a
 
 
 @njit(**_JIT)
@@ -471,9 +509,12 @@ def surface(
     """
     kk = jitter.shape[1]
     k = round(math.sqrt(kk))
-    acc = np.empty(3)
-    val = np.empty(3)
-    fac = np.empty(3)
+    kf = float(k)
+    # each stratum's cell (s // k, s % k) as floats, once (not two integer divisions per
+    # sample; the same values, no measurable change in time)
+    cell = np.empty((kk, 2))
+    for s in range(kk):
+        cell[s, 0], cell[s, 1] = s // k, s % k
     c_sun = sun[4:7].copy()
     tex = cd.shape[0] > 0
     # per rect light: unit normal u × v / |u × v| and area 4 |u × v|
@@ -487,7 +528,7 @@ def surface(
         cz = rows[j, 3] * rows[j, 7] - rows[j, 4] * rows[j, 6]
         cn = math.sqrt(cx * cx + cy * cy + cz * cz)
         rn[li, 0], rn[li, 1], rn[li, 2], rn[li, 3] = cx / cn, cy / cn, cz / cn, 4.0 * cn
-    rb, rule, lb, margin = _bounds(rows, kinds, lights)
+    code, row, par, count, lc = _cull_lists(rows, kinds, lights)
     cand = np.empty(rows.shape[0], dtype=np.int64)
     for q in range(lo, hi):
         i = idx[q]
@@ -501,64 +542,124 @@ def surface(
         else:
             cd0, cd1, cd2 = course[m, 0], course[m, 1], course[m, 2]
         ka = course[m, 6]
-        val[0] = ambient[0] * cd0 * ka
-        val[1] = ambient[1] * cd1 * ka
-        val[2] = ambient[2] * cd2 * ka
+        mat = (course[m, 7], course[m, 8], course[m, 3], course[m, 4], course[m, 5],
+               course[m, 9], blinn[m])  # fmt: skip
+        v0 = ambient[0] * cd0 * ka
+        v1 = ambient[1] * cd1 * ka
+        v2 = ambient[2] * cd2 * ka
         # offset off the surface (tracer._offset)
         eps = 1e-7 * (1.0 + max(abs(px), abs(py), abs(pz)))
         qx, qy, qz = px + nx * eps, py + ny * eps, pz + nz * eps
+        oo = qx * qx + qy * qy + qz * qz
         if sun[0] != 0.0:
             lx, ly, lz = sun[1], sun[2], sun[3]
             if (
                 nx * lx + ny * ly + nz * lz > 0
                 and _scan(segs, rows, wins, qx, qy, qz, lx, ly, lz, True)[1] < 0
             ):
-                _course(val, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
-                        blinn, c_sun)  # fmt: skip
+                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
+                v0 += c_sun[0] * c0
+                v1 += c_sun[1] * c1
+                v2 += c_sun[2] * c2
         for li in range(lights.shape[0]):
             j = lights[li]
-            acc[:] = 0.0
-            nc = _blockers(cand, rows, rb, rule, lb, li, j, margin, qx, qy, qz)
+            sphere = kinds[j] == 0
+            # the rows that may block a shadow ray from q into the light (conservative,
+            # so the visibility is that of testing every row): of the light's cull list
+            # (_cull_lists) a ball is left out when it lies farther than its radius +
+            # the light's ball radius from the segment q → light centre (then no segment
+            # from q into the light's ball meets it); a plane when q lies strictly on the
+            # light's side; an inside box when q lies inside it.  Branch-free appends.
+            sx, sy, sz = lc[li, 0] - qx, lc[li, 1] - qy, lc[li, 2] - qz
+            ss = sx * sx + sy * sy + sz * sz
+            inv = 1.0 / ss if ss > 0 else 0.0  # rounding far below the balls' margin
+            nc = 0
+            for c in range(count[li]):
+                cc, r = code[li, c], row[li, c]
+                if cc == BALL:
+                    wx, wy, wz = par[li, c, 0] - qx, par[li, c, 1] - qy, par[li, c, 2] - qz
+                    u = min(max((wx * sx + wy * sy + wz * sz) * inv, 0.0), 1.0)
+                    fx, fy, fz = wx - u * sx, wy - u * sy, wz - u * sz
+                    keep = not (fx * fx + fy * fy + fz * fz > par[li, c, 3] * par[li, c, 3])
+                elif cc == PLANE_POS or cc == PLANE_NEG:  # plane_t's numerator: q's side
+                    num = par[li, c, 3] - (qx * par[li, c, 0] + qy * par[li, c, 1]
+                                           + qz * par[li, c, 2])  # fmt: skip
+                    keep = not (num < 0) if cc == PLANE_POS else not (num > 0)
+                elif cc == INSIDE_BOX:
+                    keep = not (rows[r, 0] < qx < rows[r, 3] and rows[r, 1] < qy < rows[r, 4]
+                                and rows[r, 2] < qz < rows[r, 5])  # fmt: skip
+                else:
+                    keep = True
+                cand[nc] = r
+                nc += keep
+            a0 = a1 = a2 = 0.0
+            if sphere:  # uniform in the cone it subtends: cone and frame once per point
+                sph = _sphere_row(rows, j)
+                rad = rows[j, 3]
+                wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
+                dist = math.sqrt(wx * wx + wy * wy + wz * wz)
+                wx, wy, wz = wx / dist, wy / dist, wz / dist
+                sin2 = min((rad / dist) ** 2, 1.0)
+                cmax = math.sqrt(1.0 - sin2)
+                factor = 2.0 * (1.0 - cmax) if dist > rad else 0.0  # Ω/π
+                if not factor > 0:
+                    continue  # inside the light: every sample is dropped (adds 0)
+                # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
+                sg = 1.0 if wz >= 0 else -1.0
+                fa = -1.0 / (sg + wz)
+                fb = wx * wy * fa
+                t1x, t1y, t1z = 1.0 + sg * wx**2 * fa, sg * fb, -sg * wx
+                t2x, t2y, t2z = fb, sg + wy**2 * fa, -wy
+            else:  # rect: uniform in area
+                rct = _rect_row(rows, j)
             for s in range(kk):
-                u0 = (s // k + jitter[li, s, q, 0]) / k
-                u1 = (s % k + jitter[li, s, q, 1]) / k
-                if kinds[j] == 0:  # sphere: uniform in the cone it subtends
-                    rad = rows[j, 3]
-                    wx, wy, wz = rows[j, 0] - px, rows[j, 1] - py, rows[j, 2] - pz
-                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-                    wx, wy, wz = wx / dist, wy / dist, wz / dist
-                    sin2 = min((rad / dist) ** 2, 1.0)
-                    cmax = math.sqrt(1.0 - sin2)
+                u0 = (cell[s, 0] + jitter[li, s, q, 0]) / kf
+                u1 = (cell[s, 1] + jitter[li, s, q, 1]) / kf
+                if sphere:
                     ct = 1.0 - u0 * (1.0 - cmax)
                     st = math.sqrt(max(1.0 - ct * ct, 0.0))
                     ph = 2 * math.pi * u1
-                    # orthonormal frame about w (envmap.raytrace.orthonormal_frame)
-                    sg = 1.0 if wz >= 0 else -1.0
-                    a = -1.0 / (sg + wz)
-                    b = wx * wy * a
-                    t1x, t1y, t1z = 1.0 + sg * wx**2 * a, sg * b, -sg * wx
-                    t2x, t2y, t2z = b, sg + wy**2 * a, -wy
                     cp, sp = st * math.cos(ph), st * math.sin(ph)
                     lx = cp * t1x + sp * t2x + ct * wx
                     ly = cp * t1y + sp * t2y + ct * wy
                     lz = cp * t1z + sp * t2z + ct * wz
-                    factor = 2.0 * (1.0 - cmax) if dist > rad else 0.0  # Ω/π
-                else:  # rect: uniform in area
+                else:
                     fu, fv = 2 * u0 - 1, 2 * u1 - 1
-                    wx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
-                    wy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
-                    wz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
-                    dist = math.sqrt(wx * wx + wy * wy + wz * wz)
-                    lx, ly, lz = wx / dist, wy / dist, wz / dist
+                    gx = rows[j, 0] + fu * rows[j, 3] + fv * rows[j, 6] - px
+                    gy = rows[j, 1] + fu * rows[j, 4] + fv * rows[j, 7] - py
+                    gz = rows[j, 2] + fu * rows[j, 5] + fv * rows[j, 8] - pz
+                    dist = math.sqrt(gx * gx + gy * gy + gz * gz)
+                    lx, ly, lz = gx / dist, gy / dist, gz / dist
                     cos_e = abs(lx * rn[li, 0] + ly * rn[li, 1] + lz * rn[li, 2])
                     factor = cos_e * rn[li, 3] / (math.pi * dist * dist)
-                if not (factor > 0 and nx * lx + ny * ly + nz * lz > 0):
+                    if not factor > 0:
+                        continue
+                if not nx * lx + ny * ly + nz * lz > 0:
                     continue
-                if not _sees_among(cand, nc, rows, kinds, wins, j, qx, qy, qz, lx, ly, lz):
+                # the shadow ray: its nearest hit must be the light (row j at tj) with
+                # _scan's tie rule: no earlier row at t ≤ tj, no later row at t < tj;
+                # only the candidates can block it, the first blocker decides
+                od = qx * lx + qy * ly + qz * lz
+                if sphere:
+                    tj = _sphere_t(sph, qx, qy, qz, lx, ly, lz, od, oo)
+                else:
+                    tj = _rect_t(rct, qx, qy, qz, lx, ly, lz)
+                if not tj < np.inf:
                     continue
-                fac[0] = fac[1] = fac[2] = factor
-                _course(acc, nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, m, course,
-                        blinn, fac)  # fmt: skip
-            for ch in range(3):
-                val[ch] += emission[li, ch] * acc[ch] / kk
-        out[i, 0], out[i, 1], out[i, 2] = val[0], val[1], val[2]
+                seen = True
+                for c in range(nc):
+                    r = cand[c]
+                    tr = _row_t(rows, kinds, wins, r, qx, qy, qz, lx, ly, lz, od, oo, tj)
+                    if tr < tj or (tr == tj and r < j):
+                        seen = False
+                        break
+                if not seen:
+                    continue
+                c0, c1, c2 = _course(nx, ny, nz, lx, ly, lz, ex, ey, ez, cd0, cd1, cd2, mat)
+                a0 += factor * c0
+                a1 += factor * c1
+                a2 += factor * c2
+            v0 += emission[li, 0] * a0 / kk
+            v1 += emission[li, 1] * a1 / kk
+            v2 += emission[li, 2] * a2 / kk
+        out[i, 0], out[i, 1], out[i, 2] = v0, v1, v2
