@@ -12,7 +12,8 @@ from ..envmap import EnvMap
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
-from .atlas import BandedAtlas, build_atlas, remap_points
+from .atlas import _CHUNK_W as _REMAP_ROW
+from .atlas import BandedAtlas, build_atlas, remap, remap_points
 from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
@@ -36,29 +37,32 @@ def footprint_plan(
     max_samples: int,
     n_levels: int,
     pad: int,
-) -> tuple[int, list[tuple[int, NDArray, NDArray]], NDArray]:
+) -> tuple[int, list[tuple[int, int, list[tuple[int, int, int, NDArray, NDArray]]]], NDArray]:
     """Supersampling plan of the ``area`` filter.
 
-    Returns ``(k, terms, norm)``: ``k`` samples per axis; ``terms`` a list of
-    ``(level, index, xy, weight)`` — remap the level-``level`` atlas at ``xy (m, 2)``
-    and add ``weight (m,) ×`` the result to the flat target texels ``index (m,)``;
-    ``norm`` the per-texel sum of weights (0 → invalid).  A term holds only the texels
-    it weights (each sample reads ≤ 2 of the levels), so the plan is ~2·k² target-sized
-    entries whatever the source's level span (a cube face over a lat-long spans ~6).
-    Sample weights are the target's solid-angle density at each sub-texel point, so
-    the result is the texel's solid-angle average; each sample reads the source mip
-    level whose texel matches the sample's footprint (trilinear between levels).
+    Returns ``(k, groups, norm)``: ``k`` samples per axis; ``groups`` a list of
+    ``(base, n, terms)``, one per supersample and chunk of target rows (flat target
+    texels ``base … base + n − 1``), each term ``(level, a, b, xy, weight)``: remap the
+    level-``level`` atlas at ``xy (b − a, 2)`` and add ``weight (b − a,) ×`` the
+    result to the chunk's texels ``a … b − 1``; a group's terms are summed before they
+    are added to the target.  ``norm`` is the per-texel sum of weights (0 → invalid).
+    A term covers the rows of its chunk that read its level (each sample reads ≤ 2
+    levels, trilinearly; the other points of the rows lie outside the atlas with
+    weight 0), so a group is dense: no index arrays, no scatter.  Sample weights are
+    the target's solid-angle density at each sub-texel point, so the result is the
+    texel's solid-angle average; each sample reads the source mip level whose texel
+    matches the sample's footprint.
     """
     key = _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad)
     hit = MAP_CACHE.get(key)
     if hit is not None:
-        return int(hit[0]), _unpack_terms(hit[2:]), hit[1]
+        return int(hit[0]), _unpack_groups(hit[2:]), hit[1]
     k = _samples_per_axis(src, src_shape, dst, dst_shape, m, max_samples)
     norm = np.zeros(dst_shape, dtype=np.float32)
-    terms = list(_plan_terms(src, src_shape, dst, dst_shape, m, k, n_levels, pad, norm))
+    groups = list(_plan_terms(src, src_shape, dst, dst_shape, m, k, n_levels, pad, norm))
     norm_r = norm.reshape(_remap_shape(dst, dst_shape))
-    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_terms(terms)))
-    return k, terms, norm_r
+    MAP_CACHE.put(key, (np.array(k), norm_r, *_pack_groups(groups)))
+    return k, groups, norm_r
 
 
 def _plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, pad) -> tuple:
@@ -86,8 +90,8 @@ def _plan_terms(
     n_levels: int,
     pad: int,
     norm: NDArray[np.float32],
-) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
-    """The terms of :func:`footprint_plan`, one at a time (``norm``, the target shape,
+) -> Iterator[tuple[int, int, list[tuple[int, int, int, NDArray, NDArray]]]]:
+    """The groups of :func:`footprint_plan`, one at a time (``norm``, the target shape,
     accumulates the sample weights as they are made)."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
@@ -110,9 +114,10 @@ def _plan_terms(
             d_all, w_all = d_all.reshape(rows, per, 3), w_all.reshape(rows, per)
             for r0 in range(0, rows, step):
                 rs = slice(r0, r0 + step)
-                yield from _sample_terms(
-                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad, r0 * per
+                terms = _sample_terms(
+                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad
                 )
+                yield r0 * per, w_all[rs].size, terms
 
 
 def _sample_terms(
@@ -124,10 +129,10 @@ def _sample_terms(
     n_levels: int,
     level_shapes: list,
     pad: int,
-    base: int,
-) -> Iterator[tuple[int, NDArray, NDArray, NDArray]]:
-    """The terms of one supersample over a chunk of target texels (flat indices from
-    ``base``): source mip level from the sample footprint, trilinear between levels."""
+) -> list[tuple[int, int, int, NDArray, NDArray]]:
+    """The terms of one supersample over a chunk of target rows ``(rows, per)``: source
+    mip level from the sample footprint, trilinear between levels; per level, the rows
+    that read it, densely (see :func:`footprint_plan`)."""
     uv_s = src._dir_to_uv(_source_dirs(d, m))
     with np.errstate(divide="ignore", invalid="ignore"):
         rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
@@ -135,46 +140,62 @@ def _sample_terms(
     lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
     lo = np.floor(lod)
     frac = lod - lo
-    lo_min, lo_max = (int(v) for v in (lo.min(), lo.max())) if lo.size else (0, 0)
-    w_flat, lo_flat, frac_flat = w.reshape(-1), lo.reshape(-1), frac.reshape(-1)
-    uv_flat = uv_s.reshape(-1, 2)
-    lo_flat[w_flat <= 0] = -1  # (weightless samples read nothing)
-    for lv in range(lo_min, lo_max + 1):
-        # the texels whose sample reads levels lv (1 − frac) and lv + 1 (frac):
-        # two terms on one index array (the resampler sums them before adding
-        # them to the texels); each texel still reads level lo, then lo + 1
-        idx = np.flatnonzero(lo_flat == lv)
-        if idx.size == 0:
+    lo[w <= 0] = -1  # (weightless samples read nothing)
+    if lo.size == 0:
+        return []
+    per = lo.shape[-1]
+    lo_row_max = lo.max(axis=-1)  # per row: the levels its samples read
+    lo_row_min = np.where(lo >= 0, lo, np.float32(n_levels)).min(axis=-1)
+    lo_min, lo_max = int(lo_row_min.min()), int(lo_row_max.max())
+    one = np.float32(1)
+    terms = []
+    for lev in range(max(lo_min, 0), min(lo_max + 1, n_levels - 1) + 1):
+        # the rows with samples reading level ``lev`` as their lower (1 − frac) or upper
+        # (frac) level; each texel's sample reads level lo, then lo + 1, so the group's
+        # sum over terms is the two-level sum of the sample (the other terms add 0)
+        rows = np.flatnonzero((lo_row_min <= lev) & (lo_row_max >= lev - 1))
+        if rows.size == 0:
             continue
-        fr, wi, uvi = frac_flat[idx], w_flat[idx], uv_flat[idx]
-        if base:
-            idx += base
-        for lev, wt in ((lv, wi * (np.float32(1) - fr)), (lv + 1, wi * fr)):
-            # both terms on ``idx`` itself, zero weights included (the resampler reads
-            # only the weighted points): each texel's sum is then the same whatever
-            # the chunking (weights > 0 everywhere would decide it per chunk)
-            if lev >= n_levels or not wt.any():
-                break
-            xy = src.uv_to_atlas_xy(uvi, level_shapes[lev], pad).astype(np.float32, copy=False)
-            bad = ~np.isfinite(xy[:, 0] + xy[:, 1])  # (either non-finite; no reduction)
-            if bad.any():
-                xy[bad] = _OUTSIDE
-            yield lev, idx, xy, wt.astype(np.float32, copy=False)
+        rs = slice(int(rows[0]), int(rows[-1]) + 1)
+        lo_r, fr, wr = lo[rs], frac[rs], w[rs]
+        wt = np.where(lo_r == lev, wr * (one - fr), np.float32(0))
+        upper = lo_r == lev - 1
+        if lev > 0 and upper.any():
+            np.copyto(wt, wr * fr, where=upper)
+        if not wt.any():
+            continue
+        xy = src.uv_to_atlas_xy(uv_s[rs], level_shapes[lev], pad).astype(np.float32, copy=False)
+        # points of weight 0 (other levels' samples) and non-finite ones read nothing
+        # (outside the atlas: cv2.remap's constant border, ~1 ns a point)
+        bad = ~np.isfinite(xy[..., 0] + xy[..., 1])  # (either non-finite; no reduction)
+        bad |= wt == 0
+        np.copyto(xy, np.float32(_OUTSIDE), where=bad[..., None])
+        terms.append((lev, rs.start * per, rs.stop * per, xy.reshape(-1, 2), wt.reshape(-1)))
+    return terms
 
 
-def _pack_terms(terms: list[tuple[int, NDArray, NDArray, NDArray]]) -> tuple[NDArray, ...]:
-    """The plan's terms as arrays, for :data:`MAP_CACHE` (it counts array bytes)."""
+def _pack_groups(groups: list) -> tuple[NDArray, ...]:
+    """The plan's groups as arrays, for :data:`MAP_CACHE` (it counts array bytes)."""
     out: list[NDArray] = []
-    for lv, idx, xy, wt in terms:
-        out += [np.array(lv), idx, xy, wt]
+    for base, n, terms in groups:
+        out.append(np.array([base, n, len(terms)]))
+        for lv, a, b, xy, wt in terms:
+            out += [np.array([lv, a, b]), xy, wt]
     return tuple(out)
 
 
-def _unpack_terms(arrays: tuple) -> list[tuple[int, NDArray, NDArray, NDArray]]:
-    return [
-        (int(arrays[i]), arrays[i + 1], arrays[i + 2], arrays[i + 3])
-        for i in range(0, len(arrays), 4)
-    ]
+def _unpack_groups(arrays: tuple) -> list:
+    groups, i = [], 0
+    while i < len(arrays):
+        base, n, nt = (int(v) for v in arrays[i])
+        i += 1
+        terms = []
+        for _ in range(nt):
+            lv, a, b = (int(v) for v in arrays[i])
+            terms.append((lv, a, b, arrays[i + 1], arrays[i + 2]))
+            i += 3
+        groups.append((base, n, terms))
+    return groups
 
 
 def source_atlas(em: EnvMap, pad: int) -> NDArray[np.float32]:
@@ -301,42 +322,33 @@ def _footprint_resample(
     if one_shot:
         # apply each term as it is made (the plan is never whole)
         norm = np.zeros(dst_shape, dtype=np.float32)
-        terms: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
+        groups: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
         top = n_levels - 1  # the pyramid's levels do not depend on how many are built
     else:
-        k, terms, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
-        top = max((lev for lev, _, _, _ in terms), default=0)
+        k, groups, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
+        top = max((t[0] for _, _, ts in groups for t in ts), default=0)
+    per = _remap_shape(dst, dst_shape)[1]
     atlases: dict[int, NDArray | BandedAtlas] = {}
-    out = np.zeros((int(np.prod(dst_shape)), em.channels), dtype=np.float32)
-    acc_idx, acc = None, None  # terms on one index array are summed, then added once
-    for lev, idx, xy, wt in terms:
-        if lev not in atlases:
-            atlases[lev] = _level_atlas(em, lev, top, filt.pad, one_shot or MAP_CACHE.bypassed)
-        a = atlases[lev]
-        sel = None
-        if not wt.all():  # (an upper level where some samples read only the lower)
-            sel = np.flatnonzero(wt)
-            xy, wt = xy[sel], wt[sel]
-        if isinstance(a, BandedAtlas):
-            res = a.lookup(xy, filt.interpolation)
-        else:
-            res = remap_points(a, xy, filt.interpolation)
-        np.multiply(res, wt[:, None], out=res)
-        if idx is acc_idx:
-            if sel is None:
-                acc += res
-            else:
-                acc[sel] += res
-            continue
-        if sel is not None:  # (a term of its own with zero weights: not from the plan)
-            full = np.zeros((idx.size, res.shape[1]), dtype=np.float32)
-            full[sel] = res
-            res = full
-        if acc_idx is not None:
-            out[acc_idx] += acc
-        acc_idx, acc = idx, res
-    if acc_idx is not None:
-        out[acc_idx] += acc
+    c = em.channels
+    out = np.zeros((int(np.prod(dst_shape)), c), dtype=np.float32)
+    for base, n, terms in groups:
+        # a group's terms are summed, then added once (each texel: its sample's lower
+        # level, then its upper one; the others add 0), as one index array's were
+        acc = np.zeros((n, c), dtype=np.float32)
+        for lev, a, b, xy, wt in terms:
+            if lev not in atlases:
+                one = one_shot or MAP_CACHE.bypassed
+                atlases[lev] = _level_atlas(em, lev, top, filt.pad, one)
+            at = atlases[lev]
+            if isinstance(at, BandedAtlas):
+                res = at.lookup(xy, filt.interpolation)
+            elif per < _REMAP_ROW:
+                res = remap(at, xy.reshape(-1, per, 2), filt.interpolation).reshape(-1, c)
+            else:  # (rows too wide for one cv2.remap call)
+                res = remap_points(at, xy, filt.interpolation)
+            np.multiply(res, wt[:, None], out=res)
+            acc[a:b] += res
+        out[base : base + n] += acc
     _LAST_RATIO[0] = None  # (a target-sized table: not kept past the conversion)
     flat_norm = norm.reshape(-1)
     norm = norm.reshape(_remap_shape(dst, dst_shape))
