@@ -175,3 +175,29 @@ def test_disk_subtexel_samples_bit_identical(name, offset):
     # gives ≤ 1.2e-6 per component; 5e-6 leaves 4× margin
     ok = valid & ref_valid & (ref[..., 2] > -0.98)
     assert np.abs(d - ref)[ok].max() < 5e-6
+
+
+def test_cube_uv_f32_is_the_general_path():
+    """The cube's float32 ``_dir_to_uv`` (no gathers, no einsum; the ``area`` plan's
+    hot path for cube sources) gives the general path's bits, face ties and the ulp
+    steps at s ≈ 1 included; and its uv map back to the directions (float64 ground
+    truth: the face's OpenGL table), within float32 rounding."""
+    from envmap.projections.cubemap import CubeMap
+
+    rng = np.random.default_rng(8)
+    d = rng.standard_normal((100_000, 3))
+    ties = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 1, 0],
+            [1, -1, 1], [-1, -1, -1], [0, -0.0, 1], [-0.0, 1, 0], [1, 1, 1],
+            [-1, 1, -1]]  # fmt: skip
+    a = rng.uniform(-1, 1, 20_000)
+    edges = [np.stack([np.full_like(a, 1 - e), a, np.full_like(a, sz)], -1)
+             for e in (1e-7, 3e-8) for sz in (1.0, -1.0)]  # fmt: skip
+    d = np.concatenate([d, np.array(ties, float), *edges])
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    got = CubeMap._uv_f32(d)
+    assert np.array_equal(got, CubeMap._uv_general(d))
+    assert np.array_equal(CubeMap._uv_f32(d[:3000].reshape(-1, 2, 3)), got[:3000].reshape(-1, 2, 2))
+    back, valid = CubeMap().uv_to_dir(got)  # read as float32 uv, as the plan reads it
+    assert valid.all()
+    err = np.abs(back.astype(np.float64) - d).max()
+    assert err < 2e-6, err  # measured 8.8e-7 (float32 uv: 6·u spans six faces); 2× margin

@@ -157,6 +157,13 @@ class CubeMap(Projection):
         return face_st_to_dir(f, s, t), valid
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
+        if d.dtype == np.float32 and d.ndim > 1:
+            return self._uv_f32(d)
+        return self._uv_general(d)
+
+    @staticmethod
+    def _uv_general(d: NDArray) -> NDArray:
+        """:meth:`_dir_to_uv` through :func:`dir_to_face_st` (any dtype and shape)."""
         f, s, t = dir_to_face_st(d)
         # keep s < 1 so that u stays on face f (s = 1 exactly would read as face f + 1)
         s = np.minimum(s, np.nextafter(d.dtype.type(1), d.dtype.type(0)))
@@ -172,6 +179,49 @@ class CubeMap(Projection):
                 np.where(k < f, np.nextafter(u, d.dtype.type(1)), u),
             )
         return np.stack([u, t], axis=-1).astype(d.dtype, copy=False)
+
+    @staticmethod
+    def _uv_f32(d: NDArray) -> NDArray:
+        """:meth:`_dir_to_uv` of float32 directions without gathers or einsum (the
+        ``area`` filter's plan evaluates it for every supersample): the same face
+        selection and components as :func:`dir_to_face_st` (exact selections), the same
+        float32 ``s = (sc/ma + 1)/2``, ``u = (f + s)/6`` in float64, and the ulp steps
+        only where ``floor(6u) ≠ f`` — bit-identical to the general path (finite ``d``;
+        non-finite directions give NaN there and here)."""
+        f32 = np.float32
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+        is_x = (ax >= ay) & (ax >= az)
+        is_y = ~is_x & (ay >= az)
+        xn, yn, zn = x < 0, y < 0, z < 0
+        f = np.where(is_x, f32(0), np.where(is_y, f32(2), f32(4)))
+        f += np.where(is_x, xn, np.where(is_y, yn, zn))
+        ma = np.where(is_x, ax, np.where(is_y, ay, az))
+        sc = np.where(is_x, np.where(xn, z, -z), np.where(is_y | ~zn, x, -x))
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        t = out[..., 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = np.divide(sc, ma, out=sc)
+            s += f32(1)
+            s /= f32(2)
+            np.divide(np.where(is_y, np.where(yn, -z, z), -y), ma, out=t)
+            t += f32(1)
+            t /= f32(2)
+        np.minimum(s, np.nextafter(f32(1), f32(0)), out=s)
+        u = out[..., 0]
+        u[...] = (f.astype(np.float64) + s) / 6.0
+        # (f + s)/6 can round to (f + 1)/6, read back as face f + 1: step those by ulps
+        # (as _dir_to_uv; floor(6u) = f elsewhere, where the steps change nothing)
+        k = np.floor(u * f32(6))
+        bad = np.flatnonzero((k != f).reshape(-1))
+        if bad.size:
+            ub, fb = u.reshape(-1)[bad], f.reshape(-1)[bad]
+            for _ in range(4):
+                kb = np.floor(ub * f32(6))
+                up = np.where(kb < fb, np.nextafter(ub, f32(1)), ub)
+                ub = np.where(kb > fb, np.nextafter(ub, f32(0)), up)
+            out.reshape(-1, 2)[bad, 0] = ub
+        return out
 
     def dir_to_face_st(self, dirs: ArrayLike):
         """``(face, s, t)`` of directions ``(..., 3)`` (normalised first)."""
