@@ -136,18 +136,23 @@ def _sample_terms(
     uv_s = src._dir_to_uv(_source_dirs(d, m))
     with np.errstate(divide="ignore", invalid="ignore"):
         rho = foot / src.uv_density(uv_s)  # sample footprint / source texel
-        lod = 0.5 * np.log2(np.where(np.isfinite(rho) & (rho > 1), rho, 1.0))
-    lod = np.clip(lod, 0.0, n_levels - 1).astype(np.float32)
+        # (rho > 1 finite; NaN and inf compare False / not below inf)
+        lod = 0.5 * np.log2(np.where((rho > 1) & (rho < np.inf), rho, 1.0))
+    lod = np.clip(lod, 0.0, n_levels - 1, out=lod if lod.dtype == np.float32 else None)
+    lod = lod.astype(np.float32, copy=False)
     lo = np.floor(lod)
-    frac = lod - lo
+    frac = np.subtract(lod, lo, out=lod)
     lo[w <= 0] = -1  # (weightless samples read nothing)
     if lo.size == 0:
         return []
+    one = np.float32(1)
+    w_lo = w * (one - frac)  # the sample's lower level's weight, its upper level's
+    w_hi = np.multiply(w, frac, out=frac)
+    finite = bool(np.isfinite(uv_s).all())  # (then every level's coordinates are)
     per = lo.shape[-1]
     lo_row_max = lo.max(axis=-1)  # per row: the levels its samples read
     lo_row_min = np.where(lo >= 0, lo, np.float32(n_levels)).min(axis=-1)
     lo_min, lo_max = int(lo_row_min.min()), int(lo_row_max.max())
-    one = np.float32(1)
     terms = []
     for lev in range(max(lo_min, 0), min(lo_max + 1, n_levels - 1) + 1):
         # the rows with samples reading level ``lev`` as their lower (1 − frac) or upper
@@ -157,18 +162,20 @@ def _sample_terms(
         if rows.size == 0:
             continue
         rs = slice(int(rows[0]), int(rows[-1]) + 1)
-        lo_r, fr, wr = lo[rs], frac[rs], w[rs]
-        wt = np.where(lo_r == lev, wr * (one - fr), np.float32(0))
-        upper = lo_r == lev - 1
-        if lev > 0 and upper.any():
-            np.copyto(wt, wr * fr, where=upper)
+        lo_r = lo[rs]
+        wt = np.where(lo_r == lev, w_lo[rs], np.float32(0))
+        if lev > 0:
+            upper = lo_r == lev - 1
+            if upper.any():
+                np.copyto(wt, w_hi[rs], where=upper)
         if not wt.any():
             continue
         xy = src.uv_to_atlas_xy(uv_s[rs], level_shapes[lev], pad).astype(np.float32, copy=False)
         # points of weight 0 (other levels' samples) and non-finite ones read nothing
         # (outside the atlas: cv2.remap's constant border, ~1 ns a point)
-        bad = ~np.isfinite(xy[..., 0] + xy[..., 1])  # (either non-finite; no reduction)
-        bad |= wt == 0
+        bad = wt == 0
+        if not finite:
+            bad |= ~np.isfinite(xy[..., 0] + xy[..., 1])  # (either non-finite)
         np.copyto(xy, np.float32(_OUTSIDE), where=bad[..., None])
         terms.append((lev, rs.start * per, rs.stop * per, xy.reshape(-1, 2), wt.reshape(-1)))
     return terms
