@@ -60,9 +60,10 @@ def integrate_over_disk_texels(
     n: int,
     density,
     rmax: float = 1.0,
-    order: int = 8,
+    order: int | None = None,
     rim_order: int = 24,
     mirrored: bool = False,
+    rim_only: bool = False,
 ) -> NDArray[np.float64]:
     """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
 
@@ -71,7 +72,12 @@ def integrate_over_disk_texels(
     others (4× less work: the angular map's 1024² table took 3.5 s; the same numbers
     to float64 rounding, the mirrored Gauss nodes being summed in reverse order).
 
-    Interior texels use ``order × order`` Gauss–Legendre; texels cut by the rim use
+    Interior texels use ``order × order`` Gauss–Legendre (default 8 below 64 texels
+    across, 4 from 64 on: texels ≤ 1/32 of the radius, where the 4-point rule gives
+    the 8-point rule's integrals of the smooth densities to ≤ 4e-14 relative, measured
+    at n = 64 … 1024 — float64 rounding of the sums — at half the cost; the angular
+    map's 1024² table 0.36 → 0.19 s); ``rim_only=True`` leaves them 0 (the dual
+    paraboloid has their exact areas).  Texels cut by the rim use
     Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
     node, Gauss–Legendre in ``b`` over the exactly clipped chord (the integrand is
     smooth on each piece; the clipped length has a square-root end that ``rim_order``
@@ -94,6 +100,10 @@ def integrate_over_disk_texels(
         quad = q[:, None] & q[None, :]
         interior, rim = interior & quad, rim & quad
     out = np.zeros((n, n), dtype=np.float64)
+    if order is None:
+        order = 8 if n < 64 else 4
+    if rim_only:
+        interior = np.zeros_like(interior)
 
     x, w = gauss_legendre(order)
     idx = np.nonzero(interior)

@@ -141,22 +141,21 @@ class Octahedral(Projection):
         return 4.0 / np.sum(pt * pt, axis=-1) ** 1.5
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
+        # the quadrant p, q < 0 (n even), mirrored onto the others: the grid and the
+        # octahedron are symmetric under p → −p and q → −q, and σp σq > 0 there, so
+        # every texel splits along its diagonal from (p0, q1) to (p1, q0); 4× less work
+        # (the 1024² table was 0.65 s of an area first call).  The other quadrants'
+        # values are their mirror images' (the same to float64 rounding)
         n = shape[0]
-        e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
+        h = n // 2
+        e = np.arange(h + 1, dtype=np.float64) * (2.0 / n) - 1.0
         p0, q0 = np.meshgrid(e[:-1], e[:-1])
         p1, q1 = np.meshgrid(e[1:], e[1:])
-        pc, qc = (p0 + p1) / 2, (q0 + q1) / 2
         c00, c10 = _oct_point(p0, q0), _oct_point(p1, q0)
         c01, c11 = _oct_point(p0, q1), _oct_point(p1, q1)
-        # split along the diagonal parallel to the diamond edge, direction (1, −σpσq)
-        anti = (sigma(pc) * sigma(qc) > 0)[..., None]
-        t1a = np.where(anti, c00, c00)
-        t1b = np.where(anti, c10, c10)
-        t1c = np.where(anti, c01, c11)
-        t2a = np.where(anti, c11, c00)
-        t2b = np.where(anti, c01, c11)
-        t2c = np.where(anti, c10, c01)
-        return _triangle_solid_angle(t1a, t1b, t1c) + _triangle_solid_angle(t2a, t2b, t2c)
+        quad = _triangle_solid_angle(c00, c10, c01) + _triangle_solid_angle(c11, c01, c10)
+        top = np.concatenate([quad, quad[:, ::-1]], axis=1)
+        return np.concatenate([top, top[::-1]], axis=0)
 
     def _wrap_index(self, shape: Shape, ii: NDArray, jj: NDArray) -> NDArray[np.int64]:
         """Mirrored fold: (0, v) ≡ (0, 1 − v), (1, v) ≡ (1, 1 − v), (u, 0) ≡ (1 − u, 0),
