@@ -101,7 +101,7 @@ def _plan_terms(
     foot = om_dst * np.float32(sgh * sgw / (k * k))  # sample footprint in source grid units
     offs = (np.arange(k) + 0.5) / k - 0.5
     # target texels in chunks of whole rows of the remap grid (cube faces stacked): the
-    # per-sample temporaries stay ~30 MB for any target; each texel's terms and their
+    # per-sample temporaries stay a few MB for any target; each texel's terms and their
     # order are those of one pass over the whole target
     rows, per = _remap_shape(dst, dst_shape)  # (cube faces stacked: views, no copies)
     step = max(1, _PLAN_CHUNK // max(1, per))
@@ -261,8 +261,11 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
     )
 
 
-#: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries)
-_PLAN_CHUNK = 1 << 18
+#: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries): a
+#: level's term covers the chunk's rows that read it, so smaller chunks waste fewer
+#: points on other levels (one cube face of 256²: 2048×1024 → 6×256² plan and
+#: resample 0.49 → 0.38 s CPU against 2^18 texels)
+_PLAN_CHUNK = 1 << 16
 
 #: bytes of the ``area`` plan per target texel and supersample (an int64 index and two
 #: levels' float32 coordinates and weights)
