@@ -591,9 +591,12 @@ def test_wrap_reads_the_right_region(name):
         pytest.skip(f"{name} is one image region (no faces or halves): not applicable")
     region_of_dir, region_of_texel = REGIONS[name]
     for shape in _wrap_shapes(proj):
+        rd = _readable(proj, shape)
         for src, idx, ii, jj in _tiles(proj, shape):
             ext = EXTENDED[name](proj, shape, src, ii, jj)
-            assert np.array_equal(region_of_texel(shape, idx), region_of_dir(ext)), shape
+            read = _tile_of(proj, shape, src, rd)
+            got, want = region_of_texel(shape, idx), region_of_dir(ext)
+            assert np.array_equal(got[read], want[read]), shape  # (texels never read: none)
 
 
 def _tiles(proj, shape):
@@ -607,15 +610,28 @@ def _tiles(proj, shape):
         yield src, idx[r0:r1, c0:c1], ii, jj
 
 
+def _tile_of(proj, shape, src, atlas_array):
+    """The part of an atlas-shaped array under the tile of block ``src``
+    (:func:`_tiles`)."""
+    rs, cs = next(dst for s_, dst in proj.atlas_blocks(shape, PAD) if s_ == src)
+    return atlas_array[rs.start - PAD : rs.stop + PAD, cs.start - PAD : cs.stop + PAD]
+
+
 def _wrap_shapes(proj):
     return allowed_shapes(proj, (4, 8, 16, 33))
 
 
 def _readable(proj, shape):
     """Atlas texels a kernel of radius PAD around a point of the valid domain can touch:
-    all of them, except for the mirror ball / angular map, whose atlas is only filled
-    out to PAD + 1 texels beyond the rim (farther texels are never read)."""
+    all of them, except for the disk maps, whose atlas is only filled out to PAD + 1
+    texels beyond the rim (farther texels are never read): the mirror ball / angular
+    map's disk, and either half's disk of the dual paraboloid."""
     ash = tuple(proj.atlas_shape(shape, PAD))
+    if proj.name == "dual_paraboloid":
+        n = shape[0]
+        aj, ai = np.meshgrid(np.arange(ash[0]) - PAD, np.arange(ash[1]) - PAD, indexing="ij")
+        c, r = (n - 1) / 2, n / 2 + PAD + 1
+        return (np.hypot(ai - c, aj - c) <= r) | (np.hypot(ai - n - c, aj - c) <= r)
     if proj.name not in ("mirror_ball", "angular"):
         return np.ones(ash, dtype=bool)
     n = shape[0]
@@ -680,9 +696,11 @@ def test_wrap_extended_positions(name):
         d, _ = proj.texel_dirs(shape)
         d = d.reshape(-1, 3)
         sp = spacing(proj, shape).ravel()
+        rd = _readable(proj, shape)
         for src, idx, ii, jj in _tiles(proj, shape):
             ext = EXTENDED[name](proj, shape, src, ii, jj)
-            ratio = angle(ext, d[idx]) / sp[idx]
+            read = _tile_of(proj, shape, src, rd)  # (texels never read: no data)
+            ratio = angle(ext[read], d[idx[read]]) / sp[idx[read]]
             assert ratio.max() <= WRAP_BOUND[name], (shape, ratio.max())
 
 
@@ -700,7 +718,9 @@ def test_wrap_seam_neighbours_are_one_texel_apart(name):
         d, valid = d.reshape(-1, 3), valid.ravel()
         sp = spacing(proj, shape).ravel()
         n_pairs = 0
-        for _, idx, ii, jj in _tiles(proj, shape):
+        rd = _readable(proj, shape)
+        for src, idx, ii, jj in _tiles(proj, shape):
+            read = _tile_of(proj, shape, src, rd)  # pairs with a texel never read: none
             h, w = ii.shape
             inside = (ii >= 0) & (jj >= 0) & (ii < w - 2 * PAD) & (jj < h - 2 * PAD)
             inside &= valid[idx]
@@ -709,7 +729,7 @@ def test_wrap_seam_neighbours_are_one_texel_apart(name):
                 hi = [slice(None)] * 2
                 lo[ax], hi[ax] = slice(0, -1), slice(1, None)
                 lo, hi = tuple(lo), tuple(hi)
-                cross = inside[lo] ^ inside[hi]
+                cross = (inside[lo] ^ inside[hi]) & read[lo] & read[hi]
                 a, b = idx[lo][cross], idx[hi][cross]
                 ratio = angle(d[a], d[b]) / np.maximum(sp[a], sp[b])
                 assert ratio.max() <= 1.5, (shape, ratio.max())
@@ -883,4 +903,5 @@ def test_atlas_taps(name):
             heavy = np.take_along_axis(ti, tw.argmax(-1)[..., None], -1)[..., 0]
             ext = EXTENDED[name](proj, shape, src, ii, jj)
             ratio = angle(ext, mean) / sp[heavy]
+            ratio = ratio[rd[rs, cs]]  # (texels never read carry no taps)
             assert ratio.max() <= TAPS_BOUND[name], (shape, ratio.max())

@@ -166,7 +166,8 @@ class DualParaboloid(Projection):
         return np.concatenate([half, half], axis=1)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
-        """The padding and the texels outside each half's disk."""
+        """The padding and the texels outside each half's disk, out to ``pad + 1``
+        texels beyond the rims."""
         h, w = shape
         ii, jj = np.arange(-pad, w + pad), np.arange(-pad, h + pad)
         # separably: a per column, b per row (the same numbers as on the full grid)
@@ -174,7 +175,17 @@ class DualParaboloid(Projection):
         b = self._local_ab(np.zeros(1), jj, shape)[1][:, None]
         inside = (a * a + b * b <= 1.0) & ((ii >= 0) & (ii < w))[None, :]
         inside &= ((jj >= 0) & (jj < h))[:, None]
-        r, c = np.nonzero(~inside)  # row-major, as the full grid's mask
+        # only those within pad + 1 texels beyond either half's rim (every texel a
+        # kernel of radius pad around a point of a disk can touch, on either side of the
+        # seam between the halves); farther ones are never read and are zero in the
+        # atlas (the fix-ups of a 2048×1024 map were ~450k texels, O(image): 0.36 s of
+        # its first bilinear convert)
+        c0 = (h - 1) / 2.0
+        r_out = h / 2.0 + pad + 1.0
+        dj2 = ((jj - c0) ** 2)[:, None]
+        near = ((ii - c0) ** 2)[None, :] + dj2 <= r_out * r_out
+        near |= ((ii - (h + c0)) ** 2)[None, :] + dj2 <= r_out * r_out
+        r, c = np.nonzero(~inside & near)  # row-major, as the full grid's mask
         return ii[c], jj[r]
 
     @staticmethod
