@@ -23,7 +23,10 @@ filter:
 
 Best-of timings, because the project VM is shared (2 cores, other jobs running): the
 minimum is the least disturbed run; the load average and the thread settings are
-printed and stored with the rows.  No compiled path is used: the row ``import numba``
+printed and stored with the rows.  Both are timed in CPU seconds of this process
+(``time.process_time``; with one thread, as by default, the work itself) and in wall
+seconds; the ratio is of the CPU times (wall times at load 2–4 swing by 2× between
+runs; the wall ratio is stored too).  No compiled path is used: the row ``import numba``
 gives what a JIT kernel would add to each process before compiling anything (numba is
 a dependency, imported by nothing on the convert path).
 
@@ -59,15 +62,17 @@ SIZES = {"latlong": 1024, "cubemap": 512, "mirror_ball": 1024, "angular": 1024,
 TARGETS = {"bilinear": 3.0, "area": 20.0}
 
 
-def best(fn, repeats: int, setup=None) -> float:
-    """Smallest wall time of ``repeats`` calls of ``fn(setup())``."""
-    out = []
+def best(fn, repeats: int, setup=None) -> tuple[float, float]:
+    """Smallest wall time and smallest CPU time (this process, ``time.process_time``)
+    of ``repeats`` calls of ``fn(setup())``."""
+    walls, cpus = [], []
     for _ in range(repeats):
         arg = setup() if setup is not None else None
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn(arg)
-        out.append(time.perf_counter() - t0)
-    return min(out)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return min(walls), min(cpus)
 
 
 def measure(src: str, dst: str, filt: str, scale: int, repeats: int) -> dict:
@@ -79,7 +84,7 @@ def measure(src: str, dst: str, filt: str, scale: int, repeats: int) -> dict:
         clear_caches()
         return envmap.EnvMap(pix, src)
 
-    first = best(lambda em: envmap.convert(em, dst, ds, filter=filt), repeats, fresh)
+    first, first_cpu = best(lambda em: envmap.convert(em, dst, ds, filter=filt), repeats, fresh)
     out = envmap.convert(fresh(), dst, ds, filter=filt)
     em = envmap.EnvMap(pix, src)
     bil = filters_mod.get("bilinear")
@@ -89,11 +94,12 @@ def measure(src: str, dst: str, filt: str, scale: int, repeats: int) -> dict:
     def bare(_: object) -> None:
         cv2.remap(atlas, xy, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
-    remap = best(bare, 7)
-    ratio = first / remap
+    remap, remap_cpu = best(bare, 7)
+    ratio = first_cpu / remap_cpu  # CPU seconds: the machine is shared (see the docstring)
     return {"src": src, "src_shape": list(em.shape), "dst": dst, "dst_shape": list(dp.shape(ds)),
             "filter": filt, "provenance": out.meta["provenance"][-1], "first_s": first,
-            "remap_s": remap, "ratio": ratio, "target": TARGETS[filt],
+            "first_cpu_s": first_cpu, "remap_s": remap, "remap_cpu_s": remap_cpu,
+            "ratio": ratio, "ratio_wall": first / remap, "target": TARGETS[filt],
             "pass": bool(ratio <= TARGETS[filt])}  # fmt: skip
 
 
@@ -136,15 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     print(machine_summary(info))
     print(f"threads: {_threads.thread_settings()}; load average {os.getloadavg()}")
     rows = []
-    print("| source | target | filter | 1st call ms | remap ms | 1st / remap | target |")
-    print("|---|---|---|---|---|---|---|")
+    print("| source | target | filter | 1st call CPU ms | remap CPU ms | 1st / remap (CPU) "
+          "| wall ms (1st, remap) | target |")
+    print("|---|---|---|---|---|---|---|---|")
     for s, d in pairs:
         for f in filts:
             r = measure(s, d, f, scale, repeats)
             rows.append(r)
             mark = "PASS" if r["pass"] else "MISS"
             print(f"| {s} {r['src_shape']} | {d} {r['dst_shape']} | {f} | "
-                  f"{r['first_s'] * 1e3:.0f} | {r['remap_s'] * 1e3:.1f} | {r['ratio']:.2f} | "
+                  f"{r['first_cpu_s'] * 1e3:.0f} | {r['remap_cpu_s'] * 1e3:.1f} | "
+                  f"{r['ratio']:.2f} | {r['first_s'] * 1e3:.0f}, {r['remap_s'] * 1e3:.1f} | "
                   f"≤ {r['target']:g}× {mark} |", flush=True)  # fmt: skip
     load_after = os.getloadavg()
     nb = numba_import_seconds()
