@@ -37,3 +37,29 @@ def test_downsample2_is_weighted_block_mean(name, size, monkeypatch):
     # float64 sums rounded once to float32: ≤ half an ulp of values < 1 (6e-8)
     assert got.dtype == np.float32
     assert np.abs(got - want).max() <= 6e-8
+
+
+def test_pyramid_solid_angles_from_child_sums():
+    """Where the texel solid angles are a quadrature (angular map), the pyramid weighs
+    each coarser level by the 2×2 sums of the finer level's (the same integrals):
+    every level as with the quadrature of that level itself (downsample2 alone), and
+    the sums themselves within float64 rounding of it."""
+    from envmap import projections
+    from envmap.sampling.mip import downsample2, mip_pyramid
+
+    proj = projections.get("angular")
+    assert not proj.closed_form_solid_angle
+    pix = np.random.default_rng(3).random((64, 64, 3), dtype=np.float32)
+    got = mip_pyramid(pix, proj, 5)
+    want = [pix]
+    for _ in range(4):
+        want.append(downsample2(want[-1], proj))
+    for g, w in zip(got, want, strict=True):
+        # measured identical; 1e-6 relative allows the weights' 1e-13 to flip roundings
+        np.testing.assert_allclose(g, w, rtol=1e-6, atol=0)
+    om = proj.texel_solid_angle((64, 64))
+    sums = om.reshape(32, 2, 32, 2).sum(axis=(1, 3))
+    direct = proj.texel_solid_angle((32, 32))
+    ok = direct > 0
+    assert np.abs(sums[ok] / direct[ok] - 1).max() < 1e-12  # measured 1.8e-15 at 64 → 32
+    assert np.array_equal(sums > 0, ok)

@@ -18,9 +18,9 @@ from .diskmath import (
     disk_ab,
     disk_texel_edges,
     disk_uv,
+    grid_disk_areas,
     integrate_over_disk_texels,
     nearest_disk_texel,
-    rect_disk_area,
 )
 from .fastmath import atan2_f32
 
@@ -309,13 +309,8 @@ class MirrorBall(_Disk):
         return np.where(a * a + b * b <= self.rmax**2, 16.0, 0.0)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
-        n = shape[0]
-        ea, eb = disk_texel_edges(n)
-        b1 = np.repeat(eb[:-1][:, None], n, axis=1)
-        b0 = np.repeat(eb[1:][:, None], n, axis=1)
-        a0 = np.broadcast_to(ea[:-1][None, :], (n, n))
-        a1 = np.broadcast_to(ea[1:][None, :], (n, n))
-        return 4.0 * rect_disk_area(a0, a1, b0, b1, self.rmax)
+        ea, eb = disk_texel_edges(shape[0])
+        return 4.0 * grid_disk_areas(ea, eb, self.rmax)  # (rect_disk_area per texel)
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,21 @@ def rect_disk_area(
     return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
 
 
+def grid_disk_areas(ea: NDArray, eb: NDArray, rmax: float = 1.0) -> NDArray[np.float64]:
+    """:func:`rect_disk_area` of every cell of the grid with column edges ``ea``
+    (left → right) and row edges ``eb`` (top → bottom): the corner function evaluated
+    once per grid corner, ``(n + 1)²`` instead of ``4 n²`` times — the same expression
+    per cell on the same corner values, so the same numbers."""
+    f = _quarter_disk_area(ea[None, :], eb[:, None], rmax)  # f[j, i] = F(ea[i], eb[j])
+    # cell (j, i): a0, a1 = ea[i], ea[i + 1]; b1, b0 = eb[j], eb[j + 1] (top, bottom)
+    area = f[:-1, 1:] - f[:-1, :-1] - f[1:, 1:] + f[1:, :-1]
+    a0, a1 = ea[:-1][None, :], ea[1:][None, :]
+    b1, b0 = eb[:-1][:, None], eb[1:][:, None]
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
+
+
 def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Texel edges of an ``n × n`` disk image: ``a`` (left→right) and ``b`` (top→bottom)."""
     e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0

@@ -9,9 +9,12 @@ from ..errors import UsageError
 from ..projections.base import Projection
 
 
-def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[np.float32] | None:
+def downsample2(
+    pixels: NDArray[np.float32], projection: Projection, solid_angle: NDArray | None = None
+) -> NDArray[np.float32] | None:
     """Halve the last two image axes of ``pixels`` (in ``projection``) with a 2×2 box
-    weighted by ``Ω · valid``.
+    weighted by ``Ω · valid`` (``solid_angle``: ``Ω`` of the texels of ``pixels``, else
+    :meth:`~envmap.projections.base.Projection.texel_solid_angle`).
 
     Each coarse texel is the solid-angle weighted mean of the four texels it covers
     (all projections' texel grids nest this way).  Returns ``None`` when the shape
@@ -26,7 +29,7 @@ def downsample2(pixels: NDArray[np.float32], projection: Projection) -> NDArray[
         projection.check_shape(half)
     except UsageError:
         return None
-    wgt = projection.texel_solid_angle(shape)
+    wgt = projection.texel_solid_angle(shape) if solid_angle is None else solid_angle
     if projection.has_invalid_texels:  # (× an all-true mask is the same numbers)
         wgt = wgt * projection.valid_mask(shape)
     lead = shape[:-2]
@@ -63,11 +66,22 @@ _BAND_ELEMS = 1 << 20
 def mip_pyramid(
     pixels: NDArray[np.float32], projection: Projection, levels: int
 ) -> list[NDArray[np.float32]]:
-    """Level 0 (``pixels``) and up to ``levels − 1`` successive halvings."""
+    """Level 0 (``pixels``) and up to ``levels − 1`` successive halvings.
+
+    Where the texel solid angles have no closed form (the angular map's are a
+    quadrature, 0.19 s at 1024²), each coarser level's are the 2×2 sums of the finer
+    level's — the same integrals over the same areas, within 1.3e-13 relative of the
+    quadrature at n = 16 … 1024 (measured) — instead of a new quadrature per level."""
     out = [pixels]
+    om = None
     while len(out) < levels:
-        nxt = downsample2(out[-1], projection)
+        if not projection.closed_form_solid_angle and om is None:
+            om = np.asarray(projection.texel_solid_angle(out[-1].shape[:-1]), dtype=np.float64)
+        nxt = downsample2(out[-1], projection, om)
         if nxt is None:
             break
         out.append(nxt)
+        if om is not None:  # Ω of the coarse texels: sums of their four children's
+            lead, (h, w) = om.shape[:-2], om.shape[-2:]
+            om = om.reshape(lead + (h // 2, 2, w // 2, 2)).sum(axis=(-3, -1))
     return out
