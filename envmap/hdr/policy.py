@@ -210,15 +210,48 @@ def _negative_keep(em: EnvMap, where: str) -> EnvMap:
     return em  # also the non-finite "keep" policy
 
 
+#: texels per band of :func:`_negative_clamp` (its float64 temporaries: ~50 MB)
+_CLAMP_BAND = 1 << 21
+
+
 def _negative_clamp(em: EnvMap, where: str) -> EnvMap:
+    # in bands of image rows: the flux of the negative values (float64, per channel) and
+    # the clamped copy, with no image-sized temporaries (an 8192×4096 input took 1.6 GB
+    # beyond its pixels here: a float64 copy, a float32 copy and the output's copy)
     px = em.pixels
-    neg = px < 0  # NaN compares False: never touched here
-    if not neg.any():
-        return em
+    c = px.shape[-1]
+    w = px.shape[-2]
+    rows = px.reshape(-1, w, c)  # (a view: C-contiguous)
     valid = _valid(em)
-    omega = em.solid_angle * (1.0 if valid is None else valid)
-    carried = np.tensordot(omega, np.where(neg, px, 0.0).astype(np.float64), axes=omega.ndim)
-    n_val, n_px = int(neg.sum()), int(neg.any(axis=-1).sum())
+    omega = em.solid_angle  # (lat-long: a broadcast row table; no image-sized product)
+    omega = omega.reshape(-1, w)
+    valid_r = None if valid is None else valid.reshape(-1, w)
+    band = max(1, _CLAMP_BAND // max(1, w))
+    carried = np.zeros(c, dtype=np.float64)
+    n_val = n_px = 0
+    out = None
+    for r0 in range(0, rows.shape[0], band):
+        blk = rows[r0 : r0 + band]
+        neg = blk < 0  # NaN compares False: never touched here
+        if not neg.any():
+            if out is not None:
+                out[r0 : r0 + band] = blk
+            continue
+        if out is None:
+            out = np.empty_like(rows)
+            out[:r0] = rows[:r0]
+        om = omega[r0 : r0 + band]
+        if valid_r is not None:
+            om = om * valid_r[r0 : r0 + band]
+        vals = np.where(neg, blk, np.float32(0.0)).astype(np.float64)
+        carried += np.tensordot(om, vals, axes=2)
+        n_val += int(neg.sum())
+        n_px += int(neg.any(axis=-1).sum())
+        o = out[r0 : r0 + band]
+        o[...] = blk
+        o[neg] = 0.0
+    if out is None:
+        return em
     flux_s = ", ".join(f"{x:.6g}" for x in carried)
     log.warning(
         "%sclamped %d negative values in %d pixels to 0 (solid-angle weighted flux they "
@@ -228,8 +261,11 @@ def _negative_clamp(em: EnvMap, where: str) -> EnvMap:
         n_px,
         flux_s,
     )
-    out = em.with_pixels(np.where(neg, np.float32(0.0), px))
-    return out.add_provenance(f"negative clamp: {n_val} values set to 0 (flux {flux_s})")
+    out = out.reshape(px.shape)
+    out.setflags(write=False)  # (EnvMap shares a frozen float32 array: no copy)
+    return em.with_pixels(out).add_provenance(
+        f"negative clamp: {n_val} values set to 0 (flux {flux_s})"
+    )
 
 
 NONFINITE_POLICIES.add(
