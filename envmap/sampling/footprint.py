@@ -241,11 +241,17 @@ def _footprint_ratio(
     last = _LAST_RATIO[0]
     if last is not None and last[0] == key:
         return last[1], last[2]
-    d, valid = dst.texel_dirs(dst_shape, np.float32)
+    # the texel centres from the separable float32 generator (the point maps' own): no
+    # cached float64 direction table (a disk's 1024² one took 0.1 s of a first call);
+    # the same directions to float32 rounding, and only where ``valid`` is read
+    n = int(np.prod(dst_shape))
+    d = dst.texel_dirs_block(dst_shape, 0, n, np.float32)
+    valid = dst.valid_mask(dst_shape)
     gh, gw = src.uv_grid_shape(src_shape)
     om = dst.texel_solid_angle(dst_shape).astype(np.float32) * np.float32(gh * gw)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = om / src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
+        dens = src.uv_density(src._dir_to_uv(_source_dirs(d, m)))
+        ratio = om / dens.reshape(dst_shape)
     _LAST_RATIO[0] = (key, ratio, valid)
     return ratio, valid
 
