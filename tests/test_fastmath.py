@@ -201,3 +201,31 @@ def test_cube_uv_f32_is_the_general_path():
     assert valid.all()
     err = np.abs(back.astype(np.float64) - d).max()
     assert err < 2e-6, err  # measured 8.8e-7 (float32 uv: 6·u spans six faces); 2× margin
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_octahedral_subtexel_samples_bit_identical(offset):
+    """The octahedral map's separable supersamples (the ``area`` plan of an octahedral
+    target) repeat the float32 operations of ``uv_to_dir`` and ``uv_density`` on the
+    uv table (the base class's evaluation), and are the offset texel centres (float64
+    directions written out here) to float32 rounding."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get("octahedral")
+    for n in (16, 64):
+        got = proj.subtexel_samples((n, n), offset)
+        want = Projection.subtexel_samples(proj, (n, n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and np.array_equal(g, w)
+    n = 32
+    d, valid, _ = proj.subtexel_samples((n, n), offset)
+    c = (np.arange(n) + 0.5) / n
+    p, q = np.meshgrid(2 * (c + offset[0] / n) - 1, 2 * (c + offset[1] / n) - 1)
+    h = 1 - np.abs(p) - np.abs(q)  # the octahedron point, folded below the equator
+    px = np.where(h < 0, (1 - np.abs(q)) * np.where(p >= 0, 1, -1), p)
+    pz = np.where(h < 0, (1 - np.abs(p)) * np.where(q >= 0, 1, -1), q)
+    ref = np.stack([px, h, pz], -1)
+    ref /= np.linalg.norm(ref, axis=-1, keepdims=True)
+    assert valid.all()
+    err = np.abs(d - ref).max()
+    assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.7e-7; 3× margin

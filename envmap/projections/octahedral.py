@@ -93,6 +93,35 @@ class Octahedral(Projection):
         np.multiply(pz, inv, out=d[2], casting="same_kind")
         return soa_dirs(d)
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # the default's float32 expressions (uv_to_dir, uv_density on the uv table),
+        # separably: p per column, q per row, broadcast — the same numbers without the
+        # uv table and without reductions over the interleaved last axis (the sums of
+        # squares in the same order, component by component)
+        n = shape[0]
+        ox, oy = offset
+        f = np.float32
+        c = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32)
+        p = (f(2.0) * (c + f(ox / n)) - f(1.0))[None, :]
+        q = (f(2.0) * (c + f(oy / n)) - f(1.0))[:, None]
+        h = f(1.0) - np.abs(p) - np.abs(q)
+        lower = h < 0
+        px = np.where(lower, (f(1.0) - np.abs(q)) * sigma(p), p)
+        pz = np.where(lower, (f(1.0) - np.abs(p)) * sigma(q), q)
+        n2 = px * px
+        n2 += h * h
+        n2 += pz * pz
+        d = np.empty((3,) + h.shape, dtype=np.float32)  # components apart
+        norm = np.sqrt(n2)
+        np.divide(px, norm, out=d[0])
+        np.divide(h, norm, out=d[1])
+        np.divide(pz, norm, out=d[2])
+        dens = f(4.0) / n2**1.5
+        valid = (np.abs(p) <= 1) & (np.abs(q) <= 1)
+        return np.moveaxis(d, 0, -1), np.broadcast_to(valid, h.shape), dens
+
     atlas_mirror_axes = frozenset({0, 2})
 
     def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
