@@ -229,3 +229,26 @@ def test_octahedral_subtexel_samples_bit_identical(offset):
     assert valid.all()
     err = np.abs(d - ref).max()
     assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.7e-7; 3× margin
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_paraboloid_subtexel_samples_bit_identical(offset):
+    """The dual paraboloid's separable supersamples repeat the float32 operations of
+    ``uv_to_dir`` and ``uv_density`` on the uv table (the base class's evaluation), and
+    are the offset texel centres (float64 ``uv_to_dir``) to float32 rounding."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get("dual_paraboloid")
+    for n in (7, 32):
+        got = proj.subtexel_samples((n, 2 * n), offset)
+        want = Projection.subtexel_samples(proj, (n, 2 * n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
+    n = 32
+    d, valid, _ = proj.subtexel_samples((n, 2 * n), offset)
+    u = (np.arange(2 * n) + 0.5 + offset[0]) / (2 * n)
+    v = (np.arange(n) + 0.5 + offset[1]) / n
+    ref, ref_valid = proj.uv_to_dir(np.stack(np.meshgrid(u, v), -1))
+    assert np.array_equal(valid, ref_valid)
+    err = np.abs(d - ref)[valid].max()
+    assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.8e-7; 2.5× margin

@@ -89,6 +89,32 @@ class DualParaboloid(Projection):
         np.multiply(sgn * (n * n - s), inv, out=d[2], casting="same_kind")
         return soa_dirs(d)
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # the default's float32 expressions (uv_to_dir, uv_density on the uv table),
+        # separably: u (so the half, a) per column, v (so b) per row, broadcast — the
+        # same numbers without the uv table, directions with components apart
+        h, w = shape
+        ox, oy = offset
+        f = np.float32
+        u = ((np.arange(w, dtype=np.float64) + 0.5) / w).astype(np.float32) + f(ox / w)
+        v = ((np.arange(h, dtype=np.float64) + 0.5) / h).astype(np.float32) + f(oy / h)
+        back = u >= 0.5
+        up = np.where(back, f(2.0) * u - f(1.0), f(2.0) * u)
+        a = (f(2.0) * up - f(1.0))[None, :]
+        b = (f(1.0) - f(2.0) * v)[:, None]
+        r2 = a * a + b * b
+        sgn = np.where(back, f(-1.0), f(1.0))[None, :]
+        den = f(1.0) + r2
+        d = np.empty((3,) + r2.shape, dtype=np.float32)  # components apart
+        np.divide(sgn * f(2.0) * a, den, out=d[0])
+        np.divide(f(2.0) * b, den, out=d[1])
+        np.divide(sgn * (f(1.0) - r2), den, out=d[2])
+        valid = r2 <= 1.0
+        dens = np.where(valid, f(32.0) / den**2, f(0.0))
+        return np.moveaxis(d, 0, -1), valid, dens
+
     atlas_mirror_axes = frozenset({1, 2})
 
     def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
