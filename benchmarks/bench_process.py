@@ -8,6 +8,7 @@ Run::
     uv run python benchmarks/bench_process.py --quick          # 512×256, no sweep (smoke)
     uv run python benchmarks/bench_process.py --parts sweep --big   # sweep 16² … 16384²
     uv run python benchmarks/bench_process.py --parts startup       # best of 10 of each --help
+    uv run python benchmarks/bench_process.py --parts process --jobs convert  # convert rows
 
 It prints ONE table at the end (``| where | job | tool | threads | wall | CPU | RSS |
 load | × baseline |``): the process rows (envmap, cmgen, and a ``cv2`` floor process
@@ -222,6 +223,8 @@ def process_rows(src: Path, cube: Path, tmp: Path, args: argparse.Namespace) -> 
     for job, tool, cmd in jobs:
         if args.quick and ("chain" in job or "GGX" in job):
             continue
+        if args.jobs and not any(k in job for k in args.jobs):
+            continue
         r = run_process(cmd, args.repeat)
         r.update(job=job, tool=tool, where="process", threads=threads_note(tool, args.threads))
         rows.append(r)
@@ -414,6 +417,8 @@ def main() -> None:
     ap.add_argument("--parts", nargs="+", default=["startup", "process", "inproc", "sweep"],
                     choices=["startup", "process", "inproc", "sweep"],
                     help="sections to run (startup: best of 10 of every --help)")  # fmt: skip
+    ap.add_argument("--jobs", nargs="+", default=None, metavar="WORD",
+                    help="process rows whose job contains one of these words (e.g. convert)")
     ap.add_argument("--out", default="bench_out/process")
     ap.add_argument("--no-bytecode-cache", action="store_true",
                     help="run the children in this environment as it is (see bytecode_env)")

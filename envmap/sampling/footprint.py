@@ -90,9 +90,11 @@ def _plan_terms(
     n_levels: int,
     pad: int,
     norm: NDArray[np.float32],
+    chunk: int | None = None,
 ) -> Iterator[tuple[int, int, list[tuple[int, int, int, NDArray, NDArray]]]]:
     """The groups of :func:`footprint_plan`, one at a time (``norm``, the target shape,
-    accumulates the sample weights as they are made)."""
+    accumulates the sample weights as they are made), over chunks of about ``chunk``
+    target texels (default :data:`_PLAN_CHUNK`)."""
     sgh, sgw = src.uv_grid_shape(src_shape)
     om_dst = dst.texel_solid_angle(dst_shape).astype(np.float32)
     level_shapes = [
@@ -104,7 +106,7 @@ def _plan_terms(
     # per-sample temporaries stay a few MB for any target; each texel's terms and their
     # order are those of one pass over the whole target
     rows, per = _remap_shape(dst, dst_shape)  # (cube faces stacked: views, no copies)
-    step = max(1, _PLAN_CHUNK // max(1, per))
+    step = max(1, (chunk or _PLAN_CHUNK) // max(1, per))
     foot = foot.reshape(rows, per)
     for oy in offs:
         for ox in offs:
@@ -272,6 +274,8 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
 #: points on other levels (one cube face of 256²: 2048×1024 → 6×256² plan and
 #: resample 0.49 → 0.38 s CPU against 2^18 texels)
 _PLAN_CHUNK = 1 << 16
+#: target texels per chunk of a streamed (one-shot) plan
+_STREAM_CHUNK = 1 << 18
 
 #: bytes of the ``area`` plan per target texel and supersample (an int64 index and two
 #: levels' float32 coordinates and weights)
@@ -338,7 +342,10 @@ def _footprint_resample(
     if one_shot:
         # apply each term as it is made (the plan is never whole)
         norm = np.zeros(dst_shape, dtype=np.float32)
-        groups: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm)
+        # (larger chunks: a large source's levels are read from row bands, rebuilt when
+        # the points of many small chunks come back to them; 8192×4096 → 6×1024²:
+        # 1388 band builds with 2^16-texel chunks, 794 with these)
+        groups: Iterable = _plan_terms(*args, k, n_levels, filt.pad, norm, _STREAM_CHUNK)
         top = n_levels - 1  # the pyramid's levels do not depend on how many are built
     else:
         k, groups, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
@@ -356,9 +363,14 @@ def _footprint_resample(
                 one = one_shot or MAP_CACHE.bypassed
                 atlases[lev] = _level_atlas(em, lev, top, filt.pad, one)
             at = atlases[lev]
-            if isinstance(at, BandedAtlas):
-                res = at.lookup(xy, filt.interpolation)
-            elif per < _REMAP_ROW:
+            if isinstance(at, BandedAtlas):  # only the weighted points (it sorts them)
+                sel = np.flatnonzero(wt)
+                res = at.lookup(xy[sel], filt.interpolation)
+                np.multiply(res, wt[sel, None], out=res)
+                part = acc[a:b]
+                part[sel] += res  # (the same sum per texel: its other terms add 0)
+                continue
+            if per < _REMAP_ROW:
                 res = remap(at, xy.reshape(-1, per, 2), filt.interpolation).reshape(-1, c)
             else:  # (rows too wide for one cv2.remap call)
                 res = remap_points(at, xy, filt.interpolation)
