@@ -898,10 +898,10 @@ def test_atlas_taps(name):
             sl = next(dst for s_, dst in proj.atlas_blocks(shape, PAD) if s_ == src)
             rs = slice(sl[0].start - PAD, sl[0].stop + PAD)
             cs = slice(sl[1].start - PAD, sl[1].stop + PAD)
-            ti, tw = idx[rs, cs], wt[rs, cs]
+            read = rd[rs, cs]  # (texels never read carry no taps)
+            ti, tw = idx[rs, cs][read], wt[rs, cs][read]
             mean = unit((tw[..., None] * d[ti]).sum(-2))
             heavy = np.take_along_axis(ti, tw.argmax(-1)[..., None], -1)[..., 0]
-            ext = EXTENDED[name](proj, shape, src, ii, jj)
+            ext = EXTENDED[name](proj, shape, src, ii, jj)[read]
             ratio = angle(ext, mean) / sp[heavy]
-            ratio = ratio[rd[rs, cs]]  # (texels never read carry no taps)
             assert ratio.max() <= TAPS_BOUND[name], (shape, ratio.max())
