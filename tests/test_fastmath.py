@@ -149,6 +149,12 @@ def test_mirrored_disk_quadrature(n):
     # float64 rounding of sums taken in another order: measured ≤ 5.5e-15 relative
     assert np.abs(quad - full).max() <= 1e-13 * full.max()
     assert abs(quad.sum() - 4 * np.pi) < 1e-9  # the quadrature's own budget is 1e-5/texel
+    # radial: one triangle of the quadrant, transposed onto the other (the rim texels'
+    # chords then run the other way: their quadrature, not only the rounding, differs;
+    # measured ≤ 5.5e-15 of the largest texel at n = 7 … 64, 2.9e-14 at 130)
+    rad = integrate_over_disk_texels(n, dens, mirrored=True, radial=True)
+    assert np.array_equal(rad, rad.T)
+    assert np.abs(rad - full).max() <= 1e-13 * full.max()
 
 
 @pytest.mark.parametrize("name", ["mirror_ball", "angular"])

@@ -383,4 +383,4 @@ class Angular(_Disk):
         def density(a, b):
             return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))
 
-        return integrate_over_disk_texels(shape[0], density, mirrored=True)
+        return integrate_over_disk_texels(shape[0], density, mirrored=True, radial=True)

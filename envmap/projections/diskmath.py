@@ -79,6 +79,7 @@ def integrate_over_disk_texels(
     rim_order: int = 24,
     mirrored: bool = False,
     rim_only: bool = False,
+    radial: bool = False,
 ) -> NDArray[np.float64]:
     """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
 
@@ -92,7 +93,11 @@ def integrate_over_disk_texels(
     the 8-point rule's integrals of the smooth densities to ≤ 4e-14 relative, measured
     at n = 64 … 1024 — float64 rounding of the sums — at half the cost; the angular
     map's 1024² table 0.36 → 0.19 s); ``rim_only=True`` leaves them 0 (the dual
-    paraboloid has their exact areas).  Texels cut by the rim use
+    paraboloid has their exact areas).  ``radial=True`` (with ``mirrored``) declares
+    ``density(a, b)`` a function of ``a² + b²``: texel (row j, column i) and (i, j) are
+    mirror images under ``(a, b) → (−b, −a)``, so only the quadrant's texels with
+    ``i ≤ j`` are integrated (the same numbers to float64 rounding).  Texels cut by the
+    rim use
     Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
     node, Gauss–Legendre in ``b`` over the exactly clipped chord (the integrand is
     smooth on each piece; the clipped length has a square-root end that ``rim_order``
@@ -111,8 +116,10 @@ def integrate_over_disk_texels(
     interior = fa * fa + fb * fb <= rmax * rmax
     rim = ~interior & (na * na + nb * nb < rmax * rmax)
     if mirrored:  # the quadrant a ≤ 0, b ≥ 0 (with the middle row / column, n odd)
-        q = (np.arange(n) < (n + 1) // 2)
+        q = np.arange(n) < (n + 1) // 2
         quad = q[:, None] & q[None, :]
+        if radial:  # and of it the texels on and below the diagonal
+            quad &= np.arange(n)[None, :] <= np.arange(n)[:, None]
         interior, rim = interior & quad, rim & quad
     out = np.zeros((n, n), dtype=np.float64)
     if order is None:
@@ -162,6 +169,11 @@ def integrate_over_disk_texels(
                     inner += wb * density(aa, blo + length * xb)
                 acc += wa * inner * length * (s1 - s0)
         out[idx] = acc
+    if mirrored and radial:  # the quadrant's other triangle: out[i, j] = out[j, i]
+        m = (n + 1) // 2
+        sq = out[:m, :m]
+        upper = np.arange(m)[None, :] > np.arange(m)[:, None]
+        np.copyto(sq, sq.T.copy(), where=upper)
     if mirrored:
         h = n // 2  # columns / rows c < n − 1 − c, mirrored onto n − 1 − c
         out[:, n - h :] = out[:, :h][:, ::-1]

@@ -186,7 +186,8 @@ class DualParaboloid(Projection):
         fb = np.maximum(np.abs(b0), np.abs(b1))
         interior = fa * fa + fb * fb <= 1.0
         rim = integrate_over_disk_texels(
-            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True, rim_only=True
+            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True, rim_only=True,
+            radial=True,
         )  # (the interior texels' areas are the exact ``om``)
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
