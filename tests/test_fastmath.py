@@ -258,3 +258,21 @@ def test_paraboloid_subtexel_samples_bit_identical(offset):
     assert np.array_equal(valid, ref_valid)
     err = np.abs(d - ref)[valid].max()
     assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.8e-7; 2.5× margin
+
+
+@pytest.mark.parametrize("pad", [1, 2, 4])
+def test_paraboloid_fixup_texels_are_the_full_grid_rule(pad):
+    """The dual paraboloid's atlas fix-ups found per row near the rims (O(perimeter))
+    are the texels the full-grid rule picks — outside their half's disk, within
+    pad + 1 texels beyond a rim — in the same row-major order."""
+    proj = projections.get("dual_paraboloid")
+    for n in (1, 2, 3, 8, 33, 128):
+        got = proj._fixup_texels((n, 2 * n), pad)
+        want = proj._fixup_texels_grid((n, 2 * n), pad)
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True)), n
+    # and the rule itself, written out for one size: distance to the nearer centre
+    n = 16
+    ii, jj = proj._fixup_texels((n, 2 * n), pad)
+    c = (n - 1) / 2
+    d = np.minimum(np.hypot(ii - c, jj - c), np.hypot(ii - n - c, jj - c))
+    assert d.max() <= n / 2 + pad + 1 and d.min() >= n / 2 - 1  # (the rim's band)

@@ -194,25 +194,64 @@ class DualParaboloid(Projection):
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """The padding and the texels outside each half's disk, out to ``pad + 1``
-        texels beyond the rims."""
+        texels beyond the rims (every texel a kernel of radius ``pad`` around a point of
+        a disk can touch, on either side of the seam between the halves); farther ones
+        are never read and are zero in the atlas.  O(perimeter): per row, the columns
+        within ``pad + 1`` texels beyond either rim and not well inside its disk are the
+        candidates, and the tests of the full grid decide among them (the same
+        texels, in the same row-major order)."""
+        h, w = shape
+        c0 = (h - 1) / 2.0
+        r_out = h / 2.0 + pad + 1.0
+        r_in = max(h / 2.0 - 2.0, 0.0)  # (texels this far inside need no test)
+        rows = np.arange(-pad, h + pad)
+        dy2 = (rows - c0) ** 2
+        x_out = np.sqrt(np.maximum(r_out * r_out - dy2, 0.0))
+        x_in = np.where(dy2 < r_in * r_in, np.sqrt(np.maximum(r_in * r_in - dy2, 0.0)), -1.0)
+        starts, stops, run_rows = [], [], []
+        for cx in (c0, h + c0):  # runs left and right of each disk's inner part
+            lo = np.maximum(np.floor(cx - x_out), -pad)
+            hi = np.minimum(np.ceil(cx + x_out), w + pad - 1)
+            hole = x_in > 0
+            hl = np.where(hole, np.ceil(cx - x_in), hi + 1)  # [hl, hr] well inside
+            hr = np.where(hole, np.floor(cx + x_in), hi)
+            for a, b in ((lo, np.minimum(hl - 1, hi)), (np.maximum(hr + 1, lo), hi)):
+                starts.append(a)
+                stops.append(b + 1)
+                run_rows.append(rows)
+        start = np.concatenate(starts).astype(np.int64)
+        count = np.maximum(np.concatenate(stops).astype(np.int64) - start, 0)
+        row = np.repeat(np.concatenate(run_rows), count)
+        first = np.cumsum(count) - count  # each run's position in the concatenation
+        col = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
+        flat = np.unique((row + pad) * (w + 2 * pad) + (col + pad))  # row-major, no repeats
+        jj, ii = np.divmod(flat, w + 2 * pad)
+        jj, ii = jj - pad, ii - pad
+        # the tests of the full grid, on the candidates (a per column, b per row: the
+        # same numbers)
+        a = self._local_ab(ii, np.zeros(1), shape)[0]
+        b = self._local_ab(np.zeros(1), jj, shape)[1]
+        inside = (a * a + b * b <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
+        dj2 = (jj - c0) ** 2
+        near = (ii - c0) ** 2 + dj2 <= r_out * r_out
+        near |= (ii - (h + c0)) ** 2 + dj2 <= r_out * r_out
+        keep = ~inside & near
+        return ii[keep], jj[keep]
+
+    def _fixup_texels_grid(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
+        """:meth:`_fixup_texels` on the full grid (its definition; kept for the test)."""
         h, w = shape
         ii, jj = np.arange(-pad, w + pad), np.arange(-pad, h + pad)
-        # separably: a per column, b per row (the same numbers as on the full grid)
         a = self._local_ab(ii, np.zeros(1), shape)[0][None, :]
         b = self._local_ab(np.zeros(1), jj, shape)[1][:, None]
         inside = (a * a + b * b <= 1.0) & ((ii >= 0) & (ii < w))[None, :]
         inside &= ((jj >= 0) & (jj < h))[:, None]
-        # only those within pad + 1 texels beyond either half's rim (every texel a
-        # kernel of radius pad around a point of a disk can touch, on either side of the
-        # seam between the halves); farther ones are never read and are zero in the
-        # atlas (the fix-ups of a 2048×1024 map were ~450k texels, O(image): 0.36 s of
-        # its first bilinear convert)
         c0 = (h - 1) / 2.0
         r_out = h / 2.0 + pad + 1.0
         dj2 = ((jj - c0) ** 2)[:, None]
         near = ((ii - c0) ** 2)[None, :] + dj2 <= r_out * r_out
         near |= ((ii - (h + c0)) ** 2)[None, :] + dj2 <= r_out * r_out
-        r, c = np.nonzero(~inside & near)  # row-major, as the full grid's mask
+        r, c = np.nonzero(~inside & near)  # row-major
         return ii[c], jj[r]
 
     @staticmethod
