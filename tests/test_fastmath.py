@@ -276,3 +276,25 @@ def test_paraboloid_fixup_texels_are_the_full_grid_rule(pad):
     c = (n - 1) / 2
     d = np.minimum(np.hypot(ii - c, jj - c), np.hypot(ii - n - c, jj - c))
     assert d.max() <= n / 2 + pad + 1 and d.min() >= n / 2 - 1  # (the rim's band)
+
+
+def test_angular_valid_mask_without_sqrt():
+    """The angular map's ``sqrt(a² + b²) ≤ 1`` decided as ``a² + b² ≤ nextafter(1)``:
+    the same answers (a correctly rounded square root is ≤ 1 exactly up to the next
+    float after 1), at and around 1 in both float types, and the same texel masks."""
+    for dt in (np.float32, np.float64):
+        x = [dt(1)]
+        up = dn = dt(1)
+        for _ in range(6):
+            up, dn = np.nextafter(up, dt(2)), np.nextafter(dn, dt(0))
+            x += [up, dn]
+        x = np.array(x + [np.nan, np.inf, 0.0], dtype=dt)
+        x = np.concatenate([x, np.random.default_rng(9).uniform(0, 2, 50_000).astype(dt)])
+        a, b = np.sqrt(x), np.zeros_like(x)  # a² rounds back to about x
+        want = np.sqrt(a * a + b * b) <= 1.0
+        assert np.array_equal(projections.get("angular")._valid_ab(a, b), want)
+    proj = projections.get("angular")
+    for n in (1, 2, 7, 64, 255):
+        c = (np.arange(n) + 0.5) / n
+        aa, bb = np.meshgrid(2 * c - 1, 1 - 2 * c)
+        assert np.array_equal(proj.valid_mask((n, n)), np.sqrt(aa * aa + bb * bb) <= 1.0)

@@ -331,7 +331,13 @@ class Angular(_Disk):
         return d, self._valid_ab(a, b)
 
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
-        return np.sqrt(a * a + b * b) <= 1.0
+        # sqrt(a² + b²) ≤ 1 without the square root: a correctly rounded sqrt(x) is ≤ 1
+        # exactly when x is at most the next float after 1 (x's own dtype), so the same
+        # mask (tests/test_fastmath.py), 2× cheaper — a first call's valid mask
+        x = np.asarray(a * a + b * b)
+        if x.dtype.kind != "f":
+            return np.sqrt(x) <= 1.0
+        return x <= np.nextafter(x.dtype.type(1), x.dtype.type(2))
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
