@@ -149,6 +149,12 @@ def test_mirrored_disk_quadrature(n):
     # float64 rounding of sums taken in another order: measured ≤ 5.5e-15 relative
     assert np.abs(quad - full).max() <= 1e-13 * full.max()
     assert abs(quad.sum() - 4 * np.pi) < 1e-9  # the quadrature's own budget is 1e-5/texel
+    # radial: one triangle of the quadrant, transposed onto the other (the rim texels'
+    # chords then run the other way: their quadrature, not only the rounding, differs;
+    # measured ≤ 5.5e-15 of the largest texel at n = 7 … 64, 2.9e-14 at 130)
+    rad = integrate_over_disk_texels(n, dens, mirrored=True, radial=True)
+    assert np.array_equal(rad, rad.T)
+    assert np.abs(rad - full).max() <= 1e-13 * full.max()
 
 
 @pytest.mark.parametrize("name", ["mirror_ball", "angular"])
@@ -175,3 +181,120 @@ def test_disk_subtexel_samples_bit_identical(name, offset):
     # gives ≤ 1.2e-6 per component; 5e-6 leaves 4× margin
     ok = valid & ref_valid & (ref[..., 2] > -0.98)
     assert np.abs(d - ref)[ok].max() < 5e-6
+
+
+def test_cube_uv_f32_is_the_general_path():
+    """The cube's float32 ``_dir_to_uv`` (no gathers, no einsum; the ``area`` plan's
+    hot path for cube sources) gives the general path's bits, face ties and the ulp
+    steps at s ≈ 1 included; and its uv map back to the directions (float64 ground
+    truth: the face's OpenGL table), within float32 rounding."""
+    from envmap.projections.cubemap import CubeMap
+
+    rng = np.random.default_rng(8)
+    d = rng.standard_normal((100_000, 3))
+    ties = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 1, 0],
+            [1, -1, 1], [-1, -1, -1], [0, -0.0, 1], [-0.0, 1, 0], [1, 1, 1],
+            [-1, 1, -1]]  # fmt: skip
+    a = rng.uniform(-1, 1, 20_000)
+    edges = [np.stack([np.full_like(a, 1 - e), a, np.full_like(a, sz)], -1)
+             for e in (1e-7, 3e-8) for sz in (1.0, -1.0)]  # fmt: skip
+    d = np.concatenate([d, np.array(ties, float), *edges])
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    got = CubeMap._uv_f32(d)
+    assert np.array_equal(got, CubeMap._uv_general(d))
+    assert np.array_equal(CubeMap._uv_f32(d[:3000].reshape(-1, 2, 3)), got[:3000].reshape(-1, 2, 2))
+    back, valid = CubeMap().uv_to_dir(got)  # read as float32 uv, as the plan reads it
+    assert valid.all()
+    err = np.abs(back.astype(np.float64) - d).max()
+    assert err < 2e-6, err  # measured 8.8e-7 (float32 uv: 6·u spans six faces); 2× margin
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_octahedral_subtexel_samples_bit_identical(offset):
+    """The octahedral map's separable supersamples (the ``area`` plan of an octahedral
+    target) repeat the float32 operations of ``uv_to_dir`` and ``uv_density`` on the
+    uv table (the base class's evaluation), and are the offset texel centres (float64
+    directions written out here) to float32 rounding."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get("octahedral")
+    for n in (16, 64):
+        got = proj.subtexel_samples((n, n), offset)
+        want = Projection.subtexel_samples(proj, (n, n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and np.array_equal(g, w)
+    n = 32
+    d, valid, _ = proj.subtexel_samples((n, n), offset)
+    c = (np.arange(n) + 0.5) / n
+    p, q = np.meshgrid(2 * (c + offset[0] / n) - 1, 2 * (c + offset[1] / n) - 1)
+    h = 1 - np.abs(p) - np.abs(q)  # the octahedron point, folded below the equator
+    px = np.where(h < 0, (1 - np.abs(q)) * np.where(p >= 0, 1, -1), p)
+    pz = np.where(h < 0, (1 - np.abs(p)) * np.where(q >= 0, 1, -1), q)
+    ref = np.stack([px, h, pz], -1)
+    ref /= np.linalg.norm(ref, axis=-1, keepdims=True)
+    assert valid.all()
+    err = np.abs(d - ref).max()
+    assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.7e-7; 3× margin
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (-0.375, 0.125), (1 / 3, -1 / 3)])
+def test_paraboloid_subtexel_samples_bit_identical(offset):
+    """The dual paraboloid's separable supersamples repeat the float32 operations of
+    ``uv_to_dir`` and ``uv_density`` on the uv table (the base class's evaluation), and
+    are the offset texel centres (float64 ``uv_to_dir``) to float32 rounding."""
+    from envmap.projections.base import Projection
+
+    proj = projections.get("dual_paraboloid")
+    for n in (7, 32):
+        got = proj.subtexel_samples((n, 2 * n), offset)
+        want = Projection.subtexel_samples(proj, (n, 2 * n), offset)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype and g.shape == w.shape and np.array_equal(g, w)
+    n = 32
+    d, valid, _ = proj.subtexel_samples((n, 2 * n), offset)
+    u = (np.arange(2 * n) + 0.5 + offset[0]) / (2 * n)
+    v = (np.arange(n) + 0.5 + offset[1]) / n
+    ref, ref_valid = proj.uv_to_dir(np.stack(np.meshgrid(u, v), -1))
+    assert np.array_equal(valid, ref_valid)
+    err = np.abs(d - ref)[valid].max()
+    assert err < 5e-7, err  # float32 uv and arithmetic: measured 1.8e-7; 2.5× margin
+
+
+@pytest.mark.parametrize("pad", [1, 2, 4])
+def test_paraboloid_fixup_texels_are_the_full_grid_rule(pad):
+    """The dual paraboloid's atlas fix-ups found per row near the rims (O(perimeter))
+    are the texels the full-grid rule picks — outside their half's disk, within
+    pad + 1 texels beyond a rim — in the same row-major order."""
+    proj = projections.get("dual_paraboloid")
+    for n in (1, 2, 3, 8, 33, 128):
+        got = proj._fixup_texels((n, 2 * n), pad)
+        want = proj._fixup_texels_grid((n, 2 * n), pad)
+        assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True)), n
+    # and the rule itself, written out for one size: distance to the nearer centre
+    n = 16
+    ii, jj = proj._fixup_texels((n, 2 * n), pad)
+    c = (n - 1) / 2
+    d = np.minimum(np.hypot(ii - c, jj - c), np.hypot(ii - n - c, jj - c))
+    assert d.max() <= n / 2 + pad + 1 and d.min() >= n / 2 - 1  # (the rim's band)
+
+
+def test_angular_valid_mask_without_sqrt():
+    """The angular map's ``sqrt(a² + b²) ≤ 1`` decided as ``a² + b² ≤ nextafter(1)``:
+    the same answers (a correctly rounded square root is ≤ 1 exactly up to the next
+    float after 1), at and around 1 in both float types, and the same texel masks."""
+    for dt in (np.float32, np.float64):
+        x = [dt(1)]
+        up = dn = dt(1)
+        for _ in range(6):
+            up, dn = np.nextafter(up, dt(2)), np.nextafter(dn, dt(0))
+            x += [up, dn]
+        x = np.array(x + [np.nan, np.inf, 0.0], dtype=dt)
+        x = np.concatenate([x, np.random.default_rng(9).uniform(0, 2, 50_000).astype(dt)])
+        a, b = np.sqrt(x), np.zeros_like(x)  # a² rounds back to about x
+        want = np.sqrt(a * a + b * b) <= 1.0
+        assert np.array_equal(projections.get("angular")._valid_ab(a, b), want)
+    proj = projections.get("angular")
+    for n in (1, 2, 7, 64, 255):
+        c = (np.arange(n) + 0.5) / n
+        aa, bb = np.meshgrid(2 * c - 1, 1 - 2 * c)
+        assert np.array_equal(proj.valid_mask((n, n)), np.sqrt(aa * aa + bb * bb) <= 1.0)

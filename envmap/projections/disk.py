@@ -18,9 +18,9 @@ from .diskmath import (
     disk_ab,
     disk_texel_edges,
     disk_uv,
+    grid_disk_areas,
     integrate_over_disk_texels,
     nearest_disk_texel,
-    rect_disk_area,
 )
 from .fastmath import atan2_f32
 
@@ -309,13 +309,8 @@ class MirrorBall(_Disk):
         return np.where(a * a + b * b <= self.rmax**2, 16.0, 0.0)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
-        n = shape[0]
-        ea, eb = disk_texel_edges(n)
-        b1 = np.repeat(eb[:-1][:, None], n, axis=1)
-        b0 = np.repeat(eb[1:][:, None], n, axis=1)
-        a0 = np.broadcast_to(ea[:-1][None, :], (n, n))
-        a1 = np.broadcast_to(ea[1:][None, :], (n, n))
-        return 4.0 * rect_disk_area(a0, a1, b0, b1, self.rmax)
+        ea, eb = disk_texel_edges(shape[0])
+        return 4.0 * grid_disk_areas(ea, eb, self.rmax)  # (rect_disk_area per texel)
 
 
 @dataclass(frozen=True)
@@ -336,7 +331,13 @@ class Angular(_Disk):
         return d, self._valid_ab(a, b)
 
     def _valid_ab(self, a: NDArray, b: NDArray) -> NDArray:
-        return np.sqrt(a * a + b * b) <= 1.0
+        # sqrt(a² + b²) ≤ 1 without the square root: a correctly rounded sqrt(x) is ≤ 1
+        # exactly when x is at most the next float after 1 (x's own dtype), so the same
+        # mask (tests/test_fastmath.py), 2× cheaper — a first call's valid mask
+        x = np.asarray(a * a + b * b)
+        if x.dtype.kind != "f":
+            return np.sqrt(x) <= 1.0
+        return x <= np.nextafter(x.dtype.type(1), x.dtype.type(2))
 
     def _radius_of_angle(self, theta: NDArray) -> NDArray:
         return theta / np.pi
@@ -388,4 +389,4 @@ class Angular(_Disk):
         def density(a, b):
             return np.pi**2 * np.sinc(np.sqrt(a * a + b * b))
 
-        return integrate_over_disk_texels(shape[0], density, mirrored=True)
+        return integrate_over_disk_texels(shape[0], density, mirrored=True, radial=True)

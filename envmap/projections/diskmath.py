@@ -50,6 +50,21 @@ def rect_disk_area(
     return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
 
 
+def grid_disk_areas(ea: NDArray, eb: NDArray, rmax: float = 1.0) -> NDArray[np.float64]:
+    """:func:`rect_disk_area` of every cell of the grid with column edges ``ea``
+    (left → right) and row edges ``eb`` (top → bottom): the corner function evaluated
+    once per grid corner, ``(n + 1)²`` instead of ``4 n²`` times — the same expression
+    per cell on the same corner values, so the same numbers."""
+    f = _quarter_disk_area(ea[None, :], eb[:, None], rmax)  # f[j, i] = F(ea[i], eb[j])
+    # cell (j, i): a0, a1 = ea[i], ea[i + 1]; b1, b0 = eb[j], eb[j + 1] (top, bottom)
+    area = f[:-1, 1:] - f[:-1, :-1] - f[1:, 1:] + f[1:, :-1]
+    a0, a1 = ea[:-1][None, :], ea[1:][None, :]
+    b1, b0 = eb[:-1][:, None], eb[1:][:, None]
+    na = np.where(a0 * a1 <= 0, 0.0, np.minimum(np.abs(a0), np.abs(a1)))
+    nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
+    return np.where(na * na + nb * nb >= rmax * rmax, 0.0, np.maximum(area, 0.0))
+
+
 def disk_texel_edges(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Texel edges of an ``n × n`` disk image: ``a`` (left→right) and ``b`` (top→bottom)."""
     e = np.arange(n + 1, dtype=np.float64) * (2.0 / n) - 1.0
@@ -60,9 +75,11 @@ def integrate_over_disk_texels(
     n: int,
     density,
     rmax: float = 1.0,
-    order: int = 8,
+    order: int | None = None,
     rim_order: int = 24,
     mirrored: bool = False,
+    rim_only: bool = False,
+    radial: bool = False,
 ) -> NDArray[np.float64]:
     """∫ density(a, b) da db over each texel ∩ disk of an ``n × n`` disk image.
 
@@ -71,7 +88,16 @@ def integrate_over_disk_texels(
     others (4× less work: the angular map's 1024² table took 3.5 s; the same numbers
     to float64 rounding, the mirrored Gauss nodes being summed in reverse order).
 
-    Interior texels use ``order × order`` Gauss–Legendre; texels cut by the rim use
+    Interior texels use ``order × order`` Gauss–Legendre (default 8 below 64 texels
+    across, 4 from 64 on: texels ≤ 1/32 of the radius, where the 4-point rule gives
+    the 8-point rule's integrals of the smooth densities to ≤ 4e-14 relative, measured
+    at n = 64 … 1024 — float64 rounding of the sums — at half the cost; the angular
+    map's 1024² table 0.36 → 0.19 s); ``rim_only=True`` leaves them 0 (the dual
+    paraboloid has their exact areas).  ``radial=True`` (with ``mirrored``) declares
+    ``density(a, b)`` a function of ``a² + b²``: texel (row j, column i) and (i, j) are
+    mirror images under ``(a, b) → (−b, −a)``, so only the quadrant's texels with
+    ``i ≤ j`` are integrated (the same numbers to float64 rounding).  Texels cut by the
+    rim use
     Gauss–Legendre in ``a`` over the part of the texel inside the disk and, for every
     node, Gauss–Legendre in ``b`` over the exactly clipped chord (the integrand is
     smooth on each piece; the clipped length has a square-root end that ``rim_order``
@@ -90,10 +116,16 @@ def integrate_over_disk_texels(
     interior = fa * fa + fb * fb <= rmax * rmax
     rim = ~interior & (na * na + nb * nb < rmax * rmax)
     if mirrored:  # the quadrant a ≤ 0, b ≥ 0 (with the middle row / column, n odd)
-        q = (np.arange(n) < (n + 1) // 2)
+        q = np.arange(n) < (n + 1) // 2
         quad = q[:, None] & q[None, :]
+        if radial:  # and of it the texels on and below the diagonal
+            quad &= np.arange(n)[None, :] <= np.arange(n)[:, None]
         interior, rim = interior & quad, rim & quad
     out = np.zeros((n, n), dtype=np.float64)
+    if order is None:
+        order = 8 if n < 64 else 4
+    if rim_only:
+        interior = np.zeros_like(interior)
 
     x, w = gauss_legendre(order)
     idx = np.nonzero(interior)
@@ -137,6 +169,11 @@ def integrate_over_disk_texels(
                     inner += wb * density(aa, blo + length * xb)
                 acc += wa * inner * length * (s1 - s0)
         out[idx] = acc
+    if mirrored and radial:  # the quadrant's other triangle: out[i, j] = out[j, i]
+        m = (n + 1) // 2
+        sq = out[:m, :m]
+        upper = np.arange(m)[None, :] > np.arange(m)[:, None]
+        np.copyto(sq, sq.T.copy(), where=upper)
     if mirrored:
         h = n // 2  # columns / rows c < n − 1 − c, mirrored onto n − 1 − c
         out[:, n - h :] = out[:, :h][:, ::-1]

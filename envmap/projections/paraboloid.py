@@ -89,6 +89,32 @@ class DualParaboloid(Projection):
         np.multiply(sgn * (n * n - s), inv, out=d[2], casting="same_kind")
         return soa_dirs(d)
 
+    def subtexel_samples(
+        self, shape: Shape, offset: tuple[float, float]
+    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.float32]]:
+        # the default's float32 expressions (uv_to_dir, uv_density on the uv table),
+        # separably: u (so the half, a) per column, v (so b) per row, broadcast — the
+        # same numbers without the uv table, directions with components apart
+        h, w = shape
+        ox, oy = offset
+        f = np.float32
+        u = ((np.arange(w, dtype=np.float64) + 0.5) / w).astype(np.float32) + f(ox / w)
+        v = ((np.arange(h, dtype=np.float64) + 0.5) / h).astype(np.float32) + f(oy / h)
+        back = u >= 0.5
+        up = np.where(back, f(2.0) * u - f(1.0), f(2.0) * u)
+        a = (f(2.0) * up - f(1.0))[None, :]
+        b = (f(1.0) - f(2.0) * v)[:, None]
+        r2 = a * a + b * b
+        sgn = np.where(back, f(-1.0), f(1.0))[None, :]
+        den = f(1.0) + r2
+        d = np.empty((3,) + r2.shape, dtype=np.float32)  # components apart
+        np.divide(sgn * f(2.0) * a, den, out=d[0])
+        np.divide(f(2.0) * b, den, out=d[1])
+        np.divide(sgn * (f(1.0) - r2), den, out=d[2])
+        valid = r2 <= 1.0
+        dens = np.where(valid, f(32.0) / den**2, f(0.0))
+        return np.moveaxis(d, 0, -1), valid, dens
+
     atlas_mirror_axes = frozenset({1, 2})
 
     def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
@@ -160,21 +186,72 @@ class DualParaboloid(Projection):
         fb = np.maximum(np.abs(b0), np.abs(b1))
         interior = fa * fa + fb * fb <= 1.0
         rim = integrate_over_disk_texels(
-            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True
-        )
+            n, lambda a, b: 4.0 / (1.0 + a * a + b * b) ** 2, mirrored=True, rim_only=True,
+            radial=True,
+        )  # (the interior texels' areas are the exact ``om``)
         half = np.where(interior, om, rim)
         return np.concatenate([half, half], axis=1)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
-        """The padding and the texels outside each half's disk."""
+        """The padding and the texels outside each half's disk, out to ``pad + 1``
+        texels beyond the rims (every texel a kernel of radius ``pad`` around a point of
+        a disk can touch, on either side of the seam between the halves); farther ones
+        are never read and are zero in the atlas.  O(perimeter): per row, the columns
+        within ``pad + 1`` texels beyond either rim and not well inside its disk are the
+        candidates, and the tests of the full grid decide among them (the same
+        texels, in the same row-major order)."""
+        h, w = shape
+        c0 = (h - 1) / 2.0
+        r_out = h / 2.0 + pad + 1.0
+        r_in = max(h / 2.0 - 2.0, 0.0)  # (texels this far inside need no test)
+        rows = np.arange(-pad, h + pad)
+        dy2 = (rows - c0) ** 2
+        x_out = np.sqrt(np.maximum(r_out * r_out - dy2, 0.0))
+        x_in = np.where(dy2 < r_in * r_in, np.sqrt(np.maximum(r_in * r_in - dy2, 0.0)), -1.0)
+        starts, stops, run_rows = [], [], []
+        for cx in (c0, h + c0):  # runs left and right of each disk's inner part
+            lo = np.maximum(np.floor(cx - x_out), -pad)
+            hi = np.minimum(np.ceil(cx + x_out), w + pad - 1)
+            hole = x_in > 0
+            hl = np.where(hole, np.ceil(cx - x_in), hi + 1)  # [hl, hr] well inside
+            hr = np.where(hole, np.floor(cx + x_in), hi)
+            for a, b in ((lo, np.minimum(hl - 1, hi)), (np.maximum(hr + 1, lo), hi)):
+                starts.append(a)
+                stops.append(b + 1)
+                run_rows.append(rows)
+        start = np.concatenate(starts).astype(np.int64)
+        count = np.maximum(np.concatenate(stops).astype(np.int64) - start, 0)
+        row = np.repeat(np.concatenate(run_rows), count)
+        first = np.cumsum(count) - count  # each run's position in the concatenation
+        col = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
+        flat = np.unique((row + pad) * (w + 2 * pad) + (col + pad))  # row-major, no repeats
+        jj, ii = np.divmod(flat, w + 2 * pad)
+        jj, ii = jj - pad, ii - pad
+        # the tests of the full grid, on the candidates (a per column, b per row: the
+        # same numbers)
+        a = self._local_ab(ii, np.zeros(1), shape)[0]
+        b = self._local_ab(np.zeros(1), jj, shape)[1]
+        inside = (a * a + b * b <= 1.0) & (ii >= 0) & (ii < w) & (jj >= 0) & (jj < h)
+        dj2 = (jj - c0) ** 2
+        near = (ii - c0) ** 2 + dj2 <= r_out * r_out
+        near |= (ii - (h + c0)) ** 2 + dj2 <= r_out * r_out
+        keep = ~inside & near
+        return ii[keep], jj[keep]
+
+    def _fixup_texels_grid(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
+        """:meth:`_fixup_texels` on the full grid (its definition; kept for the test)."""
         h, w = shape
         ii, jj = np.arange(-pad, w + pad), np.arange(-pad, h + pad)
-        # separably: a per column, b per row (the same numbers as on the full grid)
         a = self._local_ab(ii, np.zeros(1), shape)[0][None, :]
         b = self._local_ab(np.zeros(1), jj, shape)[1][:, None]
         inside = (a * a + b * b <= 1.0) & ((ii >= 0) & (ii < w))[None, :]
         inside &= ((jj >= 0) & (jj < h))[:, None]
-        r, c = np.nonzero(~inside)  # row-major, as the full grid's mask
+        c0 = (h - 1) / 2.0
+        r_out = h / 2.0 + pad + 1.0
+        dj2 = ((jj - c0) ** 2)[:, None]
+        near = ((ii - c0) ** 2)[None, :] + dj2 <= r_out * r_out
+        near |= ((ii - (h + c0)) ** 2)[None, :] + dj2 <= r_out * r_out
+        r, c = np.nonzero(~inside & near)  # row-major
         return ii[c], jj[r]
 
     @staticmethod
