@@ -211,3 +211,30 @@ def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
           f"{err_box:.2e}), bound {bound:.2e}")  # fmt: skip
     assert err <= bound
     assert err_box > 10 * err
+
+
+@pytest.mark.parametrize("n, eps", [(3.0, None), (40.0, 5e-6), (300.0, 5e-6), (300.0, None)])
+def test_hot_term_is_the_direct_sum(n, eps):
+    """:func:`reduced.hot_term` (grouped dense blocks, pairs under 1e-16 of the peak left
+    out) against ``((n+1)/2π) Σ_h F_h max(R·d_h, 0)^n`` written out over every (target,
+    hot texel) pair; with ``eps`` the targets farther than ``θ_ε`` from every hot texel
+    are zero.  Hot texels: a tight cluster (a sun's rim) plus scattered ones."""
+    rng = np.random.default_rng(11)
+    cl = np.array([0.3, -0.5, 0.8]) + 0.02 * rng.normal(size=(40, 3))
+    d = np.concatenate([cl, rng.normal(size=(4, 3))])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    flux = rng.uniform(0.0, 1.0, (len(d), 3)) * rng.uniform(0.01, 100.0, (len(d), 1))
+    size = 24
+    got = reduced.hot_term(size, n, d, flux, eps).reshape(-1, 3)
+    dt = envmap.EnvMap(np.zeros((6, size, size, 3), np.float32), "cubemap")
+    dt = dt.directions().reshape(-1, 3).astype(np.float64)
+    c = dt @ d.T
+    want = (n + 1) / (2 * math.pi) * (np.maximum(c, 0.0) ** n) @ flux
+    if eps is not None:
+        want[c.max(axis=1) < math.cos(math.acos(eps ** (1 / n)))] = 0.0
+        assert 0 < np.count_nonzero(want[:, 0]) < len(want)  # the cut-off acts here
+    scale = np.abs(want).max()
+    # float64 sums in another order (1e-16 relative) and the pairs left out (< 1e-16 of
+    # the peak each, 44 hot texels): measured ≤ 1.7e-15 of the largest value; bound 1e-13
+    print(f"\nn={n:g} eps={eps}: max diff {np.abs(got - want).max() / scale:.1e} of the largest")
+    np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-13)

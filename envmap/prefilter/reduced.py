@@ -44,8 +44,9 @@ from ..registry import Registry
 HOT_RATIO = 30.0
 #: at most this many hot texels (the brightest), so the exact term stays cheap
 HOT_MAX = 2048
-#: bound on the (targets × hot texels) block of :func:`hot_term`
-_BLOCK = 1 << 21
+#: :func:`hot_term` leaves out the (target, hot texel) pairs whose kernel
+#: ``max(R·d, 0)^n`` is below this (relative to its peak 1)
+HOT_DROP = 1e-16
 
 
 def reduce_cube(em: EnvMap) -> EnvMap:
@@ -182,28 +183,57 @@ def hot_term(
     """``((n+1)/2π) Σ_h flux_h max(R·d_h, 0)^n`` at the texel centres ``R`` of a
     ``6 × size²`` cube → ``(6, size, size, C)`` float64: all hot texels, or with
     ``eps`` only the targets within the lobe cut-off ``θ_ε`` (``K ≥ ε K(0)``, as the
-    levels themselves) of a hot texel — zero elsewhere."""
+    levels themselves) of a hot texel — zero elsewhere.
+
+    The hot texels are taken in groups (those in one cell of a cube grid about half
+    ``θ_drop`` wide, ``K(θ_drop) = HOT_DROP``), each group against the targets within
+    ``θ_drop`` plus its radius (a :class:`scipy.spatial.cKDTree` ball query) as one
+    dense float64 block: the pairs left out weigh < ``HOT_DROP`` each, together
+    ≤ ``HOT_MAX · HOT_DROP`` of the brightest hot texel's peak term (2e-13)."""
     from .. import projections
+    from .cubesym import _texel_index
 
     n = float(lobe_exponent)
     dt = projections.get("cubemap").texel_dirs((6, size, size), np.float64)[0].reshape(-1, 3)
-    out = np.zeros((dt.shape[0], flux.shape[1]))
-    if len(dirs):
-        rows = np.arange(dt.shape[0])
-        if eps is not None and n > 0:
-            from scipy.spatial import cKDTree  # heavy: loaded on first use
+    t_count, ch = dt.shape[0], flux.shape[1]
+    out = np.zeros((t_count, ch))
+    if not len(dirs):
+        return out.reshape(6, size, size, ch)
+    from scipy.spatial import cKDTree  # heavy: loaded on first use
 
-            theta = min(math.pi, math.acos(min(1.0, float(eps) ** (1.0 / n))) + 1e-9)
-            near, _ = cKDTree(dirs).query(dt, k=1, distance_upper_bound=2 * math.sin(theta / 2))
-            rows = rows[np.isfinite(near)]
-        step = max(1, _BLOCK // len(dirs))
-        for lo in range(0, rows.size, step):
-            sel = rows[lo : lo + step]
-            c = np.maximum(dt[sel] @ dirs.T, 0.0)
-            with np.errstate(divide="ignore"):
-                w = np.exp(n * np.log(c))  # 0^n = 0 for n > 0
-            out[sel] = w @ flux
-    return (out * ((n + 1.0) / (2.0 * math.pi))).reshape(6, size, size, flux.shape[1])
+    dirs = np.asarray(dirs, np.float64)
+    flux = np.asarray(flux, np.float64)
+    theta_drop = math.acos(min(1.0, HOT_DROP ** (1.0 / n))) if n > 0 else math.pi / 2
+    cut = eps is not None and n > 0
+    theta_eps = math.acos(min(1.0, float(eps) ** (1.0 / n))) if cut else math.pi
+    cos_eps = math.cos(min(math.pi, theta_eps + 1e-9))
+    near = np.zeros(t_count, bool) if cut else np.ones(t_count, bool)
+    cell = _texel_index(dirs, max(1, math.ceil(2.8 / max(theta_drop, 1e-9))))
+    order = np.argsort(cell, kind="stable")
+    groups = np.split(order, np.flatnonzero(np.diff(cell[order])) + 1)
+    tree = cKDTree(dt)
+    for g in groups:
+        dg = dirs[g]
+        cen = dg.sum(axis=0)
+        cen /= np.linalg.norm(cen)
+        rad = math.acos(min(1.0, float(np.min(dg @ cen))))
+        reach = min(math.pi, theta_drop + rad + 1e-9)
+        rows = np.asarray(tree.query_ball_point(cen, 2.0 * math.sin(reach / 2.0) + 1e-12),
+                          np.int64)  # fmt: skip
+        if not rows.size:
+            continue
+        c = dt[rows] @ dg.T
+        if cut:
+            near[rows[c.max(axis=1) >= cos_eps]] = True
+        np.maximum(c, 0.0, out=c)
+        with np.errstate(divide="ignore"):
+            np.log(c, out=c)
+        c *= n
+        np.exp(c, out=c)  # 0^n = 0 for n > 0
+        out[rows] += c @ flux[g]
+    out[~near] = 0.0
+    out *= (n + 1.0) / (2.0 * math.pi)
+    return out.reshape(6, size, size, ch)
 
 
 class ReducedSources:
