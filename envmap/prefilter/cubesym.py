@@ -332,12 +332,15 @@ def cube_filter(
     if moments is not None:
         e1c, e2c = moments.e1[cand], moments.e2[cand]
     blk = 24 * ch
-    from scipy.spatial import cKDTree  # heavy: loaded on first use
+    if low:  # a tile's sources by one product with the candidates (no KD-tree)
+        tree, chord = None, np.zeros(len(quad))  # kernel unscaled (log scale 0)
+    else:
+        from scipy.spatial import cKDTree  # heavy: loaded on first use
 
-    tree = cKDTree(dcand)
-    # the row maximum of a decreasing kernel is at the nearest source texel (as in brute);
-    # float32 blocks use the kernel unscaled (log scale 0)
-    chord, _ = (np.zeros(len(quad)), None) if low else tree.query(quad, k=1)
+        tree = cKDTree(dcand)
+        # the row maximum of a decreasing kernel is at the nearest source texel (as in
+        # brute)
+        chord, _ = tree.query(quad, k=1)
     cmax = np.clip(1.0 - 0.5 * chord * chord, 1e-300, 1.0).reshape(half, half)
 
     b = (
@@ -360,7 +363,10 @@ def cube_filter(
             t_rad = float(np.arccos(np.clip(td @ tc, -1.0, 1.0)).max())
             rho = min(math.pi, spec.theta + t_rad + 1e-9)
             r = 2.0 * math.sin(rho / 2.0) * (1.0 + 1e-12) + 1e-15
-            sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
+            if tree is None:  # |d − t_c| ≤ r ⇔ d·t_c ≥ 1 − r²/2 (unit vectors)
+                sel_all = np.flatnonzero(dcand @ tc >= 1.0 - 0.5 * r * r)
+            else:
+                sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
             cm = cmax[jj, ii].reshape(-1)
             acc = np.zeros((td.shape[0], blk + 1 if low else blk))
             ws = np.zeros(td.shape[0])

@@ -98,55 +98,60 @@ def moment_source(fine: EnvMap, factor: int) -> tuple[EnvMap, MomentSource]:
 
     n, ch = fine.size, fine.channels
     r = int(factor)
-    if fine.projection.name != "cubemap" or r < 2 or n % r or r & (r - 1):
-        raise UsageError("moment_source needs a cube map and a power-of-two factor of its size")
+    if fine.projection.name != "cubemap" or r < 2 or n % (2 * r) or r & (r - 1):
+        raise UsageError(
+            "moment_source needs a cube map and a power-of-two factor of half its size"
+        )
     m = n // r
     om = fine.solid_angle.astype(np.float64)
     px = np.nan_to_num(fine.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    flux = px * om[..., None]  # (6, N, N, C)
 
-    def blocks(a):  # (6, N, N, ...) → (6, m, m, r², ...)
-        tail = a.shape[3:]
-        a = a.reshape(6, m, r, m, r, *tail).swapaxes(2, 3)
-        return a.reshape(6, m, m, r * r, *tail)
+    def block_sum(a):  # (6, N, N, ...) → (6, m, m, ...): the sum over each coarse texel
+        return a.reshape(6, m, r, m, r, *a.shape[3:]).sum(axis=(2, 4))
 
-    flux = blocks(px * om[..., None])  # (6, m, m, r², C)
-    area = blocks(om).sum(axis=3)
-    coarse_px = (flux.sum(axis=3) / area[..., None]).astype(np.float32)
+    fsum = block_sum(flux)
+    coarse_px = (fsum / block_sum(om)[..., None]).astype(np.float32)
     md: dict[str, Any] = dict(fine.meta)
     md["provenance"] = tuple(md.get("provenance", ())) + (
         f"cube {r}x{r} box average (flux-exact) with second-order flux moments {n}² → {m}²",
     )
     coarse = _wrap_owned(coarse_px, fine.projection, md)
     kk = 6 * m * m
-    dc = coarse.directions(np.float64).reshape(kk, 3)
+    cube = fine.projection
+    dq = cube.texel_dirs((6, m, m), np.float64)[0][cubesym._FACE, : m // 2, : m // 2]
     # tangent frames carried by the rotations: any frame on the fundamental quadrant
     # (face +Z, j, i < m/2), e(g·J) = R_g e(J) elsewhere (for an even face size the 24
     # rotations move every texel, so each texel is the image of one quadrant texel)
     jj, ii = np.mgrid[0 : m // 2, 0 : m // 2]
-    quad = ((4 * m + jj.reshape(-1)) * m + ii.reshape(-1)).astype(np.int64)
-    q1 = np.cross([0.0, 1.0, 0.0], dc[quad])
+    quad = ((cubesym._FACE * m + jj.reshape(-1)) * m + ii.reshape(-1)).astype(np.int64)
+    q1 = np.cross([0.0, 1.0, 0.0], dq.reshape(-1, 3))
     q1 /= np.linalg.norm(q1, axis=-1, keepdims=True)
-    q2 = np.cross(dc[quad], q1)
+    q2 = np.cross(dq.reshape(-1, 3), q1)
     img = cubesym.rotated_index(quad, m)  # (24, m²/4): texel of R_g d_Q
     e1, e2 = np.empty((kk, 3)), np.empty((kk, 3))
     for g, rot in enumerate(cubesym.rotations()):
         e1[img[g]], e2[img[g]] = q1 @ rot.T, q2 @ rot.T
-    # each coarse texel's moments in its own frame: (u, v) = (p·e₁, p·e₂), p = d/(d·c) − c
-    df = blocks(fine.directions(np.float64)).reshape(kk, r * r, 3)
-    p = df / np.sum(df * dc[:, None], axis=-1, keepdims=True) - dc[:, None]
-    u = np.sum(p * e1[:, None], axis=-1).T[..., None]  # (r², 6m², 1)
-    v = np.sum(p * e2[:, None], axis=-1).T[..., None]
-    ft = np.ascontiguousarray(flux.reshape(kk, r * r, ch).transpose(1, 0, 2))  # (r², 6m², C)
-    mom = np.zeros((6, kk, ch))  # Σ Ω L (1, u, v, u², uv, v²)
-    for q in range(r * r):  # the r² fine texels of every coarse one
-        fq, uq, vq = ft[q], u[q], v[q]
-        mom[0] += fq
-        mom[1] += fq * uq
-        mom[2] += fq * vq
-        mom[3] += fq * (uq * uq)
-        mom[4] += fq * (uq * vq)
-        mom[5] += fq * (vq * vq)
-    mom = mom.astype(np.float32)
+    # each fine texel's gnomonic offsets (u, v) = (p·e₁, p·e₂), p = d/(d·c) − c, about
+    # its coarse texel's centre c in that texel's frame: computed on the fine quadrant
+    # (the fine texels of the coarse quadrant), the same at its 24 images (R_g d about
+    # R_g c in the frame R_g e)
+    h = n // 2
+    df = cube.texel_dirs((6, n, n), np.float64)[0][cubesym._FACE, :h, :h]  # (h, h, 3)
+    dcq = np.repeat(np.repeat(dq, r, axis=0), r, axis=1)  # each fine texel's centre c
+    p = df / np.sum(df * dcq, axis=-1, keepdims=True) - dcq
+    e1q = np.repeat(np.repeat(q1.reshape(m // 2, m // 2, 3), r, axis=0), r, axis=1)
+    e2q = np.repeat(np.repeat(q2.reshape(m // 2, m // 2, 3), r, axis=0), r, axis=1)
+    fj, fi = np.mgrid[0:h, 0:h]
+    fimg = cubesym.rotated_index(((cubesym._FACE * n + fj) * n + fi).reshape(-1), n)
+    u, v = np.empty(6 * n * n), np.empty(6 * n * n)
+    uq, vq = np.sum(p * e1q, axis=-1).reshape(-1), np.sum(p * e2q, axis=-1).reshape(-1)
+    for g in range(24):
+        u[fimg[g]], v[fimg[g]] = uq, vq
+    u, v = u.reshape(6, n, n, 1), v.reshape(6, n, n, 1)
+    fu, fv = flux * u, flux * v
+    mom = np.stack([fsum, block_sum(fu), block_sum(fv), block_sum(fu * u), block_sum(fu * v),
+                    block_sum(fv * v)]).reshape(6, kk, ch).astype(np.float32)  # fmt: skip
     # row J, rotation g: the moments of texel R_g J in its frame R_g e(J) (the 24 images
     # of every texel, as cubesym.rotated_pixels)
     img_all = cubesym.rotated_index(np.arange(kk), m)  # (24, 6m²)
