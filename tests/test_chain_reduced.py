@@ -238,3 +238,29 @@ def test_hot_term_is_the_direct_sum(n, eps):
     # the peak each, 44 hot texels): measured ≤ 1.7e-15 of the largest value; bound 1e-13
     print(f"\nn={n:g} eps={eps}: max diff {np.abs(got - want).max() / scale:.1e} of the largest")
     np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("n", [50.0, 406.0, 2048.0])
+def test_float32_kernel_series_branch(n):
+    """``phong_kernel(n).direct(c, cmin)`` with every cosine within ``SERIES_X`` of 1
+    (``ln c`` from its six-term series) against float64 ``c^n`` of the same float32
+    cosines: the series' remainder (≤ 1.2e-8 in ``ln c``) and float32 rounding only."""
+    from envmap.prefilter.cubesym import SERIES_X, phong_kernel
+
+    rng = np.random.default_rng(5)
+    c = (1.0 - SERIES_X * rng.uniform(0.0, 1.0, (64, 3000)) ** 2).astype(np.float32)
+    want = c.astype(np.float64) ** n
+    got = phong_kernel(n).direct(c.copy(), 1.0 - SERIES_X).astype(np.float64)
+    keep = want > 1e-30  # float32 underflows below 1e-38
+    rel = np.abs(got - want)[keep] / want[keep]
+    # ln K off by ≤ n·1.2e-8 (remainder) plus float32 rounding of the Horner sum (a few
+    # ulp of |ln K| ≤ 70 where K > 1e-30): measured ≤ 1.8e-7 · (1 + |ln K|) at
+    # n = 50 … 2048 (the log branch: ~6e-8 · |ln K|); bound 1e-6 · (1 + |ln K|)
+    lnk = np.abs(np.log(want[keep]))
+    print(f"\nn={n:g}: max rel {rel.max():.1e}, max rel/(1+|ln K|) {(rel / (1 + lnk)).max():.1e}")
+    assert np.all(rel <= 1e-6 * (1.0 + lnk))
+    # a cmin too low for the series takes the log (the same float32 values as before)
+    low = c.copy()
+    low[0, 0] = 0.5
+    ref = np.exp(np.float32(n) * np.log(low))
+    np.testing.assert_array_equal(phong_kernel(n).direct(low.copy(), 0.4), ref)

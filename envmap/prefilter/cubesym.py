@@ -56,6 +56,10 @@ DEFAULT_EPS = 1e-5
 _BLOCK_ELEMS = 1 << 21
 #: the fundamental face (+Z) of the quadrant split
 _FACE = 4
+#: float32 Phong blocks whose cosines all lie within this of 1 take ``ln c`` from its
+#: series to this many terms (:func:`phong_kernel`: remainder ≤ 1.2e-8 there)
+SERIES_X = 0.095
+SERIES_TERMS = 6
 
 
 @functools.lru_cache(maxsize=1)
@@ -200,8 +204,9 @@ class RadialKernel:
     weights (``cmax (B,)``: each target's largest cosine to any source texel); the true
     kernel is ``exp(log_scale(cmax))[:, None] · weight``.  ``integral`` is
     ``∫_{S²} K dω`` (the analytic normaliser), ``theta`` the cut-off angle (rad).
-    ``direct(c)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row scale) of
-    float32 cosines, in place: the float32 blocks of :func:`cube_filter`.
+    ``direct(c, cmin)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row
+    scale) of float32 cosines, in place, ``cmin`` a lower bound on them (default −1):
+    the float32 blocks of :func:`cube_filter`.
     ``moments(c, a, b)``, where given, is the six weight blocks of a moment source
     (:func:`cube_filter`'s ``moments``): ``K``, ``K'a``, ``K'b``, ``½K''a² − ½cK'``,
     ``K''ab``, ``½K''b² − ½cK'`` of float32 cosines ``c = R·c_J`` and the target's
@@ -213,7 +218,7 @@ class RadialKernel:
     log_scale: Callable[[NDArray], NDArray]
     integral: float
     theta: float
-    direct: Callable[[NDArray], NDArray] | None = None
+    direct: Callable[..., NDArray] | None = None
     moments: Callable[[NDArray, NDArray, NDArray], tuple[NDArray, ...]] | None = None
 
 
@@ -234,10 +239,26 @@ def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
         w *= pos
         return w
 
-    def direct(c: NDArray) -> NDArray:
-        # c ≤ 0 reads the smallest normal float: its n-th power is 0 (n ≥ 1.1) or
-        # ≤ 1e-38 of the peak (float32 underflow, never a NaN)
-        np.maximum(c, np.finfo(c.dtype).tiny, out=c)
+    t = np.float32
+    # n ln(1 + x) = n (x − x²/2 + … − x⁶/6), x = c − 1, Horner from the x⁶ term
+    series = tuple(t(n * (-1.0) ** (j + 1) / j) for j in range(SERIES_TERMS, 0, -1))
+
+    def direct(c: NDArray, cmin: float = -1.0) -> NDArray:
+        if cmin >= 1.0 - SERIES_X and c.dtype == np.float32:
+            # every c within SERIES_X of 1: ln c by its series (no log): the remainder
+            # is ≤ |x|⁷/(7(1 − |x|)) ≤ 1.2e-8 in ln c, a tenth of the float32 cosine's
+            # own 1.2e-7 (cube_filter's note)
+            c -= t(1.0)
+            x = c.copy()
+            c *= series[0]
+            for a in series[1:]:
+                c += a
+                c *= x
+            return np.exp(c, out=c)
+        if cmin <= 0.0:
+            # c ≤ 0 reads the smallest normal float: its n-th power is 0 (n ≥ 1.1) or
+            # ≤ 1e-38 of the peak (float32 underflow, never a NaN)
+            np.maximum(c, np.finfo(c.dtype).tiny, out=c)
         np.log(c, out=c)
         c *= c.dtype.type(n)
         return np.exp(c, out=c)
@@ -290,7 +311,10 @@ def cube_filter(
     gathered radiance rows (:func:`rotated_flux`), blocks summed in float64 — ≈ 3× faster
     than float64 blocks.  Its cosines are off by ≲ 1e-7, so a Phong weight by
     ≲ n·1.2e-7 relative (2.5e-4 at n = 2048, of either sign, not a bias), and a block's
-    sum of ``K`` products by ≲ 6e-8·√K relative.
+    sum of ``K`` products by ≲ 6e-8·√K relative.  A tile whose cosines all lie within
+    ``SERIES_X`` of 1 (the sharp lobes) takes ``ln c`` from its six-term series instead
+    of ``log`` (:func:`phong_kernel`; ≈ 1.4× faster kernel blocks, weights within
+    1.8e-7·(1 + |ln K|) of the float64 power of the same cosines).
 
     ``moments`` (float32 blocks; :func:`~envmap.prefilter.reduced.moment_source`): ``em``
     is a box-reduced source and each of its texels ``J`` also carries the flux moments
@@ -376,6 +400,9 @@ def cube_filter(
             if moments is not None:  # six weight blocks and six moment blocks per row
                 step = max(1, min(step // 6, _BLOCK_ELEMS // prot.shape[1]))
             t32 = td.astype(np.float32) if low else None
+            # a target is within t_rad of t_c, a source within ρ: their float32 cosines
+            # are ≥ cos(ρ + t_rad) less their rounding (≲ 1e-7)
+            cmin = math.cos(min(math.pi, rho + t_rad)) - 1e-6
             for lo in range(0, sel_all.size, step):
                 sel = sel_all[lo : lo + step]
                 if moments is not None:
@@ -387,7 +414,7 @@ def cube_filter(
                     acc[:, :blk] += part
                     acc[:, blk] += ws6[0] @ rows[:, -1]
                 elif low:
-                    acc += spec.direct(t32 @ d32[sel].T) @ prot[cand[sel]]
+                    acc += spec.direct(t32 @ d32[sel].T, cmin) @ prot[cand[sel]]
                 else:
                     w = spec.weight(td @ dcand[sel].T, cm)
                     w *= ocand[sel]
