@@ -54,6 +54,8 @@ from .lobes import phong_cutoff
 DEFAULT_EPS = 1e-5
 #: bound on the weight-matrix elements handled at once (tile targets × sources)
 _BLOCK_ELEMS = 1 << 21
+#: rows of :func:`rotated_flux` written at once (a band that stays in cache)
+_BAND_BYTES = 1 << 20
 #: the fundamental face (+Z) of the quadrant split
 _FACE = 4
 #: float32 Phong blocks whose cosines all lie within this of 1 take ``ln c`` from its
@@ -143,10 +145,32 @@ def rotated_flux(em: EnvMap) -> NDArray[np.float32]:
     angle ``Ω_k`` (the 24 images of a texel have its solid angle), then ``Ω_k`` itself —
     the float32 blocks of :func:`cube_filter` get ``Σ K Ω L`` and ``Σ K Ω`` from one
     product."""
-    om = em.solid_angle.reshape(-1, 1).astype(np.float32)
-    out = rotated_pixels(em)
-    out *= om
-    return np.concatenate([out, om], axis=1)
+    n, ch = em.size, em.channels
+    px = em.pixels
+    if not np.all(np.isfinite(px)):
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+    om = em.solid_angle.astype(np.float32)
+    fmap, code = _face_maps()
+    # written in place, face by face (as rotated_pixels) and in bands of rows that stay
+    # in cache while the 24 images fill them, the solid angle folded in
+    out = np.empty((6, n, n, 24 * ch + 1), np.float32)
+    band = max(1, _BAND_BYTES // (n * out.shape[-1] * 4))
+    for f in range(6):
+        out[f, :, :, -1] = om[f]
+        views = []
+        for g in range(24):
+            sw, fi, fj = (int(x) for x in code[g, f])
+            face = px[fmap[g, f]]
+            if sw:
+                views.append(face.transpose(1, 0, 2)[:: -1 if fi else 1, :: -1 if fj else 1])
+            else:
+                views.append(face[:: -1 if fj else 1, :: -1 if fi else 1])
+        for j0 in range(0, n, band):
+            omb = om[f, j0 : j0 + band, :, None]
+            for g, a in enumerate(views):
+                np.multiply(a[j0 : j0 + band], omb,
+                            out=out[f, j0 : j0 + band, :, g * ch : (g + 1) * ch])  # fmt: skip
+    return out.reshape(6 * n * n, 24 * ch + 1)
 
 
 def rotated_index(flat: NDArray[np.int64], n: int) -> NDArray[np.int64]:
