@@ -185,7 +185,7 @@ def sun_cube():
     return em.with_pixels(np.maximum(em.pixels, 0.0))
 
 
-@pytest.mark.parametrize("n, size, src", [(32.0, 16, 32), (8.0, 16, 16)])
+@pytest.mark.parametrize("n, size, src", [(32.0, 16, 32), (8.0, 16, 16), (52.0, 32, 16)])
 def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
     """A level from the moment source of the hot-capped rest (+ the hot texels within
     the cut-off) against the full-resolution integral over the 6 × 128² sun probe at
@@ -204,8 +204,9 @@ def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
     err = rel_error(got, ref, floor).max()
     err_box = rel_error(box.pixels.reshape(-1, 3)[pick].astype(np.float64), ref, floor).max()
     km = float(phong_hwhm(n)) * src / 2.0
-    # the law alone (measured 1.4e-4 and 1.6e-4 here, 1.6–1.8× under it); the planner
-    # adds the filtering share on top
+    # the law alone (measured 1.4e-4 and 1.6e-4 at k_m = 3.3, 1.6–1.8× under it; 7.2e-3
+    # at 1.3, the smallest k_m the planner uses, 1.45× under it); the planner adds the
+    # filtering share on top
     bound = C_MOM / km**P_MOM
     print(f"\nn={n:g} from {src}² moments (k_m = {km:.1f}): max {err:.2e} (box + hot "
           f"{err_box:.2e}), bound {bound:.2e}")  # fmt: skip

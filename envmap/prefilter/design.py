@@ -36,9 +36,11 @@ the same each (LEVEL_COSTS).
 
 The sun's cap quadrature (64-point Gauss–Legendre over the cap,
 :func:`~envmap.prefilter.sun.sun_lobe_integral`) is exact to ≈ 1e-4 and is reported
-separately.  :func:`plan_chain` picks the ladder (ρ) and the sizes (k) of least
-predicted build cost whose predicted total stays under the tolerance, and records the
-choice and the prediction in :attr:`MipChain.design`.
+separately.  :func:`plan_chain` picks the ladder (ρ) and, level by level, the size
+(k) and source (the input, a box or a moment source) of least predicted build cost
+whose direction and source errors fit what the blend and the filtering leave of the
+tolerance (``T − e_exp − FILTER_SHARE·T``), and records the choice and the prediction
+in :attr:`MipChain.design`.
 """
 
 from __future__ import annotations
@@ -83,22 +85,28 @@ SOURCE_TEXELS_PER_HWHM = (8.0, 12.0, 16.0, 24.0, 32.0, math.inf)
 #: out (1500 texel centres of each level against the full-resolution float64 sum):
 #: 2.7e-4 at k_m = 2.64 (n = 203 from 64²), 1.4e-4 at 3.33 (n = 128 from 64²), 3.1e-4
 #: at 2.66 (n = 50 from 32²), 5e-5 at 4.7 (n = 16 from 32²), 4.3e-5 at 4.2 (n = 5 from
-#: 16²) — third order in the texel; the law passes above each by ≥ 1.2× (the box
-#: average of the same sources: 7.7e-2 … 2.9e-1 with the suns in, 1.4e-2 … 6.5e-2 out;
-#: the moments without the hot split: up to 8.5e-3 with the suns in)
+#: 16²) (the box average of the same sources: 7.7e-2 … 2.9e-1 with the suns in,
+#: 1.4e-2 … 6.5e-2 out; the moments without the hot split: up to 8.5e-3 with the suns
+#: in).  Down to k_m = 1.25 (the same measure, suns in and out, 64², 32², 16² and 8²
+#: sources, levels at the planner's k = 3 sizes): err·k_m⁴ = 1.2e-2 … 2.6e-2 at
+#: k_m = 1.25 … 2.64 (5.3e-3 … 9.3e-3 at k_m = 1.25, 3.0e-3 … 4.7e-3 at 1.5,
+#: 7.6e-4 … 1.6e-3 at 2) — fourth order there; the law passes above each by ≥ 1.15×
 C_MOM = 0.03
 P_MOM = 4.0
-#: moment-source texels per HWHM the planner considers (``inf``: no moment sources)
-MOMENT_TEXELS_PER_HWHM = (2.0, 2.25, 2.5, 3.0, 3.5, 4.0, 5.0, math.inf)
+#: moment-source texels per HWHM the planner considers (``inf``: no moment sources;
+#: none under 1.25, the smallest measured)
+MOMENT_TEXELS_PER_HWHM = (1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 3.0, 3.5, 4.0, 5.0, math.inf)
 #: moment sources for lobes this sharp or sharper (below, ``K''`` of the horizon kink
 #: grows without bound as n → 1; the box average with the hot split serves there)
 MOMENT_MIN_EXPONENT = 4.0
 #: the smallest reduction of a moment source (a 2× one costs about a full level: six
 #: weight and moment blocks for a quarter of the pairs, measured 0.71 vs 0.85 s)
 MOMENT_MIN_FACTOR = 4
-#: cost of a moment-source pair relative to a plain one (measured 2–3.4× on 6×64² and
-#: 6×128² sources)
-MOMENT_PAIR_COST = 3.0
+#: cost of a moment-source pair relative to a plain one: 6.5–8× the float32 pair of a
+#: level from the full input (esplanade 6×256² at T = 1e-2, levels n = 181 … 512 from
+#: its 4× moment source against n = 512 … 1722 from the input; CPU s per model unit,
+#: once the plain blocks took ln c from its series and their sources without a KD-tree)
+MOMENT_PAIR_COST = 7.0
 #: default material-exponent range of an auto chain (lookups outside clamp to the end
 #: levels; the sun term still uses the requested exponent)
 DEFAULT_EXPONENT_RANGE = (1.0, 2048.0)
@@ -106,6 +114,10 @@ DEFAULT_TOLERANCE = 1e-2
 #: the ladders and level densities the planner considers
 RATIOS = tuple(2.0 ** (1.0 / j) for j in range(1, 9))
 TEXELS_PER_HWHM = (2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, 8.0)
+#: fixed cost of a level in the planner's units (:data:`LEVEL_COSTS`: 1e9 ≈ 0.16 s CPU
+#: of a level from the full input, measured as above): its setup and the hot texels'
+#: term, ≈ 0.01 s for the 16² levels
+LEVEL_OVERHEAD = 6e7
 #: no level coarser than this face size: the n ≈ 1 lobe's kink at the horizon makes
 #: interpolation first order there (4.7e-2 bilinear at 12 texels per face)
 MIN_FACE = 16
@@ -144,6 +156,8 @@ class ChainDesign:
     moment_texels_per_hwhm: float | None = None
     eps: float = 1e-6  #: the lobe cut-off of every level
     block_dtype: str = "float64"  #: kernel blocks of the ``cube`` levels
+    #: each level's face-centre texels per lobe HWHM (``texels_per_hwhm``: the least)
+    level_texels_per_hwhm: tuple[float, ...] | None = None
 
     @property
     def gloss_scale(self) -> float:
@@ -277,6 +291,7 @@ def plan_chain(
         raise UsageError(f"exponent_range must be 0 < low < high, got {exponent_range}")
     span = math.log(h_hi / h_lo)
     eps = cutoff_eps(tol)
+    share = FILTER_SHARE * tol
     face = math.isqrt(int(source_texels) // 6) if cube_source else 0
     method = "cube" if cube_source else "tiled"
     level_cost = functools.lru_cache(maxsize=None)(LEVEL_COSTS.get(method))  # per plan
@@ -285,65 +300,94 @@ def plan_chain(
         m_count = max(4, math.ceil(span / math.log(rho) - 1e-9) + 1)
         r = math.exp(span / (m_count - 1))
         e_exp = C_EXP * math.log(r) ** 3
+        # every level's direction and source errors share what the blend and the
+        # filtering leave: a lookup reads neighbouring levels (weights summing to 1), so
+        # the largest level's, not their sum
+        budget = tol - e_exp - share
+        if budget <= 0:
+            continue
         hs = [h_hi / r**m for m in range(m_count)]
         ns = [float(lob.conv(h)) for h in hs]
-        # per (k_s, k_m): each level's source, kind, texels and pair cost factor
-        # (independent of k); a moment source where it is cheaper than the box rule's
-        sources = []
-        for ks in SOURCE_TEXELS_PER_HWHM if cube_source else (math.inf,):
-            for km in MOMENT_TEXELS_PER_HWHM if cube_source else (math.inf,):
-                if not cube_source:
-                    sources.append((ks, None, None, False, False, [source_texels] * len(ns),
-                                    [1.0] * len(ns)))  # fmt: skip
-                    continue
-                srcs, kinds, factors = [], [], []
-                for n in ns:
-                    sb, sm = source_size(n, face, ks), moment_size(n, face, km)
-                    f32_ok = n * FLOAT32_WEIGHT_ERROR <= FILTER_SHARE * tol / 2  # float32 only
-                    if sm < face and f32_ok and MOMENT_PAIR_COST * sm * sm < sb * sb:
-                        srcs.append(sm), kinds.append("moments"), factors.append(MOMENT_PAIR_COST)
-                    else:
-                        srcs.append(sb), kinds.append("box" if sb < face else "full")
-                        factors.append(1.0)
-                boxed, mom = "box" in kinds, "moments" in kinds
-                if (boxed or math.isinf(ks)) and (mom or math.isinf(km)):
-                    sources.append((ks, km, srcs, boxed, mom, [6 * t * t for t in srcs],
-                                    factors, kinds))  # fmt: skip
-        for k in TEXELS_PER_HWHM:
-            e_dir = C_DIR / k**3
-            sizes = [face_size_for(n, k) for n in ns]
-            if max_size is not None:
-                sizes = [min(s, int(max_size)) for s in sizes]
-                e_dir = max(
-                    C_DIR * (2.0 / (s * math.tan(float(phong_hwhm(n))))) ** 3
-                    for s, n in zip(sizes, ns, strict=True)
-                )
-            mem = sum(6 * s * s * channels * 4 for s in sizes)
-            f32 = cube_source and ns[0] * FLOAT32_WEIGHT_ERROR <= FILTER_SHARE * tol / 2
-            for ks, km, srcs, boxed, mom, texels, factors, *kinds in sources:
-                # a lookup blends neighbouring levels (weights summing to 1): the larger
-                # of the two sources' errors, not their sum
-                e_src = max(C_SRC / ks**P_SRC if boxed else 0.0,
-                            C_MOM / km**P_MOM if mom else 0.0)  # fmt: skip
-                e_filter = FILTER_SHARE * tol + e_src
-                total = e_dir + e_exp + e_filter
-                if total > tol:
-                    continue
-                levels = zip(ns, sizes, texels, factors, strict=True)
-                cost = sum(f * level_cost(n, s, t, channels, eps) for n, s, t, f in levels)
-                cand = ChainDesign(tol, (h_lo, h_hi), r, k, tuple(hs), tuple(ns), tuple(sizes),
-                                   method, e_dir, e_exp, e_filter, total, cost, mem,
-                                   source_sizes=None if srcs is None else tuple(srcs),
-                                   source_texels_per_hwhm=ks if boxed else None,
-                                   predicted_source=e_src, eps=eps,
-                                   block_dtype="float32" if f32 else "float64",
-                                   source_kinds=tuple(kinds[0]) if kinds else None,
-                                   moment_texels_per_hwhm=km if mom else None)  # fmt: skip
-                if best is None or cand.cost < best.cost:
-                    best = cand
+        picks = []
+        for n in ns:
+            pick = _cheapest_level(n, budget, face, int(source_texels), cube_source, channels,
+                                   eps, share, max_size, level_cost)  # fmt: skip
+            if pick is None:
+                break
+            picks.append(pick)
+        else:
+            cost = sum(p.cost for p in picks)
+            if best is None or cost < best[0]:
+                best = (cost, r, e_exp, hs, ns, picks)
     if best is None:
         raise UsageError(
             f"no chain meets tolerance {tol:g} within the size cap {max_size}: raise the "
             "tolerance or the cap"
         )
+    cost, r, e_exp, hs, ns, picks = best
+    kinds = tuple(p.kind for p in picks)
+    e_dir = max(p.e_dir for p in picks)
+    e_src = max(p.e_src for p in picks)
+    total = max(p.e_dir + p.e_src for p in picks) + e_exp + share
+    ks = [p.source_k for p in picks if p.kind == "box"]
+    km = [p.source_k for p in picks if p.kind == "moments"]
+    f32 = cube_source and ns[0] * FLOAT32_WEIGHT_ERROR <= share / 2
+    sizes = tuple(p.size for p in picks)
+    return ChainDesign(
+        tol, (h_lo, h_hi), r, min(p.k for p in picks), tuple(hs), tuple(ns), sizes, method,
+        e_dir, e_exp, share + e_src, total, cost, sum(6 * s * s * channels * 4 for s in sizes),
+        source_sizes=tuple(p.source_size for p in picks) if cube_source else None,
+        source_texels_per_hwhm=min(ks) if ks else None, predicted_source=e_src, eps=eps,
+        block_dtype="float32" if f32 else "float64",
+        source_kinds=kinds if cube_source else None,
+        moment_texels_per_hwhm=min(km) if km else None,
+        level_texels_per_hwhm=tuple(p.k for p in picks),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _LevelPick:
+    cost: float
+    kind: str
+    size: int
+    source_size: int
+    k: float
+    source_k: float
+    e_dir: float
+    e_src: float
+
+
+def _cheapest_level(n, budget, face, source_texels, cube_source, channels, eps, share,
+                    max_size, level_cost) -> _LevelPick | None:  # fmt: skip
+    """The cheapest (face size, source) of the level of Phong exponent ``n`` whose
+    direction and source errors stay within ``budget``: ``k`` from
+    :data:`TEXELS_PER_HWHM`; for a cube-map input the input itself, its box reduction
+    at ``k_s`` (:func:`source_size`) or its moment source at ``k_m``
+    (:func:`moment_size`; float32 blocks only, lobes n ≥ ``MOMENT_MIN_EXPONENT``)."""
+    srcs = [("full", face, 0.0, 1.0, source_texels, math.inf)]
+    if cube_source:
+        for ks in SOURCE_TEXELS_PER_HWHM:
+            sb = source_size(n, face, ks) if math.isfinite(ks) else face
+            if sb < face:
+                srcs.append(("box", sb, C_SRC / ks**P_SRC, 1.0, 6 * sb * sb, ks))
+        if n * FLOAT32_WEIGHT_ERROR <= share / 2:
+            for km in MOMENT_TEXELS_PER_HWHM:
+                sm = moment_size(n, face, km)
+                if sm < face:
+                    srcs.append(("moments", sm, C_MOM / km**P_MOM, MOMENT_PAIR_COST,
+                                 6 * sm * sm, km))  # fmt: skip
+    tan_half = math.tan(float(phong_hwhm(n)))
+    best = None
+    for k in TEXELS_PER_HWHM:
+        size = face_size_for(n, k)
+        e_dir = C_DIR / k**3
+        if max_size is not None and size > int(max_size):
+            size = int(max_size)
+            e_dir = C_DIR * (2.0 / (size * tan_half)) ** 3
+        for kind, ss, e_src, factor, texels, sk in srcs:
+            if e_dir + e_src > budget:
+                continue
+            cost = factor * level_cost(n, size, texels, channels, eps) + LEVEL_OVERHEAD
+            if best is None or cost < best.cost:
+                best = _LevelPick(cost, kind, size, ss, k, sk, e_dir, e_src)
     return best
