@@ -37,6 +37,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -54,6 +55,8 @@ from .lobes import phong_cutoff
 DEFAULT_EPS = 1e-5
 #: bound on the weight-matrix elements handled at once (tile targets × sources)
 _BLOCK_ELEMS = 1 << 21
+#: guards the rotated copies cached on a source map (:func:`cube_filter`)
+_DERIVED_LOCK = threading.Lock()
 #: rows of :func:`rotated_flux` written at once (a band that stays in cache)
 _BAND_BYTES = 1 << 20
 #: the fundamental face (+Z) of the quadrant split
@@ -360,7 +363,8 @@ def cube_filter(
             raise UsageError("a moment source needs float32 blocks and a kernel with moments")
         prot = moments.rows  # (6N², 6·24·C + 1): the six moment blocks, then Ω
     elif low:  # (6N², 24·C + 1): Ω·L of the 24 images, then Ω
-        prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
+        with _DERIVED_LOCK:  # made once when levels are filtered on several threads
+            prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
     else:
         prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
 

@@ -840,24 +840,44 @@ def _build_auto(em, lobe, size, to, method, sun, tolerance, exponent_range, show
         lob.name, tol, exponent_range=rng, source_texels=int(res.valid.sum()),
         cube_source=cube_in, channels=res.channels, max_size=size,
     )  # fmt: skip
-    out = []
     m_count = len(plan.sizes)
     # wide levels of a cube input from its reduced copies (ChainDesign.source_sizes)
+    from ..threads import threads
     from .reduced import ReducedSources
+    from .tiled import _one_blas_thread
 
     sources = ReducedSources(res)
     filt = LEVEL_FILTERS.get(plan.method)
-    bar = progress(range(m_count), desc="prefilter", unit="level", enabled=show_progress)
-    for m in bar:
+
+    def make(m: int) -> EnvMap:
         n, n_face = plan.lobe_exponents[m], plan.sizes[m]
         if plan.source_sizes is None:
             lv = filt(res, n, n_face, plan)
         else:
             kind = None if plan.source_kinds is None else plan.source_kinds[m]
             lv = sources.level(filt, n, n_face, plan.source_sizes[m], plan, kind)
-        out.append(lv.add_provenance(
+        return lv.add_provenance(
             f"mip level {m}/{m_count} lobe={lob.name} h={plan.material_exponents[m]:.6g} "
-            f"(levels=auto, tolerance {tol:g}, predicted {plan.predicted_error:.2g})"))  # fmt: skip
+            f"(levels=auto, tolerance {tol:g}, predicted {plan.predicted_error:.2g})")  # fmt: skip
+
+    # the levels are independent: on envmap's threads (numpy and BLAS release the GIL;
+    # one BLAS thread each), sharpest (dearest) first; the sources are made once, under
+    # ReducedSources' lock
+    workers = max(1, min(threads(), m_count))
+    with progress(total=m_count, desc="prefilter", unit="level", enabled=show_progress) as bar:
+        if workers == 1:
+            out = []
+            for m in range(m_count):
+                out.append(make(m))
+                bar.update(1)
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with _one_blas_thread(), ThreadPoolExecutor(workers) as pool:
+                futs = [pool.submit(make, m) for m in range(m_count)]
+                for f in futs:
+                    f.add_done_callback(lambda _f: bar.update(1))
+                out = [f.result() for f in futs]
     return MipChain(tuple(out), lob.name, plan.lobe_exponents, plan.material_exponents,
                     plan.gloss_scale, plan.gloss_bias, None, suns, interpolation=plan.interpolation,
                     blend=plan.blend, design=plan.as_dict())  # fmt: skip

@@ -248,7 +248,10 @@ class ReducedSources:
     first use and kept (each caches its own rotated copies)."""
 
     def __init__(self, em: EnvMap) -> None:
+        import threading
+
         self.full = em
+        self._lock = threading.RLock()  # levels may be made on several threads
         self._rest: EnvMap | None = None
         self._pyramid: dict[int, EnvMap] = {}
         self._hot: tuple[NDArray, NDArray] | None = None
@@ -266,10 +269,11 @@ class ReducedSources:
         return filt(self.full, n, size, plan)
 
     def _split(self) -> tuple[EnvMap, tuple[NDArray, NDArray]]:
-        if self._rest is None:
-            rest, d, f = split_hot(self.full)
-            self._rest, self._hot = rest, (d, f)
-            self._pyramid[rest.size] = rest
+        with self._lock:
+            if self._rest is None:
+                rest, d, f = split_hot(self.full)
+                self._rest, self._hot = rest, (d, f)
+                self._pyramid[rest.size] = rest
         return self._rest, self._hot
 
     def _with_hot(self, lv: EnvMap, n: float, size: int, eps: float | None) -> EnvMap:
@@ -283,17 +287,21 @@ class ReducedSources:
         if source_size >= self.full.size:
             return filt(self.full, n, size, plan)
         self._split()
-        while (cur := min(self._pyramid)) > source_size:
-            self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
-        return self._with_hot(filt(self._pyramid[source_size], n, size, plan), n, size, None)
+        with self._lock:
+            while (cur := min(self._pyramid)) > source_size:
+                self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
+            src = self._pyramid[source_size]
+        return self._with_hot(filt(src, n, size, plan), n, size, None)
 
     def _moment(self, filt, n, size, source_size, plan) -> EnvMap:
         from .cubesym import prefilter_cube
 
         factor = self.full.size // int(source_size)
-        if factor not in self._moments:
-            self._moments[factor] = moment_source(self._split()[0], factor)
-        coarse, mom = self._moments[factor]
+        rest = self._split()[0]
+        with self._lock:  # one thread makes a source, the others wait for it
+            if factor not in self._moments:
+                self._moments[factor] = moment_source(rest, factor)
+            coarse, mom = self._moments[factor]
         lv = prefilter_cube(coarse, n, size, eps=plan.eps, normalization="analytic",
                             block_dtype=np.float32, moments=mom)  # fmt: skip
         # the hot texels within the cut-off, as the level itself (its ε)
