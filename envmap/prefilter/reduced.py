@@ -155,11 +155,14 @@ def moment_source(fine: EnvMap, factor: int) -> tuple[EnvMap, MomentSource]:
     # row J, rotation g: the moments of texel R_g J in its frame R_g e(J) (the 24 images
     # of every texel, as cubesym.rotated_pixels)
     img_all = cubesym.rotated_index(np.arange(kk), m)  # (24, 6m²)
-    rows = np.empty((kk, 6, 24, ch), np.float32)
-    for g in range(24):
-        rows[:, :, g] = mom[:, img_all[g]].transpose(1, 0, 2)
-    omc = coarse.solid_angle.reshape(-1, 1).astype(np.float32)
-    table = np.concatenate([rows.reshape(kk, 6 * 24 * ch), omc], axis=1)
+    mom = np.ascontiguousarray(mom.transpose(1, 0, 2))  # (6m², 6, C): a texel's moments
+    table = np.empty((kk, 6 * 24 * ch + 1), np.float32)
+    table[:, -1] = coarse.solid_angle.reshape(-1)
+    rows = table[:, :-1].reshape(kk, 6, 24, ch)
+    band = max(1, (1 << 20) // (table.shape[1] * 4))  # rows filled while in cache
+    for lo in range(0, kk, band):
+        for g in range(24):
+            rows[lo : lo + band, :, g] = mom[img_all[g, lo : lo + band]]
     return coarse, MomentSource(table, e1.astype(np.float32), e2.astype(np.float32))
 
 
