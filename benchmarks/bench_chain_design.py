@@ -15,9 +15,10 @@ Build time at scale (issue 13's "6×256² at T = 1e-2 in ≤ 3 s"): esplanade's 
 ``--cube-size``² cube (area filter from the full probe, negatives clamped), the fixed
 cmft-compatible chain from it (``levels = log2 N + 1``, the baseline, same run) and the
 ``levels="auto"`` chains at T = 1e-1 … 3e-3 (their default ``sun="auto"``), measured
-like the others against that cube; each row's CPU time is also given as a ratio to the
-fixed chain's (``cpu_vs_fixed``).  scipy.spatial is imported before the first timed
-build, so no row pays the import.
+like the others against that cube; each row's CPU and wall time are also given as
+ratios to the fixed chain's (``cpu_vs_fixed``, ``wall_vs_fixed``), all under
+``--threads`` (default 1) envmap and BLAS threads.  scipy.spatial is imported before the
+first timed build, so no row pays the import.
 
 Error: ``--lookups`` random directions × material exponents log-uniform in the fixed
 chain's range [2, 2048], ``|lookup − ref| / max(ref, 1e-3 × mean radiance)`` (largest
@@ -100,6 +101,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="64-wide source, 200 lookups, 3 chains")
     ap.add_argument("--cube-size", type=int, default=256,
                     help="face size of the build-time cube (0: skip; default 256)")  # fmt: skip
+    ap.add_argument("--threads", type=int, default=1,
+                    help="envmap's and BLAS's threads for the build-time rows (default 1: "
+                         "fixed and auto chains alike, comparable CPU seconds)")  # fmt: skip
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     width, count = (64, 200) if args.quick else (args.width, args.lookups)
@@ -133,22 +137,29 @@ def main(argv=None) -> int:
         rows.append(measure(f"auto T={tol:g}", lambda t=tol: envmap.prefilter(
             src, "phong", levels="auto", tolerance=t, exponent_range=(2.0, 2048.0)),
             src, dirs, h, floor))  # fmt: skip
+    build_threads = None
     if cube_size:
+        from envmap.threads import limit_threads
+
         big = em.to("cubemap", size=cube_size, filter="area")
         big = big.with_pixels(np.maximum(big.pixels, 0.0))
         m = int(math.log2(cube_size)) + 1
-        rows.append(measure(f"build {cube_size}² fixed", lambda: envmap.prefilter(
-            big, "phong", levels=m, size=cube_size), big, dirs, h, floor))  # fmt: skip
-        fixed = rows[-1]
-        for tol in (1e-2,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3):
-            rows.append(measure(f"build {cube_size}² auto T={tol:g}", lambda t=tol:
-                                envmap.prefilter(big, "phong", levels="auto", tolerance=t,
-                                                 exponent_range=(2.0, 2048.0)),
-                                big, dirs, h, floor))  # fmt: skip
-            rows[-1]["cpu_vs_fixed"] = rows[-1]["build_cpu_s"] / fixed["build_cpu_s"]
-            print(f"  auto T={tol:g} / fixed build CPU: {rows[-1]['cpu_vs_fixed']:.2f}")
+        with limit_threads(args.threads) as build_threads:
+            rows.append(measure(f"build {cube_size}² fixed", lambda: envmap.prefilter(
+                big, "phong", levels=m, size=cube_size), big, dirs, h, floor))  # fmt: skip
+            fixed = rows[-1]
+            for tol in (1e-2,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3):
+                rows.append(measure(f"build {cube_size}² auto T={tol:g}", lambda t=tol:
+                                    envmap.prefilter(big, "phong", levels="auto", tolerance=t,
+                                                     exponent_range=(2.0, 2048.0)),
+                                    big, dirs, h, floor))  # fmt: skip
+                rows[-1]["cpu_vs_fixed"] = rows[-1]["build_cpu_s"] / fixed["build_cpu_s"]
+                rows[-1]["wall_vs_fixed"] = rows[-1]["build_wall_s"] / fixed["build_wall_s"]
+                print(f"  auto T={tol:g} / fixed build: CPU {rows[-1]['cpu_vs_fixed']:.2f}, "
+                      f"wall {rows[-1]['wall_vs_fixed']:.2f}")  # fmt: skip
     out = {"when": now_iso(), "command": command_line(), "machine": machine_info(),
            "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
+           "build_threads": build_threads,
            "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,
            "rows": rows}  # fmt: skip
     write_json(ROOT / "bench_out/chain_design.json", out)
