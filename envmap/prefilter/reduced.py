@@ -195,8 +195,8 @@ def hot_term(
 
     The hot texels are taken in groups (those in one cell of a cube grid about half
     ``θ_drop`` wide, ``K(θ_drop) = HOT_DROP``), each group against the targets within
-    ``θ_drop`` plus its radius (a :class:`scipy.spatial.cKDTree` ball query) as one
-    dense float64 block: the pairs left out weigh < ``HOT_DROP`` each, together
+    ``θ_drop`` plus its radius (one product of the targets with the groups' centres)
+    as one dense float64 block: the pairs left out weigh < ``HOT_DROP`` each, together
     ≤ ``HOT_MAX · HOT_DROP`` of the brightest hot texel's peak term (2e-13)."""
     from .. import projections
     from .cubesym import _texel_index
@@ -207,8 +207,6 @@ def hot_term(
     out = np.zeros((t_count, ch))
     if not len(dirs):
         return out.reshape(6, size, size, ch)
-    from scipy.spatial import cKDTree  # heavy: loaded on first use
-
     dirs = np.asarray(dirs, np.float64)
     flux = np.asarray(flux, np.float64)
     theta_drop = math.acos(min(1.0, HOT_DROP ** (1.0 / n))) if n > 0 else math.pi / 2
@@ -219,17 +217,31 @@ def hot_term(
     cell = _texel_index(dirs, max(1, math.ceil(2.8 / max(theta_drop, 1e-9))))
     order = np.argsort(cell, kind="stable")
     groups = np.split(order, np.flatnonzero(np.diff(cell[order])) + 1)
-    tree = cKDTree(dt)
-    for g in groups:
-        dg = dirs[g]
-        cen = dg.sum(axis=0)
-        cen /= np.linalg.norm(cen)
-        rad = math.acos(min(1.0, float(np.min(dg @ cen))))
-        reach = min(math.pi, theta_drop + rad + 1e-9)
-        rows = np.asarray(tree.query_ball_point(cen, 2.0 * math.sin(reach / 2.0) + 1e-12),
-                          np.int64)  # fmt: skip
-        if not rows.size:
-            continue
+    cens = np.stack([dirs[g].sum(axis=0) for g in groups])
+    cens /= np.linalg.norm(cens, axis=1, keepdims=True)
+    dt32 = dt.astype(np.float32)
+    batch = max(1, (1 << 21) // t_count)  # groups whose target cosines are made at once
+    for b0 in range(0, len(groups), batch):
+        # each group's targets within θ_drop plus its radius: a float32 product of the
+        # targets with the groups' centres (a margin of 1e-5 in the cosine covers its
+        # rounding; rows beyond are harmless, their pairs weigh < HOT_DROP)
+        cosc = cens[b0 : b0 + batch].astype(np.float32) @ dt32.T
+        for q, g in enumerate(groups[b0 : b0 + batch]):
+            _hot_group(dt, dirs[g], flux[g], cens[b0 + q], cosc[q], theta_drop, n, cut,
+                       cos_eps, near, out)  # fmt: skip
+    out[~near] = 0.0
+    out *= (n + 1.0) / (2.0 * math.pi)
+    return out.reshape(6, size, size, ch)
+
+
+def _hot_group(dt, dg, fg, cen, cosc, theta_drop, n, cut, cos_eps, near, out) -> None:
+    """:func:`hot_term`'s block of one group of hot texels ``dg`` (fluxes ``fg``,
+    centre ``cen``) against the targets ``dt`` whose cosine to ``cen`` (``cosc``) puts
+    them within its reach; adds into ``out``, marks ``near``."""
+    rad = math.acos(min(1.0, float(np.min(dg @ cen))))
+    reach = min(math.pi, theta_drop + rad + 1e-9)
+    rows = np.flatnonzero(cosc >= math.cos(reach) - 1e-5)
+    if rows.size:
         c = dt[rows] @ dg.T
         if cut:
             near[rows[c.max(axis=1) >= cos_eps]] = True
@@ -238,10 +250,7 @@ def hot_term(
             np.log(c, out=c)
         c *= n
         np.exp(c, out=c)  # 0^n = 0 for n > 0
-        out[rows] += c @ flux[g]
-    out[~near] = 0.0
-    out *= (n + 1.0) / (2.0 * math.pi)
-    return out.reshape(6, size, size, ch)
+        out[rows] += c @ fg
 
 
 class ReducedSources:
