@@ -107,8 +107,10 @@ def moment_source(fine: EnvMap, factor: int) -> tuple[EnvMap, MomentSource]:
     px = np.nan_to_num(fine.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
     flux = px * om[..., None]  # (6, N, N, C)
 
+    cuts = np.arange(0, n, r)
+
     def block_sum(a):  # (6, N, N, ...) → (6, m, m, ...): the sum over each coarse texel
-        return a.reshape(6, m, r, m, r, *a.shape[3:]).sum(axis=(2, 4))
+        return np.add.reduceat(np.add.reduceat(a, cuts, axis=2), cuts, axis=1)
 
     fsum = block_sum(flux)
     coarse_px = (fsum / block_sum(om)[..., None]).astype(np.float32)
