@@ -265,3 +265,39 @@ def test_float32_kernel_series_branch(n):
     low[0, 0] = 0.5
     ref = np.exp(np.float32(n) * np.log(low))
     np.testing.assert_array_equal(phong_kernel(n).direct(low.copy(), 0.4), ref)
+
+
+def test_rotated_flux_is_the_rotated_pixels_times_their_solid_angles(monkeypatch):
+    """``cubesym.rotated_flux`` (written in bands of rows) against ``rotated_pixels``
+    (whole faces at once) times each row's solid angle, then the solid angle: the same
+    float32 products, bit for bit, for one band and for many."""
+    from envmap.prefilter import cubesym
+
+    rng = np.random.default_rng(9)
+    px = rng.uniform(0.0, 3.0, (6, 12, 12, 3)).astype(np.float32)
+    px[1, 2, 3, 0] = np.inf  # non-finite texels read as 0 in both
+    em = envmap.EnvMap(px, "cubemap")
+    om = em.solid_angle.reshape(-1, 1).astype(np.float32)
+    want = np.concatenate([cubesym.rotated_pixels(em) * om, om], axis=1)
+    np.testing.assert_array_equal(cubesym.rotated_flux(em), want)
+    monkeypatch.setattr(cubesym, "_BAND_BYTES", 1)  # one row per band
+    np.testing.assert_array_equal(cubesym.rotated_flux(em), want)
+
+
+def test_auto_levels_on_two_threads_are_those_of_one():
+    """``levels="auto"`` filters its levels on envmap's threads, the reduced sources made
+    once under a lock: the chain on 2 threads is the chain on 1, bit for bit (a 6 × 32²
+    esplanade cube: levels from the input and from a moment source)."""
+    from envmap.threads import limit_threads
+
+    em = envmap.load(f"{PROBES}/esplanade.exr").to("cubemap", size=32, filter="area")
+    em = em.with_pixels(np.maximum(em.pixels, 0.0))
+    chains = []
+    for nt in (1, 2):
+        with limit_threads(nt):
+            chains.append(envmap.prefilter(em.with_pixels(em.pixels.copy()), "phong",
+                                           levels="auto", tolerance=3e-2))  # fmt: skip
+    kinds = set(chains[0].design["source_kinds"])
+    assert {"full", "moments"} <= kinds
+    for a, b in zip(chains[0].levels, chains[1].levels, strict=True):
+        np.testing.assert_array_equal(a.pixels, b.pixels)
