@@ -57,6 +57,10 @@ DEFAULT_EPS = 1e-5
 _BLOCK_ELEMS = 1 << 21
 #: guards the rotated copies cached on a source map (:func:`cube_filter`)
 _DERIVED_LOCK = threading.Lock()
+#: bound on a moment source's weight block (tile targets × sources): the kernel's
+#: Taylor blocks then stay in cache (64 × 512: 8 ns of elementwise work per pair, against
+#: 31 ns at 64 × 1500, measured)
+_MOMENT_BLOCK_ELEMS = 1 << 15
 #: rows of :func:`rotated_flux` written at once (a band that stays in cache)
 _BAND_BYTES = 1 << 20
 #: the fundamental face (+Z) of the quadrant split
@@ -425,8 +429,9 @@ def cube_filter(
             # bounded both ways: the weights (tile × step) and the gathered rotated
             # rows (step × 24·C; a one-target tile of a wide lobe gathered every source)
             step = max(1, min(_BLOCK_ELEMS // td.shape[0], _BLOCK_ELEMS // (24 * ch)))
-            if moments is not None:  # six weight blocks and six moment blocks per row
-                step = max(1, min(step // 6, _BLOCK_ELEMS // prot.shape[1]))
+            if moments is not None:  # six weight blocks and six moment blocks per row,
+                # small enough that their ~20 elementwise passes stay in cache
+                step = max(1, min(step // 6, _MOMENT_BLOCK_ELEMS // td.shape[0]))
             t32 = td.astype(np.float32) if low else None
             # a target is within t_rad of t_c, a source within ρ: their float32 cosines
             # are ≥ cos(ρ + t_rad) less their rounding (≲ 1e-7)
