@@ -405,6 +405,9 @@ def cube_filter(
         else max(1, min(int(tile), half))
     )
     t_total = 6 * nt * nt
+    # the 24 images of every fundamental target, (24, N/2, N/2); a tile reads its block
+    qj, qi = np.mgrid[0:half, 0:half]
+    qimg = rotated_index(((_FACE * nt + qj) * nt + qi).reshape(-1), nt).reshape(24, half, half)
     num = np.zeros((t_total, ch))
     wsum = np.zeros(t_total)
     logmax = np.zeros(t_total)
@@ -456,7 +459,7 @@ def cube_filter(
                 pairs += td.shape[0] * sel.size
             if low:
                 ws = acc[:, -1]
-            timg = rotated_index(tflat, nt)  # (24, B)
+            timg = qimg[:, j0 : j0 + b, i0 : i0 + b].reshape(24, -1)  # (24, B), as tflat
             num[timg] = acc[:, : 24 * ch].reshape(-1, 24, ch).transpose(1, 0, 2)
             wsum[timg] = ws
             logmax[timg] = 0.0 if low else spec.log_scale(cm)
