@@ -4,6 +4,7 @@ Run::
 
     OPENBLAS_NUM_THREADS=1 uv run python benchmarks/bench_chain_design.py
     uv run python benchmarks/bench_chain_design.py --quick      # smoke test
+    uv run python benchmarks/bench_chain_design.py --build-only --rounds 4 --threads 2
 
 Source: the real ``esplanade`` probe (``tests/data/probes``, a sun at ~2.5e4, 67 % of
 the flux in 0.1 % of the texels) reduced to a ``--width`` × width/2 lat-long (area
@@ -17,7 +18,9 @@ cmft-compatible chain from it (``levels = log2 N + 1``, the baseline, same run) 
 ``levels="auto"`` chains at T = 1e-1 … 3e-3 (their default ``sun="auto"``), measured
 like the others against that cube; each row's CPU and wall time are also given as
 ratios to the fixed chain's (``cpu_vs_fixed``, ``wall_vs_fixed``), all under
-``--threads`` (default 1) envmap and BLAS threads.  scipy.spatial is imported before the
+``--threads`` (default 1) envmap and BLAS threads; ``--rounds R`` then builds the fixed
+and the T = 1e-2 auto chain R − 1 more times, interleaved, each from a fresh copy of the
+cube (``rounds`` in the JSON).  scipy.spatial is imported before the
 first timed build, so no row pays the import.
 
 Error: ``--lookups`` random directions × material exponents log-uniform in the fixed
@@ -104,6 +107,12 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1,
                     help="envmap's and BLAS's threads for the build-time rows (default 1: "
                          "fixed and auto chains alike, comparable CPU seconds)")  # fmt: skip
+    ap.add_argument("--build-only", action="store_true",
+                    help="only the build-time rows (no lat-long chains, no chart)")  # fmt: skip
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="then the fixed and the T = 1e-2 auto build this many more times, "
+                         "interleaved, each from a fresh copy of the cube (CPU and wall "
+                         "ratios per round)")  # fmt: skip
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
     width, count = (64, 200) if args.quick else (args.width, args.lookups)
@@ -124,7 +133,7 @@ def main(argv=None) -> int:
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     h = np.exp(rng.uniform(math.log(2.0), math.log(2048.0), count))
     rows = []
-    sizes = (32,) if args.quick else (32, 64, 128, 256)
+    sizes = () if args.build_only else (32,) if args.quick else (32, 64, 128, 256)
     for n0 in sizes:
         cube = src.to("cubemap", size=n0, filter="area")
         m = int(math.log2(n0)) + 1
@@ -132,12 +141,12 @@ def main(argv=None) -> int:
             rows.append(measure(f"fixed {n0}² sun={sun}", lambda c=cube, m=m, n=n0, s=sun:
                                 envmap.prefilter(c, "phong", levels=m, size=n, sun=s),
                                 cube, dirs, h, floor))  # fmt: skip
-    tols = (1e-1,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3)
+    tols = () if args.build_only else (1e-1,) if args.quick else (1e-1, 3e-2, 1e-2, 3e-3)
     for tol in tols:
         rows.append(measure(f"auto T={tol:g}", lambda t=tol: envmap.prefilter(
             src, "phong", levels="auto", tolerance=t, exponent_range=(2.0, 2048.0)),
             src, dirs, h, floor))  # fmt: skip
-    build_threads = None
+    build_threads, rounds = None, []
     if cube_size:
         from envmap.threads import limit_threads
 
@@ -157,13 +166,37 @@ def main(argv=None) -> int:
                 rows[-1]["wall_vs_fixed"] = rows[-1]["build_wall_s"] / fixed["build_wall_s"]
                 print(f"  auto T={tol:g} / fixed build: CPU {rows[-1]['cpu_vs_fixed']:.2f}, "
                       f"wall {rows[-1]['wall_vs_fixed']:.2f}")  # fmt: skip
+            builds = {
+                "fixed": lambda c: envmap.prefilter(c, "phong", levels=m, size=cube_size),
+                "auto": lambda c: envmap.prefilter(
+                    c, "phong", levels="auto", tolerance=1e-2, exponent_range=(2.0, 2048.0)
+                ),
+            }
+            for r in range(max(0, args.rounds - 1)):
+                q = {}
+                for name, build in builds.items():
+                    fresh = big.with_pixels(big.pixels.copy())  # no cached rotated copies
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    build(fresh)
+                    q[f"{name}_wall_s"] = time.perf_counter() - t0
+                    q[f"{name}_cpu_s"] = time.process_time() - c0
+                q["cpu_vs_fixed"] = q["auto_cpu_s"] / q["fixed_cpu_s"]
+                q["wall_vs_fixed"] = q["auto_wall_s"] / q["fixed_wall_s"]
+                q["load_average_1min"] = os.getloadavg()[0]
+                rounds.append(q)
+                print(
+                    f"  round {r + 2}: fixed {q['fixed_wall_s']:.2f} s ({q['fixed_cpu_s']:.2f} "
+                    f"CPU), auto T=0.01 {q['auto_wall_s']:.2f} s ({q['auto_cpu_s']:.2f} CPU): "
+                    f"CPU {q['cpu_vs_fixed']:.2f}, wall {q['wall_vs_fixed']:.2f}",
+                    flush=True,
+                )
     out = {"when": now_iso(), "command": command_line(), "machine": machine_info(),
            "threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
-           "build_threads": build_threads,
+           "build_threads": build_threads, "rounds": rounds,
            "source": f"esplanade {width}x{width // 2} lat-long", "lookups": count,
            "rows": rows}  # fmt: skip
     write_json(ROOT / "bench_out/chain_design.json", out)
-    if not args.no_plot:
+    if not args.no_plot and not args.build_only:
         import matplotlib
 
         matplotlib.use("Agg")
