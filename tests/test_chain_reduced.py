@@ -185,7 +185,7 @@ def sun_cube():
     return em.with_pixels(np.maximum(em.pixels, 0.0))
 
 
-@pytest.mark.parametrize("n, size, src", [(32.0, 16, 32), (8.0, 16, 16)])
+@pytest.mark.parametrize("n, size, src", [(32.0, 16, 32), (8.0, 16, 16), (52.0, 32, 16)])
 def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
     """A level from the moment source of the hot-capped rest (+ the hot texels within
     the cut-off) against the full-resolution integral over the 6 × 128² sun probe at
@@ -204,10 +204,100 @@ def test_moment_level_is_within_the_planners_bound(sun_cube, n, size, src):
     err = rel_error(got, ref, floor).max()
     err_box = rel_error(box.pixels.reshape(-1, 3)[pick].astype(np.float64), ref, floor).max()
     km = float(phong_hwhm(n)) * src / 2.0
-    # the law alone (measured 1.4e-4 and 1.6e-4 here, 1.6–1.8× under it); the planner
-    # adds the filtering share on top
+    # the law alone (measured 1.4e-4 and 1.6e-4 at k_m = 3.3, 1.6–1.8× under it; 7.2e-3
+    # at 1.3, the smallest k_m the planner uses, 1.45× under it); the planner adds the
+    # filtering share on top
     bound = C_MOM / km**P_MOM
     print(f"\nn={n:g} from {src}² moments (k_m = {km:.1f}): max {err:.2e} (box + hot "
           f"{err_box:.2e}), bound {bound:.2e}")  # fmt: skip
     assert err <= bound
     assert err_box > 10 * err
+
+
+@pytest.mark.parametrize("n, eps", [(3.0, None), (40.0, 5e-6), (300.0, 5e-6), (300.0, None)])
+def test_hot_term_is_the_direct_sum(n, eps):
+    """:func:`reduced.hot_term` (grouped dense blocks, pairs under 1e-16 of the peak left
+    out) against ``((n+1)/2π) Σ_h F_h max(R·d_h, 0)^n`` written out over every (target,
+    hot texel) pair; with ``eps`` the targets farther than ``θ_ε`` from every hot texel
+    are zero.  Hot texels: a tight cluster (a sun's rim) plus scattered ones."""
+    rng = np.random.default_rng(11)
+    cl = np.array([0.3, -0.5, 0.8]) + 0.02 * rng.normal(size=(40, 3))
+    d = np.concatenate([cl, rng.normal(size=(4, 3))])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    flux = rng.uniform(0.0, 1.0, (len(d), 3)) * rng.uniform(0.01, 100.0, (len(d), 1))
+    size = 24
+    got = reduced.hot_term(size, n, d, flux, eps).reshape(-1, 3)
+    dt = envmap.EnvMap(np.zeros((6, size, size, 3), np.float32), "cubemap")
+    dt = dt.directions().reshape(-1, 3).astype(np.float64)
+    c = dt @ d.T
+    want = (n + 1) / (2 * math.pi) * (np.maximum(c, 0.0) ** n) @ flux
+    if eps is not None:
+        want[c.max(axis=1) < math.cos(math.acos(eps ** (1 / n)))] = 0.0
+        assert 0 < np.count_nonzero(want[:, 0]) < len(want)  # the cut-off acts here
+    scale = np.abs(want).max()
+    # float64 sums in another order (1e-16 relative) and the pairs left out (< 1e-16 of
+    # the peak each, 44 hot texels): measured ≤ 1.7e-15 of the largest value; bound 1e-13
+    print(f"\nn={n:g} eps={eps}: max diff {np.abs(got - want).max() / scale:.1e} of the largest")
+    np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("n", [50.0, 406.0, 2048.0])
+def test_float32_kernel_series_branch(n):
+    """``phong_kernel(n).direct(c, cmin)`` with every cosine within ``SERIES_X`` of 1
+    (``ln c`` from its six-term series) against float64 ``c^n`` of the same float32
+    cosines: the series' remainder (≤ 1.2e-8 in ``ln c``) and float32 rounding only."""
+    from envmap.prefilter.cubesym import SERIES_X, phong_kernel
+
+    rng = np.random.default_rng(5)
+    c = (1.0 - SERIES_X * rng.uniform(0.0, 1.0, (64, 3000)) ** 2).astype(np.float32)
+    want = c.astype(np.float64) ** n
+    got = phong_kernel(n).direct(c.copy(), 1.0 - SERIES_X).astype(np.float64)
+    keep = want > 1e-30  # float32 underflows below 1e-38
+    rel = np.abs(got - want)[keep] / want[keep]
+    # ln K off by ≤ n·1.2e-8 (remainder) plus float32 rounding of the Horner sum (a few
+    # ulp of |ln K| ≤ 70 where K > 1e-30): measured ≤ 1.8e-7 · (1 + |ln K|) at
+    # n = 50 … 2048 (the log branch: ~6e-8 · |ln K|); bound 1e-6 · (1 + |ln K|)
+    lnk = np.abs(np.log(want[keep]))
+    print(f"\nn={n:g}: max rel {rel.max():.1e}, max rel/(1+|ln K|) {(rel / (1 + lnk)).max():.1e}")
+    assert np.all(rel <= 1e-6 * (1.0 + lnk))
+    # a cmin too low for the series takes the log (the same float32 values as before)
+    low = c.copy()
+    low[0, 0] = 0.5
+    ref = np.exp(np.float32(n) * np.log(low))
+    np.testing.assert_array_equal(phong_kernel(n).direct(low.copy(), 0.4), ref)
+
+
+def test_rotated_flux_is_the_rotated_pixels_times_their_solid_angles(monkeypatch):
+    """``cubesym.rotated_flux`` (written in bands of rows) against ``rotated_pixels``
+    (whole faces at once) times each row's solid angle, then the solid angle: the same
+    float32 products, bit for bit, for one band and for many."""
+    from envmap.prefilter import cubesym
+
+    rng = np.random.default_rng(9)
+    px = rng.uniform(0.0, 3.0, (6, 12, 12, 3)).astype(np.float32)
+    px[1, 2, 3, 0] = np.inf  # non-finite texels read as 0 in both
+    em = envmap.EnvMap(px, "cubemap")
+    om = em.solid_angle.reshape(-1, 1).astype(np.float32)
+    want = np.concatenate([cubesym.rotated_pixels(em) * om, om], axis=1)
+    np.testing.assert_array_equal(cubesym.rotated_flux(em), want)
+    monkeypatch.setattr(cubesym, "_BAND_BYTES", 1)  # one row per band
+    np.testing.assert_array_equal(cubesym.rotated_flux(em), want)
+
+
+def test_auto_levels_on_two_threads_are_those_of_one():
+    """``levels="auto"`` filters its levels on envmap's threads, the reduced sources made
+    once under a lock: the chain on 2 threads is the chain on 1, bit for bit (a 6 × 32²
+    esplanade cube: levels from the input and from a moment source)."""
+    from envmap.threads import limit_threads
+
+    em = envmap.load(f"{PROBES}/esplanade.exr").to("cubemap", size=32, filter="area")
+    em = em.with_pixels(np.maximum(em.pixels, 0.0))
+    chains = []
+    for nt in (1, 2):
+        with limit_threads(nt):
+            chains.append(envmap.prefilter(em.with_pixels(em.pixels.copy()), "phong",
+                                           levels="auto", tolerance=3e-2))  # fmt: skip
+    kinds = set(chains[0].design["source_kinds"])
+    assert {"full", "moments"} <= kinds
+    for a, b in zip(chains[0].levels, chains[1].levels, strict=True):
+        np.testing.assert_array_equal(a.pixels, b.pixels)

@@ -37,6 +37,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -54,8 +55,20 @@ from .lobes import phong_cutoff
 DEFAULT_EPS = 1e-5
 #: bound on the weight-matrix elements handled at once (tile targets × sources)
 _BLOCK_ELEMS = 1 << 21
+#: guards the rotated copies cached on a source map (:func:`cube_filter`)
+_DERIVED_LOCK = threading.Lock()
+#: bound on a moment source's weight block (tile targets × sources): the kernel's
+#: Taylor blocks then stay in cache (64 × 512: 8 ns of elementwise work per pair, against
+#: 31 ns at 64 × 1500, measured)
+_MOMENT_BLOCK_ELEMS = 1 << 15
+#: rows of :func:`rotated_flux` written at once (a band that stays in cache)
+_BAND_BYTES = 1 << 20
 #: the fundamental face (+Z) of the quadrant split
 _FACE = 4
+#: float32 Phong blocks whose cosines all lie within this of 1 take ``ln c`` from its
+#: series to this many terms (:func:`phong_kernel`: remainder ≤ 1.2e-8 there)
+SERIES_X = 0.095
+SERIES_TERMS = 6
 
 
 @functools.lru_cache(maxsize=1)
@@ -139,10 +152,32 @@ def rotated_flux(em: EnvMap) -> NDArray[np.float32]:
     angle ``Ω_k`` (the 24 images of a texel have its solid angle), then ``Ω_k`` itself —
     the float32 blocks of :func:`cube_filter` get ``Σ K Ω L`` and ``Σ K Ω`` from one
     product."""
-    om = em.solid_angle.reshape(-1, 1).astype(np.float32)
-    out = rotated_pixels(em)
-    out *= om
-    return np.concatenate([out, om], axis=1)
+    n, ch = em.size, em.channels
+    px = em.pixels
+    if not np.all(np.isfinite(px)):
+        px = np.nan_to_num(px, nan=0.0, posinf=0.0, neginf=0.0)
+    om = em.solid_angle.astype(np.float32)
+    fmap, code = _face_maps()
+    # written in place, face by face (as rotated_pixels) and in bands of rows that stay
+    # in cache while the 24 images fill them, the solid angle folded in
+    out = np.empty((6, n, n, 24 * ch + 1), np.float32)
+    band = max(1, _BAND_BYTES // (n * out.shape[-1] * 4))
+    for f in range(6):
+        out[f, :, :, -1] = om[f]
+        views = []
+        for g in range(24):
+            sw, fi, fj = (int(x) for x in code[g, f])
+            face = px[fmap[g, f]]
+            if sw:
+                views.append(face.transpose(1, 0, 2)[:: -1 if fi else 1, :: -1 if fj else 1])
+            else:
+                views.append(face[:: -1 if fj else 1, :: -1 if fi else 1])
+        for j0 in range(0, n, band):
+            omb = om[f, j0 : j0 + band, :, None]
+            for g, a in enumerate(views):
+                np.multiply(a[j0 : j0 + band], omb,
+                            out=out[f, j0 : j0 + band, :, g * ch : (g + 1) * ch])  # fmt: skip
+    return out.reshape(6 * n * n, 24 * ch + 1)
 
 
 def rotated_index(flat: NDArray[np.int64], n: int) -> NDArray[np.int64]:
@@ -200,8 +235,9 @@ class RadialKernel:
     weights (``cmax (B,)``: each target's largest cosine to any source texel); the true
     kernel is ``exp(log_scale(cmax))[:, None] · weight``.  ``integral`` is
     ``∫_{S²} K dω`` (the analytic normaliser), ``theta`` the cut-off angle (rad).
-    ``direct(c)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row scale) of
-    float32 cosines, in place: the float32 blocks of :func:`cube_filter`.
+    ``direct(c, cmin)``, where given, is the kernel itself ``K(c)`` (``≤ 1``, no row
+    scale) of float32 cosines, in place, ``cmin`` a lower bound on them (default −1):
+    the float32 blocks of :func:`cube_filter`.
     ``moments(c, a, b)``, where given, is the six weight blocks of a moment source
     (:func:`cube_filter`'s ``moments``): ``K``, ``K'a``, ``K'b``, ``½K''a² − ½cK'``,
     ``K''ab``, ``½K''b² − ½cK'`` of float32 cosines ``c = R·c_J`` and the target's
@@ -213,7 +249,7 @@ class RadialKernel:
     log_scale: Callable[[NDArray], NDArray]
     integral: float
     theta: float
-    direct: Callable[[NDArray], NDArray] | None = None
+    direct: Callable[..., NDArray] | None = None
     moments: Callable[[NDArray, NDArray, NDArray], tuple[NDArray, ...]] | None = None
 
 
@@ -234,10 +270,26 @@ def phong_kernel(n: float, eps: float = DEFAULT_EPS) -> RadialKernel:
         w *= pos
         return w
 
-    def direct(c: NDArray) -> NDArray:
-        # c ≤ 0 reads the smallest normal float: its n-th power is 0 (n ≥ 1.1) or
-        # ≤ 1e-38 of the peak (float32 underflow, never a NaN)
-        np.maximum(c, np.finfo(c.dtype).tiny, out=c)
+    t = np.float32
+    # n ln(1 + x) = n (x − x²/2 + … − x⁶/6), x = c − 1, Horner from the x⁶ term
+    series = tuple(t(n * (-1.0) ** (j + 1) / j) for j in range(SERIES_TERMS, 0, -1))
+
+    def direct(c: NDArray, cmin: float = -1.0) -> NDArray:
+        if cmin >= 1.0 - SERIES_X and c.dtype == np.float32:
+            # every c within SERIES_X of 1: ln c by its series (no log): the remainder
+            # is ≤ |x|⁷/(7(1 − |x|)) ≤ 1.2e-8 in ln c, a tenth of the float32 cosine's
+            # own 1.2e-7 (cube_filter's note)
+            c -= t(1.0)
+            x = c.copy()
+            c *= series[0]
+            for a in series[1:]:
+                c += a
+                c *= x
+            return np.exp(c, out=c)
+        if cmin <= 0.0:
+            # c ≤ 0 reads the smallest normal float: its n-th power is 0 (n ≥ 1.1) or
+            # ≤ 1e-38 of the peak (float32 underflow, never a NaN)
+            np.maximum(c, np.finfo(c.dtype).tiny, out=c)
         np.log(c, out=c)
         c *= c.dtype.type(n)
         return np.exp(c, out=c)
@@ -290,7 +342,10 @@ def cube_filter(
     gathered radiance rows (:func:`rotated_flux`), blocks summed in float64 — ≈ 3× faster
     than float64 blocks.  Its cosines are off by ≲ 1e-7, so a Phong weight by
     ≲ n·1.2e-7 relative (2.5e-4 at n = 2048, of either sign, not a bias), and a block's
-    sum of ``K`` products by ≲ 6e-8·√K relative.
+    sum of ``K`` products by ≲ 6e-8·√K relative.  A tile whose cosines all lie within
+    ``SERIES_X`` of 1 (the sharp lobes) takes ``ln c`` from its six-term series instead
+    of ``log`` (:func:`phong_kernel`; ≈ 1.4× faster kernel blocks, weights within
+    1.8e-7·(1 + |ln K|) of the float64 power of the same cosines).
 
     ``moments`` (float32 blocks; :func:`~envmap.prefilter.reduced.moment_source`): ``em``
     is a box-reduced source and each of its texels ``J`` also carries the flux moments
@@ -312,7 +367,8 @@ def cube_filter(
             raise UsageError("a moment source needs float32 blocks and a kernel with moments")
         prot = moments.rows  # (6N², 6·24·C + 1): the six moment blocks, then Ω
     elif low:  # (6N², 24·C + 1): Ω·L of the 24 images, then Ω
-        prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
+        with _DERIVED_LOCK:  # made once when levels are filtered on several threads
+            prot = em.derived(("cubesym-rotated-flux",), lambda: rotated_flux(em))
     else:
         prot = em.derived(("cubesym-rotated",), lambda: rotated_pixels(em))
 
@@ -332,12 +388,15 @@ def cube_filter(
     if moments is not None:
         e1c, e2c = moments.e1[cand], moments.e2[cand]
     blk = 24 * ch
-    from scipy.spatial import cKDTree  # heavy: loaded on first use
+    if low:  # a tile's sources by one product with the candidates (no KD-tree)
+        tree, chord = None, np.zeros(len(quad))  # kernel unscaled (log scale 0)
+    else:
+        from scipy.spatial import cKDTree  # heavy: loaded on first use
 
-    tree = cKDTree(dcand)
-    # the row maximum of a decreasing kernel is at the nearest source texel (as in brute);
-    # float32 blocks use the kernel unscaled (log scale 0)
-    chord, _ = (np.zeros(len(quad)), None) if low else tree.query(quad, k=1)
+        tree = cKDTree(dcand)
+        # the row maximum of a decreasing kernel is at the nearest source texel (as in
+        # brute)
+        chord, _ = tree.query(quad, k=1)
     cmax = np.clip(1.0 - 0.5 * chord * chord, 1e-300, 1.0).reshape(half, half)
 
     b = (
@@ -346,6 +405,9 @@ def cube_filter(
         else max(1, min(int(tile), half))
     )
     t_total = 6 * nt * nt
+    # the 24 images of every fundamental target, (24, N/2, N/2); a tile reads its block
+    qj, qi = np.mgrid[0:half, 0:half]
+    qimg = rotated_index(((_FACE * nt + qj) * nt + qi).reshape(-1), nt).reshape(24, half, half)
     num = np.zeros((t_total, ch))
     wsum = np.zeros(t_total)
     logmax = np.zeros(t_total)
@@ -360,16 +422,23 @@ def cube_filter(
             t_rad = float(np.arccos(np.clip(td @ tc, -1.0, 1.0)).max())
             rho = min(math.pi, spec.theta + t_rad + 1e-9)
             r = 2.0 * math.sin(rho / 2.0) * (1.0 + 1e-12) + 1e-15
-            sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
+            if tree is None:  # |d − t_c| ≤ r ⇔ d·t_c ≥ 1 − r²/2 (unit vectors)
+                sel_all = np.flatnonzero(dcand @ tc >= 1.0 - 0.5 * r * r)
+            else:
+                sel_all = np.asarray(tree.query_ball_point(tc, r, return_sorted=True), np.int64)
             cm = cmax[jj, ii].reshape(-1)
             acc = np.zeros((td.shape[0], blk + 1 if low else blk))
             ws = np.zeros(td.shape[0])
             # bounded both ways: the weights (tile × step) and the gathered rotated
             # rows (step × 24·C; a one-target tile of a wide lobe gathered every source)
             step = max(1, min(_BLOCK_ELEMS // td.shape[0], _BLOCK_ELEMS // (24 * ch)))
-            if moments is not None:  # six weight blocks and six moment blocks per row
-                step = max(1, min(step // 6, _BLOCK_ELEMS // prot.shape[1]))
+            if moments is not None:  # six weight blocks and six moment blocks per row,
+                # small enough that their ~20 elementwise passes stay in cache
+                step = max(1, min(step // 6, _MOMENT_BLOCK_ELEMS // td.shape[0]))
             t32 = td.astype(np.float32) if low else None
+            # a target is within t_rad of t_c, a source within ρ: their float32 cosines
+            # are ≥ cos(ρ + t_rad) less their rounding (≲ 1e-7)
+            cmin = math.cos(min(math.pi, rho + t_rad)) - 1e-6
             for lo in range(0, sel_all.size, step):
                 sel = sel_all[lo : lo + step]
                 if moments is not None:
@@ -381,7 +450,7 @@ def cube_filter(
                     acc[:, :blk] += part
                     acc[:, blk] += ws6[0] @ rows[:, -1]
                 elif low:
-                    acc += spec.direct(t32 @ d32[sel].T) @ prot[cand[sel]]
+                    acc += spec.direct(t32 @ d32[sel].T, cmin) @ prot[cand[sel]]
                 else:
                     w = spec.weight(td @ dcand[sel].T, cm)
                     w *= ocand[sel]
@@ -390,7 +459,7 @@ def cube_filter(
                 pairs += td.shape[0] * sel.size
             if low:
                 ws = acc[:, -1]
-            timg = rotated_index(tflat, nt)  # (24, B)
+            timg = qimg[:, j0 : j0 + b, i0 : i0 + b].reshape(24, -1)  # (24, B), as tflat
             num[timg] = acc[:, : 24 * ch].reshape(-1, 24, ch).transpose(1, 0, 2)
             wsum[timg] = ws
             logmax[timg] = 0.0 if low else spec.log_scale(cm)

@@ -44,8 +44,9 @@ from ..registry import Registry
 HOT_RATIO = 30.0
 #: at most this many hot texels (the brightest), so the exact term stays cheap
 HOT_MAX = 2048
-#: bound on the (targets × hot texels) block of :func:`hot_term`
-_BLOCK = 1 << 21
+#: :func:`hot_term` leaves out the (target, hot texel) pairs whose kernel
+#: ``max(R·d, 0)^n`` is below this (relative to its peak 1)
+HOT_DROP = 1e-16
 
 
 def reduce_cube(em: EnvMap) -> EnvMap:
@@ -97,63 +98,73 @@ def moment_source(fine: EnvMap, factor: int) -> tuple[EnvMap, MomentSource]:
 
     n, ch = fine.size, fine.channels
     r = int(factor)
-    if fine.projection.name != "cubemap" or r < 2 or n % r or r & (r - 1):
-        raise UsageError("moment_source needs a cube map and a power-of-two factor of its size")
+    if fine.projection.name != "cubemap" or r < 2 or n % (2 * r) or r & (r - 1):
+        raise UsageError(
+            "moment_source needs a cube map and a power-of-two factor of half its size"
+        )
     m = n // r
     om = fine.solid_angle.astype(np.float64)
     px = np.nan_to_num(fine.pixels.astype(np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    flux = px * om[..., None]  # (6, N, N, C)
 
-    def blocks(a):  # (6, N, N, ...) → (6, m, m, r², ...)
-        tail = a.shape[3:]
-        a = a.reshape(6, m, r, m, r, *tail).swapaxes(2, 3)
-        return a.reshape(6, m, m, r * r, *tail)
+    cuts = np.arange(0, n, r)
 
-    flux = blocks(px * om[..., None])  # (6, m, m, r², C)
-    area = blocks(om).sum(axis=3)
-    coarse_px = (flux.sum(axis=3) / area[..., None]).astype(np.float32)
+    def block_sum(a):  # (6, N, N, ...) → (6, m, m, ...): the sum over each coarse texel
+        return np.add.reduceat(np.add.reduceat(a, cuts, axis=2), cuts, axis=1)
+
+    fsum = block_sum(flux)
+    coarse_px = (fsum / block_sum(om)[..., None]).astype(np.float32)
     md: dict[str, Any] = dict(fine.meta)
     md["provenance"] = tuple(md.get("provenance", ())) + (
         f"cube {r}x{r} box average (flux-exact) with second-order flux moments {n}² → {m}²",
     )
     coarse = _wrap_owned(coarse_px, fine.projection, md)
     kk = 6 * m * m
-    dc = coarse.directions(np.float64).reshape(kk, 3)
+    cube = fine.projection
+    dq = cube.texel_dirs((6, m, m), np.float64)[0][cubesym._FACE, : m // 2, : m // 2]
     # tangent frames carried by the rotations: any frame on the fundamental quadrant
     # (face +Z, j, i < m/2), e(g·J) = R_g e(J) elsewhere (for an even face size the 24
     # rotations move every texel, so each texel is the image of one quadrant texel)
     jj, ii = np.mgrid[0 : m // 2, 0 : m // 2]
-    quad = ((4 * m + jj.reshape(-1)) * m + ii.reshape(-1)).astype(np.int64)
-    q1 = np.cross([0.0, 1.0, 0.0], dc[quad])
+    quad = ((cubesym._FACE * m + jj.reshape(-1)) * m + ii.reshape(-1)).astype(np.int64)
+    q1 = np.cross([0.0, 1.0, 0.0], dq.reshape(-1, 3))
     q1 /= np.linalg.norm(q1, axis=-1, keepdims=True)
-    q2 = np.cross(dc[quad], q1)
+    q2 = np.cross(dq.reshape(-1, 3), q1)
     img = cubesym.rotated_index(quad, m)  # (24, m²/4): texel of R_g d_Q
     e1, e2 = np.empty((kk, 3)), np.empty((kk, 3))
     for g, rot in enumerate(cubesym.rotations()):
         e1[img[g]], e2[img[g]] = q1 @ rot.T, q2 @ rot.T
-    # each coarse texel's moments in its own frame: (u, v) = (p·e₁, p·e₂), p = d/(d·c) − c
-    df = blocks(fine.directions(np.float64)).reshape(kk, r * r, 3)
-    p = df / np.sum(df * dc[:, None], axis=-1, keepdims=True) - dc[:, None]
-    u = np.sum(p * e1[:, None], axis=-1).T[..., None]  # (r², 6m², 1)
-    v = np.sum(p * e2[:, None], axis=-1).T[..., None]
-    ft = np.ascontiguousarray(flux.reshape(kk, r * r, ch).transpose(1, 0, 2))  # (r², 6m², C)
-    mom = np.zeros((6, kk, ch))  # Σ Ω L (1, u, v, u², uv, v²)
-    for q in range(r * r):  # the r² fine texels of every coarse one
-        fq, uq, vq = ft[q], u[q], v[q]
-        mom[0] += fq
-        mom[1] += fq * uq
-        mom[2] += fq * vq
-        mom[3] += fq * (uq * uq)
-        mom[4] += fq * (uq * vq)
-        mom[5] += fq * (vq * vq)
-    mom = mom.astype(np.float32)
+    # each fine texel's gnomonic offsets (u, v) = (p·e₁, p·e₂), p = d/(d·c) − c, about
+    # its coarse texel's centre c in that texel's frame: computed on the fine quadrant
+    # (the fine texels of the coarse quadrant), the same at its 24 images (R_g d about
+    # R_g c in the frame R_g e)
+    h = n // 2
+    df = cube.texel_dirs((6, n, n), np.float64)[0][cubesym._FACE, :h, :h]  # (h, h, 3)
+    dcq = np.repeat(np.repeat(dq, r, axis=0), r, axis=1)  # each fine texel's centre c
+    p = df / np.sum(df * dcq, axis=-1, keepdims=True) - dcq
+    e1q = np.repeat(np.repeat(q1.reshape(m // 2, m // 2, 3), r, axis=0), r, axis=1)
+    e2q = np.repeat(np.repeat(q2.reshape(m // 2, m // 2, 3), r, axis=0), r, axis=1)
+    fj, fi = np.mgrid[0:h, 0:h]
+    fimg = cubesym.rotated_index(((cubesym._FACE * n + fj) * n + fi).reshape(-1), n)
+    u, v = np.empty(6 * n * n), np.empty(6 * n * n)
+    uq, vq = np.sum(p * e1q, axis=-1).reshape(-1), np.sum(p * e2q, axis=-1).reshape(-1)
+    for g in range(24):
+        u[fimg[g]], v[fimg[g]] = uq, vq
+    u, v = u.reshape(6, n, n, 1), v.reshape(6, n, n, 1)
+    fu, fv = flux * u, flux * v
+    mom = np.stack([fsum, block_sum(fu), block_sum(fv), block_sum(fu * u), block_sum(fu * v),
+                    block_sum(fv * v)]).reshape(6, kk, ch).astype(np.float32)  # fmt: skip
     # row J, rotation g: the moments of texel R_g J in its frame R_g e(J) (the 24 images
     # of every texel, as cubesym.rotated_pixels)
     img_all = cubesym.rotated_index(np.arange(kk), m)  # (24, 6m²)
-    rows = np.empty((kk, 6, 24, ch), np.float32)
-    for g in range(24):
-        rows[:, :, g] = mom[:, img_all[g]].transpose(1, 0, 2)
-    omc = coarse.solid_angle.reshape(-1, 1).astype(np.float32)
-    table = np.concatenate([rows.reshape(kk, 6 * 24 * ch), omc], axis=1)
+    mom = np.ascontiguousarray(mom.transpose(1, 0, 2))  # (6m², 6, C): a texel's moments
+    table = np.empty((kk, 6 * 24 * ch + 1), np.float32)
+    table[:, -1] = coarse.solid_angle.reshape(-1)
+    rows = table[:, :-1].reshape(kk, 6, 24, ch)
+    band = max(1, (1 << 20) // (table.shape[1] * 4))  # rows filled while in cache
+    for lo in range(0, kk, band):
+        for g in range(24):
+            rows[lo : lo + band, :, g] = mom[img_all[g, lo : lo + band]]
     return coarse, MomentSource(table, e1.astype(np.float32), e2.astype(np.float32))
 
 
@@ -182,28 +193,66 @@ def hot_term(
     """``((n+1)/2π) Σ_h flux_h max(R·d_h, 0)^n`` at the texel centres ``R`` of a
     ``6 × size²`` cube → ``(6, size, size, C)`` float64: all hot texels, or with
     ``eps`` only the targets within the lobe cut-off ``θ_ε`` (``K ≥ ε K(0)``, as the
-    levels themselves) of a hot texel — zero elsewhere."""
+    levels themselves) of a hot texel — zero elsewhere.
+
+    The hot texels are taken in groups (those in one cell of a cube grid about half
+    ``θ_drop`` wide, ``K(θ_drop) = HOT_DROP``), each group against the targets within
+    ``θ_drop`` plus its radius (one product of the targets with the groups' centres)
+    as one dense float64 block: the pairs left out weigh < ``HOT_DROP`` each, together
+    ≤ ``HOT_MAX · HOT_DROP`` of the brightest hot texel's peak term (2e-13)."""
     from .. import projections
+    from .cubesym import _texel_index
 
     n = float(lobe_exponent)
     dt = projections.get("cubemap").texel_dirs((6, size, size), np.float64)[0].reshape(-1, 3)
-    out = np.zeros((dt.shape[0], flux.shape[1]))
-    if len(dirs):
-        rows = np.arange(dt.shape[0])
-        if eps is not None and n > 0:
-            from scipy.spatial import cKDTree  # heavy: loaded on first use
+    t_count, ch = dt.shape[0], flux.shape[1]
+    out = np.zeros((t_count, ch))
+    if not len(dirs):
+        return out.reshape(6, size, size, ch)
+    dirs = np.asarray(dirs, np.float64)
+    flux = np.asarray(flux, np.float64)
+    theta_drop = math.acos(min(1.0, HOT_DROP ** (1.0 / n))) if n > 0 else math.pi / 2
+    cut = eps is not None and n > 0
+    theta_eps = math.acos(min(1.0, float(eps) ** (1.0 / n))) if cut else math.pi
+    cos_eps = math.cos(min(math.pi, theta_eps + 1e-9))
+    near = np.zeros(t_count, bool) if cut else np.ones(t_count, bool)
+    cell = _texel_index(dirs, max(1, math.ceil(2.8 / max(theta_drop, 1e-9))))
+    order = np.argsort(cell, kind="stable")
+    groups = np.split(order, np.flatnonzero(np.diff(cell[order])) + 1)
+    cens = np.stack([dirs[g].sum(axis=0) for g in groups])
+    cens /= np.linalg.norm(cens, axis=1, keepdims=True)
+    dt32 = dt.astype(np.float32)
+    batch = max(1, (1 << 21) // t_count)  # groups whose target cosines are made at once
+    for b0 in range(0, len(groups), batch):
+        # each group's targets within θ_drop plus its radius: a float32 product of the
+        # targets with the groups' centres (a margin of 1e-5 in the cosine covers its
+        # rounding; rows beyond are harmless, their pairs weigh < HOT_DROP)
+        cosc = cens[b0 : b0 + batch].astype(np.float32) @ dt32.T
+        for q, g in enumerate(groups[b0 : b0 + batch]):
+            _hot_group(dt, dirs[g], flux[g], cens[b0 + q], cosc[q], theta_drop, n, cut,
+                       cos_eps, near, out)  # fmt: skip
+    out[~near] = 0.0
+    out *= (n + 1.0) / (2.0 * math.pi)
+    return out.reshape(6, size, size, ch)
 
-            theta = min(math.pi, math.acos(min(1.0, float(eps) ** (1.0 / n))) + 1e-9)
-            near, _ = cKDTree(dirs).query(dt, k=1, distance_upper_bound=2 * math.sin(theta / 2))
-            rows = rows[np.isfinite(near)]
-        step = max(1, _BLOCK // len(dirs))
-        for lo in range(0, rows.size, step):
-            sel = rows[lo : lo + step]
-            c = np.maximum(dt[sel] @ dirs.T, 0.0)
-            with np.errstate(divide="ignore"):
-                w = np.exp(n * np.log(c))  # 0^n = 0 for n > 0
-            out[sel] = w @ flux
-    return (out * ((n + 1.0) / (2.0 * math.pi))).reshape(6, size, size, flux.shape[1])
+
+def _hot_group(dt, dg, fg, cen, cosc, theta_drop, n, cut, cos_eps, near, out) -> None:
+    """:func:`hot_term`'s block of one group of hot texels ``dg`` (fluxes ``fg``,
+    centre ``cen``) against the targets ``dt`` whose cosine to ``cen`` (``cosc``) puts
+    them within its reach; adds into ``out``, marks ``near``."""
+    rad = math.acos(min(1.0, float(np.min(dg @ cen))))
+    reach = min(math.pi, theta_drop + rad + 1e-9)
+    rows = np.flatnonzero(cosc >= math.cos(reach) - 1e-5)
+    if rows.size:
+        c = dt[rows] @ dg.T
+        if cut:
+            near[rows[c.max(axis=1) >= cos_eps]] = True
+        np.maximum(c, 0.0, out=c)
+        with np.errstate(divide="ignore"):
+            np.log(c, out=c)
+        c *= n
+        np.exp(c, out=c)  # 0^n = 0 for n > 0
+        out[rows] += c @ fg
 
 
 class ReducedSources:
@@ -213,7 +262,10 @@ class ReducedSources:
     first use and kept (each caches its own rotated copies)."""
 
     def __init__(self, em: EnvMap) -> None:
+        import threading
+
         self.full = em
+        self._lock = threading.RLock()  # levels may be made on several threads
         self._rest: EnvMap | None = None
         self._pyramid: dict[int, EnvMap] = {}
         self._hot: tuple[NDArray, NDArray] | None = None
@@ -231,10 +283,11 @@ class ReducedSources:
         return filt(self.full, n, size, plan)
 
     def _split(self) -> tuple[EnvMap, tuple[NDArray, NDArray]]:
-        if self._rest is None:
-            rest, d, f = split_hot(self.full)
-            self._rest, self._hot = rest, (d, f)
-            self._pyramid[rest.size] = rest
+        with self._lock:
+            if self._rest is None:
+                rest, d, f = split_hot(self.full)
+                self._rest, self._hot = rest, (d, f)
+                self._pyramid[rest.size] = rest
         return self._rest, self._hot
 
     def _with_hot(self, lv: EnvMap, n: float, size: int, eps: float | None) -> EnvMap:
@@ -248,17 +301,21 @@ class ReducedSources:
         if source_size >= self.full.size:
             return filt(self.full, n, size, plan)
         self._split()
-        while (cur := min(self._pyramid)) > source_size:
-            self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
-        return self._with_hot(filt(self._pyramid[source_size], n, size, plan), n, size, None)
+        with self._lock:
+            while (cur := min(self._pyramid)) > source_size:
+                self._pyramid[cur // 2] = reduce_cube(self._pyramid[cur])
+            src = self._pyramid[source_size]
+        return self._with_hot(filt(src, n, size, plan), n, size, None)
 
     def _moment(self, filt, n, size, source_size, plan) -> EnvMap:
         from .cubesym import prefilter_cube
 
         factor = self.full.size // int(source_size)
-        if factor not in self._moments:
-            self._moments[factor] = moment_source(self._split()[0], factor)
-        coarse, mom = self._moments[factor]
+        rest = self._split()[0]
+        with self._lock:  # one thread makes a source, the others wait for it
+            if factor not in self._moments:
+                self._moments[factor] = moment_source(rest, factor)
+            coarse, mom = self._moments[factor]
         lv = prefilter_cube(coarse, n, size, eps=plan.eps, normalization="analytic",
                             block_dtype=np.float32, moments=mom)  # fmt: skip
         # the hot texels within the cut-off, as the level itself (its ε)
