@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -222,8 +223,18 @@ class Projection(ABC):
         d, valid = self.uv_to_dir(uv)
         return d, valid, np.asarray(self.uv_density(uv), dtype=np.float32)
 
-    #: axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is implemented
-    atlas_mirror_axes = frozenset()  # (a class attribute, not a dataclass field)
+    #: ``(k_columns, k_rows)`` for an image whose mirror symmetries are plain flips: the
+    #: direction of texel ``(r, W − 1 − c)`` is that of ``(r, c)`` with component
+    #: ``k_columns`` negated, and of ``(H − 1 − r, c)`` with ``k_rows`` negated, in the
+    #: texel grid and in atlas pixels alike (lat-long, disks, octahedral, dual
+    #: paraboloid); ``None``: no such flips (a class attribute, not a dataclass field)
+    image_mirror_axes: ClassVar[tuple[int, int] | None] = None
+
+    @property
+    def atlas_mirror_axes(self) -> frozenset[int]:
+        """Axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is
+        implemented (default: those of :attr:`image_mirror_axes`)."""
+        return frozenset(self.image_mirror_axes or ())
 
     def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
         """Mirror symmetries of the texel grid, so that remap maps can be built for
@@ -232,14 +243,25 @@ class Projection(ABC):
         Returns ``{k: (rows, reversed)}``: in the 2-D remap grid ``H × W`` (cube faces
         stacked), texel ``(rows[r], W − 1 − c if reversed else c)`` has the direction
         of texel ``(r, c)`` with component ``k`` negated (``rows`` None: the same row);
-        each is an involution.  Default: none (every texel is computed)."""
-        return {}
+        each is an involution.  Default: the column and row flips of
+        :attr:`image_mirror_axes`, else none (every texel is computed)."""
+        if self.image_mirror_axes is None:
+            return {}
+        k_cols, k_rows = self.image_mirror_axes
+        return {k_cols: (None, True), k_rows: (np.arange(int(shape[0]))[::-1].copy(), False)}
 
     def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
         """In place: atlas coordinates ``xy (..., 2)`` of directions → those of the
         same directions with component ``axis`` negated, for ``axis`` in
-        :attr:`atlas_mirror_axes` (equal to computing them anew, to float rounding)."""
-        raise NotImplementedError(f"{self.name}: no atlas mirror for axis {axis}")
+        :attr:`atlas_mirror_axes` (equal to computing them anew, to float rounding).
+        Default, for :attr:`image_mirror_axes`: the flipped atlas coordinate
+        ``c ↦ (size + 2 pad − 1) − c`` (x for the column axis, y for the row axis; a
+        lat-long's u past its seam lands in the periodic padding, no wrap needed)."""
+        if self.image_mirror_axes is None or axis not in self.image_mirror_axes:
+            raise NotImplementedError(f"{self.name}: no atlas mirror for axis {axis}")
+        k = self.image_mirror_axes.index(axis)  # 0: columns (atlas x), 1: rows (atlas y)
+        c = xy[..., k]
+        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
         """Uncached texel-centre directions (projections may override with a faster,

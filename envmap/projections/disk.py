@@ -147,17 +147,9 @@ class _Disk(Projection):
         out += c
         return out
 
-    atlas_mirror_axes = frozenset({0, 1})
-
-    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
-        # x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
-        # valid disk is symmetric)
-        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
-
-    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
-        # a → −a or b → −b: atlas pixel c ↦ (n + 2 pad − 1) − c
-        c = xy[..., {0: 0, 1: 1}[axis]]
-        np.subtract(xy.dtype.type(int(shape[0]) + 2 * pad - 1), c, out=c)
+    #: x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
+    #: valid disk is symmetric)
+    image_mirror_axes = (0, 1)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the

@@ -179,18 +179,8 @@ class LatLong(Projection):
         out += f(pad - 0.5)
         return out
 
-    atlas_mirror_axes = frozenset({0, 1})
-
-    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
-        # x → −x: λ → −λ, the columns reversed; y → −y: θ → π − θ, the rows reversed
-        return {0: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
-
-    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
-        # x → −x: u → 1 − u; y → −y: v → 1 − v.  In atlas pixels c ↦ (size + 2 pad − 1) − c;
-        # u's seam needs no wrap: a coordinate past it lands in the periodic padding
-        k = {0: 0, 1: 1}[axis]
-        c = xy[..., k]
-        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
+    #: x → −x: λ → −λ, the columns reversed; y → −y: θ → π − θ, the rows reversed
+    image_mirror_axes = (0, 1)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         h, w = shape

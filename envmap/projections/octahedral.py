@@ -122,17 +122,9 @@ class Octahedral(Projection):
         valid = (np.abs(p) <= 1) & (np.abs(q) <= 1)
         return np.moveaxis(d, 0, -1), np.broadcast_to(valid, h.shape), dens
 
-    atlas_mirror_axes = frozenset({0, 2})
-
-    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
-        # x → −x: p → −p, the columns reversed; z → −z: q → −q, the rows reversed
-        # (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
-        return {0: (None, True), 2: (np.arange(int(shape[0]))[::-1].copy(), False)}
-
-    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
-        # p → −p or q → −q: atlas pixel c ↦ (n + 2 pad − 1) − c
-        c = xy[..., {0: 0, 2: 1}[axis]]
-        np.subtract(xy.dtype.type(int(shape[0]) + 2 * pad - 1), c, out=c)
+    #: x → −x: p → −p, the columns reversed; z → −z: q → −q, the rows reversed
+    #: (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
+    image_mirror_axes = (0, 2)
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False

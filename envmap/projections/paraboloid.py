@@ -115,18 +115,9 @@ class DualParaboloid(Projection):
         dens = np.where(valid, f(32.0) / den**2, f(0.0))
         return np.moveaxis(d, 0, -1), valid, dens
 
-    atlas_mirror_axes = frozenset({1, 2})
-
-    def texel_mirrors(self, shape: Shape) -> dict[int, tuple[NDArray[np.intp] | None, bool]]:
-        # z → −z: the other half at the same (−a for the back's mirrored view) — the
-        # whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
-        return {2: (None, True), 1: (np.arange(int(shape[0]))[::-1].copy(), False)}
-
-    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
-        # z → −z: u → 1 − u; y → −y: v → 1 − v.  Atlas pixel c ↦ (size + 2 pad − 1) − c
-        k = {2: 0, 1: 1}[axis]
-        c = xy[..., k]
-        np.subtract(xy.dtype.type(int(shape[1 - k]) + 2 * pad - 1), c, out=c)
+    #: z → −z: the other half at the same (−a for the back's mirrored view) — the
+    #: whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
+    image_mirror_axes = (2, 1)
 
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
