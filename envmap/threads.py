@@ -129,6 +129,49 @@ def set_threads(n: int | None) -> dict[str, Any]:
     return thread_settings()
 
 
+def threads_in_argv(argv: list[str]) -> int | None:
+    """The value of a ``--threads N`` / ``--threads=N`` in a command line (the last one;
+    None when absent or not a whole number — the parser reports that)."""
+    found = None
+    for i, word in enumerate(argv):
+        value = argv[i + 1] if word == "--threads" and i + 1 < len(argv) else None
+        if word.startswith("--threads="):
+            value = word.split("=", 1)[1]
+        if value is not None and value.strip().isdigit():
+            found = int(value)
+    return found
+
+
+@contextlib.contextmanager
+def load_time_threads(n: int | None) -> Iterator[None]:
+    """For a ``with`` block that imports numpy for the first time: the load-time thread
+    variables (``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ``OPENCV_FOR_THREADS_NUM``)
+    set to the count :func:`limit_threads` will use (``n``, None: :func:`free_cores`),
+    then put back.
+
+    OpenBLAS starts its threads when it loads and they spin while waiting for work; a
+    later limit idles them but their start is paid (``envmap --threads 1 sh`` of a
+    2048×1024 HDR: 0.42–0.45 s CPU with numpy's OpenBLAS loaded at 2 threads during
+    argument parsing, 0.29–0.32 s loaded at 1).  Nothing is changed when numpy is loaded
+    already (the caller's libraries keep their own counts) or ``n < 1`` (the parser
+    refuses it)."""
+    if "numpy" in sys.modules or (n is not None and n < 1):
+        yield
+        return
+    count = free_cores() if n is None else int(n)
+    saved = {var: os.environ.get(var) for var in _LOAD_TIME_VARS}
+    for var in _LOAD_TIME_VARS:
+        os.environ[var] = str(count)
+    try:
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
 @contextlib.contextmanager
 def limit_threads(n: int | None) -> Iterator[dict[str, Any]]:
     """:func:`set_threads` for the duration of a ``with`` block, then the previous

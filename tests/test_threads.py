@@ -82,3 +82,39 @@ def test_threads_option_sets_blas_and_opencv_then_restores(where: str) -> None:
     # the caller's BLAS limit is back; OpenCV (loaded inside) is back to its default
     assert r["after"] == r["before"]
     assert r["opencv_after"] == usable_cores()
+
+
+_IMPORT_SPY = """
+import json, os, sys
+seen = {}
+class Spy:  # records the load-time variable when numpy is first imported
+    def find_spec(self, name, path=None, target=None):
+        if name == "numpy" and "numpy" not in seen:
+            seen["numpy"] = os.environ.get("OPENBLAS_NUM_THREADS")
+        return None
+sys.meta_path.insert(0, Spy())
+import contextlib, io
+from envmap.cli import main
+with contextlib.redirect_stdout(io.StringIO()):
+    rc = main(sys.argv[1:])
+print(json.dumps({"rc": rc, "seen": seen.get("numpy"),
+                  "after": os.environ.get("OPENBLAS_NUM_THREADS")}))
+"""
+
+
+@pytest.mark.skipif(not PROBE.exists(), reason="test probe missing")
+@pytest.mark.parametrize(
+    "argv",
+    [["--threads", "1", "sh", str(PROBE), "--json"], ["sh", str(PROBE), "--threads=1"]],
+)
+def test_numpy_loads_with_the_threads_option_in_force(argv: list[str]) -> None:
+    """numpy is imported while `envmap sh`'s options are parsed (a registry's values):
+    its OpenBLAS must already see --threads then (it starts its threads when it loads:
+    2 threads spinning cost ~0.1 s CPU of a 0.3 s command), and the variable is gone
+    again after main returns.  Fails if the count is applied only after parsing."""
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", _IMPORT_SPY, *argv], capture_output=True,
+                         text=True, cwd=ROOT, env=env, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r == {"rc": 0, "seen": "1", "after": None}

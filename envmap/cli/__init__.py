@@ -385,7 +385,16 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (never raises for expected errors)."""
+    from ..threads import load_time_threads, threads_in_argv
+
     argv = list(sys.argv[1:] if argv is None else argv)
+    # numpy may load while the options are parsed (a registry's values): its OpenBLAS
+    # then starts with the count --threads will set, not with every core
+    with load_time_threads(threads_in_argv(argv)):
+        return _main(argv)
+
+
+def _main(argv: list[str]) -> int:
     debug = "--debug" in argv
     try:
         parser = build_parser(argv)
