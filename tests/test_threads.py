@@ -105,7 +105,11 @@ print(json.dumps({"rc": rc, "seen": seen.get("numpy"),
 @pytest.mark.skipif(not PROBE.exists(), reason="test probe missing")
 @pytest.mark.parametrize(
     "argv",
-    [["--threads", "1", "sh", str(PROBE), "--json"], ["sh", str(PROBE), "--threads=1"]],
+    [
+        ["--threads", "1", "sh", str(PROBE), "--json"],
+        ["sh", str(PROBE), "--threads=1"],
+        ["sh", str(PROBE), "--json"],  # sh's own default (THREADS = 1), not the free cores
+    ],
 )
 def test_numpy_loads_with_the_threads_option_in_force(argv: list[str]) -> None:
     """numpy is imported while `envmap sh`'s options are parsed (a registry's values):

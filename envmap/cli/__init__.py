@@ -330,7 +330,7 @@ def add_threads_option(p: argparse.ArgumentParser, default: object) -> None:
         default=default,
         metavar="N",
         help="threads for BLAS, OpenCV and envmap's pools (default: the usable cores "
-        "less the 1-minute load average, at least 1)",
+        "less the 1-minute load average, at least 1; sh and irradiance: 1)",
     )
 
 
@@ -388,13 +388,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ..threads import load_time_threads, threads_in_argv
 
     argv = list(sys.argv[1:] if argv is None else argv)
+    command = _selected_command(argv)
+    # a command's own default count (``THREADS`` in its module: sh and irradiance, whose
+    # work is tens of ms and a second BLAS thread only spins), else the free cores
+    default = getattr(importlib.import_module(COMMANDS.get(command)), "THREADS", None) \
+        if command else None  # fmt: skip
+    given = threads_in_argv(argv)
     # numpy may load while the options are parsed (a registry's values): its OpenBLAS
     # then starts with the count --threads will set, not with every core
-    with load_time_threads(threads_in_argv(argv)):
-        return _main(argv)
+    with load_time_threads(default if given is None else given):
+        return _main(argv, default)
 
 
-def _main(argv: list[str]) -> int:
+def _main(argv: list[str], default_threads: int | None = None) -> int:
     debug = "--debug" in argv
     try:
         parser = build_parser(argv)
@@ -413,7 +419,8 @@ def _main(argv: list[str]) -> int:
             return 2
         from ..threads import limit_threads
 
-        with limit_threads(getattr(args, "threads", None)) as settings:
+        n = getattr(args, "threads", None)
+        with limit_threads(default_threads if n is None else n) as settings:
             logging.getLogger("envmap").info("threads: %s", settings)
             return int(args._run(args) or 0)
     except (InputFileError, OutputFileError) as e:

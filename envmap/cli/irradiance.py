@@ -7,6 +7,9 @@ import json
 import sys
 
 HELP = "write the irradiance map Ē = E/π (docs/conventions.md §4.2) of an environment map, via SH"
+#: default --threads: one (a 2048×1024 HDR → 6×256²: with a second BLAS thread
+#: spinning the process took 0.67 s CPU against 0.39 s on one, the same 0.40 s wall)
+THREADS = 1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

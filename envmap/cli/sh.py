@@ -6,6 +6,9 @@ import argparse
 import json
 
 HELP = "project an environment map onto real spherical harmonics and print the coefficients"
+#: default --threads: one (a 2048×1024 HDR: the projection is ~15 ms; with a second
+#: BLAS thread spinning the process took 0.43 s CPU against 0.28 s on one, same wall)
+THREADS = 1
 
 
 def add_sh_options(p: argparse.ArgumentParser, order_flag: str = "--order") -> None:
