@@ -79,6 +79,15 @@ def texel_centres(h: int, w: int, dtype: type = np.float64) -> NDArray[np.floati
     return np.stack([uu, vv], axis=-1).astype(dtype, copy=False)
 
 
+def centre_coords_f32(n: int, offset: float) -> NDArray[np.float32]:
+    """Texel-centre coordinates ``(i + ½)/n`` along one image axis in float32, shifted by
+    ``offset`` texels — the numbers of :meth:`Projection.texel_uv` (float64, rounded)
+    plus the float32 offset ``offset/n``, as the default
+    :meth:`Projection.subtexel_samples` adds them, without the 2-D uv table."""
+    c = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32)
+    return c + np.float32(offset / n)
+
+
 def gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Nodes and weights of ``n``-point Gauss–Legendre on ``[0, 1]``."""
     x, w = np.polynomial.legendre.leggauss(n)
@@ -385,8 +394,18 @@ class Projection(ABC):
         vectors, e.g. rotated texel directions); the dtype of ``dirs`` is kept.
         """
         d = as_float(dirs)
+        if trusted and d.dtype == np.float32:
+            fused = self._fused_atlas_xy_f32(d, shape, pad)
+            if fused is not None:
+                return fused
         uv = self._dir_to_uv(d) if trusted else self.dir_to_uv(d)
         return self.uv_to_atlas_xy(uv, shape, pad)
+
+    def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray | None:
+        """Atlas coordinates of trusted float32 unit directions in one fused pass
+        (convert's hot path), or None for the two-step default; projections with a
+        closed form override it."""
+        return None
 
     def __str__(self) -> str:
         return self.name

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, readonly, soa_dirs
+from .base import Projection, Shape, as_float, centre_coords_f32, readonly, soa_dirs
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -84,9 +84,7 @@ class _Disk(Projection):
         n = shape[0]
         ox, oy = offset
         f = np.float32
-        u = (np.arange(n, dtype=np.float64) + 0.5) / n
-        u = u.astype(np.float32) + f(ox / n)
-        v = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32) + f(oy / n)
+        u, v = centre_coords_f32(n, ox), centre_coords_f32(n, oy)
         a = (f(2.0) * u - f(1.0))[None, :]
         b = (f(1.0) - f(2.0) * v)[:, None]
         d = self._dirs_ab_f32(a, b)

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import UsageError
-from .base import Projection, Shape, as_float, sigma, soa_dirs
+from .base import Projection, Shape, as_float, centre_coords_f32, sigma, soa_dirs
 
 
 def _oct_point(p: NDArray, q: NDArray) -> NDArray:
@@ -103,9 +103,8 @@ class Octahedral(Projection):
         n = shape[0]
         ox, oy = offset
         f = np.float32
-        c = ((np.arange(n, dtype=np.float64) + 0.5) / n).astype(np.float32)
-        p = (f(2.0) * (c + f(ox / n)) - f(1.0))[None, :]
-        q = (f(2.0) * (c + f(oy / n)) - f(1.0))[:, None]
+        p = (f(2.0) * centre_coords_f32(n, ox) - f(1.0))[None, :]
+        q = (f(2.0) * centre_coords_f32(n, oy) - f(1.0))[:, None]
         h = f(1.0) - np.abs(p) - np.abs(q)
         lower = h < 0
         px = np.where(lower, (f(1.0) - np.abs(q)) * sigma(p), p)
@@ -126,12 +125,7 @@ class Octahedral(Projection):
     #: (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
     image_mirror_axes = (0, 2)
 
-    def dir_to_atlas_xy(
-        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
-    ) -> NDArray:
-        d = as_float(dirs)
-        if not trusted or d.dtype != np.float32:
-            return super().dir_to_atlas_xy(d, shape, pad, trusted)
+    def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path)
         f = np.float32
         x, y, z = d[..., 0], d[..., 1], d[..., 2]

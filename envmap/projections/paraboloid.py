@@ -12,7 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, bilinear_taps, readonly, soa_dirs
+from .base import (
+    Projection,
+    Shape,
+    as_float,
+    bilinear_taps,
+    centre_coords_f32,
+    readonly,
+    soa_dirs,
+)
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
 
 
@@ -98,8 +106,7 @@ class DualParaboloid(Projection):
         h, w = shape
         ox, oy = offset
         f = np.float32
-        u = ((np.arange(w, dtype=np.float64) + 0.5) / w).astype(np.float32) + f(ox / w)
-        v = ((np.arange(h, dtype=np.float64) + 0.5) / h).astype(np.float32) + f(oy / h)
+        u, v = centre_coords_f32(w, ox), centre_coords_f32(h, oy)
         back = u >= 0.5
         up = np.where(back, f(2.0) * u - f(1.0), f(2.0) * u)
         a = (f(2.0) * up - f(1.0))[None, :]
@@ -119,12 +126,7 @@ class DualParaboloid(Projection):
     #: whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
     image_mirror_axes = (2, 1)
 
-    def dir_to_atlas_xy(
-        self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
-    ) -> NDArray:
-        d = as_float(dirs)
-        if not trusted or d.dtype != np.float32:
-            return super().dir_to_atlas_xy(d, shape, pad, trusted)
+    def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path):
         # x_atlas = (1 + a)·W/4 (+ W/2 behind) + pad − ½, y_atlas = (1 − b)·H/2 + pad − ½
         f = np.float32
