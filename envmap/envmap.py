@@ -115,6 +115,10 @@ class EnvMap:
             self._derived[key] = v
         return v
 
+    def derived_keys(self) -> tuple:
+        """The keys of :meth:`derived` values held now."""
+        return tuple(self._derived)
+
     # -- read-only properties ------------------------------------------------------------
     @property
     def pixels(self) -> NDArray[np.float32]:

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import UsageError
 from .atomic import _check_target, _write_atomically, size_bounded
-from .exr import _exr_channels, _exr_header
+from .exr import _exr_channels, _exr_header, exr_threads
 from .formats import _as_image, _stored, format_for_path
 
 
@@ -62,6 +62,7 @@ def write_parts(
         exr_parts = [
             OpenEXR.Part({**h, "displayWindow": display}, ch, name=n) for n, h, ch in built
         ]
+        exr_threads()
         with OpenEXR.File(exr_parts) as f:
             f.write(tmp)
 

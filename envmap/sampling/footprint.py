@@ -8,13 +8,15 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import threads as _threads
 from ..envmap import EnvMap
 from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
 from .atlas import _CHUNK_W as _REMAP_ROW
 from .atlas import BandedAtlas, build_atlas, remap, remap_points
-from .maps import _OUTSIDE, MAP_CACHE, _matrix_key, _remap_shape, _source_dirs
+from .maps import _BLOCK as _MAP_BLOCK
+from .maps import _OUTSIDE, MAP_CACHE, _imap, _matrix_key, _pool, _remap_shape, _source_dirs
 from .mip import mip_pyramid
 
 
@@ -108,18 +110,41 @@ def _plan_terms(
     rows, per = _remap_shape(dst, dst_shape)  # (cube faces stacked: views, no copies)
     step = max(1, (chunk or _PLAN_CHUNK) // max(1, per))
     foot = foot.reshape(rows, per)
-    for oy in offs:
-        for ox in offs:
-            d_all, valid_all, dens_all = dst.subtexel_samples(dst_shape, (float(ox), float(oy)))
-            w_all = np.where(valid_all, dens_all, np.float32(0))
-            norm += w_all
-            d_all, w_all = d_all.reshape(rows, per, 3), w_all.reshape(rows, per)
-            for r0 in range(0, rows, step):
-                rs = slice(r0, r0 + step)
-                terms = _sample_terms(
-                    src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad
-                )
-                yield r0 * per, w_all[rs].size, terms
+    points = [(float(ox), float(oy)) for oy in offs for ox in offs]
+    work = k * k * rows * per
+    for d_all, valid_all, dens_all in _prefetched(dst.subtexel_samples, dst_shape, points, work):
+        w_all = np.where(valid_all, dens_all, np.float32(0))
+        norm += w_all
+        d_all, w_all = d_all.reshape(rows, per, 3), w_all.reshape(rows, per)
+
+        def terms_of(r0: int, d_all=d_all, w_all=w_all) -> tuple:
+            rs = slice(r0, r0 + step)
+            terms = _sample_terms(
+                src, d_all[rs], w_all[rs], foot[rs], m, n_levels, level_shapes, pad
+            )
+            return r0 * per, w_all[rs].size, terms
+
+        # the chunks of one supersample on the map pool (each chunk's terms are
+        # the same numbers as alone; they come back in order)
+        yield from _imap(terms_of, range(0, rows, step), work)
+
+
+def _prefetched(make, shape: Shape, points: list, work: int) -> Iterator:
+    """``make(shape, p)`` for each point, in order; on the map pool, the next point's
+    is made while the caller works on this one (one ahead: two target-sized sample
+    tables alive at most), when ``work`` samples make threads pay."""
+    if work < 4 * _MAP_BLOCK or _threads.threads() <= 1:
+        for p in points:
+            yield make(shape, p)
+        return
+    pool = _pool()
+    nxt = pool.submit(make, shape, points[0])
+    for i in range(len(points)):
+        cur = nxt.result()
+        if i + 1 < len(points):
+            nxt = pool.submit(make, shape, points[i + 1])
+        yield cur
+        del cur
 
 
 def _sample_terms(
@@ -321,6 +346,27 @@ def _levels_needed(src: Projection, src_shape: Shape) -> int:
     return n
 
 
+def _pyramid_ahead(em: EnvMap, n_levels: int, k: int, args: tuple):
+    """A future of ``em``'s whole mip pyramid, started on the map pool while this
+    thread makes the ``area`` plan, when threads pay and the plan will read a level
+    above 0 (a sample footprint over one source texel somewhere: the ratio table of
+    :func:`_samples_per_axis`); else None.  The levels are those :func:`mip_atlas`
+    builds itself (each from the one below, whatever the count)."""
+    last = _LAST_RATIO[0]
+    key = (*args[:4], _matrix_key(args[4]))
+    if n_levels < 2 or _threads.threads() <= 1 or last is None or last[0] != key:
+        return None
+    if em.pixels[..., 0].size < 4 * _MAP_BLOCK or any(
+        isinstance(key, tuple) and key[:1] == ("mip",) for key in em.derived_keys()
+    ):
+        return None
+    ratio, valid = last[1], last[2]
+    with np.errstate(invalid="ignore"):
+        if not np.any(valid & (ratio > k * k) & np.isfinite(ratio)):
+            return None
+    return _pool().submit(mip_pyramid, em.pixels, em.projection, n_levels)
+
+
 def _footprint_resample(
     em: EnvMap,
     dst: Projection,
@@ -333,12 +379,14 @@ def _footprint_resample(
     n_levels = _levels_needed(src, src_shape)
     args = (src, src_shape, dst, dst_shape, m)
     one_shot = False
+    pyramid = None
     if MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None:
         k = _samples_per_axis(*args, max_samples)
         plan_bytes = k * k * int(np.prod(dst_shape)) * _PLAN_BYTES_PER_SAMPLE
         # nothing will be kept (a one-shot block, or a plan the cache would refuse:
         # an 8192×4096 → 6×1024² plan is ~2 GB)
         one_shot = MAP_CACHE.bypassed or plan_bytes > MAP_CACHE.max_bytes // 2
+        pyramid = _pyramid_ahead(em, n_levels, k, args)
     if one_shot:
         # apply each term as it is made (the plan is never whole)
         norm = np.zeros(dst_shape, dtype=np.float32)
@@ -350,18 +398,20 @@ def _footprint_resample(
     else:
         k, groups, norm = footprint_plan(*args, max_samples, n_levels, filt.pad)
         top = max((t[0] for _, _, ts in groups for t in ts), default=0)
+    if pyramid is not None and top > 0:  # the levels made while the plan was
+        em.derived(("mip", top), lambda: pyramid.result()[: top + 1])
     per = _remap_shape(dst, dst_shape)[1]
     atlases: dict[int, NDArray | BandedAtlas] = {}
     c = em.channels
-    out = np.zeros((int(np.prod(dst_shape)), c), dtype=np.float32)
-    for base, n, terms in groups:
+    n_out = int(np.prod(dst_shape))
+    out = np.zeros((n_out, c), dtype=np.float32)
+
+    def group_sum(group: tuple) -> tuple[int, int, NDArray]:
         # a group's terms are summed, then added once (each texel: its sample's lower
         # level, then its upper one; the others add 0), as one index array's were
+        base, n, terms = group
         acc = np.zeros((n, c), dtype=np.float32)
         for lev, a, b, xy, wt in terms:
-            if lev not in atlases:
-                one = one_shot or MAP_CACHE.bypassed
-                atlases[lev] = _level_atlas(em, lev, top, filt.pad, one)
             at = atlases[lev]
             if isinstance(at, BandedAtlas):  # only the weighted points (it sorts them)
                 sel = np.flatnonzero(wt)
@@ -376,6 +426,23 @@ def _footprint_resample(
                 res = remap_points(at, xy, filt.interpolation)
             np.multiply(res, wt[:, None], out=res)
             acc[a:b] += res
+        return base, n, acc
+
+    def with_atlases(groups: Iterable) -> Iterator[tuple]:
+        # each level's atlas made here, before a group that reads it goes to the pool
+        for group in groups:
+            for lev, *_ in group[2]:
+                if lev not in atlases:
+                    one = one_shot or MAP_CACHE.bypassed
+                    atlases[lev] = _level_atlas(em, lev, top, filt.pad, one)
+            yield group
+
+    # the groups' sums on the map pool (a banded atlas rebuilds its bands as it is
+    # read: those conversions stay on this thread); each sum is added to the target in
+    # the groups' order, so every texel is the same numbers as a serial run
+    serial = one_shot and em.pixels.nbytes > BANDED_ATLAS_BYTES
+    work = 0 if serial else k * k * n_out
+    for base, n, acc in _imap(group_sum, with_atlases(groups), work):
         out[base : base + n] += acc
     _LAST_RATIO[0] = None  # (a target-sized table: not kept past the conversion)
     flat_norm = norm.reshape(-1)

@@ -4,9 +4,10 @@ on worker threads, and their bounded LRU cache."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import threading
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -254,6 +255,27 @@ def _run(work, jobs: list, n: int) -> None:
     else:
         for j in jobs:
             work(j)
+
+
+def _imap(work, jobs: Iterable, n: int, window: int | None = None) -> Iterator:
+    """``work(job)`` for every job, results in the jobs' order: on the map pool, a
+    window of ``window`` (default twice the workers) jobs at a time, when ``n`` texels
+    make it pay; else one after the other.  The window bounds what is held at once (a
+    streamed conversion's chunks), and the order keeps every sum the same numbers as a
+    serial run."""
+    workers = _threads.threads()
+    if n < 4 * _BLOCK or workers <= 1:
+        for j in jobs:
+            yield work(j)
+        return
+    pool = _pool()
+    size = window or 2 * min(8, workers)
+    it = iter(jobs)
+    while True:
+        batch = list(itertools.islice(it, size))
+        if not batch:
+            return
+        yield from pool.map(work, batch)
 
 
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
