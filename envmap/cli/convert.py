@@ -68,6 +68,47 @@ def _show_progress(path: str) -> bool:
         return False  # six face files, unreadable header: the reader says what is wrong
 
 
+def _maps_ahead(args: argparse.Namespace):
+    """Start making the conversion's maps on a thread while the input's pixels are read
+    (:func:`envmap.sampling.prepare`: they depend on the grids only; the reader
+    releases the GIL).  The source is guessed from the header: a 2:1 image that
+    ``--from`` does not name otherwise is read as a lat-long (the reader's own rule,
+    unless the file's metadata says dual paraboloid: then the maps made are not the
+    ones asked for, and ``convert`` makes its own).  Returns the thread, or None."""
+    import threading
+
+    from ..batch.footprint import read_header
+    from ..hdr.metadata import FACE_TOKEN
+
+    if args.source not in (None, "latlong") or FACE_TOKEN in args.input:
+        return None
+    try:
+        head = read_header(args.input)
+    except Exception:  # noqa: BLE001 - the reader reports a bad file itself
+        return None
+    if head.width != 2 * head.height or head.texels < AHEAD_TEXELS:
+        return None
+
+    def work() -> None:
+        from ..sampling import prepare
+
+        try:
+            prepare("latlong", (head.height, head.width), args.to, args.size, args.filter,
+                    args.rotate)  # fmt: skip
+        except Exception:  # noqa: BLE001,S110 - convert raises the same, with its message
+            pass
+
+    t = threading.Thread(target=work, name="envmap-maps-ahead", daemon=True)
+    t.start()
+    return t
+
+
+#: inputs of at least this many texels have their maps made while they are read (a
+#: 2048 × 1024 → 6 × 256² ``area`` plan is ~0.1 s; below ~1 M texels the thread's
+#: start-up is most of what it could save)
+AHEAD_TEXELS = 1 << 20
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import convert, save
     from ..errors import UsageError
@@ -79,7 +120,10 @@ def run(args: argparse.Namespace) -> int:
     # the three steps that take the time of a large map (16384 × 8192 → cube 6 × 2048²:
     # about a half each for reading and converting, BENCHMARKS.md "Scale")
     with progress(total=3, desc="read", unit="step", enabled=_show_progress(args.input)) as bar:
+        ahead = _maps_ahead(args)
         em = load_input(args)
+        if ahead is not None:
+            ahead.join()
         bar.set_description("convert", refresh=False)
         bar.update(1)
         out = convert(em, args.to, size=args.size, filter=args.filter, rotation=args.rotate)

@@ -2,7 +2,7 @@
 
 from .filters import FILTERS, Filter
 from .mip import downsample2, mip_pyramid
-from .resample import MAP_CACHE, auto_size, convert, sample
+from .resample import MAP_CACHE, auto_size, convert, prepare, sample
 
 __all__ = [
     "FILTERS",
@@ -12,5 +12,6 @@ __all__ = [
     "convert",
     "downsample2",
     "mip_pyramid",
+    "prepare",
     "sample",
 ]

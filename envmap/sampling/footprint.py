@@ -16,7 +16,16 @@ from . import filters as _filters
 from .atlas import _CHUNK_W as _REMAP_ROW
 from .atlas import BandedAtlas, build_atlas, remap, remap_points
 from .maps import _BLOCK as _MAP_BLOCK
-from .maps import _OUTSIDE, MAP_CACHE, _imap, _matrix_key, _pool, _remap_shape, _source_dirs
+from .maps import (
+    _OUTSIDE,
+    MAP_CACHE,
+    _imap,
+    _in_pool,
+    _matrix_key,
+    _pool,
+    _remap_shape,
+    _source_dirs,
+)
 from .mip import mip_pyramid
 
 
@@ -133,7 +142,7 @@ def _prefetched(make, shape: Shape, points: list, work: int) -> Iterator:
     """``make(shape, p)`` for each point, in order; on the map pool, the next point's
     is made while the caller works on this one (one ahead: two target-sized sample
     tables alive at most), when ``work`` samples make threads pay."""
-    if work < 4 * _MAP_BLOCK or _threads.threads() <= 1:
+    if work < 4 * _MAP_BLOCK or _threads.threads() <= 1 or _in_pool():
         for p in points:
             yield make(shape, p)
         return
@@ -346,6 +355,32 @@ def _levels_needed(src: Projection, src_shape: Shape) -> int:
     return n
 
 
+def _one_shot(k: int, dst_shape: Shape) -> bool:
+    """Whether an ``area`` plan of ``k × k`` samples per target texel is applied as it
+    is made and not kept: inside :meth:`MAP_CACHE.bypass`, or a plan the cache would
+    refuse (an 8192×4096 → 6×1024² plan is ~2 GB)."""
+    plan_bytes = k * k * int(np.prod(dst_shape)) * _PLAN_BYTES_PER_SAMPLE
+    return MAP_CACHE.bypassed or plan_bytes > MAP_CACHE.max_bytes // 2
+
+
+def prepare_plan(
+    src: Projection,
+    src_shape: Shape,
+    dst: Projection,
+    dst_shape: Shape,
+    m: NDArray | None,
+    filt: _filters.Filter,
+    max_samples: int,
+) -> None:
+    """Make and keep the ``area`` plan that :func:`_footprint_resample` of these
+    arguments will look up (nothing for a one-shot plan, which is never kept)."""
+    n_levels = _levels_needed(src, src_shape)
+    if MAP_CACHE.get(_plan_key(src, src_shape, dst, dst_shape, m, max_samples, n_levels, filt.pad)):
+        return
+    if not _one_shot(_samples_per_axis(src, src_shape, dst, dst_shape, m, max_samples), dst_shape):
+        footprint_plan(src, src_shape, dst, dst_shape, m, max_samples, n_levels, filt.pad)
+
+
 def _pyramid_ahead(em: EnvMap, n_levels: int, k: int, args: tuple):
     """A future of ``em``'s whole mip pyramid, started on the map pool while this
     thread makes the ``area`` plan, when threads pay and the plan will read a level
@@ -354,7 +389,7 @@ def _pyramid_ahead(em: EnvMap, n_levels: int, k: int, args: tuple):
     builds itself (each from the one below, whatever the count)."""
     last = _LAST_RATIO[0]
     key = (*args[:4], _matrix_key(args[4]))
-    if n_levels < 2 or _threads.threads() <= 1 or last is None or last[0] != key:
+    if n_levels < 2 or _threads.threads() <= 1 or _in_pool() or last is None or last[0] != key:
         return None
     if em.pixels[..., 0].size < 4 * _MAP_BLOCK or any(
         isinstance(key, tuple) and key[:1] == ("mip",) for key in em.derived_keys()
@@ -382,10 +417,7 @@ def _footprint_resample(
     pyramid = None
     if MAP_CACHE.get(_plan_key(*args, max_samples, n_levels, filt.pad)) is None:
         k = _samples_per_axis(*args, max_samples)
-        plan_bytes = k * k * int(np.prod(dst_shape)) * _PLAN_BYTES_PER_SAMPLE
-        # nothing will be kept (a one-shot block, or a plan the cache would refuse:
-        # an 8192×4096 → 6×1024² plan is ~2 GB)
-        one_shot = MAP_CACHE.bypassed or plan_bytes > MAP_CACHE.max_bytes // 2
+        one_shot = _one_shot(k, dst_shape)
         pyramid = _pyramid_ahead(em, n_levels, k, args)
     if one_shot:
         # apply each term as it is made (the plan is never whole)

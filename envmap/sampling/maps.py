@@ -249,7 +249,7 @@ def _mirrored_atlas_xy(
 
 def _run(work, jobs: list, n: int) -> None:
     """``work(job)`` for every job, on the map pool when ``n`` texels make it pay."""
-    if n >= 4 * _BLOCK and _threads.threads() > 1:
+    if n >= 4 * _BLOCK and _threads.threads() > 1 and not _in_pool():
         # numpy releases the GIL inside ufuncs: blocks run in parallel on threads
         list(_pool().map(work, jobs))
     else:
@@ -264,7 +264,7 @@ def _imap(work, jobs: Iterable, n: int, window: int | None = None) -> Iterator:
     streamed conversion's chunks), and the order keeps every sum the same numbers as a
     serial run."""
     workers = _threads.threads()
-    if n < 4 * _BLOCK or workers <= 1:
+    if n < 4 * _BLOCK or workers <= 1 or _in_pool():
         for j in jobs:
             yield work(j)
         return
@@ -278,6 +278,13 @@ def _imap(work, jobs: Iterable, n: int, window: int | None = None) -> Iterator:
         yield from pool.map(work, batch)
 
 
+def _in_pool() -> bool:
+    """Whether this thread is one of the map pool's (its jobs never wait on the pool:
+    they run their own parts one after the other)."""
+    return threading.current_thread().name.startswith(_POOL_PREFIX)
+
+
+_POOL_PREFIX = "envmap-maps"
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
@@ -288,7 +295,7 @@ def _pool() -> ThreadPoolExecutor:
     if _POOL is None or _POOL[0] != workers:
         if _POOL is not None:
             _POOL[1].shutdown(wait=False)
-        _POOL = (workers, ThreadPoolExecutor(max_workers=workers, thread_name_prefix="envmap-maps"))
+        _POOL = (workers, ThreadPoolExecutor(max_workers=workers, thread_name_prefix=_POOL_PREFIX))
     return _POOL[1]
 
 

@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 
 from ..errors import UsageError
 from ..projections.base import Projection
+from .maps import _run
 
 
 def downsample2(
@@ -42,7 +43,8 @@ def downsample2(
     # four taps are added one at a time (strided views, float64 products): a reduction
     # over the two interleaved axes ran element by element, ~3× slower
     band = max(1, _BAND_ELEMS // max(1, int(np.prod(lead, dtype=np.int64)) * w * 2 * c))
-    for r0 in range(0, h // 2, band):
+
+    def one_band(r0: int) -> None:
         sl = (Ellipsis, slice(r0, r0 + band))
         num = den = None
         for i in (0, 1):
@@ -56,6 +58,9 @@ def downsample2(
                     den = den + wij
         with np.errstate(invalid="ignore", divide="ignore"):
             out[..., r0 : r0 + band, :, :] = np.where(den[..., None] > 0, num / den[..., None], 0.0)
+
+    # the bands write apart: on the map pool when the image is large (the same numbers)
+    _run(one_band, list(range(0, h // 2, band)), int(np.prod(shape, dtype=np.int64)))
     return out
 
 

@@ -21,10 +21,16 @@ from ..errors import UsageError
 from ..projections.base import Projection, Shape
 from . import filters as _filters
 from .atlas import remap, remap_points
-from .footprint import _footprint_resample, _src_texel_solid_angle, footprint_needed, source_atlas
+from .footprint import (
+    _footprint_resample,
+    _src_texel_solid_angle,
+    footprint_needed,
+    prepare_plan,
+    source_atlas,
+)
 from .maps import _OUTSIDE, MAP_CACHE, _as_transform, _source_dirs, point_maps
 
-__all__ = ["MAP_CACHE", "auto_size", "convert", "sample"]
+__all__ = ["MAP_CACHE", "auto_size", "convert", "prepare", "sample"]
 
 log = logging.getLogger("envmap")
 
@@ -135,7 +141,7 @@ def convert(
     dst_shape = dst.check_shape(dst.shape(size))
     src = em.projection
 
-    if m is None and dst == src and dst_shape == em.shape:
+    if _is_identity(src, em.shape, dst, dst_shape, m):
         out = em.pixels
         k = 1
     elif filt.footprint and footprint_needed(src, em.shape, dst, dst_shape, m):
@@ -158,6 +164,45 @@ def convert(
 
 
 DELEGATES["convert"] = convert  # EnvMap.to
+
+
+def _is_identity(src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m) -> bool:
+    return m is None and dst == src and dst_shape == src_shape
+
+
+def prepare(
+    src: str | Projection,
+    src_shape: Shape,
+    to: str | Projection,
+    size: int | None = None,
+    filter: str | _filters.Filter = "area",  # noqa: A002 - public API name
+    rotation: Any = None,
+    *,
+    transform: ArrayLike | None = None,
+    max_samples: int = 4,
+) -> None:
+    """Make and keep (in :data:`MAP_CACHE`) the maps that :func:`convert` of a map of
+    projection ``src`` and shape ``src_shape`` with these arguments will use, before
+    its pixels exist: they depend on the grids and the transform only.  The CLI's
+    ``convert`` runs this on a thread while the input file is read.
+
+    Parameters are those of :func:`convert` (``src_shape``: the map's image shape,
+    e.g. ``(1024, 2048)`` or ``(6, 512, 512)``).  A conversion too large for the cache
+    (applied as it is made) keeps nothing, and nothing is made for an identity.
+    """
+    src_p, dst = projections.get(src), projections.get(to)
+    filt = _filters.get(filter)
+    m = _as_transform(rotation, transform)
+    src_shape = src_p.check_shape(tuple(int(n) for n in src_shape))
+    if size is None:
+        size = auto_size(src_p, src_shape, dst, m)
+    dst_shape = dst.check_shape(dst.shape(int(size)))
+    if _is_identity(src_p, src_shape, dst, dst_shape, m):
+        return
+    if filt.footprint and footprint_needed(src_p, src_shape, dst, dst_shape, m):
+        prepare_plan(src_p, src_shape, dst, dst_shape, m, filt, int(max_samples))
+    else:
+        point_maps(src_p, src_shape, dst, dst_shape, m, filt)
 
 
 def sample(
