@@ -212,9 +212,23 @@ def _sample_terms(
         bad = wt == 0
         if not finite:
             bad |= ~np.isfinite(xy[..., 0] + xy[..., 1])  # (either non-finite)
-        np.copyto(xy, np.float32(_OUTSIDE), where=bad[..., None])
+        _outside_where(xy, bad)
         terms.append((lev, rs.start * per, rs.stop * per, xy.reshape(-1, 2), wt.reshape(-1)))
     return terms
+
+
+#: both float32 coordinates of a point outside every atlas, as one 8-byte word
+_OUTSIDE_PAIR = np.array([_OUTSIDE, _OUTSIDE], dtype=np.float32).view(np.uint64)[0]
+
+
+def _outside_where(xy: NDArray[np.float32], mask: NDArray[np.bool_]) -> None:
+    """``xy[mask] = (_OUTSIDE, _OUTSIDE)`` in place, for C-contiguous float32 ``xy
+    (..., 2)``: each point's pair written as one 8-byte word (3× faster than a copy
+    broadcast over the pair's axis; the same bits)."""
+    if xy.flags.c_contiguous and xy.dtype == np.float32:
+        np.copyto(xy.view(np.uint64)[..., 0], _OUTSIDE_PAIR, where=mask)
+    else:
+        np.copyto(xy, np.float32(_OUTSIDE), where=mask[..., None])
 
 
 def _pack_groups(groups: list) -> tuple[NDArray, ...]:
