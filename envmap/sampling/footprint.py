@@ -493,6 +493,9 @@ def _footprint_resample(
     _LAST_RATIO[0] = None  # (a target-sized table: not kept past the conversion)
     flat_norm = norm.reshape(-1)
     norm = norm.reshape(_remap_shape(dst, dst_shape))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(flat_norm[:, None] > 0, out / flat_norm[:, None], 0.0).astype(np.float32)
+    # the solid-angle average, in place (the same quotients as a new array's); texels
+    # with no weight (outside the target's domain) are 0
+    weighted = flat_norm > 0
+    np.divide(out, flat_norm[:, None], out=out, where=weighted[:, None])
+    out[~weighted] = 0.0
     return out.reshape(norm.shape + (em.channels,)), k
