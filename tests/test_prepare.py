@@ -42,7 +42,8 @@ def test_prepared_maps_are_used_and_change_nothing(monkeypatch, to, size, filt, 
 
 
 def _cli_twice(monkeypatch, tmp_path, path, args) -> tuple[np.ndarray, np.ndarray, list]:
-    """The CLI's output with the maps made ahead, and with that turned off."""
+    """The CLI's output with the maps made ahead, and with that turned off (two
+    threads: with one, nothing is made ahead)."""
     from envmap import sampling
     from envmap.cli import convert as cli_convert
 
@@ -54,7 +55,7 @@ def _cli_twice(monkeypatch, tmp_path, path, args) -> tuple[np.ndarray, np.ndarra
         clear_caches()
         monkeypatch.setattr(cli_convert, "AHEAD_TEXELS", 1 if ahead else 1 << 62)
         out = tmp_path / f"out_{ahead}.exr"
-        assert main(["convert", str(path), str(out), *args]) == 0
+        assert main(["--threads", "2", "convert", str(path), str(out), *args]) == 0
         outs.append(envmap.load(out).pixels)
     return outs[0], outs[1], calls
 
@@ -82,3 +83,19 @@ def test_cli_convert_with_maps_made_ahead(monkeypatch, tmp_path):
     )
     assert len(calls) == 1
     assert np.array_equal(with_ahead, without)
+
+
+def test_cli_convert_one_thread_makes_nothing_ahead(monkeypatch, tmp_path):
+    from envmap import sampling
+    from envmap.cli import convert as cli_convert
+
+    calls = []
+    monkeypatch.setattr(sampling, "prepare", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(cli_convert, "AHEAD_TEXELS", 1)
+    path, out = tmp_path / "ll.exr", tmp_path / "c.exr"
+    envmap.save(_latlong(64), path)
+    assert main(["--threads", "1", "convert", str(path), str(out), "--to", "cubemap"]) == 0
+    assert calls == []
+    assert main(["--threads", "2", "convert", str(path), str(out), "--to", "cubemap",
+                 "--force"]) == 0  # fmt: skip
+    assert len(calls) == 1  # (the same call with two threads does)

@@ -71,17 +71,19 @@ def _show_progress(path: str) -> bool:
 def _maps_ahead(args: argparse.Namespace):
     """Start making the conversion's maps on a thread while the input's pixels are read
     (:func:`envmap.sampling.prepare`: they depend on the grids only; the reader
-    releases the GIL).  The source is guessed from the header: a 2:1 image that
-    ``--from`` does not name otherwise is read as a lat-long (the reader's own rule,
-    unless the file's metadata says dual paraboloid: then the maps made are not the
-    ones asked for, and ``convert`` makes its own).  Returns the thread, or None."""
+    releases the GIL), when envmap has more than one thread.  The source is guessed
+    from the header: a 2:1 image that ``--from`` does not name otherwise is read as a
+    lat-long (the reader's own rule, unless the file's metadata says dual paraboloid:
+    then the maps made are not the ones asked for, and ``convert`` makes its own).
+    Returns the thread, or None."""
     import threading
 
     from ..batch.footprint import read_header
     from ..hdr.metadata import FACE_TOKEN
+    from ..threads import threads
 
-    if args.source not in (None, "latlong") or FACE_TOKEN in args.input:
-        return None
+    if threads() <= 1 or args.source not in (None, "latlong") or FACE_TOKEN in args.input:
+        return None  # (one thread asked for: the reading and the maps one after the other)
     try:
         head = read_header(args.input)
     except Exception:  # noqa: BLE001 - the reader reports a bad file itself
