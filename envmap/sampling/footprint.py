@@ -406,7 +406,7 @@ def _pyramid_ahead(em: EnvMap, n_levels: int, k: int, args: tuple):
     if n_levels < 2 or _threads.threads() <= 1 or _in_pool() or last is None or last[0] != key:
         return None
     if em.pixels[..., 0].size < 4 * _MAP_BLOCK or any(
-        isinstance(key, tuple) and key[:1] == ("mip",) for key in em.derived_keys()
+        isinstance(held, tuple) and held[:1] == ("mip",) for held in em.derived_keys()
     ):
         return None
     ratio, valid = last[1], last[2]
@@ -446,6 +446,8 @@ def _footprint_resample(
         top = max((t[0] for _, _, ts in groups for t in ts), default=0)
     if pyramid is not None and top > 0:  # the levels made while the plan was
         em.derived(("mip", top), lambda: pyramid.result()[: top + 1])
+    elif pyramid is not None:
+        pyramid.cancel()  # (no level above 0 is read after all)
     per = _remap_shape(dst, dst_shape)[1]
     atlases: dict[int, NDArray | BandedAtlas] = {}
     c = em.channels
