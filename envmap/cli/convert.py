@@ -88,7 +88,7 @@ def _maps_ahead(args: argparse.Namespace):
         head = read_header(args.input)
     except Exception:  # noqa: BLE001 - the reader reports a bad file itself
         return None
-    if head.width != 2 * head.height or head.texels < AHEAD_TEXELS:
+    if head.width != 2 * head.height or not AHEAD_TEXELS <= head.texels <= AHEAD_MAX_TEXELS:
         return None
 
     def work() -> None:
@@ -109,6 +109,10 @@ def _maps_ahead(args: argparse.Namespace):
 #: 2048 × 1024 → 6 × 256² ``area`` plan is ~0.1 s; below ~1 M texels the thread's
 #: start-up is most of what it could save)
 AHEAD_TEXELS = 1 << 20
+#: and at most this many: the maps of a larger input (seconds of reading) would be made
+#: while its pixels arrive, their memory on top of the read's, for a gain that is a
+#: small part of the process (and its ``area`` plan is applied as it is made, not kept)
+AHEAD_MAX_TEXELS = 4096 * 2048
 
 
 def run(args: argparse.Namespace) -> int:
