@@ -64,6 +64,37 @@ def test_disk_valid_mask_is_uv_to_dir_mask(name):
         assert np.array_equal(proj.valid_mask((n, n)), valid)  # bit for bit
 
 
+def _runs_cases():
+    from envmap.projections.disk import MirrorBall
+
+    for name in ("mirror_ball", "angular", "dual_paraboloid"):
+        yield projections.get(name)
+    for r in (0.9, 0.37, 1e-3):  # captured balls: rows with no valid texel at all
+        yield MirrorBall(r_max=r)
+
+
+@pytest.mark.parametrize("proj", list(_runs_cases()), ids=str)
+def test_valid_runs_are_the_uv_to_dir_mask(proj):
+    """The rows' valid runs (found by bisection, no full grid) and the mask built from
+    them against uv_to_dir's mask on the full texel-centre table, bit for bit: every
+    size to 70 (odd and even, a texel on the axes or not) and a few large ones whose
+    rim rows end one texel either side of the real-number boundary."""
+    from envmap.projections.base import runs_mask
+
+    for n in [*range(1, 71), 255, 256, 1000, 1023]:
+        shape = proj.shape(n)
+        _, want = proj.uv_to_dir(proj.texel_uv(shape))
+        starts, stops = proj.valid_runs(shape)
+        assert np.array_equal(runs_mask(starts, stops, shape[-1]), want), n
+        assert np.array_equal(proj.valid_mask(shape), want), n
+        assert (starts <= stops).all()  # (disjoint runs: a texel counted once)
+        assert (stops - starts).sum() == want.sum()
+    # the wide-image branch of runs_mask (columns ≥ 2¹⁵) against its uint16 branch
+    s, e = proj.valid_runs(proj.shape(64))
+    m = runs_mask(s + 2**15, e + 2**15, 200, col0=2**15 - 20)
+    assert np.array_equal(m, runs_mask(s, e, 200, col0=-20))
+
+
 @pytest.mark.parametrize("name", ["latlong", "mirror_ball", "angular"])
 def test_float32_atlas_xy(name):
     """The float32 hot path (vectorised atan2; the mirror ball without trigonometry)

@@ -285,6 +285,15 @@ class Projection(ABC):
             return _all_valid(self.check_shape(shape))
         return self.texel_dirs(shape)[1]
 
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]] | None:
+        """The valid texels of each row of the 2-D remap grid as ``k`` column runs:
+        ``(starts, stops)``, each ``(H, k)``, texel ``(r, c)`` valid exactly when
+        ``starts[r, q] ≤ c < stops[r, q]`` for some ``q`` (the texels of
+        :meth:`valid_mask`; the runs of a row are disjoint, possibly empty), so that map
+        building can mask whole row ends without a full mask.  None (default): no runs
+        (every texel valid, or a region that is not a few runs per row)."""
+        return None
+
     def texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         """Exact solid angle of every texel in steradians, ``shape`` float64 (cached).
 
@@ -458,6 +467,58 @@ def _texel_dirs_cached(proj: Projection, shape: Shape, dtype: str) -> tuple:
 @functools.lru_cache(maxsize=32)
 def _solid_angle_cached(proj: Projection, shape: Shape) -> np.ndarray:
     return readonly(np.asarray(proj._texel_solid_angle(proj.check_shape(shape)), np.float64))
+
+
+def monotone_runs(a: NDArray, b: NDArray, valid) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Per row ``j``, the run ``[lo_j, hi_j)`` of columns ``i`` with ``valid(a[i], b[j])``,
+    by bisection (O(rows · log cols) evaluations of ``valid``, no full grid).
+
+    ``a`` must be non-decreasing and ``valid(a, b)`` elementwise, depending on ``a``
+    only through ``|a|`` and monotonically (true below a threshold): then the columns
+    with ``a < 0`` are invalid … valid and those with ``a ≥ 0`` valid … invalid, and the
+    valid ones form one run (e.g. ``a² + b² ≤ r²`` of a disk, float rounding included:
+    each rounded operation is monotone).  The answers are those of ``valid`` on the full
+    grid, bit for bit."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    mid = int(np.searchsorted(a, 0.0))  # a[:mid] < 0 ≤ a[mid:]
+    # left part: the first valid column in [0, mid) (mid: none); right part: the first
+    # invalid column in [mid, n) (n: none)
+    lo, hi = np.zeros(b.shape, np.intp), np.full(b.shape, mid, np.intp)
+    while (lo < hi).any():
+        m = (lo + hi) // 2
+        ok = valid(a[np.minimum(m, a.size - 1)], b) & (m < hi)
+        hi = np.where(ok, m, hi)
+        lo = np.where(ok | (m >= hi), lo, m + 1)
+    left = lo
+    lo, hi = np.full(b.shape, mid, np.intp), np.full(b.shape, a.size, np.intp)
+    while (lo < hi).any():
+        m = (lo + hi) // 2
+        bad = ~valid(a[np.minimum(m, a.size - 1)], b) & (m < hi)
+        hi = np.where(bad, m, hi)
+        lo = np.where(bad | (m >= hi), lo, m + 1)
+    return left, lo
+
+
+def runs_mask(starts: NDArray, stops: NDArray, width: int, col0: int = 0) -> NDArray[np.bool_]:
+    """Boolean ``(rows, width)`` mask of columns ``col0 … col0 + width − 1`` inside one of
+    the runs ``starts[:, q] ≤ c < stops[:, q]`` (:meth:`Projection.valid_runs`)."""
+    c = np.arange(col0, col0 + width)[None, :]
+    if col0 + width >= 2**15 or (starts.size and int(stops.max()) >= 2**15):
+        m = (c >= starts[:, :1]) & (c < stops[:, :1])
+        for q in range(1, starts.shape[1]):
+            m |= (c >= starts[:, q : q + 1]) & (c < stops[:, q : q + 1])
+        return m
+    # start ≤ c < stop ⟺ (c − start) mod 2¹⁶ < stop − start (all below 2¹⁵): one
+    # subtraction and one comparison per run in uint16, a quarter of intp's memory
+    # traffic (a 2048×1024 mask 7 -> 1.6 ms)
+    c16 = c.astype(np.uint16)
+    lo = np.clip(starts, 0, None)
+    first, length = lo.astype(np.uint16), np.maximum(stops - lo, 0).astype(np.uint16)
+    m = (c16 - first[:, :1]) < length[:, :1]
+    for q in range(1, starts.shape[1]):
+        m |= (c16 - first[:, q : q + 1]) < length[:, q : q + 1]
+    return m
 
 
 def bilinear_taps(

@@ -13,7 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, centre_coords_f32, readonly, soa_dirs
+from .base import (
+    Projection,
+    Shape,
+    as_float,
+    centre_coords_f32,
+    monotone_runs,
+    readonly,
+    runs_mask,
+    soa_dirs,
+)
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -120,6 +129,10 @@ class _Disk(Projection):
             return self.texel_dirs(shape)[1]
         return _disk_mask_cached(self, self.check_shape(shape))
 
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """One run per row: the texels whose centre lies in the disk (:meth:`valid_mask`)."""
+        return _disk_runs_cached(self, self.check_shape(tuple(shape)))
+
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
     ) -> NDArray:
@@ -200,15 +213,24 @@ def _normalised(d: NDArray) -> NDArray:
 
 
 @functools.lru_cache(maxsize=16)
-def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
-    # separably: a per column, b per row, combined by the same elementwise operations
-    # as on the full (n, n) uv table (bit-identical mask, without the table)
+def _disk_runs_cached(proj: _Disk, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    # a per column, b per row, as on the full (n, n) uv table; _valid_ab is monotone in
+    # |a| (a² + b² ≤ r², rounding included), so each row's valid texels are one run,
+    # found by bisection with the same elementwise test (bit-identical to the full grid)
     uv = proj._row_uv(shape, slice(0, 1))[0]  # (n, 2): u per column, v of row 0
     n = shape[0]
     v = (np.arange(n, dtype=np.float64) + 0.5) / n
     a, _ = disk_ab(uv)
     b = 1.0 - 2.0 * v
-    return readonly(np.asarray(proj._valid_ab(a[None, :], b[:, None])))
+    lo, hi = monotone_runs(a, b, proj._valid_ab)
+    return readonly(lo[:, None]), readonly(hi[:, None])
+
+
+@functools.lru_cache(maxsize=16)
+def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
+    # from the rows' runs (1024²: 3.5 -> ~0.5 ms, no float64 n² temporaries)
+    lo, hi = proj.valid_runs(shape)
+    return readonly(runs_mask(lo, hi, shape[1]))
 
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:

@@ -18,7 +18,9 @@ from .base import (
     as_float,
     bilinear_taps,
     centre_coords_f32,
+    monotone_runs,
     readonly,
+    runs_mask,
     soa_dirs,
 )
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
@@ -31,18 +33,37 @@ def _q(x: NDArray, y: NDArray) -> NDArray:
     return 2.0 * (x / sx * np.arctan(y / sx) + y / sy * np.arctan(x / sy))
 
 
+def _in_disk(a: NDArray, b: NDArray) -> NDArray[np.bool_]:
+    """The validity test of :meth:`DualParaboloid.uv_to_dir` (``r² ≤ 1``)."""
+    return a * a + b * b <= 1.0
+
+
 @functools.lru_cache(maxsize=16)
-def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
+def _runs_cached(proj: Projection, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     # the expressions of DualParaboloid.uv_to_dir at the texel centres, separably (u per
-    # column, v per row: the same numbers as on the full uv table)
+    # column, v per row: the same numbers as on the full uv table); each half's a is
+    # non-decreasing and r² ≤ 1 monotone in |a|: one run per half and row, by bisection
+    # with the same elementwise test (bit-identical to the full grid)
     h, w = shape
     u = (np.arange(w, dtype=np.float64) + 0.5) / w
     v = (np.arange(h, dtype=np.float64) + 0.5) / h
     back = u >= 0.5
     up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
-    a = (2.0 * up - 1.0)[None, :]
-    b = (1.0 - 2.0 * v)[:, None]
-    return readonly(np.asarray(a * a + b * b <= 1.0))
+    a = 2.0 * up - 1.0
+    b = 1.0 - 2.0 * v
+    split = int(np.count_nonzero(~back))  # the front half's columns [0, split)
+    f0, f1 = monotone_runs(a[:split], b, _in_disk)
+    b0, b1 = monotone_runs(a[split:], b, _in_disk)
+    starts = np.stack([f0, b0 + split], axis=1)
+    stops = np.stack([f1, b1 + split], axis=1)
+    return readonly(starts), readonly(stops)
+
+
+@functools.lru_cache(maxsize=16)
+def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
+    # from the rows' runs (no float64 h × w temporaries)
+    starts, stops = proj.valid_runs(shape)
+    return readonly(runs_mask(starts, stops, shape[1]))
 
 
 @dataclass(frozen=True)
@@ -71,6 +92,11 @@ class DualParaboloid(Projection):
         if self.texel_dirs_cached(shape):
             return self.texel_dirs(shape)[1]
         return _valid_cached(self, self.check_shape(shape))
+
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Two runs per row, the texels inside the front and the back disk
+        (:meth:`valid_mask`)."""
+        return _runs_cached(self, self.check_shape(tuple(shape)))
 
     def texel_dirs_block(
         self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from .. import threads as _threads
 from ..errors import UsageError
 from ..geometry import as_rotation, rotation_is_identity
-from ..projections.base import Projection, Shape
+from ..projections.base import Projection, Shape, runs_mask
 from . import filters as _filters
 
 _OUTSIDE = -10.0
@@ -168,6 +168,17 @@ def directions_to_atlas_xy(
     return out
 
 
+#: ``(_OUTSIDE, _OUTSIDE)`` as one uint64, for :func:`_pairs`
+_OUTSIDE_PAIR = np.array([_OUTSIDE, _OUTSIDE], dtype=np.float32).view(np.uint64)[0]
+
+
+def _pairs(xy: NDArray[np.float32]) -> NDArray[np.uint64]:
+    """A C-contiguous ``(..., 2)`` float32 array as ``(...)`` uint64, one element per
+    coordinate pair (a masked store of both coordinates at once, without broadcasting
+    the mask over the last axis)."""
+    return xy.view(np.uint64)[..., 0]
+
+
 def _mirror_plan(src: Projection, dst: Projection, dst_shape: Shape):
     """The target grid's mirrors that the source can apply to atlas coordinates: a
     column mirror ``(axis, rows or None)`` and a row mirror ``(axis, rows)`` (either
@@ -211,9 +222,11 @@ def _mirrored_atlas_xy(
     out = np.empty((h, w, 2), dtype=np.float32)
     wd = (w + 1) // 2 if col is not None else w  # domain columns (with the middle one)
     band = max(1, _BLOCK // w)
-    valid = None
+    valid = runs = None
     if dst.has_invalid_texels:
-        valid = dst.valid_mask(dst_shape).reshape(h, w)
+        runs = dst.valid_runs(dst_shape)
+        if runs is None:
+            valid = dst.valid_mask(dst_shape).reshape(h, w)
     jobs = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
 
     def work(job: tuple[int, int]) -> None:
@@ -221,7 +234,14 @@ def _mirrored_atlas_xy(
         d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=wd)
         r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, wd, 2)
         r[~np.isfinite(r)] = _OUTSIDE
-        if valid is not None:  # invalid target texels read 0 (the mask is symmetric too)
+        # invalid target texels read 0 (the mask is symmetric too)
+        if runs is not None:  # from the rows' runs, both coordinates at once
+            bad = ~runs_mask(runs[0][r0:r1], runs[1][r0:r1], wd)
+            if r.flags.c_contiguous:
+                np.copyto(_pairs(r), _OUTSIDE_PAIR, where=bad)
+            else:
+                np.copyto(r, np.float32(_OUTSIDE), where=bad[..., None])
+        elif valid is not None:
             np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, :wd, None])
         out[r0:r1, :wd] = r
 
