@@ -227,7 +227,7 @@ class DualParaboloid(Projection):
         dy2 = (rows - c0) ** 2
         x_out = np.sqrt(np.maximum(r_out * r_out - dy2, 0.0))
         x_in = np.where(dy2 < r_in * r_in, np.sqrt(np.maximum(r_in * r_in - dy2, 0.0)), -1.0)
-        starts, stops, run_rows = [], [], []
+        starts, stops = [], []
         for cx in (c0, h + c0):  # runs left and right of each disk's inner part
             lo = np.maximum(np.floor(cx - x_out), -pad)
             hi = np.minimum(np.ceil(cx + x_out), w + pad - 1)
@@ -237,15 +237,23 @@ class DualParaboloid(Projection):
             for a, b in ((lo, np.minimum(hl - 1, hi)), (np.maximum(hr + 1, lo), hi)):
                 starts.append(a)
                 stops.append(b + 1)
-                run_rows.append(rows)
-        start = np.concatenate(starts).astype(np.int64)
-        count = np.maximum(np.concatenate(stops).astype(np.int64) - start, 0)
-        row = np.repeat(np.concatenate(run_rows), count)
+        # the four runs of each row in column order, each clipped to start where the
+        # ones before it end: disjoint, so the texels come out row-major without
+        # repeats (as np.unique of the overlapping runs gave them, without its hash
+        # and sort of every candidate: 2048x1024, 4.7 -> 0.4 ms)
+        start = np.stack(starts, axis=1).astype(np.int64)  # (rows, 4)
+        stop = np.stack(stops, axis=1).astype(np.int64)
+        order = np.argsort(start, axis=1, kind="stable")
+        start = np.take_along_axis(start, order, axis=1)
+        stop = np.take_along_axis(stop, order, axis=1)
+        stop = np.maximum(stop, start)  # (empty runs stay empty)
+        reach = np.maximum.accumulate(stop, axis=1)
+        start[:, 1:] = np.maximum(start[:, 1:], reach[:, :-1])
+        start, stop = start.ravel(), stop.ravel()
+        count = np.maximum(stop - start, 0)
+        jj = np.repeat(np.repeat(rows, 4), count)
         first = np.cumsum(count) - count  # each run's position in the concatenation
-        col = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
-        flat = np.unique((row + pad) * (w + 2 * pad) + (col + pad))  # row-major, no repeats
-        jj, ii = np.divmod(flat, w + 2 * pad)
-        jj, ii = jj - pad, ii - pad
+        ii = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
         # the tests of the full grid, on the candidates (a per column, b per row: the
         # same numbers)
         a = self._local_ab(ii, np.zeros(1), shape)[0]
@@ -295,8 +303,11 @@ class DualParaboloid(Projection):
         uv2 = self._dir_to_uv(d)
         x, y = uv2[..., 0] * w - 0.5, uv2[..., 1] * h - 0.5
         idx, wt = bilinear_taps(x, y, w, h)
-        valid = self.valid_mask(shape).ravel()
-        wt = np.where(valid[idx], wt, 0.0)
+        # the taps' validity from the rows' runs (the valid mask at these texels only)
+        tr, tc = np.divmod(idx, w)
+        rs, re = self.valid_runs(shape)
+        ok = ((tc >= rs[tr, 0]) & (tc < re[tr, 0])) | ((tc >= rs[tr, 1]) & (tc < re[tr, 1]))
+        wt = np.where(ok, wt, 0.0)
         tot = wt.sum(-1, keepdims=True)
         # fallback: nearest valid texel of the half the point landed in
         none = tot[:, 0] <= 0
