@@ -82,3 +82,41 @@ def test_mirrored_maps_sample_directions(s, ss, d, ds):
     # 64²) and ≤ 2.2e-2 (dual paraboloid 32 × 64); 3e-2 is still far below a mirror error
     tol = 3e-2 if s in ("octahedral", "dual_paraboloid") else 1e-2
     assert err.max() < tol
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_texel_mirrors_are_direction_mirrors(name):
+    """Every mirror a target declares (whole rows reversed, each block of p columns
+    reversed — the dual paraboloid's halves —, or rows mapped) takes each texel's
+    direction to the direction with that component negated, against uv_to_dir."""
+    proj = projections.get(name)
+    for size in SIZES[name]:
+        shape = proj.shape(size)
+        want, _ = proj.uv_to_dir(proj.texel_uv(shape))
+        want = want.reshape(-1, want.shape[-1] if proj.image_ndim == 2 else 3)
+        h, w = (shape[0] * shape[1], shape[2]) if proj.image_ndim == 3 else shape
+        d = want.reshape(h, w, 3)
+        for k, (rows, rev) in proj.texel_mirrors(shape).items():
+            p = w if rev is True else (int(rev) if rev else None)
+            c = np.arange(w)
+            cols = c if p is None else (c // p) * p + p - 1 - c % p
+            r = np.arange(h) if rows is None else rows
+            img = d[r][:, cols]
+            flip = d.copy()
+            flip[..., k] *= -1
+            # float64 texel centres mirror to ~1e-16 (u = (i + ½)/w rounds); a wrong
+            # column, row or component is off by O(1/size) or more
+            assert np.abs(img - flip).max() < 1e-9, (name, size, k)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_texel_dirs_block_column_ranges(name):
+    """Directions of columns col0 … ncols − 1 of whole rows (the valid-column spans of
+    mirrored map building) are those columns of the whole rows, bit for bit."""
+    proj = projections.get(name)
+    shape = proj.shape(SIZES[name][0])
+    h, w = (shape[0] * shape[1], shape[2]) if proj.image_ndim == 3 else shape
+    full = proj.texel_dirs_block(shape, 0, h * w, np.float32).reshape(h, w, 3)
+    for r0, r1, c0, c1 in [(0, h, 0, w), (1, 4, 3, w - 2), (0, 2, w // 2, w // 2 + 1)]:
+        got = proj.texel_dirs_block(shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
+        assert np.array_equal(got.reshape(r1 - r0, c1 - c0, 3), full[r0:r1, c0:c1])

@@ -188,20 +188,26 @@ class Projection(ABC):
         return _texel_dirs_cached.contains(self, tuple(shape), np.dtype(dtype).str)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Texel-centre directions ``(hi − lo, 3)`` of flat texels ``lo … hi − 1``
-        (C order); with ``ncols`` (whole rows only) just the first ``ncols`` columns of
-        each row, ``(rows · ncols, 3)`` (mirrored map building).  Projections with
+        (C order); with ``ncols`` (whole rows only) just the columns ``col0 … ncols − 1``
+        of each row, ``(rows · (ncols − col0), 3)`` (mirrored map building).  Projections with
         separable grids override this to build a block without the whole table.  The
         default slices :meth:`texel_dirs` when it is cached; otherwise, for single
         images whose table is ``uv_to_dir(texel_uv)``, it evaluates just the rows of
         the block in float64 and rounds them to ``dtype`` (the same numbers as the
         sliced table, without building it)."""
-        if ncols is not None:
+        if ncols is not None or col0:
             w = int(shape[-1])
             full = self.texel_dirs_block(shape, lo, hi, dtype)
-            return full.reshape(-1, w, 3)[:, :ncols].reshape(-1, 3)
+            return full.reshape(-1, w, 3)[:, col0:ncols].reshape(-1, 3)
         rows = int(shape[-1])
         cls = type(self)
         plain = self.image_ndim == 2 and cls._texel_dirs is Projection._texel_dirs
@@ -252,8 +258,11 @@ class Projection(ABC):
         Returns ``{k: (rows, reversed)}``: in the 2-D remap grid ``H × W`` (cube faces
         stacked), texel ``(rows[r], W − 1 − c if reversed else c)`` has the direction
         of texel ``(r, c)`` with component ``k`` negated (``rows`` None: the same row);
-        each is an involution.  Default: the column and row flips of
-        :attr:`image_mirror_axes`, else none (every texel is computed)."""
+        each is an involution.  ``reversed`` may also be an int ``p`` (not a bool)
+        dividing ``W``: the columns reversed within each block of ``p`` columns,
+        ``c ↦ p⌊c/p⌋ + p − 1 − (c mod p)`` (the dual paraboloid's halves).  Default:
+        the column and row flips of :attr:`image_mirror_axes`, else none (every texel
+        is computed)."""
         if self.image_mirror_axes is None:
             return {}
         k_cols, k_rows = self.image_mirror_axes

@@ -119,7 +119,7 @@ def _mirror_tables(n: int, pad: int, axis: int, dtype: np.dtype) -> tuple[NDArra
 
 
 def _mirror_pairs(xy: NDArray[np.float32], n: int, pad: int, axis: int) -> None:
-    """:meth:`CubeMap.mirror_atlas_xy` of C-contiguous float32 pairs, each pair one
+    """:meth:`CubeMap.mirror_atlas_xy` of float32 pairs (contiguous pairs), each pair one
     complex number ``z = x + iy``: x → −x is ``z' = K[f] − z̄`` and y → −y
     ``z' = z̄ + (D[f] + iK[f])`` (:func:`_mirror_tables`), one complex operation
     per texel on a table indexed by the atlas block ``3⌊y/m⌋ + ⌊x/m⌋`` (the same
@@ -346,7 +346,7 @@ class CubeMap(Projection):
         # c ↦ K[f] − c for the flipped coordinate, the other shifted by D[f] blocks
         n = int(shape[1])
         m = n + 2 * pad
-        if xy.dtype == np.float32 and xy.flags.c_contiguous:
+        if xy.dtype == np.float32 and xy.strides[-1] == 4 and xy.shape[-1] == 2:
             _mirror_pairs(xy, n, pad, axis)
             return
         x, y = xy[..., 0], xy[..., 1]
@@ -374,22 +374,28 @@ class CubeMap(Projection):
         return self._face_xy(f, s, t, shape, pad)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         n = shape[1]
         if lo % n or hi % n:
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         # whole face rows: per face, outer products of column and row tables
         e = (2.0 * (np.arange(n) + 0.5) / n - 1.0).astype(dtype)
         nc = n if ncols is None else ncols
-        d = np.empty((3, (hi - lo) // n, nc), dtype=dtype)  # components apart (soa_dirs)
+        d = np.empty((3, (hi - lo) // n, nc - col0), dtype=dtype)  # components apart (soa_dirs)
         r0 = lo // n
         for r_start in range(r0, hi // n):
             if r_start != r0 and r_start % n:
                 continue
             face = r_start // n
             r_stop = min(hi // n, (face + 1) * n)
-            a = e[None, :nc]
+            a = e[None, col0:nc]
             b = e[r_start % n : r_start % n + (r_stop - r_start), None]
             inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
             basis = (a * inv, b * inv, inv)

@@ -64,7 +64,13 @@ class _Disk(Projection):
         raise NotImplementedError
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole image rows, built separably and
         without trigonometry where the projection allows (the same directions as
@@ -74,10 +80,10 @@ class _Disk(Projection):
         cases: the generic float64 rows (:class:`Projection`)."""
         n = shape[0]
         if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
         rows = c[lo // n : -(-hi // n)]
-        c = c[:ncols]
+        c = c[col0:ncols]
         inv = np.float32(1.0 / n)
         a = (c * inv).astype(np.float32)[None, :]
         b = (-rows * inv).astype(np.float32)[:, None]  # b = 1 − 2v points up

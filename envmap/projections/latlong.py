@@ -96,13 +96,19 @@ class LatLong(Projection):
         return d, np.ones((h, w), dtype=bool)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         h, w = shape
         if lo % w or (hi % w and hi != h * w):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         # whole rows: outer products of per-row and per-column tables
-        lam = np.pi * (1.0 - 2.0 * (np.arange(w if ncols is None else ncols) + 0.5) / w)
+        lam = np.pi * (1.0 - 2.0 * (np.arange(col0, w if ncols is None else ncols) + 0.5) / w)
         theta = np.pi * (np.arange(lo // w, -(-hi // w)) + 0.5) / h
         st = np.sin(theta).astype(dtype)[:, None]
         d = np.empty((3, theta.size, lam.size), dtype=dtype)  # components apart (soa_dirs)

@@ -69,7 +69,13 @@ class Octahedral(Projection):
         return np.stack([(p + 1.0) / 2.0, (q + 1.0) / 2.0], axis=-1).astype(d.dtype, copy=False)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole rows, separably from exact
         integers: with ``c = 2i + 1 − n`` the centres are ``p = c/n``, so ``n·P(p, q)``
@@ -78,9 +84,9 @@ class Octahedral(Projection):
         :meth:`uv_to_dir` to float32 rounding)."""
         n = shape[0]
         if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
-        ci = c[:ncols][None, :]
+        ci = c[col0:ncols][None, :]
         cj = c[lo // n : -(-hi // n)][:, None]
         h = n - np.abs(ci) - np.abs(cj)
         lower = h < 0

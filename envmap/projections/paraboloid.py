@@ -99,7 +99,13 @@ class DualParaboloid(Projection):
         return _runs_cached(self, self.check_shape(tuple(shape)))
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole rows from exact integers: with
         ``c = 2i + 1 − n`` per half (columns) and row, ``(a, b) = (c_i, −c_j)/n`` and
@@ -108,9 +114,9 @@ class DualParaboloid(Projection):
         :meth:`uv_to_dir` to float32 rounding)."""
         h, w = shape
         if np.dtype(dtype) != np.float32 or lo % w or (hi % w and hi != h * w):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         n = h
-        col = np.arange(w if ncols is None else ncols)
+        col = np.arange(col0, w if ncols is None else ncols)
         back = col >= n
         ci = (2.0 * np.where(back, col - n, col) + 1.0 - n)[None, :]
         sgn = np.where(back, -1.0, 1.0)[None, :]
@@ -151,6 +157,11 @@ class DualParaboloid(Projection):
     #: z → −z: the other half at the same (−a for the back's mirrored view) — the
     #: whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
     image_mirror_axes = (2, 1)
+
+    def texel_mirrors(self, shape: Shape) -> dict:
+        # and x → −x: a → −a in both halves, each half's columns reversed (first: the
+        # column mirror most sources can apply, a quarter of the grid with the rows')
+        return {0: (None, int(shape[0])), **super().texel_mirrors(shape)}
 
     def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path):

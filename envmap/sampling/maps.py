@@ -181,13 +181,16 @@ def _pairs(xy: NDArray[np.float32]) -> NDArray[np.uint64]:
 
 def _mirror_plan(src: Projection, dst: Projection, dst_shape: Shape):
     """The target grid's mirrors that the source can apply to atlas coordinates: a
-    column mirror ``(axis, rows or None)`` and a row mirror ``(axis, rows)`` (either
-    None), and the rows of the fundamental domain (``r ≤ rows[r]`` of the row mirror,
-    closed under the column mirror's row map, or every row)."""
-    h = _remap_shape(dst, dst_shape)[0]
+    column mirror ``(axis, rows or None, p)`` (columns reversed within blocks of
+    ``p``, the whole row: ``p = W``) and a row mirror ``(axis, rows)`` (either None),
+    and the rows of the fundamental domain (``r ≤ rows[r]`` of the row mirror, closed
+    under the column mirror's row map, or every row)."""
+    h, w = _remap_shape(dst, dst_shape)
     mirrors = dst.texel_mirrors(dst_shape)
     ok = {k: v for k, v in mirrors.items() if k in src.atlas_mirror_axes}
-    col = next(((k, r) for k, (r, rev) in ok.items() if rev), None)
+    col = next(
+        ((k, r, w if rev is True else int(rev)) for k, (r, rev) in ok.items() if rev), None
+    )
     row = next(((k, r) for k, (r, rev) in ok.items() if not rev and r is not None), None)
     rows = np.arange(h)
     if row is not None:
@@ -211,58 +214,88 @@ def _mirrored_atlas_xy(
 ) -> NDArray[np.float32] | None:
     """:func:`directions_to_atlas_xy` of the target's texel centres (no transform)
     computed on the fundamental domain of the mirrors that both projections share
-    (a quarter of a lat-long or disk grid, half of a cube's) and mirrored to the rest
-    by :meth:`~envmap.projections.Projection.mirror_atlas_xy`: the same coordinates to
-    float rounding (the mirrored directions are exact, the coordinates' rounding is
-    not symmetric).  None when no mirror applies."""
+    (a quarter of a lat-long, disk or dual paraboloid grid, half of a cube's) and
+    mirrored to the rest by :meth:`~envmap.projections.Projection.mirror_atlas_xy`:
+    the same coordinates to float rounding (the mirrored directions are exact, the
+    coordinates' rounding is not symmetric).  Where the target has
+    :meth:`~envmap.projections.Projection.valid_runs`, each band of rows is computed
+    only between its first and last valid column of each block (the rest is set
+    outside).  None when no mirror applies."""
     col, row, rows = _mirror_plan(src, dst, dst_shape)
     if col is None and row is None:
         return None
     h, w = _remap_shape(dst, dst_shape)
     out = np.empty((h, w, 2), dtype=np.float32)
-    wd = (w + 1) // 2 if col is not None else w  # domain columns (with the middle one)
+    p = w if col is None else col[2]  # column blocks (mirrored each within itself)
+    wd = (p + 1) // 2 if col is not None else p  # domain columns (with the middle one)
+    spans = [(a, a + wd) for a in range(0, w, p)]
     band = max(1, _BLOCK // w)
     valid = runs = None
     if dst.has_invalid_texels:
         runs = dst.valid_runs(dst_shape)
         if runs is None:
             valid = dst.valid_mask(dst_shape).reshape(h, w)
-    jobs = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+        else:  # narrower bands follow the runs closer (a disk: 17 % of the domain skipped)
+            band = max(1, band // 2)
+    bands = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+    jobs = []
+    for r0, r1 in bands:
+        for a, e in spans:
+            c0, c1 = a, e
+            if runs is not None:  # the band's valid columns in [a, e); the others invalid
+                st = np.maximum(runs[0][r0:r1], a)
+                sp = np.minimum(runs[1][r0:r1], e)
+                hit = sp > st
+                c0, c1 = (int(st[hit].min()), int(sp[hit].max())) if hit.any() else (a, a)
+                _pairs(out)[r0:r1, a:c0] = _OUTSIDE_PAIR
+                _pairs(out)[r0:r1, c1:e] = _OUTSIDE_PAIR
+            if c1 > c0:
+                jobs.append((r0, r1, c0, c1))
 
-    def work(job: tuple[int, int]) -> None:
-        r0, r1 = job
-        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=wd)
-        r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, wd, 2)
+    def work(job: tuple[int, int, int, int]) -> None:
+        r0, r1, c0, c1 = job
+        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
+        r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, c1 - c0, 2)
         r[~np.isfinite(r)] = _OUTSIDE
         # invalid target texels read 0 (the mask is symmetric too)
         if runs is not None:  # from the rows' runs, both coordinates at once
-            bad = ~runs_mask(runs[0][r0:r1], runs[1][r0:r1], wd)
+            bad = ~runs_mask(runs[0][r0:r1], runs[1][r0:r1], c1 - c0, col0=c0)
             if r.flags.c_contiguous:
                 np.copyto(_pairs(r), _OUTSIDE_PAIR, where=bad)
             else:
                 np.copyto(r, np.float32(_OUTSIDE), where=bad[..., None])
         elif valid is not None:
-            np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, :wd, None])
-        out[r0:r1, :wd] = r
+            np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, c0:c1, None])
+        out[r0:r1, c0:c1] = r
 
-    _run(work, jobs, rows.size * wd)
-    if col is not None:  # right half of the domain rows from the left half
-        k, rmap = col
-        cs = w // 2  # columns c < w − 1 − c (the middle column maps to itself)
-        for r0, r1 in jobs:
+    _run(work, jobs, rows.size * wd * len(spans))
+    if col is not None:  # each block's right half from its left half
+        k, rmap, _ = col
+        cs = p // 2  # columns c < p − 1 − c of a block (the middle column maps to itself)
+        for r0, r1 in bands:
             srows = slice(r0, r1) if rmap is None else rmap[r0:r1]
-            blk = out[srows, cs - 1 :: -1] if cs else out[srows, :0]
-            blk = blk.copy() if rmap is None else blk
-            src.mirror_atlas_xy(blk, src_shape, pad, k)
-            out[r0:r1, w - cs :] = blk
+            for a in range(0, w, p) if cs else ():
+                # copied reversed into place, then mirrored there (one pass less than
+                # through a temporary)
+                blk = out[r0:r1, a + p - cs : a + p]
+                blk[...] = out[srows, a + cs - 1 : (a - 1 if a else None) : -1]
+                src.mirror_atlas_xy(blk, src_shape, pad, k)
     if row is not None:  # the other rows from the domain's
         k, rmap = row
         strict = rows[rows < rmap[rows]]
         for i in range(0, strict.size, band):
             part = strict[i : i + band]
+            to = rmap[part]
+            if part[-1] - part[0] == part.size - 1 and (np.diff(to) == -1).all():
+                # consecutive rows onto consecutive rows, reversed (the usual case):
+                # copied into place, then mirrored there
+                blk = out[to[-1] : to[0] + 1]
+                blk[...] = out[part[0] : part[-1] + 1][::-1]
+                src.mirror_atlas_xy(blk, src_shape, pad, k)
+                continue
             blk = out[part]
             src.mirror_atlas_xy(blk, src_shape, pad, k)
-            out[rmap[part]] = blk
+            out[to] = blk
     return out.reshape(-1, 2)
 
 
