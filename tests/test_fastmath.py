@@ -329,3 +329,25 @@ def test_angular_valid_mask_without_sqrt():
         c = (np.arange(n) + 0.5) / n
         aa, bb = np.meshgrid(2 * c - 1, 1 - 2 * c)
         assert np.array_equal(proj.valid_mask((n, n)), np.sqrt(aa * aa + bb * bb) <= 1.0)
+
+
+@pytest.mark.parametrize("rmax", [1.0, 0.9])
+def test_nearest_disk_texel_is_the_brute_force_nearest(rmax):
+    """The nearest valid disk texel of the texels around the rim (the disks' atlas
+    fix-ups; integer positions take the row-by-row search) and of the same positions
+    as floats (the 5 × 5 tests) against a search over every valid texel: the nearest,
+    the first in row-major order among equally near ones."""
+    from envmap.projections.diskmath import nearest_disk_texel
+
+    for n in [*range(2, 41), 64, 101]:
+        a = 2.0 * (np.arange(n) + 0.5) / n - 1.0
+        vr, vc = np.nonzero(a[:, None] ** 2 + a[None, :] ** 2 <= rmax * rmax)  # row-major
+        c = (n - 1) / 2
+        ii, jj = (g.ravel() for g in np.meshgrid(np.arange(-4, n + 4), np.arange(-4, n + 4)))
+        r = np.hypot(ii - c, jj - c)
+        keep = (r >= rmax * n / 2 - 1.5) & (r <= rmax * n / 2 + 4)
+        ii, jj = ii[keep], jj[keep]
+        k = np.argmin((ii[:, None] - vc) ** 2 + (jj[:, None] - vr) ** 2, axis=1)  # first min
+        for pts in ((ii, jj), (ii.astype(np.float64), jj.astype(np.float64))):
+            bi, bj = nearest_disk_texel(*pts, n, rmax)
+            assert np.array_equal(bi, vc[k]) and np.array_equal(bj, vr[k]), n

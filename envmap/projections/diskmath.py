@@ -4,6 +4,8 @@ the nearest valid texel (docs/conventions.md §2, §2.3–2.5)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -189,8 +191,10 @@ def nearest_disk_texel(
     any position, inside the image or not).
 
     Searches the 5 × 5 texels around the point's radial projection one texel inside
-    the rim, which always holds the nearest valid texel; cost O(points).
+    the rim, which always holds the nearest valid texel; cost O(points).  The first
+    of equally near texels in row-major order of the 5 × 5 window wins.
     """
+    integral = np.asarray(i).dtype.kind in "iu" and np.asarray(j).dtype.kind in "iu"
     i = np.asarray(i, dtype=np.float64)
     j = np.asarray(j, dtype=np.float64)
     c = (n - 1) / 2.0
@@ -200,6 +204,8 @@ def nearest_disk_texel(
     scale = np.where(r > rin, rin / np.where(r > 0, r, 1.0), 1.0)
     pi = np.rint(c + di * scale).astype(np.int64)
     pj = np.rint(c + dj * scale).astype(np.int64)
+    if integral:
+        return _nearest_by_rows(i, j, pi, pj, n, rmax)
     best = np.full(i.shape, np.inf)
     bi = np.zeros(i.shape, dtype=np.int64)
     bj = np.zeros(i.shape, dtype=np.int64)
@@ -215,3 +221,50 @@ def nearest_disk_texel(
             bi = np.where(better, ci, bi)
             bj = np.where(better, cj, bj)
     return bi, bj
+
+
+def _nearest_by_rows(
+    i: NDArray, j: NDArray, pi: NDArray, pj: NDArray, n: int, rmax: float
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:func:`nearest_disk_texel`'s 5 × 5 search for integer positions, one window row
+    at a time: the valid texels of image row ``cj`` are one run of columns (the same
+    test, :func:`~envmap.projections.base.monotone_runs`), so the row's nearest is
+    ``i`` clamped to the run ∩ window — unique, as the squared distances are exact
+    integers — and the rows are compared in window order with the same strict ``<``
+    (the same texel as the 25 tests, 5× fewer operations)."""
+    lo, hi = _row_runs(n, rmax)
+    # rows outside the image: an empty run (first > last below); 5 of them each side,
+    # so rows pj − 2 … pj + 2 of a pj clamped to −3 … n + 2 stay in the table (farther
+    # rows are outside the image too)
+    lo = np.concatenate([[n] * 5, lo, [n] * 5])
+    hi = np.concatenate([[-1] * 5, hi - 1, [-1] * 5])
+    ii = i.astype(np.int64)
+    best = np.full(i.shape, np.inf)
+    bi = np.zeros(i.shape, dtype=np.int64)
+    bj = np.zeros(i.shape, dtype=np.int64)
+    row = np.clip(pj, -3, n + 2) + 5
+    for oj in range(-2, 3):
+        first = np.maximum(pi - 2, lo[row + oj])
+        last = np.minimum(pi + 2, hi[row + oj])
+        ci = np.minimum(np.maximum(ii, first), last)  # (first ≤ last where any is valid)
+        cj = pj + oj
+        d2 = ((i - ci) ** 2 + (j - cj) ** 2).astype(np.float64)
+        d2[first > last] = np.inf
+        better = d2 < best
+        best = np.where(better, d2, best)
+        bi = np.where(better, ci, bi)
+        bj = np.where(better, cj, bj)
+    return bi, bj
+
+
+@functools.lru_cache(maxsize=16)
+def _row_runs(n: int, rmax: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Per image row ``cj``, the run ``[lo, hi)`` of columns passing
+    :func:`nearest_disk_texel`'s disk test (read-only)."""
+    from .base import monotone_runs
+
+    t = 2.0 * (np.arange(n) + 0.5) / n - 1.0  # a of column ci, b of row cj (as the tests)
+    lo, hi = monotone_runs(t, t, lambda a, b: a * a + b * b <= rmax * rmax)
+    lo.setflags(write=False)
+    hi.setflags(write=False)
+    return lo, hi

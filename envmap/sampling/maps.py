@@ -122,6 +122,11 @@ def _remap_shape(proj: Projection, shape: Shape) -> tuple[int, int]:
 
 
 _BLOCK = 1 << 17  # texels per block (measured best on 2 cores: 128k, 2 threads)
+#: texels per job of mirrored map building: the float64 temporaries of a block of texel
+#: directions (256 KiB each) stay in a core's L2 — octahedral directions of 64k texels
+#: 2.5 ms, of two 32k halves 0.67 ms (measured); narrower bands also follow a disk's
+#: valid runs closer
+_JOB = 1 << 15
 
 
 def directions_to_atlas_xy(
@@ -229,14 +234,12 @@ def _mirrored_atlas_xy(
     p = w if col is None else col[2]  # column blocks (mirrored each within itself)
     wd = (p + 1) // 2 if col is not None else p  # domain columns (with the middle one)
     spans = [(a, a + wd) for a in range(0, w, p)]
-    band = max(1, _BLOCK // w)
+    band = max(1, _JOB // wd)
     valid = runs = None
     if dst.has_invalid_texels:
         runs = dst.valid_runs(dst_shape)
         if runs is None:
             valid = dst.valid_mask(dst_shape).reshape(h, w)
-        else:  # narrower bands follow the runs closer (a disk: 17 % of the domain skipped)
-            band = max(1, band // 2)
     bands = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
     jobs = []
     for r0, r1 in bands:
