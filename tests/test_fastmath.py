@@ -351,3 +351,30 @@ def test_nearest_disk_texel_is_the_brute_force_nearest(rmax):
         for pts in ((ii, jj), (ii.astype(np.float64), jj.astype(np.float64))):
             bi, bj = nearest_disk_texel(*pts, n, rmax)
             assert np.array_equal(bi, vc[k]) and np.array_equal(bj, vr[k]), n
+
+
+def test_cube_fused_atlas_xy_is_the_face_path():
+    """The cube's fused float32 atlas coordinates (convert's hot path) against the
+    face selection and face coordinates they fuse (dir_to_face_st_fast, then the face
+    blocks' offsets), bit for bit — ties between components (edges, corners) and
+    signed zeros included — and against the float64 uv path to float32 rounding."""
+    from envmap.projections.cubemap import dir_to_face_st_fast
+
+    proj = projections.get("cubemap")
+    rng = np.random.default_rng(4)
+    d = rng.standard_normal((20_000, 3))
+    e = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    signs = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)])
+    d = np.concatenate([d, (e[:, None] * signs[None]).reshape(-1, 3)])
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    d = np.concatenate([d, np.float32([[-0.0, -0.0, 1], [0, -0.0, -1], [-0.0, 1, 0]])])
+    for n, pad in ((512, 1), (37, 2), (8, 4)):
+        shape = proj.shape(n)
+        want = proj._face_xy(*dir_to_face_st_fast(d), shape, pad)
+        got = proj.dir_to_atlas_xy(d, shape, pad, trusted=True)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), n
+        ref = proj.uv_to_atlas_xy(proj.dir_to_uv(d.astype(np.float64)), shape, pad)
+        # float32 arithmetic against float64: measured ≤ 6.1e-8 × the atlas width
+        # (≈ 1 ulp of the coordinates), bound 2e-7 (3×); a wrong face or offset is
+        # off by whole texels
+        assert np.abs(got - ref).max() < 2e-7 * 3 * (n + 2 * pad), n
