@@ -275,14 +275,16 @@ def _mirrored_atlas_xy(
     if col is not None:  # each block's right half from its left half
         k, rmap, _ = col
         cs = p // 2  # columns c < p − 1 − c of a block (the middle column maps to itself)
+        pairs = _pairs(out)
         for r0, r1 in bands:
             srows = slice(r0, r1) if rmap is None else rmap[r0:r1]
             for a in range(0, w, p) if cs else ():
                 # copied reversed into place, then mirrored there (one pass less than
-                # through a temporary)
-                blk = out[r0:r1, a + p - cs : a + p]
-                blk[...] = out[srows, a + cs - 1 : (a - 1 if a else None) : -1]
-                src.mirror_atlas_xy(blk, src_shape, pad, k)
+                # through a temporary); as uint64 pairs: numpy copies reversed 8-byte
+                # elements 10× faster than reversed float32 pairs (measured)
+                rev = slice(a + cs - 1, a - 1 if a else None, -1)
+                pairs[r0:r1, a + p - cs : a + p] = pairs[srows, rev]
+                src.mirror_atlas_xy(out[r0:r1, a + p - cs : a + p], src_shape, pad, k)
     if row is not None:  # the other rows from the domain's
         k, rmap = row
         strict = rows[rows < rmap[rows]]
