@@ -151,14 +151,16 @@ class _Disk(Projection):
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         rho = np.sqrt(x * x + y * y)
         on_axis = rho == 0
-        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho), z)
+        axis = bool(on_axis.any())  # (rare: directions exactly on the axis)
+        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho) if axis else rho, z)
         out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         half = d.dtype.type(n / 2.0)
         c = d.dtype.type(n / 2.0 + pad - 0.5)
         np.multiply(x, k, out=out[..., 0])
         np.multiply(y, k, out=out[..., 1])
         # on the axis: F → centre (k·0 = 0), −F → (a, b) = (1, 0) by the atan2(0,0) rule
-        out[..., 0] = np.where(on_axis & (z < 0), 1.0, out[..., 0])
+        if axis:
+            np.copyto(out[..., 0], d.dtype.type(1.0), where=on_axis & (z < 0))
         out[..., 0] *= half
         out[..., 1] *= -half
         out += c
@@ -378,13 +380,20 @@ class Angular(_Disk):
         # r in float64, and beyond r = 1/2 through 1 − r: sin(πr) = sin(π(1 − r)),
         # cos(πr) = −cos(π(1 − r)), so float32 rounding of π·r (2.4e-7 rad near the
         # rim) never enters
-        r64 = np.sqrt(s) * (1.0 / n)
+        # (min(r, 1 − r) is the where(r > ½, 1 − r, r) of the two forms, in place)
+        r64 = np.sqrt(s)
+        r64 *= 1.0 / n
         far = r64 > 0.5
-        ps = (np.where(far, 1.0 - r64, r64) * np.pi).astype(np.float32)
+        t = np.subtract(1.0, r64)
+        np.minimum(t, r64, out=t)
+        t *= np.pi
+        ps = t.astype(np.float32)
         r = r64.astype(np.float32)
         k = np.sin(ps)
-        np.divide(k, r, out=k, where=r > 0)
-        k[r == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k /= r  # (0/0 at the centre only, set below)
+        if not s.all():
+            k[s == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
         d = np.empty((3,) + s.shape, dtype=np.float32)
         np.multiply(a, k, out=d[0])
         np.multiply(b, k, out=d[1])

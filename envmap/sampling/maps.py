@@ -259,7 +259,8 @@ def _mirrored_atlas_xy(
         r0, r1, c0, c1 = job
         d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
         r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, c1 - c0, 2)
-        r[~np.isfinite(r)] = _OUTSIDE
+        if not np.isfinite(r.sum()):  # (one pass: a NaN or ±inf makes the sum non-finite)
+            r[~np.isfinite(r)] = _OUTSIDE
         # invalid target texels read 0 (the mask is symmetric too)
         if runs is not None:  # from the rows' runs, both coordinates at once
             bad = ~runs_mask(runs[0][r0:r1], runs[1][r0:r1], c1 - c0, col0=c0)
