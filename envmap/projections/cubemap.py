@@ -415,16 +415,18 @@ class CubeMap(Projection):
         faces = np.arange(6)
         offx = ((faces % 3) * m + (pad - 0.5)).astype(np.float32)
         offy = ((faces // 3) * m + (pad - 0.5)).astype(np.float32)
-        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
-        ox, oy = out[..., 0], out[..., 1]
+        # contiguous passes, interleaved once (strided halves of pairs are ~3x slower)
         np.multiply(sc, inv, out=sc)
         sc += f32(0.5)
-        np.multiply(sc, n, out=ox)
-        ox += np.take(offx, face)
+        sc *= f32(n)
+        sc += np.take(offx, face)
         np.multiply(tc, inv, out=tc)
         tc += f32(0.5)
-        np.multiply(tc, n, out=oy)
-        oy += np.take(offy, face)
+        tc *= f32(n)
+        tc += np.take(offy, face)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        out[..., 0] = sc
+        out[..., 1] = tc
         return out
 
     def texel_dirs_block(

@@ -153,18 +153,20 @@ class _Disk(Projection):
         on_axis = rho == 0
         axis = bool(on_axis.any())  # (rare: directions exactly on the axis)
         k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho) if axis else rho, z)
-        out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
         half = d.dtype.type(n / 2.0)
         c = d.dtype.type(n / 2.0 + pad - 0.5)
-        np.multiply(x, k, out=out[..., 0])
-        np.multiply(y, k, out=out[..., 1])
+        # each coordinate in a contiguous temporary, interleaved once at the end
+        # (numpy's loops on the strided halves of the pairs are ~3x slower)
+        ox = np.multiply(x, k)
+        oy = np.multiply(y, k, out=k)
         # on the axis: F → centre (k·0 = 0), −F → (a, b) = (1, 0) by the atan2(0,0) rule
         if axis:
-            np.copyto(out[..., 0], d.dtype.type(1.0), where=on_axis & (z < 0))
-        out[..., 0] *= half
-        out[..., 1] *= -half
-        out += c
-        return out
+            np.copyto(ox, d.dtype.type(1.0), where=on_axis & (z < 0))
+        ox *= half
+        ox += c
+        oy *= -half
+        oy += c
+        return _interleave(ox, oy)
 
     #: x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
     #: valid disk is symmetric)
@@ -207,6 +209,14 @@ class _Disk(Projection):
         n = shape[0]
         bi, bj = nearest_disk_texel(ii, jj, n, self.rmax)
         return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
+
+
+def _interleave(x: NDArray, y: NDArray) -> NDArray:
+    """Coordinate pairs ``(..., 2)`` from two same-shaped arrays."""
+    out = np.empty(x.shape + (2,), dtype=x.dtype)
+    out[..., 0] = x
+    out[..., 1] = y
+    return out
 
 
 def _normalised(d: NDArray) -> NDArray:

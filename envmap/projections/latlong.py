@@ -171,18 +171,20 @@ class LatLong(Projection):
         its 2e-4 rad correction: ``u`` needs no wrap, and the few texels that land that
         far past ``u = 0`` or ``1`` read the periodic padding (the same values)."""
         f = np.float32
-        out = np.empty(x.shape + (2,), dtype=np.float32)
-        ux = out[..., 0]
-        ux[...] = atan2_f32(x, -z)
+        # contiguous passes, interleaved once (strided halves of pairs are ~3x slower)
+        ux = atan2_f32(x, -z)
         ux *= f(w / (2.0 * np.pi))
         rho = x * x
         rho += z * z
         np.copyto(ux, f(w / 2.0), where=rho == 0)  # poles: u = 0.5
         np.sqrt(rho, out=rho)
-        vy = out[..., 1]
-        vy[...] = atan2_f32(rho, y)
+        vy = atan2_f32(rho, y)
         vy *= f(h / np.pi)
-        out += f(pad - 0.5)
+        ux += f(pad - 0.5)
+        vy += f(pad - 0.5)
+        out = np.empty(x.shape + (2,), dtype=np.float32)
+        out[..., 0] = ux
+        out[..., 1] = vy
         return out
 
     #: x → −x: λ → −λ, the columns reversed; y → −y: θ → π − θ, the rows reversed

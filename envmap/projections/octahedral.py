@@ -150,10 +150,14 @@ class Octahedral(Projection):
         np.copyto(qp, fq, where=lower)
         half = f(shape[0] / 2.0)
         off = f(shape[0] / 2.0 + pad - 0.5)
+        # contiguous passes, interleaved once (strided halves of pairs are ~3x slower)
+        pp *= half
+        pp += off
+        qp *= half
+        qp += off
         out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
-        np.multiply(pp, half, out=out[..., 0])
-        np.multiply(qp, half, out=out[..., 1])
-        out += off
+        out[..., 0] = pp
+        out[..., 1] = qp
         return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:

@@ -173,16 +173,19 @@ class DualParaboloid(Projection):
         inv = np.abs(z)
         inv += f(1)
         np.divide(f(1), inv, out=inv)
-        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
-        ox, oy = out[..., 0], out[..., 1]
-        np.multiply(x, inv, out=ox)
+        # each coordinate in a contiguous temporary, interleaved once at the end
+        # (numpy's loops on the strided halves of the pairs are ~3x slower)
+        ox = np.multiply(x, inv)
         np.negative(ox, out=ox, where=back)
         ox *= f(w / 4.0)
         ox += f(w / 4.0 + pad - 0.5)
         np.add(ox, f(w / 2.0), out=ox, where=back)
-        np.multiply(y, inv, out=oy)
+        oy = np.multiply(y, inv, out=inv)
         oy *= f(-h / 2.0)
         oy += f(h / 2.0 + pad - 0.5)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        out[..., 0] = ox
+        out[..., 1] = oy
         return out
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
