@@ -120,3 +120,30 @@ def test_texel_dirs_block_column_ranges(name):
     for r0, r1, c0, c1 in [(0, h, 0, w), (1, 4, 3, w - 2), (0, 2, w // 2, w // 2 + 1)]:
         got = proj.texel_dirs_block(shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
         assert np.array_equal(got.reshape(r1 - r0, c1 - c0, 3), full[r0:r1, c0:c1])
+
+
+def test_cube_pair_mirrors_are_the_face_rule():
+    """The cube's mirror of float32 coordinate pairs (one table lookup per pair)
+    against the face-by-face rule of the general path (float64 pairs: the same
+    differences, exact there), bit for bit, outside pairs (−10) included; and against
+    the atlas coordinates of the mirrored directions to float rounding."""
+    cube = projections.get("cubemap")
+    rng = np.random.default_rng(8)
+    d = rng.standard_normal((4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for n, pad in ((512, 1), (13, 2)):
+        shape = cube.shape(n)
+        xy = cube.dir_to_atlas_xy(d, shape, pad).astype(np.float32)
+        xy[::7] = -10.0
+        for axis in (0, 1):
+            fast = xy.copy()
+            cube.mirror_atlas_xy(fast, shape, pad, axis)
+            slow = xy.astype(np.float64)
+            cube.mirror_atlas_xy(slow, shape, pad, axis)
+            assert np.array_equal(fast, slow.astype(np.float32)), (n, axis)
+            flip = d.copy()
+            flip[:, axis] *= -1
+            want = cube.dir_to_atlas_xy(flip, shape, pad)
+            ok = xy[:, 0] > -5
+            assert (fast[~ok] == -10).all()
+            assert np.abs(fast[ok] - want[ok]).max() < 1e-3  # float32 rounding of ~1500

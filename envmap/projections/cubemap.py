@@ -7,6 +7,7 @@ coordinates used by :class:`Projection` are those of the ``hstrip`` atlas:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -119,30 +120,42 @@ def _mirror_tables(n: int, pad: int, axis: int, dtype: np.dtype) -> tuple[NDArra
 
 
 def _mirror_pairs(xy: NDArray[np.float32], n: int, pad: int, axis: int) -> None:
-    """:meth:`CubeMap.mirror_atlas_xy` of float32 pairs (contiguous pairs), each pair one
-    complex number ``z = x + iy``: x → −x is ``z' = K[f] − z̄`` and y → −y
-    ``z' = z̄ + (D[f] + iK[f])`` (:func:`_mirror_tables`), one complex operation
-    per texel on a table indexed by the atlas block ``3⌊y/m⌋ + ⌊x/m⌋`` (the same
-    products as the general path: the same numbers); the pairs outside the atlas
-    (both coordinates −10, as the map builder writes them) index entries that give
-    −10 again.  2.3-2.6x faster than the general path at 512² pairs (measured)."""
+    """:meth:`CubeMap.mirror_atlas_xy` of float32 pairs (contiguous pairs): the atlas
+    block ``3⌊y/m⌋ + ⌊x/m⌋`` of each pair (⌊·⌋ of the scaled pairs in one contiguous
+    pass) indexes per-block tables (:func:`_pair_tables`): x → −x is ``x' = K[f] − x``
+    (y unchanged), y → −y one complex operation per pair, ``z' = z̄ + (D[f] + iK[f])``
+    with ``z = x + iy`` — the same products as the general path, so the same numbers;
+    the pairs outside the atlas (both coordinates −10, as the map builder writes them)
+    index entries that give −10 again.  ~3x faster than the general path (measured)."""
     m = n + 2 * pad
-    k, dk = _mirror_tables(n, pad, axis, np.dtype(np.float32))
-    z = xy.view(np.complex64)[..., 0]
-    x, y = xy[..., 0], xy[..., 1]
-    inv = np.float32(1.0 / m)
-    code = np.floor(y * inv)
-    code *= np.float32(3)
-    code += np.floor(x * inv)
-    # codes −4 … −1: (−10, −10) and the like; 0 … 5 the faces
-    np.clip(code, np.float32(-4), np.float32(5), out=code)
+    q = np.multiply(xy, np.float32(1.0 / m))
+    np.floor(q, out=q)
+    code = q[..., 1] * np.float32(3)
+    code += q[..., 0]
+    # codes −4 … −1: (−10, −10) and the like, 0 … 5 the faces; indices clipped to the
+    # table (as codes clipped to −4 … 5)
     code += np.float32(4)
-    if axis == 0:  # K − z̄ = (K − x) + iy;  −10 − 10i = (−20) − (−10 + 10i)
-        tab = np.concatenate([np.full(4, -20.0), k]).astype(np.complex64)
-        np.subtract(np.take(tab, code.astype(np.intp)), np.conjugate(z), out=z)
+    idx = code.astype(np.intp)
+    tab = _pair_tables(n, pad, axis)
+    if axis == 0:  # K − x;  −10 = (−20) − (−10)
+        x = xy[..., 0]
+        np.subtract(np.take(tab, idx, mode="clip"), x, out=x)
     else:  # z̄ + D + iK = (x + D) + i(K − y);  −10 − 10i = (−10 + 10i) − 20i
+        z = xy.view(np.complex64)[..., 0]
+        np.add(np.conjugate(z), np.take(tab, idx, mode="clip"), out=z)
+
+
+@functools.lru_cache(maxsize=32)
+def _pair_tables(n: int, pad: int, axis: int) -> NDArray:
+    """The tables of :func:`_mirror_pairs`, indexed by atlas block + 4 (0 … 3: outside):
+    float32 ``K`` for x → −x, complex64 ``D + iK`` for y → −y (read-only)."""
+    k, dk = _mirror_tables(n, pad, axis, np.dtype(np.float32))
+    if axis == 0:
+        tab = np.concatenate([np.full(4, -20.0), k]).astype(np.float32)
+    else:
         tab = np.concatenate([np.full(4, -20.0j), dk + 1j * k]).astype(np.complex64)
-        np.add(np.conjugate(z), np.take(tab, code.astype(np.intp)), out=z)
+    tab.setflags(write=False)
+    return tab
 
 
 @dataclass(frozen=True)
