@@ -489,24 +489,21 @@ def monotone_runs(a: NDArray, b: NDArray, valid) -> tuple[NDArray[np.intp], NDAr
     each rounded operation is monotone).  The answers are those of ``valid`` on the full
     grid, bit for bit."""
     a = np.asarray(a)
-    b = np.asarray(b)
+    b = np.asarray(b).reshape(-1)
+    n, k = a.size, b.size
     mid = int(np.searchsorted(a, 0.0))  # a[:mid] < 0 ≤ a[mid:]
-    # left part: the first valid column in [0, mid) (mid: none); right part: the first
-    # invalid column in [mid, n) (n: none)
-    lo, hi = np.zeros(b.shape, np.intp), np.full(b.shape, mid, np.intp)
+    # both searches at once (half the calls): the left part's first valid column in
+    # [0, mid) (mid: none), the right part's first invalid one in [mid, n) (n: none)
+    bb = np.concatenate([b, b])
+    want = np.repeat([True, False], k)
+    lo = np.repeat(np.array([0, mid], np.intp), k)
+    hi = np.repeat(np.array([mid, n], np.intp), k)
     while (lo < hi).any():
         m = (lo + hi) // 2
-        ok = valid(a[np.minimum(m, a.size - 1)], b) & (m < hi)
-        hi = np.where(ok, m, hi)
-        lo = np.where(ok | (m >= hi), lo, m + 1)
-    left = lo
-    lo, hi = np.full(b.shape, mid, np.intp), np.full(b.shape, a.size, np.intp)
-    while (lo < hi).any():
-        m = (lo + hi) // 2
-        bad = ~valid(a[np.minimum(m, a.size - 1)], b) & (m < hi)
-        hi = np.where(bad, m, hi)
-        lo = np.where(bad | (m >= hi), lo, m + 1)
-    return left, lo
+        hit = (valid(a[np.minimum(m, n - 1)], bb) == want) & (m < hi)
+        hi = np.where(hit, m, hi)
+        lo = np.where(hit | (m >= hi), lo, m + 1)
+    return lo[:k], lo[k:]
 
 
 def runs_mask(starts: NDArray, stops: NDArray, width: int, col0: int = 0) -> NDArray[np.bool_]:
