@@ -147,3 +147,30 @@ def test_cube_pair_mirrors_are_the_face_rule():
             ok = xy[:, 0] > -5
             assert (fast[~ok] == -10).all()
             assert np.abs(fast[ok] - want[ok]).max() < 1e-3  # float32 rounding of ~1500
+
+
+@pytest.mark.parametrize(
+    ("s", "d"),
+    [("latlong", "octahedral"), ("angular", "octahedral"), ("octahedral", "mirror_ball"),
+     ("octahedral", "dual_paraboloid"), ("cubemap", "octahedral")],
+)  # fmt: skip
+def test_flipped_row_directions_are_exact(s, d):
+    """Where the source cannot flip the target's rows in its coordinates, the flipped
+    rows' directions are the domain rows' with one component negated (targets with
+    integer texel-centre grids): their coordinates — the domain columns, before any
+    column mirror — are those computed texel by texel, bit for bit."""
+    src, dst = projections.get(s), projections.get(d)
+    for ss, ds in zip(SIZES[s], SIZES[d], strict=True):
+        src_shape, dst_shape = src.shape(ss), dst.shape(ds)
+        col, row, _ = _mirror_plan(src, dst, dst_shape)
+        assert row is None and dst.texel_dirs_mirror_exact  # (the case under test)
+        got = point_maps(src, src_shape, dst, dst_shape, None, BILINEAR)
+        want = directions_to_atlas_xy(src, src_shape, None, None, BILINEAR.pad, dst, dst_shape)
+        if dst.has_invalid_texels:
+            want[~dst.valid_mask(dst_shape).ravel()] = -10.0
+        want = want.reshape(got.shape)
+        h, w = got.shape[:2]
+        p = w if col is None else col[2]
+        for a in range(0, w, p):
+            cols = slice(a, a + (p + 1) // 2)
+            assert np.array_equal(got[h // 2 :, cols], want[h // 2 :, cols]), (ss, ds)

@@ -245,6 +245,12 @@ class Projection(ABC):
     #: paraboloid); ``None``: no such flips (a class attribute, not a dataclass field)
     image_mirror_axes: ClassVar[tuple[int, int] | None] = None
 
+    #: whether :meth:`texel_dirs_block` (float32) gives mirrored texels exactly the
+    #: mirrored directions of :meth:`texel_mirrors` (grids of integer texel-centre
+    #: coordinates: disks, dual paraboloid, octahedral), so map building may mirror
+    #: directions instead of computing them
+    texel_dirs_mirror_exact: ClassVar[bool] = False
+
     @property
     def atlas_mirror_axes(self) -> frozenset[int]:
         """Axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is

@@ -171,6 +171,7 @@ class _Disk(Projection):
     #: x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
     #: valid disk is symmetric)
     image_mirror_axes = (0, 1)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the

@@ -130,6 +130,7 @@ class Octahedral(Projection):
     #: x → −x: p → −p, the columns reversed; z → −z: q → −q, the rows reversed
     #: (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
     image_mirror_axes = (0, 2)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
 
     def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path)

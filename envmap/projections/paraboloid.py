@@ -157,6 +157,7 @@ class DualParaboloid(Projection):
     #: z → −z: the other half at the same (−a for the back's mirrored view) — the
     #: whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
     image_mirror_axes = (2, 1)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
 
     def texel_mirrors(self, shape: Shape) -> dict:
         # and x → −x: a → −a in both halves, each half's columns reversed (first: the

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from .. import threads as _threads
 from ..errors import UsageError
 from ..geometry import as_rotation, rotation_is_identity
-from ..projections.base import Projection, Shape, runs_mask
+from ..projections.base import Projection, Shape, runs_mask, soa_dirs
 from . import filters as _filters
 
 _OUTSIDE = -10.0
@@ -227,9 +227,23 @@ def _mirrored_atlas_xy(
     only between its first and last valid column of each block (the rest is set
     outside).  None when no mirror applies."""
     col, row, rows = _mirror_plan(src, dst, dst_shape)
-    if col is None and row is None:
-        return None
     h, w = _remap_shape(dst, dst_shape)
+    # the target's row flip that the source cannot apply to its coordinates: where the
+    # target's texel directions are exactly mirrored (integer texel-centre grids), the
+    # flipped rows' directions are the domain rows' with one component negated —
+    # computed once, mapped twice (the same numbers as computing them)
+    drow = None
+    if row is None and dst.texel_dirs_mirror_exact:
+        flip = np.arange(h)[::-1]
+        drow = next(
+            (k for k, (r, rev) in dst.texel_mirrors(dst_shape).items()
+             if not rev and r is not None and np.array_equal(r, flip)),
+            None,
+        )  # fmt: skip
+        if drow is not None:
+            rows = np.flatnonzero(np.arange(h) <= flip)
+    if col is None and row is None and drow is None:
+        return None
     out = np.empty((h, w, 2), dtype=np.float32)
     p = w if col is None else col[2]  # column blocks (mirrored each within itself)
     wd = (p + 1) // 2 if col is not None else p  # domain columns (with the middle one)
@@ -242,22 +256,27 @@ def _mirrored_atlas_xy(
             valid = dst.valid_mask(dst_shape).reshape(h, w)
     bands = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
     jobs = []
+    flipped = []  # the bands' flipped rows (direction row mirror)
     for r0, r1 in bands:
+        # rows r < h − 1 − r of the band, flipped: [h − min(r1, h//2), h − r0)
+        m0, m1 = (h - min(r1, h // 2), h - r0) if drow is not None and r0 < h // 2 else (0, 0)
+        if m1 > m0:
+            flipped.append((m0, m1))
         for a, e in spans:
             c0, c1 = a, e
-            if runs is not None:  # the band's valid columns in [a, e); the others invalid
-                st = np.maximum(runs[0][r0:r1], a)
-                sp = np.minimum(runs[1][r0:r1], e)
+            if runs is not None:  # the bands' valid columns in [a, e); the others invalid
+                sl = [slice(r0, r1)] + ([slice(m0, m1)] if m1 > m0 else [])
+                st = np.maximum(np.concatenate([runs[0][q] for q in sl]), a)
+                sp = np.minimum(np.concatenate([runs[1][q] for q in sl]), e)
                 hit = sp > st
                 c0, c1 = (int(st[hit].min()), int(sp[hit].max())) if hit.any() else (a, a)
-                _pairs(out)[r0:r1, a:c0] = _OUTSIDE_PAIR
-                _pairs(out)[r0:r1, c1:e] = _OUTSIDE_PAIR
+                for q in sl:
+                    _pairs(out)[q, a:c0] = _OUTSIDE_PAIR
+                    _pairs(out)[q, c1:e] = _OUTSIDE_PAIR
             if c1 > c0:
-                jobs.append((r0, r1, c0, c1))
+                jobs.append((r0, r1, c0, c1, m0, m1))
 
-    def work(job: tuple[int, int, int, int]) -> None:
-        r0, r1, c0, c1 = job
-        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
+    def store(r0: int, r1: int, c0: int, c1: int, d: NDArray) -> None:
         r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, c1 - c0, 2)
         if not np.isfinite(r.sum()):  # (one pass: a NaN or ±inf makes the sum non-finite)
             r[~np.isfinite(r)] = _OUTSIDE
@@ -272,12 +291,24 @@ def _mirrored_atlas_xy(
             np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, c0:c1, None])
         out[r0:r1, c0:c1] = r
 
+    def work(job: tuple[int, ...]) -> None:
+        r0, r1, c0, c1, m0, m1 = job
+        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
+        store(r0, r1, c0, c1, d)
+        if m1 > m0:  # the flipped rows: the first m1 − m0 rows reversed, drow negated
+            g = d.reshape(r1 - r0, c1 - c0, 3)[m1 - m0 - 1 :: -1]
+            f = np.empty((3, m1 - m0, c1 - c0), dtype=np.float32)  # components apart
+            for k in range(3):
+                f[k] = g[..., k]
+            np.negative(f[drow], out=f[drow])
+            store(m0, m1, c0, c1, soa_dirs(f))
+
     _run(work, jobs, rows.size * wd * len(spans))
     if col is not None:  # each block's right half from its left half
         k, rmap, _ = col
         cs = p // 2  # columns c < p − 1 − c of a block (the middle column maps to itself)
         pairs = _pairs(out)
-        for r0, r1 in bands:
+        for r0, r1 in bands + flipped:
             srows = slice(r0, r1) if rmap is None else rmap[r0:r1]
             for a in range(0, w, p) if cs else ():
                 # copied reversed into place, then mirrored there (one pass less than
