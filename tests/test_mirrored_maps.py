@@ -174,3 +174,26 @@ def test_flipped_row_directions_are_exact(s, d):
         for a in range(0, w, p):
             cols = slice(a, a + (p + 1) // 2)
             assert np.array_equal(got[h // 2 :, cols], want[h // 2 :, cols]), (ss, ds)
+
+
+def test_dual_paraboloid_atlas_x_mirror():
+    """The dual paraboloid's atlas x mirror (each half reflected about its centre)
+    against the coordinates of the mirrored directions, both halves, to float32
+    rounding; outside pairs (−10) stay outside."""
+    dp = projections.get("dual_paraboloid")
+    rng = np.random.default_rng(11)
+    d = rng.standard_normal((5000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for n, pad in ((1024, 1), (13, 2)):
+        shape = dp.shape(n)
+        xy = dp.dir_to_atlas_xy(d.astype(np.float32), shape, pad, trusted=True)
+        xy[::9] = -10.0
+        got = xy.copy()
+        dp.mirror_atlas_xy(got, shape, pad, 0)
+        flip = d * np.array([-1.0, 1.0, 1.0])
+        want = dp.dir_to_atlas_xy(flip.astype(np.float32), shape, pad, trusted=True)
+        ok = xy[:, 0] > -5
+        assert (got[~ok] == -10).all()
+        # float32 coordinates up to ~2n: measured ≤ 1 ulp (1.2e-4 at n = 1024); a wrong
+        # half or reflection centre is off by whole texels
+        assert np.abs(got[ok] - want[ok]).max() <= 4 * np.spacing(np.float32(2 * n + 2 * pad))

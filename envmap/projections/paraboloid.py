@@ -159,6 +159,27 @@ class DualParaboloid(Projection):
     image_mirror_axes = (2, 1)
     texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
 
+    @property
+    def atlas_mirror_axes(self) -> frozenset[int]:
+        """z and y (the image flips) and x (each half's columns flipped)."""
+        return frozenset({0, 1, 2})
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        """x → −x: ``a → −a`` in each half, the atlas x reflected about its half's
+        centre — ``x ↦ (n + 2 pad − 1) − x`` in the front half (``x ≤ n + pad − ½``,
+        its rim included), ``x ↦ (3n + 2 pad − 1) − x`` in the back half; pairs outside
+        the atlas (−10) stay.  Other axes: the image flips (:class:`Projection`)."""
+        if axis != 0:
+            super().mirror_atlas_xy(xy, shape, pad, axis)
+            return
+        n = int(shape[0])
+        f = xy.dtype.type
+        x = xy[..., 0]
+        k = np.where(x <= f(n + pad - 0.5), f(n + 2 * pad - 1), f(3 * n + 2 * pad - 1))
+        np.subtract(k, x, out=k)
+        np.copyto(k, x, where=x < 0)  # (outside: unchanged)
+        x[...] = k
+
     def texel_mirrors(self, shape: Shape) -> dict:
         # and x → −x: a → −a in both halves, each half's columns reversed (first: the
         # column mirror most sources can apply, a quarter of the grid with the rows')
