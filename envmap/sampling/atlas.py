@@ -54,12 +54,19 @@ def atlas_plan(proj: Projection, shape: Shape, pad: int) -> AtlasPlan:
     blocks = tuple(proj.atlas_blocks(shape, pad))
     ash = proj.atlas_shape(shape, pad)
     # every atlas texel written by a block or a fix-up (O(n), no sort; disks fix texels
-    # inside the image too, so counts of the two would overlap)
-    hit = np.zeros(ash, dtype=bool)
-    for _, dst_sl in blocks:
-        hit[dst_sl] = True
-    hit.reshape(-1)[dst] = True
-    covered = bool(hit.all())
+    # inside the image too, so counts of the two would overlap — but fewer writes than
+    # atlas texels cannot cover it: the disks' and the dual paraboloid's corners)
+    writes = dst.size + sum(
+        int(np.prod([len(range(*sl.indices(n))) for sl, n in zip(dst_sl, ash, strict=True)]))
+        for _, dst_sl in blocks
+    )
+    covered = False
+    if writes >= ash[0] * ash[1]:
+        hit = np.zeros(ash, dtype=bool)
+        for _, dst_sl in blocks:
+            hit[dst_sl] = True
+        hit.reshape(-1)[dst] = True
+        covered = bool(hit.all())
     gather_only = src.shape[1] == 1 and bool(np.all(w == 1))
     return AtlasPlan(ash, blocks, dst, src, w, bool(covered), gather_only)
 
