@@ -197,3 +197,18 @@ def test_dual_paraboloid_atlas_x_mirror():
         # float32 coordinates up to ~2n: measured ≤ 1 ulp (1.2e-4 at n = 1024); a wrong
         # half or reflection centre is off by whole texels
         assert np.abs(got[ok] - want[ok]).max() <= 4 * np.spacing(np.float32(2 * n + 2 * pad))
+
+
+@pytest.mark.parametrize(("s", "d"), [("mirror_ball", "angular"), ("angular", "mirror_ball")])
+def test_disk_quarter_transpose_is_exact(s, d):
+    """Disk → disk: the quarter's texels above its diagonal are those below it with
+    the coordinates swapped (the transpose maps (x, y, z) to (−y, −x, z)); the whole
+    quarter equals the maps computed texel by texel, bit for bit."""
+    src, dst = projections.get(s), projections.get(d)
+    for size in (64, 47, 256):
+        src_shape, dst_shape = src.shape(size), dst.shape(size + 3)
+        got = point_maps(src, src_shape, dst, dst_shape, None, BILINEAR)
+        want = directions_to_atlas_xy(src, src_shape, None, None, BILINEAR.pad, dst, dst_shape)
+        want[~dst.valid_mask(dst_shape).ravel()] = -10.0
+        m = (dst_shape[0] + 1) // 2
+        assert np.array_equal(got[:m, :m], want.reshape(got.shape)[:m, :m]), size

@@ -250,6 +250,13 @@ class Projection(ABC):
     #: coordinates: disks, dual paraboloid, octahedral), so map building may mirror
     #: directions instead of computing them
     texel_dirs_mirror_exact: ClassVar[bool] = False
+    #: whether the (square) texel grid's transpose — texel ``(r, c)`` ↔ ``(c, r)`` — maps
+    #: each texel's direction ``(x, y, z)`` to ``(−y, −x, z)``, exactly in float32
+    #: :meth:`texel_dirs_block` (the disks: ``(a, b) → (−b, −a)``)
+    texel_transpose: ClassVar[bool] = False
+    #: whether swapping the two atlas coordinates gives those of ``(−y, −x, z)``, bit for
+    #: bit in the float32 hot path (the disks)
+    atlas_transpose: ClassVar[bool] = False
 
     @property
     def atlas_mirror_axes(self) -> frozenset[int]:

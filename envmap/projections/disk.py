@@ -172,6 +172,10 @@ class _Disk(Projection):
     #: valid disk is symmetric)
     image_mirror_axes = (0, 1)
     texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
+    #: (a, b) → (−b, −a): the texel grid transposed; in the atlas the two coordinates
+    #: swap (x = a·n/2 + c, y = −b·n/2 + c, with |(x, y)| and so k unchanged)
+    texel_transpose = True
+    atlas_transpose = True
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the

@@ -184,6 +184,26 @@ def _pairs(xy: NDArray[np.float32]) -> NDArray[np.uint64]:
     return xy.view(np.uint64)[..., 0]
 
 
+def _swapped(v: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """Coordinate pairs as uint64 with their two float32 halves swapped."""
+    t = v >> np.uint64(32)
+    t |= v << np.uint64(32)
+    return t
+
+
+def _transpose_upper(q: NDArray[np.uint64], tile: int = 64) -> None:
+    """In place: the strict upper triangle of the square ``q`` (pairs as uint64) from
+    its lower triangle, transposed and the pairs swapped — tile by tile of ``tile``
+    rows (a transposed read of a few hundred KiB stays in cache)."""
+    m = q.shape[0]
+    for i0 in range(0, m, tile):
+        i1 = min(i0 + tile, m)
+        q[i0:i1, i1:] = _swapped(q[i1:, i0:i1].T)
+        d = q[i0:i1, i0:i1]
+        upper = np.triu(np.ones((i1 - i0, i1 - i0), dtype=bool), 1)
+        np.copyto(d, _swapped(d.T), where=upper)
+
+
 def _mirror_plan(src: Projection, dst: Projection, dst_shape: Shape):
     """The target grid's mirrors that the source can apply to atlas coordinates: a
     column mirror ``(axis, rows or None, p)`` (columns reversed within blocks of
@@ -255,6 +275,13 @@ def _mirrored_atlas_xy(
         if runs is None:
             valid = dst.valid_mask(dst_shape).reshape(h, w)
     bands = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+    # disk → disk with both flips: the quarter's transpose maps (x, y, z) to (−y, −x, z),
+    # which swaps the source's coordinates — bit for bit, so only the quarter's texels
+    # c ≤ r are computed (those of c < r1 in each band) and the rest transposed
+    tri = (
+        col is not None and row is not None and col[1] is None and (col[0], row[0]) == (0, 1)
+        and h == w and dst.texel_transpose and src.atlas_transpose
+    )  # fmt: skip
     jobs = []
     flipped = []  # the bands' flipped rows (direction row mirror)
     for r0, r1 in bands:
@@ -273,6 +300,8 @@ def _mirrored_atlas_xy(
                 for q in sl:
                     _pairs(out)[q, a:c0] = _OUTSIDE_PAIR
                     _pairs(out)[q, c1:e] = _OUTSIDE_PAIR
+            if tri:
+                c1 = min(c1, r1)
             if c1 > c0:
                 jobs.append((r0, r1, c0, c1, m0, m1))
 
@@ -304,6 +333,8 @@ def _mirrored_atlas_xy(
             store(m0, m1, c0, c1, soa_dirs(f))
 
     _run(work, jobs, rows.size * wd * len(spans))
+    if tri:  # the quarter's texels c > r: those of (c, r), coordinates swapped
+        _transpose_upper(_pairs(out)[:wd, :wd])
     if col is not None:  # each block's right half from its left half
         k, rmap, _ = col
         cs = p // 2  # columns c < p − 1 − c of a block (the middle column maps to itself)
