@@ -121,39 +121,43 @@ def _mirror_tables(n: int, pad: int, axis: int, dtype: np.dtype) -> tuple[NDArra
 
 def _mirror_pairs(xy: NDArray[np.float32], n: int, pad: int, axis: int) -> None:
     """:meth:`CubeMap.mirror_atlas_xy` of float32 pairs (contiguous pairs): the atlas
-    block ``3⌊y/m⌋ + ⌊x/m⌋`` of each pair (⌊·⌋ of the scaled pairs in one contiguous
-    pass) indexes per-block tables (:func:`_pair_tables`): x → −x is ``x' = K[f] − x``
-    (y unchanged), y → −y one complex operation per pair, ``z' = z̄ + (D[f] + iK[f])``
-    with ``z = x + iy`` — the same products as the general path, so the same numbers;
-    the pairs outside the atlas (both coordinates −10, as the map builder writes them)
-    index entries that give −10 again.  ~3x faster than the general path (measured)."""
+    block ``(⌊x/m⌋, ⌊y/m⌋)`` of each pair (the scaled pairs floored in one contiguous
+    pass, as int8, read as one int16 per pair) indexes per-block tables
+    (:func:`_pair_tables`): x → −x is ``x' = K[f] − x`` (y unchanged), y → −y one
+    complex operation per pair, ``z' = z̄ + (D[f] + iK[f])`` with ``z = x + iy`` — the
+    same products as the general path, so the same numbers; the pairs outside the atlas
+    (both coordinates −10, as the map builder writes them) index entries that give −10
+    again.  ~4x faster than the general path (measured)."""
     m = n + 2 * pad
     q = np.multiply(xy, np.float32(1.0 / m))
     np.floor(q, out=q)
-    code = q[..., 1] * np.float32(3)
-    code += q[..., 0]
-    # codes −4 … −1: (−10, −10) and the like, 0 … 5 the faces; indices clipped to the
-    # table (as codes clipped to −4 … 5)
-    code += np.float32(4)
-    idx = code.astype(np.intp)
+    # (|x|, |y| < 2¹⁵ in an atlas: the blocks fit int8)
+    pair = q.astype(np.int8).view(np.uint16)[..., 0]  # (bx, by) as one key
     tab = _pair_tables(n, pad, axis)
     if axis == 0:  # K − x;  −10 = (−20) − (−10)
         x = xy[..., 0]
-        np.subtract(np.take(tab, idx, mode="clip"), x, out=x)
+        np.subtract(np.take(tab, pair), x, out=x)
     else:  # z̄ + D + iK = (x + D) + i(K − y);  −10 − 10i = (−10 + 10i) − 20i
         z = xy.view(np.complex64)[..., 0]
-        np.add(np.conjugate(z), np.take(tab, idx, mode="clip"), out=z)
+        np.add(np.conjugate(z), np.take(tab, pair), out=z)
 
 
 @functools.lru_cache(maxsize=32)
 def _pair_tables(n: int, pad: int, axis: int) -> NDArray:
-    """The tables of :func:`_mirror_pairs`, indexed by atlas block + 4 (0 … 3: outside):
-    float32 ``K`` for x → −x, complex64 ``D + iK`` for y → −y (read-only)."""
+    """The tables of :func:`_mirror_pairs`, indexed by the int8 atlas blocks ``(bx, by)``
+    of a pair read as one uint16 (either byte order): the block ``f = 3 by + bx`` (codes
+    clipped to −4 … 5; −4 … −1: outside): float32 ``K`` for x → −x, complex64
+    ``D + iK`` for y → −y (65536 entries, read-only)."""
     k, dk = _mirror_tables(n, pad, axis, np.dtype(np.float32))
     if axis == 0:
-        tab = np.concatenate([np.full(4, -20.0), k]).astype(np.float32)
+        small = np.concatenate([np.full(4, -20.0), k]).astype(np.float32)
     else:
-        tab = np.concatenate([np.full(4, -20.0j), dk + 1j * k]).astype(np.complex64)
+        small = np.concatenate([np.full(4, -20.0j), dk + 1j * k]).astype(np.complex64)
+    b = np.arange(-128, 128, dtype=np.int8)
+    bx, by = (g.ravel() for g in np.meshgrid(b, b, indexing="ij"))
+    key = np.stack([bx, by], axis=-1).view(np.uint16)[:, 0]  # (as _mirror_pairs reads them)
+    tab = np.empty(65536, dtype=small.dtype)
+    tab[key] = small[np.clip(3 * by.astype(np.int64) + bx, -4, 5) + 4]
     tab.setflags(write=False)
     return tab
 
