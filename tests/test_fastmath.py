@@ -64,6 +64,37 @@ def test_disk_valid_mask_is_uv_to_dir_mask(name):
         assert np.array_equal(proj.valid_mask((n, n)), valid)  # bit for bit
 
 
+def _runs_cases():
+    from envmap.projections.disk import MirrorBall
+
+    for name in ("mirror_ball", "angular", "dual_paraboloid"):
+        yield projections.get(name)
+    for r in (0.9, 0.37, 1e-3):  # captured balls: rows with no valid texel at all
+        yield MirrorBall(r_max=r)
+
+
+@pytest.mark.parametrize("proj", list(_runs_cases()), ids=str)
+def test_valid_runs_are_the_uv_to_dir_mask(proj):
+    """The rows' valid runs (found by bisection, no full grid) and the mask built from
+    them against uv_to_dir's mask on the full texel-centre table, bit for bit: every
+    size to 70 (odd and even, a texel on the axes or not) and a few large ones whose
+    rim rows end one texel either side of the real-number boundary."""
+    from envmap.projections.base import runs_mask
+
+    for n in [*range(1, 71), 255, 256, 1000, 1023]:
+        shape = proj.shape(n)
+        _, want = proj.uv_to_dir(proj.texel_uv(shape))
+        starts, stops = proj.valid_runs(shape)
+        assert np.array_equal(runs_mask(starts, stops, shape[-1]), want), n
+        assert np.array_equal(proj.valid_mask(shape), want), n
+        assert (starts <= stops).all()  # (disjoint runs: a texel counted once)
+        assert (stops - starts).sum() == want.sum()
+    # the wide-image branch of runs_mask (columns ≥ 2¹⁵) against its uint16 branch
+    s, e = proj.valid_runs(proj.shape(64))
+    m = runs_mask(s + 2**15, e + 2**15, 200, col0=2**15 - 20)
+    assert np.array_equal(m, runs_mask(s, e, 200, col0=-20))
+
+
 @pytest.mark.parametrize("name", ["latlong", "mirror_ball", "angular"])
 def test_float32_atlas_xy(name):
     """The float32 hot path (vectorised atan2; the mirror ball without trigonometry)
@@ -298,3 +329,52 @@ def test_angular_valid_mask_without_sqrt():
         c = (np.arange(n) + 0.5) / n
         aa, bb = np.meshgrid(2 * c - 1, 1 - 2 * c)
         assert np.array_equal(proj.valid_mask((n, n)), np.sqrt(aa * aa + bb * bb) <= 1.0)
+
+
+@pytest.mark.parametrize("rmax", [1.0, 0.9])
+def test_nearest_disk_texel_is_the_brute_force_nearest(rmax):
+    """The nearest valid disk texel of the texels around the rim (the disks' atlas
+    fix-ups; integer positions take the row-by-row search) and of the same positions
+    as floats (the 5 × 5 tests) against a search over every valid texel: the nearest,
+    the first in row-major order among equally near ones."""
+    from envmap.projections.diskmath import nearest_disk_texel
+
+    for n in [*range(2, 41), 64, 101]:
+        a = 2.0 * (np.arange(n) + 0.5) / n - 1.0
+        vr, vc = np.nonzero(a[:, None] ** 2 + a[None, :] ** 2 <= rmax * rmax)  # row-major
+        c = (n - 1) / 2
+        ii, jj = (g.ravel() for g in np.meshgrid(np.arange(-4, n + 4), np.arange(-4, n + 4)))
+        r = np.hypot(ii - c, jj - c)
+        keep = (r >= rmax * n / 2 - 1.5) & (r <= rmax * n / 2 + 4)
+        ii, jj = ii[keep], jj[keep]
+        k = np.argmin((ii[:, None] - vc) ** 2 + (jj[:, None] - vr) ** 2, axis=1)  # first min
+        for pts in ((ii, jj), (ii.astype(np.float64), jj.astype(np.float64))):
+            bi, bj = nearest_disk_texel(*pts, n, rmax)
+            assert np.array_equal(bi, vc[k]) and np.array_equal(bj, vr[k]), n
+
+
+def test_cube_fused_atlas_xy_is_the_face_path():
+    """The cube's fused float32 atlas coordinates (convert's hot path) against the
+    face selection and face coordinates they fuse (dir_to_face_st_fast, then the face
+    blocks' offsets), bit for bit — ties between components (edges, corners) and
+    signed zeros included — and against the float64 uv path to float32 rounding."""
+    from envmap.projections.cubemap import dir_to_face_st_fast
+
+    proj = projections.get("cubemap")
+    rng = np.random.default_rng(4)
+    d = rng.standard_normal((20_000, 3))
+    e = np.array([[1, 1, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    signs = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)])
+    d = np.concatenate([d, (e[:, None] * signs[None]).reshape(-1, 3)])
+    d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    d = np.concatenate([d, np.float32([[-0.0, -0.0, 1], [0, -0.0, -1], [-0.0, 1, 0]])])
+    for n, pad in ((512, 1), (37, 2), (8, 4)):
+        shape = proj.shape(n)
+        want = proj._face_xy(*dir_to_face_st_fast(d), shape, pad)
+        got = proj.dir_to_atlas_xy(d, shape, pad, trusted=True)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32)), n
+        ref = proj.uv_to_atlas_xy(proj.dir_to_uv(d.astype(np.float64)), shape, pad)
+        # float32 arithmetic against float64: measured ≤ 6.1e-8 × the atlas width
+        # (≈ 1 ulp of the coordinates), bound 2e-7 (3×); a wrong face or offset is
+        # off by whole texels
+        assert np.abs(got - ref).max() < 2e-7 * 3 * (n + 2 * pad), n

@@ -188,20 +188,26 @@ class Projection(ABC):
         return _texel_dirs_cached.contains(self, tuple(shape), np.dtype(dtype).str)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Texel-centre directions ``(hi − lo, 3)`` of flat texels ``lo … hi − 1``
-        (C order); with ``ncols`` (whole rows only) just the first ``ncols`` columns of
-        each row, ``(rows · ncols, 3)`` (mirrored map building).  Projections with
+        (C order); with ``ncols`` (whole rows only) just the columns ``col0 … ncols − 1``
+        of each row, ``(rows · (ncols − col0), 3)`` (mirrored map building).  Projections with
         separable grids override this to build a block without the whole table.  The
         default slices :meth:`texel_dirs` when it is cached; otherwise, for single
         images whose table is ``uv_to_dir(texel_uv)``, it evaluates just the rows of
         the block in float64 and rounds them to ``dtype`` (the same numbers as the
         sliced table, without building it)."""
-        if ncols is not None:
+        if ncols is not None or col0:
             w = int(shape[-1])
             full = self.texel_dirs_block(shape, lo, hi, dtype)
-            return full.reshape(-1, w, 3)[:, :ncols].reshape(-1, 3)
+            return full.reshape(-1, w, 3)[:, col0:ncols].reshape(-1, 3)
         rows = int(shape[-1])
         cls = type(self)
         plain = self.image_ndim == 2 and cls._texel_dirs is Projection._texel_dirs
@@ -239,6 +245,19 @@ class Projection(ABC):
     #: paraboloid); ``None``: no such flips (a class attribute, not a dataclass field)
     image_mirror_axes: ClassVar[tuple[int, int] | None] = None
 
+    #: whether :meth:`texel_dirs_block` (float32) gives mirrored texels exactly the
+    #: mirrored directions of :meth:`texel_mirrors` (grids of integer texel-centre
+    #: coordinates: disks, dual paraboloid, octahedral), so map building may mirror
+    #: directions instead of computing them
+    texel_dirs_mirror_exact: ClassVar[bool] = False
+    #: whether the (square) texel grid's transpose — texel ``(r, c)`` ↔ ``(c, r)`` — maps
+    #: each texel's direction ``(x, y, z)`` to ``(−y, −x, z)``, exactly in float32
+    #: :meth:`texel_dirs_block` (the disks: ``(a, b) → (−b, −a)``)
+    texel_transpose: ClassVar[bool] = False
+    #: whether swapping the two atlas coordinates gives those of ``(−y, −x, z)``, bit for
+    #: bit in the float32 hot path (the disks)
+    atlas_transpose: ClassVar[bool] = False
+
     @property
     def atlas_mirror_axes(self) -> frozenset[int]:
         """Axes ``k`` (0 = x, 1 = y, 2 = z) for which :meth:`mirror_atlas_xy` is
@@ -252,8 +271,11 @@ class Projection(ABC):
         Returns ``{k: (rows, reversed)}``: in the 2-D remap grid ``H × W`` (cube faces
         stacked), texel ``(rows[r], W − 1 − c if reversed else c)`` has the direction
         of texel ``(r, c)`` with component ``k`` negated (``rows`` None: the same row);
-        each is an involution.  Default: the column and row flips of
-        :attr:`image_mirror_axes`, else none (every texel is computed)."""
+        each is an involution.  ``reversed`` may also be an int ``p`` (not a bool)
+        dividing ``W``: the columns reversed within each block of ``p`` columns,
+        ``c ↦ p⌊c/p⌋ + p − 1 − (c mod p)`` (the dual paraboloid's halves).  Default:
+        the column and row flips of :attr:`image_mirror_axes`, else none (every texel
+        is computed)."""
         if self.image_mirror_axes is None:
             return {}
         k_cols, k_rows = self.image_mirror_axes
@@ -284,6 +306,15 @@ class Projection(ABC):
             # every texel valid: no direction table (48 MB for a 2048×1024 lat-long)
             return _all_valid(self.check_shape(shape))
         return self.texel_dirs(shape)[1]
+
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]] | None:
+        """The valid texels of each row of the 2-D remap grid as ``k`` column runs:
+        ``(starts, stops)``, each ``(H, k)``, texel ``(r, c)`` valid exactly when
+        ``starts[r, q] ≤ c < stops[r, q]`` for some ``q`` (the texels of
+        :meth:`valid_mask`; the runs of a row are disjoint, possibly empty), so that map
+        building can mask whole row ends without a full mask.  None (default): no runs
+        (every texel valid, or a region that is not a few runs per row)."""
+        return None
 
     def texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         """Exact solid angle of every texel in steradians, ``shape`` float64 (cached).
@@ -458,6 +489,55 @@ def _texel_dirs_cached(proj: Projection, shape: Shape, dtype: str) -> tuple:
 @functools.lru_cache(maxsize=32)
 def _solid_angle_cached(proj: Projection, shape: Shape) -> np.ndarray:
     return readonly(np.asarray(proj._texel_solid_angle(proj.check_shape(shape)), np.float64))
+
+
+def monotone_runs(a: NDArray, b: NDArray, valid) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Per row ``j``, the run ``[lo_j, hi_j)`` of columns ``i`` with ``valid(a[i], b[j])``,
+    by bisection (O(rows · log cols) evaluations of ``valid``, no full grid).
+
+    ``a`` must be non-decreasing and ``valid(a, b)`` elementwise, depending on ``a``
+    only through ``|a|`` and monotonically (true below a threshold): then the columns
+    with ``a < 0`` are invalid … valid and those with ``a ≥ 0`` valid … invalid, and the
+    valid ones form one run (e.g. ``a² + b² ≤ r²`` of a disk, float rounding included:
+    each rounded operation is monotone).  The answers are those of ``valid`` on the full
+    grid, bit for bit."""
+    a = np.asarray(a)
+    b = np.asarray(b).reshape(-1)
+    n, k = a.size, b.size
+    mid = int(np.searchsorted(a, 0.0))  # a[:mid] < 0 ≤ a[mid:]
+    # both searches at once (half the calls): the left part's first valid column in
+    # [0, mid) (mid: none), the right part's first invalid one in [mid, n) (n: none)
+    bb = np.concatenate([b, b])
+    want = np.repeat([True, False], k)
+    lo = np.repeat(np.array([0, mid], np.intp), k)
+    hi = np.repeat(np.array([mid, n], np.intp), k)
+    while (lo < hi).any():
+        m = (lo + hi) // 2
+        hit = (valid(a[np.minimum(m, n - 1)], bb) == want) & (m < hi)
+        hi = np.where(hit, m, hi)
+        lo = np.where(hit | (m >= hi), lo, m + 1)
+    return lo[:k], lo[k:]
+
+
+def runs_mask(starts: NDArray, stops: NDArray, width: int, col0: int = 0) -> NDArray[np.bool_]:
+    """Boolean ``(rows, width)`` mask of columns ``col0 … col0 + width − 1`` inside one of
+    the runs ``starts[:, q] ≤ c < stops[:, q]`` (:meth:`Projection.valid_runs`)."""
+    c = np.arange(col0, col0 + width)[None, :]
+    if col0 + width >= 2**15 or (starts.size and int(stops.max()) >= 2**15):
+        m = (c >= starts[:, :1]) & (c < stops[:, :1])
+        for q in range(1, starts.shape[1]):
+            m |= (c >= starts[:, q : q + 1]) & (c < stops[:, q : q + 1])
+        return m
+    # start ≤ c < stop ⟺ (c − start) mod 2¹⁶ < stop − start (all below 2¹⁵): one
+    # subtraction and one comparison per run in uint16, a quarter of intp's memory
+    # traffic (a 2048×1024 mask 7 -> 1.6 ms)
+    c16 = c.astype(np.uint16)
+    lo = np.clip(starts, 0, None)
+    first, length = lo.astype(np.uint16), np.maximum(stops - lo, 0).astype(np.uint16)
+    m = (c16 - first[:, :1]) < length[:, :1]
+    for q in range(1, starts.shape[1]):
+        m |= (c16 - first[:, q : q + 1]) < length[:, q : q + 1]
+    return m
 
 
 def bilinear_taps(

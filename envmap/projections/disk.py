@@ -13,7 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .base import Projection, Shape, as_float, centre_coords_f32, readonly, soa_dirs
+from .base import (
+    Projection,
+    Shape,
+    as_float,
+    centre_coords_f32,
+    monotone_runs,
+    readonly,
+    runs_mask,
+    soa_dirs,
+)
 from .diskmath import (
     disk_ab,
     disk_texel_edges,
@@ -55,7 +64,13 @@ class _Disk(Projection):
         raise NotImplementedError
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole image rows, built separably and
         without trigonometry where the projection allows (the same directions as
@@ -65,10 +80,10 @@ class _Disk(Projection):
         cases: the generic float64 rows (:class:`Projection`)."""
         n = shape[0]
         if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
         rows = c[lo // n : -(-hi // n)]
-        c = c[:ncols]
+        c = c[col0:ncols]
         inv = np.float32(1.0 / n)
         a = (c * inv).astype(np.float32)[None, :]
         b = (-rows * inv).astype(np.float32)[:, None]  # b = 1 − 2v points up
@@ -120,6 +135,10 @@ class _Disk(Projection):
             return self.texel_dirs(shape)[1]
         return _disk_mask_cached(self, self.check_shape(shape))
 
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """One run per row: the texels whose centre lies in the disk (:meth:`valid_mask`)."""
+        return _disk_runs_cached(self, self.check_shape(tuple(shape)))
+
     def dir_to_atlas_xy(
         self, dirs: ArrayLike, shape: Shape, pad: int, trusted: bool = False
     ) -> NDArray:
@@ -132,22 +151,31 @@ class _Disk(Projection):
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         rho = np.sqrt(x * x + y * y)
         on_axis = rho == 0
-        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho), z)
-        out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
+        axis = bool(on_axis.any())  # (rare: directions exactly on the axis)
+        k = self._radius_over_rho(rho, np.where(on_axis, d.dtype.type(1), rho) if axis else rho, z)
         half = d.dtype.type(n / 2.0)
         c = d.dtype.type(n / 2.0 + pad - 0.5)
-        np.multiply(x, k, out=out[..., 0])
-        np.multiply(y, k, out=out[..., 1])
+        # each coordinate in a contiguous temporary, interleaved once at the end
+        # (numpy's loops on the strided halves of the pairs are ~3x slower)
+        ox = np.multiply(x, k)
+        oy = np.multiply(y, k, out=k)
         # on the axis: F → centre (k·0 = 0), −F → (a, b) = (1, 0) by the atan2(0,0) rule
-        out[..., 0] = np.where(on_axis & (z < 0), 1.0, out[..., 0])
-        out[..., 0] *= half
-        out[..., 1] *= -half
-        out += c
-        return out
+        if axis:
+            np.copyto(ox, d.dtype.type(1.0), where=on_axis & (z < 0))
+        ox *= half
+        ox += c
+        oy *= -half
+        oy += c
+        return _interleave(ox, oy)
 
     #: x → −x: a → −a, the columns reversed; y → −y: b → −b, the rows reversed (the
     #: valid disk is symmetric)
     image_mirror_axes = (0, 1)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
+    #: (a, b) → (−b, −a): the texel grid transposed; in the atlas the two coordinates
+    #: swap (x = a·n/2 + c, y = −b·n/2 + c, with |(x, y)| and so k unchanged)
+    texel_transpose = True
+    atlas_transpose = True
 
     def _fixup_texels(self, shape: Shape, pad: int) -> tuple[NDArray, NDArray]:
         """Wrap rule: no filtering across the rim.  Texels whose centre is outside the
@@ -188,6 +216,14 @@ class _Disk(Projection):
         return (bj * n + bi)[:, None], np.ones((ii.size, 1), dtype=np.float32)
 
 
+def _interleave(x: NDArray, y: NDArray) -> NDArray:
+    """Coordinate pairs ``(..., 2)`` from two same-shaped arrays."""
+    out = np.empty(x.shape + (2,), dtype=x.dtype)
+    out[..., 0] = x
+    out[..., 1] = y
+    return out
+
+
 def _normalised(d: NDArray) -> NDArray:
     """``d / |d|`` of float32 directions ``(3, …)`` with components apart: the numbers
     of ``d / sqrt(sum(d * d, axis=-1))`` on the interleaved layout (the same sum order)."""
@@ -200,15 +236,24 @@ def _normalised(d: NDArray) -> NDArray:
 
 
 @functools.lru_cache(maxsize=16)
-def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
-    # separably: a per column, b per row, combined by the same elementwise operations
-    # as on the full (n, n) uv table (bit-identical mask, without the table)
+def _disk_runs_cached(proj: _Disk, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    # a per column, b per row, as on the full (n, n) uv table; _valid_ab is monotone in
+    # |a| (a² + b² ≤ r², rounding included), so each row's valid texels are one run,
+    # found by bisection with the same elementwise test (bit-identical to the full grid)
     uv = proj._row_uv(shape, slice(0, 1))[0]  # (n, 2): u per column, v of row 0
     n = shape[0]
     v = (np.arange(n, dtype=np.float64) + 0.5) / n
     a, _ = disk_ab(uv)
     b = 1.0 - 2.0 * v
-    return readonly(np.asarray(proj._valid_ab(a[None, :], b[:, None])))
+    lo, hi = monotone_runs(a, b, proj._valid_ab)
+    return readonly(lo[:, None]), readonly(hi[:, None])
+
+
+@functools.lru_cache(maxsize=16)
+def _disk_mask_cached(proj: _Disk, shape: Shape) -> NDArray[np.bool_]:
+    # from the rows' runs (1024²: 3.5 -> ~0.5 ms, no float64 n² temporaries)
+    lo, hi = proj.valid_runs(shape)
+    return readonly(runs_mask(lo, hi, shape[1]))
 
 
 def _azimuth(d: NDArray) -> tuple[NDArray, NDArray, NDArray]:
@@ -350,13 +395,20 @@ class Angular(_Disk):
         # r in float64, and beyond r = 1/2 through 1 − r: sin(πr) = sin(π(1 − r)),
         # cos(πr) = −cos(π(1 − r)), so float32 rounding of π·r (2.4e-7 rad near the
         # rim) never enters
-        r64 = np.sqrt(s) * (1.0 / n)
+        # (min(r, 1 − r) is the where(r > ½, 1 − r, r) of the two forms, in place)
+        r64 = np.sqrt(s)
+        r64 *= 1.0 / n
         far = r64 > 0.5
-        ps = (np.where(far, 1.0 - r64, r64) * np.pi).astype(np.float32)
+        t = np.subtract(1.0, r64)
+        np.minimum(t, r64, out=t)
+        t *= np.pi
+        ps = t.astype(np.float32)
         r = r64.astype(np.float32)
         k = np.sin(ps)
-        np.divide(k, r, out=k, where=r > 0)
-        k[r == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k /= r  # (0/0 at the centre only, set below)
+        if not s.all():
+            k[s == 0] = np.float32(np.pi)  # sin(πr)/r → π at the centre
         d = np.empty((3,) + s.shape, dtype=np.float32)
         np.multiply(a, k, out=d[0])
         np.multiply(b, k, out=d[1])

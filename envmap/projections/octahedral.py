@@ -69,7 +69,13 @@ class Octahedral(Projection):
         return np.stack([(p + 1.0) / 2.0, (q + 1.0) / 2.0], axis=-1).astype(d.dtype, copy=False)
 
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole rows, separably from exact
         integers: with ``c = 2i + 1 − n`` the centres are ``p = c/n``, so ``n·P(p, q)``
@@ -78,9 +84,9 @@ class Octahedral(Projection):
         :meth:`uv_to_dir` to float32 rounding)."""
         n = shape[0]
         if np.dtype(dtype) != np.float32 or lo % n or (hi % n and hi != n * n):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         c = 2.0 * np.arange(n) + 1.0 - n  # exact integers
-        ci = c[:ncols][None, :]
+        ci = c[col0:ncols][None, :]
         cj = c[lo // n : -(-hi // n)][:, None]
         h = n - np.abs(ci) - np.abs(cj)
         lower = h < 0
@@ -124,6 +130,7 @@ class Octahedral(Projection):
     #: x → −x: p → −p, the columns reversed; z → −z: q → −q, the rows reversed
     #: (both keep the fold: |p|, |q| and so the hemisphere are unchanged)
     image_mirror_axes = (0, 2)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
 
     def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path)
@@ -144,10 +151,14 @@ class Octahedral(Projection):
         np.copyto(qp, fq, where=lower)
         half = f(shape[0] / 2.0)
         off = f(shape[0] / 2.0 + pad - 0.5)
+        # contiguous passes, interleaved once (strided halves of pairs are ~3x slower)
+        pp *= half
+        pp += off
+        qp *= half
+        qp += off
         out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
-        np.multiply(pp, half, out=out[..., 0])
-        np.multiply(qp, half, out=out[..., 1])
-        out += off
+        out[..., 0] = pp
+        out[..., 1] = qp
         return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:

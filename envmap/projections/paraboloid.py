@@ -18,7 +18,9 @@ from .base import (
     as_float,
     bilinear_taps,
     centre_coords_f32,
+    monotone_runs,
     readonly,
+    runs_mask,
     soa_dirs,
 )
 from .diskmath import disk_texel_edges, integrate_over_disk_texels, nearest_disk_texel
@@ -31,18 +33,37 @@ def _q(x: NDArray, y: NDArray) -> NDArray:
     return 2.0 * (x / sx * np.arctan(y / sx) + y / sy * np.arctan(x / sy))
 
 
+def _in_disk(a: NDArray, b: NDArray) -> NDArray[np.bool_]:
+    """The validity test of :meth:`DualParaboloid.uv_to_dir` (``r² ≤ 1``)."""
+    return a * a + b * b <= 1.0
+
+
 @functools.lru_cache(maxsize=16)
-def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
+def _runs_cached(proj: Projection, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     # the expressions of DualParaboloid.uv_to_dir at the texel centres, separably (u per
-    # column, v per row: the same numbers as on the full uv table)
+    # column, v per row: the same numbers as on the full uv table); each half's a is
+    # non-decreasing and r² ≤ 1 monotone in |a|: one run per half and row, by bisection
+    # with the same elementwise test (bit-identical to the full grid)
     h, w = shape
     u = (np.arange(w, dtype=np.float64) + 0.5) / w
     v = (np.arange(h, dtype=np.float64) + 0.5) / h
     back = u >= 0.5
     up = np.where(back, 2.0 * u - 1.0, 2.0 * u)
-    a = (2.0 * up - 1.0)[None, :]
-    b = (1.0 - 2.0 * v)[:, None]
-    return readonly(np.asarray(a * a + b * b <= 1.0))
+    a = 2.0 * up - 1.0
+    b = 1.0 - 2.0 * v
+    split = int(np.count_nonzero(~back))  # the front half's columns [0, split)
+    f0, f1 = monotone_runs(a[:split], b, _in_disk)
+    b0, b1 = monotone_runs(a[split:], b, _in_disk)
+    starts = np.stack([f0, b0 + split], axis=1)
+    stops = np.stack([f1, b1 + split], axis=1)
+    return readonly(starts), readonly(stops)
+
+
+@functools.lru_cache(maxsize=16)
+def _valid_cached(proj: Projection, shape: Shape) -> NDArray[np.bool_]:
+    # from the rows' runs (no float64 h × w temporaries)
+    starts, stops = proj.valid_runs(shape)
+    return readonly(runs_mask(starts, stops, shape[1]))
 
 
 @dataclass(frozen=True)
@@ -72,8 +93,19 @@ class DualParaboloid(Projection):
             return self.texel_dirs(shape)[1]
         return _valid_cached(self, self.check_shape(shape))
 
+    def valid_runs(self, shape: Shape) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Two runs per row, the texels inside the front and the back disk
+        (:meth:`valid_mask`)."""
+        return _runs_cached(self, self.check_shape(tuple(shape)))
+
     def texel_dirs_block(
-        self, shape: Shape, lo: int, hi: int, dtype: type, ncols: int | None = None
+        self,
+        shape: Shape,
+        lo: int,
+        hi: int,
+        dtype: type,
+        ncols: int | None = None,
+        col0: int = 0,
     ) -> NDArray:
         """Float32 texel-centre directions of whole rows from exact integers: with
         ``c = 2i + 1 − n`` per half (columns) and row, ``(a, b) = (c_i, −c_j)/n`` and
@@ -82,9 +114,9 @@ class DualParaboloid(Projection):
         :meth:`uv_to_dir` to float32 rounding)."""
         h, w = shape
         if np.dtype(dtype) != np.float32 or lo % w or (hi % w and hi != h * w):
-            return super().texel_dirs_block(shape, lo, hi, dtype, ncols)
+            return super().texel_dirs_block(shape, lo, hi, dtype, ncols, col0)
         n = h
-        col = np.arange(w if ncols is None else ncols)
+        col = np.arange(col0, w if ncols is None else ncols)
         back = col >= n
         ci = (2.0 * np.where(back, col - n, col) + 1.0 - n)[None, :]
         sgn = np.where(back, -1.0, 1.0)[None, :]
@@ -125,6 +157,33 @@ class DualParaboloid(Projection):
     #: z → −z: the other half at the same (−a for the back's mirrored view) — the
     #: whole row reversed (u → 1 − u); y → −y: b → −b, the rows reversed
     image_mirror_axes = (2, 1)
+    texel_dirs_mirror_exact = True  # (c = 2i + 1 − n: exact integers)
+
+    @property
+    def atlas_mirror_axes(self) -> frozenset[int]:
+        """z and y (the image flips) and x (each half's columns flipped)."""
+        return frozenset({0, 1, 2})
+
+    def mirror_atlas_xy(self, xy: NDArray, shape: Shape, pad: int, axis: int) -> None:
+        """x → −x: ``a → −a`` in each half, the atlas x reflected about its half's
+        centre — ``x ↦ (n + 2 pad − 1) − x`` in the front half (``x ≤ n + pad − ½``,
+        its rim included), ``x ↦ (3n + 2 pad − 1) − x`` in the back half; pairs outside
+        the atlas (−10) stay.  Other axes: the image flips (:class:`Projection`)."""
+        if axis != 0:
+            super().mirror_atlas_xy(xy, shape, pad, axis)
+            return
+        n = int(shape[0])
+        f = xy.dtype.type
+        x = xy[..., 0]
+        k = np.where(x <= f(n + pad - 0.5), f(n + 2 * pad - 1), f(3 * n + 2 * pad - 1))
+        np.subtract(k, x, out=k)
+        np.copyto(k, x, where=x < 0)  # (outside: unchanged)
+        x[...] = k
+
+    def texel_mirrors(self, shape: Shape) -> dict:
+        # and x → −x: a → −a in both halves, each half's columns reversed (first: the
+        # column mirror most sources can apply, a quarter of the grid with the rows')
+        return {0: (None, int(shape[0])), **super().texel_mirrors(shape)}
 
     def _fused_atlas_xy_f32(self, d: NDArray[np.float32], shape: Shape, pad: int) -> NDArray:
         # fused float32 form of _dir_to_uv + uv_to_atlas_xy (convert's hot path):
@@ -136,16 +195,19 @@ class DualParaboloid(Projection):
         inv = np.abs(z)
         inv += f(1)
         np.divide(f(1), inv, out=inv)
-        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
-        ox, oy = out[..., 0], out[..., 1]
-        np.multiply(x, inv, out=ox)
+        # each coordinate in a contiguous temporary, interleaved once at the end
+        # (numpy's loops on the strided halves of the pairs are ~3x slower)
+        ox = np.multiply(x, inv)
         np.negative(ox, out=ox, where=back)
         ox *= f(w / 4.0)
         ox += f(w / 4.0 + pad - 0.5)
         np.add(ox, f(w / 2.0), out=ox, where=back)
-        np.multiply(y, inv, out=oy)
+        oy = np.multiply(y, inv, out=inv)
         oy *= f(-h / 2.0)
         oy += f(h / 2.0 + pad - 0.5)
+        out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
+        out[..., 0] = ox
+        out[..., 1] = oy
         return out
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
@@ -201,7 +263,7 @@ class DualParaboloid(Projection):
         dy2 = (rows - c0) ** 2
         x_out = np.sqrt(np.maximum(r_out * r_out - dy2, 0.0))
         x_in = np.where(dy2 < r_in * r_in, np.sqrt(np.maximum(r_in * r_in - dy2, 0.0)), -1.0)
-        starts, stops, run_rows = [], [], []
+        starts, stops = [], []
         for cx in (c0, h + c0):  # runs left and right of each disk's inner part
             lo = np.maximum(np.floor(cx - x_out), -pad)
             hi = np.minimum(np.ceil(cx + x_out), w + pad - 1)
@@ -211,15 +273,23 @@ class DualParaboloid(Projection):
             for a, b in ((lo, np.minimum(hl - 1, hi)), (np.maximum(hr + 1, lo), hi)):
                 starts.append(a)
                 stops.append(b + 1)
-                run_rows.append(rows)
-        start = np.concatenate(starts).astype(np.int64)
-        count = np.maximum(np.concatenate(stops).astype(np.int64) - start, 0)
-        row = np.repeat(np.concatenate(run_rows), count)
+        # the four runs of each row in column order, each clipped to start where the
+        # ones before it end: disjoint, so the texels come out row-major without
+        # repeats (as np.unique of the overlapping runs gave them, without its hash
+        # and sort of every candidate: 2048x1024, 4.7 -> 0.4 ms)
+        start = np.stack(starts, axis=1).astype(np.int64)  # (rows, 4)
+        stop = np.stack(stops, axis=1).astype(np.int64)
+        order = np.argsort(start, axis=1, kind="stable")
+        start = np.take_along_axis(start, order, axis=1)
+        stop = np.take_along_axis(stop, order, axis=1)
+        stop = np.maximum(stop, start)  # (empty runs stay empty)
+        reach = np.maximum.accumulate(stop, axis=1)
+        start[:, 1:] = np.maximum(start[:, 1:], reach[:, :-1])
+        start, stop = start.ravel(), stop.ravel()
+        count = np.maximum(stop - start, 0)
+        jj = np.repeat(np.repeat(rows, 4), count)
         first = np.cumsum(count) - count  # each run's position in the concatenation
-        col = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
-        flat = np.unique((row + pad) * (w + 2 * pad) + (col + pad))  # row-major, no repeats
-        jj, ii = np.divmod(flat, w + 2 * pad)
-        jj, ii = jj - pad, ii - pad
+        ii = np.repeat(start, count) + (np.arange(count.sum()) - np.repeat(first, count))
         # the tests of the full grid, on the candidates (a per column, b per row: the
         # same numbers)
         a = self._local_ab(ii, np.zeros(1), shape)[0]
@@ -269,8 +339,11 @@ class DualParaboloid(Projection):
         uv2 = self._dir_to_uv(d)
         x, y = uv2[..., 0] * w - 0.5, uv2[..., 1] * h - 0.5
         idx, wt = bilinear_taps(x, y, w, h)
-        valid = self.valid_mask(shape).ravel()
-        wt = np.where(valid[idx], wt, 0.0)
+        # the taps' validity from the rows' runs (the valid mask at these texels only)
+        tr, tc = np.divmod(idx, w)
+        rs, re = self.valid_runs(shape)
+        ok = ((tc >= rs[tr, 0]) & (tc < re[tr, 0])) | ((tc >= rs[tr, 1]) & (tc < re[tr, 1]))
+        wt = np.where(ok, wt, 0.0)
         tot = wt.sum(-1, keepdims=True)
         # fallback: nearest valid texel of the half the point landed in
         none = tot[:, 0] <= 0

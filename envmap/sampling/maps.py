@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from .. import threads as _threads
 from ..errors import UsageError
 from ..geometry import as_rotation, rotation_is_identity
-from ..projections.base import Projection, Shape
+from ..projections.base import Projection, Shape, runs_mask, soa_dirs
 from . import filters as _filters
 
 _OUTSIDE = -10.0
@@ -123,6 +123,11 @@ def _remap_shape(proj: Projection, shape: Shape) -> tuple[int, int]:
 
 
 _BLOCK = 1 << 17  # texels per block (measured best on 2 cores: 128k, 2 threads)
+#: texels per job of mirrored map building: the float64 temporaries of a block of texel
+#: directions (256 KiB each) stay in a core's L2 — octahedral directions of 64k texels
+#: 2.5 ms, of two 32k halves 0.67 ms (measured); narrower bands also follow a disk's
+#: valid runs closer
+_JOB = 1 << 15
 
 
 def directions_to_atlas_xy(
@@ -169,15 +174,49 @@ def directions_to_atlas_xy(
     return out
 
 
+#: ``(_OUTSIDE, _OUTSIDE)`` as one uint64, for :func:`_pairs`
+_OUTSIDE_PAIR = np.array([_OUTSIDE, _OUTSIDE], dtype=np.float32).view(np.uint64)[0]
+
+
+def _pairs(xy: NDArray[np.float32]) -> NDArray[np.uint64]:
+    """A C-contiguous ``(..., 2)`` float32 array as ``(...)`` uint64, one element per
+    coordinate pair (a masked store of both coordinates at once, without broadcasting
+    the mask over the last axis)."""
+    return xy.view(np.uint64)[..., 0]
+
+
+def _swapped(v: NDArray[np.uint64]) -> NDArray[np.uint64]:
+    """Coordinate pairs as uint64 with their two float32 halves swapped."""
+    t = v >> np.uint64(32)
+    t |= v << np.uint64(32)
+    return t
+
+
+def _transpose_upper(q: NDArray[np.uint64], tile: int = 64) -> None:
+    """In place: the strict upper triangle of the square ``q`` (pairs as uint64) from
+    its lower triangle, transposed and the pairs swapped — tile by tile of ``tile``
+    rows (a transposed read of a few hundred KiB stays in cache)."""
+    m = q.shape[0]
+    for i0 in range(0, m, tile):
+        i1 = min(i0 + tile, m)
+        q[i0:i1, i1:] = _swapped(q[i1:, i0:i1].T)
+        d = q[i0:i1, i0:i1]
+        upper = np.triu(np.ones((i1 - i0, i1 - i0), dtype=bool), 1)
+        np.copyto(d, _swapped(d.T), where=upper)
+
+
 def _mirror_plan(src: Projection, dst: Projection, dst_shape: Shape):
     """The target grid's mirrors that the source can apply to atlas coordinates: a
-    column mirror ``(axis, rows or None)`` and a row mirror ``(axis, rows)`` (either
-    None), and the rows of the fundamental domain (``r ≤ rows[r]`` of the row mirror,
-    closed under the column mirror's row map, or every row)."""
-    h = _remap_shape(dst, dst_shape)[0]
+    column mirror ``(axis, rows or None, p)`` (columns reversed within blocks of
+    ``p``, the whole row: ``p = W``) and a row mirror ``(axis, rows)`` (either None),
+    and the rows of the fundamental domain (``r ≤ rows[r]`` of the row mirror, closed
+    under the column mirror's row map, or every row)."""
+    h, w = _remap_shape(dst, dst_shape)
     mirrors = dst.texel_mirrors(dst_shape)
     ok = {k: v for k, v in mirrors.items() if k in src.atlas_mirror_axes}
-    col = next(((k, r) for k, (r, rev) in ok.items() if rev), None)
+    col = next(
+        ((k, r, w if rev is True else int(rev)) for k, (r, rev) in ok.items() if rev), None
+    )
     row = next(((k, r) for k, (r, rev) in ok.items() if not rev and r is not None), None)
     rows = np.arange(h)
     if row is not None:
@@ -201,49 +240,131 @@ def _mirrored_atlas_xy(
 ) -> NDArray[np.float32] | None:
     """:func:`directions_to_atlas_xy` of the target's texel centres (no transform)
     computed on the fundamental domain of the mirrors that both projections share
-    (a quarter of a lat-long or disk grid, half of a cube's) and mirrored to the rest
-    by :meth:`~envmap.projections.Projection.mirror_atlas_xy`: the same coordinates to
-    float rounding (the mirrored directions are exact, the coordinates' rounding is
-    not symmetric).  None when no mirror applies."""
+    (a quarter of a lat-long, disk or dual paraboloid grid, half of a cube's) and
+    mirrored to the rest by :meth:`~envmap.projections.Projection.mirror_atlas_xy`:
+    the same coordinates to float rounding (the mirrored directions are exact, the
+    coordinates' rounding is not symmetric).  Where the target has
+    :meth:`~envmap.projections.Projection.valid_runs`, each band of rows is computed
+    only between its first and last valid column of each block (the rest is set
+    outside).  None when no mirror applies."""
     col, row, rows = _mirror_plan(src, dst, dst_shape)
-    if col is None and row is None:
-        return None
     h, w = _remap_shape(dst, dst_shape)
+    # the target's row flip that the source cannot apply to its coordinates: where the
+    # target's texel directions are exactly mirrored (integer texel-centre grids), the
+    # flipped rows' directions are the domain rows' with one component negated —
+    # computed once, mapped twice (the same numbers as computing them)
+    drow = None
+    if row is None and dst.texel_dirs_mirror_exact:
+        flip = np.arange(h)[::-1]
+        drow = next(
+            (k for k, (r, rev) in dst.texel_mirrors(dst_shape).items()
+             if not rev and r is not None and np.array_equal(r, flip)),
+            None,
+        )  # fmt: skip
+        if drow is not None:
+            rows = np.flatnonzero(np.arange(h) <= flip)
+    if col is None and row is None and drow is None:
+        return None
     out = np.empty((h, w, 2), dtype=np.float32)
-    wd = (w + 1) // 2 if col is not None else w  # domain columns (with the middle one)
-    band = max(1, _BLOCK // w)
-    valid = None
+    p = w if col is None else col[2]  # column blocks (mirrored each within itself)
+    wd = (p + 1) // 2 if col is not None else p  # domain columns (with the middle one)
+    spans = [(a, a + wd) for a in range(0, w, p)]
+    band = max(1, _JOB // wd)
+    valid = runs = None
     if dst.has_invalid_texels:
-        valid = dst.valid_mask(dst_shape).reshape(h, w)
-    jobs = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+        runs = dst.valid_runs(dst_shape)
+        if runs is None:
+            valid = dst.valid_mask(dst_shape).reshape(h, w)
+    bands = [(r0, min(r0 + band, r1)) for a, r1 in _row_runs(rows) for r0 in range(a, r1, band)]
+    # disk → disk with both flips: the quarter's transpose maps (x, y, z) to (−y, −x, z),
+    # which swaps the source's coordinates — bit for bit, so only the quarter's texels
+    # c ≤ r are computed (those of c < r1 in each band) and the rest transposed
+    tri = (
+        col is not None and row is not None and col[1] is None and (col[0], row[0]) == (0, 1)
+        and h == w and dst.texel_transpose and src.atlas_transpose
+    )  # fmt: skip
+    jobs = []
+    flipped = []  # the bands' flipped rows (direction row mirror)
+    for r0, r1 in bands:
+        # rows r < h − 1 − r of the band, flipped: [h − min(r1, h//2), h − r0)
+        m0, m1 = (h - min(r1, h // 2), h - r0) if drow is not None and r0 < h // 2 else (0, 0)
+        if m1 > m0:
+            flipped.append((m0, m1))
+        for a, e in spans:
+            c0, c1 = a, e
+            if runs is not None:  # the bands' valid columns in [a, e); the others invalid
+                sl = [slice(r0, r1)] + ([slice(m0, m1)] if m1 > m0 else [])
+                st = np.maximum(np.concatenate([runs[0][q] for q in sl]), a)
+                sp = np.minimum(np.concatenate([runs[1][q] for q in sl]), e)
+                hit = sp > st
+                c0, c1 = (int(st[hit].min()), int(sp[hit].max())) if hit.any() else (a, a)
+                for q in sl:
+                    _pairs(out)[q, a:c0] = _OUTSIDE_PAIR
+                    _pairs(out)[q, c1:e] = _OUTSIDE_PAIR
+            if tri:
+                c1 = min(c1, r1)
+            if c1 > c0:
+                jobs.append((r0, r1, c0, c1, m0, m1))
 
-    def work(job: tuple[int, int]) -> None:
-        r0, r1 = job
-        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=wd)
-        r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, wd, 2)
-        r[~np.isfinite(r)] = _OUTSIDE
-        if valid is not None:  # invalid target texels read 0 (the mask is symmetric too)
-            np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, :wd, None])
-        out[r0:r1, :wd] = r
+    def store(r0: int, r1: int, c0: int, c1: int, d: NDArray) -> None:
+        r = src.dir_to_atlas_xy(d, src_shape, pad, trusted=True).reshape(r1 - r0, c1 - c0, 2)
+        if not np.isfinite(r.sum()):  # (one pass: a NaN or ±inf makes the sum non-finite)
+            r[~np.isfinite(r)] = _OUTSIDE
+        # invalid target texels read 0 (the mask is symmetric too)
+        if runs is not None:  # from the rows' runs, both coordinates at once
+            bad = ~runs_mask(runs[0][r0:r1], runs[1][r0:r1], c1 - c0, col0=c0)
+            if r.flags.c_contiguous:
+                np.copyto(_pairs(r), _OUTSIDE_PAIR, where=bad)
+            else:
+                np.copyto(r, np.float32(_OUTSIDE), where=bad[..., None])
+        elif valid is not None:
+            np.copyto(r, np.float32(_OUTSIDE), where=~valid[r0:r1, c0:c1, None])
+        out[r0:r1, c0:c1] = r
 
-    _run(work, jobs, rows.size * wd)
-    if col is not None:  # right half of the domain rows from the left half
-        k, rmap = col
-        cs = w // 2  # columns c < w − 1 − c (the middle column maps to itself)
-        for r0, r1 in jobs:
+    def work(job: tuple[int, ...]) -> None:
+        r0, r1, c0, c1, m0, m1 = job
+        d = dst.texel_dirs_block(dst_shape, r0 * w, r1 * w, np.float32, ncols=c1, col0=c0)
+        store(r0, r1, c0, c1, d)
+        if m1 > m0:  # the flipped rows: the first m1 − m0 rows reversed, drow negated
+            g = d.reshape(r1 - r0, c1 - c0, 3)[m1 - m0 - 1 :: -1]
+            f = np.empty((3, m1 - m0, c1 - c0), dtype=np.float32)  # components apart
+            for k in range(3):
+                f[k] = g[..., k]
+            np.negative(f[drow], out=f[drow])
+            store(m0, m1, c0, c1, soa_dirs(f))
+
+    _run(work, jobs, rows.size * wd * len(spans))
+    if tri:  # the quarter's texels c > r: those of (c, r), coordinates swapped
+        _transpose_upper(_pairs(out)[:wd, :wd])
+    if col is not None:  # each block's right half from its left half
+        k, rmap, _ = col
+        cs = p // 2  # columns c < p − 1 − c of a block (the middle column maps to itself)
+        pairs = _pairs(out)
+        for r0, r1 in bands + flipped:
             srows = slice(r0, r1) if rmap is None else rmap[r0:r1]
-            blk = out[srows, cs - 1 :: -1] if cs else out[srows, :0]
-            blk = blk.copy() if rmap is None else blk
-            src.mirror_atlas_xy(blk, src_shape, pad, k)
-            out[r0:r1, w - cs :] = blk
+            for a in range(0, w, p) if cs else ():
+                # copied reversed into place, then mirrored there (one pass less than
+                # through a temporary); as uint64 pairs: numpy copies reversed 8-byte
+                # elements 10× faster than reversed float32 pairs (measured)
+                rev = slice(a + cs - 1, a - 1 if a else None, -1)
+                pairs[r0:r1, a + p - cs : a + p] = pairs[srows, rev]
+                src.mirror_atlas_xy(out[r0:r1, a + p - cs : a + p], src_shape, pad, k)
     if row is not None:  # the other rows from the domain's
         k, rmap = row
         strict = rows[rows < rmap[rows]]
         for i in range(0, strict.size, band):
             part = strict[i : i + band]
+            to = rmap[part]
+            if part[-1] - part[0] == part.size - 1 and (np.diff(to) == -1).all():
+                # consecutive rows onto consecutive rows, reversed (the usual case):
+                # copied into place, then mirrored there
+                blk = out[to[-1] : to[0] + 1]
+                blk[...] = out[part[0] : part[-1] + 1][::-1]
+                src.mirror_atlas_xy(blk, src_shape, pad, k)
+                continue
             blk = out[part]
             src.mirror_atlas_xy(blk, src_shape, pad, k)
-            out[rmap[part]] = blk
+            out[to] = blk
     return out.reshape(-1, 2)
 
 
