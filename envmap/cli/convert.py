@@ -129,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         ahead = _maps_ahead(args)
         em = load_input(args)
         if ahead is not None:
+            if ahead.is_alive():  # the source's atlas and pyramid, while the maps are made
+                from ..sampling.footprint import warm_source
+
+                warm_source(em, args.filter)
             ahead.join()
         bar.set_description("convert", refresh=False)
         bar.update(1)

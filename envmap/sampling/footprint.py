@@ -87,8 +87,28 @@ def _samples_per_axis(
     solid-angle ratio, in ``[1, max_samples]``."""
     ratio, valid0 = _footprint_ratio(src, src_shape, dst, dst_shape, m)
     finite = ratio[valid0 & np.isfinite(ratio)]
-    r90 = float(np.percentile(finite, 90)) if finite.size else 1.0
-    return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
+    return _k_of_r90(finite, max_samples)
+
+
+def _k_of_r90(finite: NDArray, max_samples: int) -> int:
+    """``clip(ceil(sqrt(max(r90, 1)) − 1e-6), 1, max_samples)`` for ``r90`` the 90th
+    percentile of ``finite`` (numpy's linear rule), by counting instead of sorting where
+    the counts decide: ``k ≤ j`` when at least ``⌊h⌋ + 2`` values are ``≤ (j + 1e-6)²``
+    (then so is the percentile), ``k > j`` when at most ``⌊h⌋`` are, ``h = 0.9 (n − 1)``;
+    the percentile itself only when the threshold falls between the two order
+    statistics it interpolates (a 393 k-texel table: 15 ms of partitions → ~1 ms)."""
+    n = finite.size
+    if n == 0:
+        return 1
+    lo = int(np.floor((n - 1) * 0.9))
+    for j in range(1, max_samples):
+        c = int(np.count_nonzero(finite <= np.float64((j + 1e-6) ** 2)))  # (in float64)
+        if c >= lo + 2:
+            return j
+        if c == lo + 1:  # a[lo] ≤ threshold < a[lo + 1]: the interpolation decides
+            r90 = float(np.percentile(finite, 90))
+            return int(np.clip(np.ceil(np.sqrt(max(r90, 1.0)) - 1e-6), 1, max_samples))
+    return max_samples
 
 
 def _plan_terms(
@@ -311,10 +331,33 @@ def mip_atlas(em: EnvMap, level: int, top: int, pad: int) -> NDArray[np.float32]
     immutable map, so repeated conversions of one source pay for them once)."""
     if level == 0:
         return source_atlas(em, pad)
-    pyramid = em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+    pyramid = _pyramid(em, top)
     return em.derived(
         ("mip_atlas", level, pad), lambda: build_atlas(pyramid[level], em.projection, pad)
     )
+
+
+def _pyramid(em: EnvMap, top: int) -> list[NDArray[np.float32]]:
+    """Levels ``0 … top`` of ``em``'s mip pyramid (cached on the map): a pyramid held
+    with more levels serves (each level is made from the one below, so its first levels
+    are the same numbers)."""
+    for key in em.derived_keys():
+        if isinstance(key, tuple) and key[:1] == ("mip",) and key[1] >= top:
+            return em.derived(key, list)[: top + 1]
+    return em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+
+
+def warm_source(em: EnvMap, filter: str | _filters.Filter) -> None:  # noqa: A002
+    """Make what a conversion of ``em`` with ``filter`` reads from the source, before
+    its maps are known: the padded atlas and, for the ``area`` filter, the whole mip
+    pyramid and its levels' atlases (all cached on the map; the CLI's ``convert`` does
+    this while its maps are still being made on another thread)."""
+    filt = _filters.get(filter)
+    source_atlas(em, filt.pad)
+    if filt.footprint:
+        n_levels = _levels_needed(em.projection, em.shape)
+        for level in range(1, n_levels):
+            mip_atlas(em, level, n_levels - 1, filt.pad)
 
 
 #: target texels per chunk of :func:`_plan_terms` (its per-sample temporaries): a
@@ -345,9 +388,7 @@ def _level_atlas(
     if one_shot:
         pixels = em.pixels
         if level > 0:
-            pixels = em.derived(
-                ("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1)
-            )[level]
+            pixels = _pyramid(em, top)[level]
         if pixels.nbytes > BANDED_ATLAS_BYTES:
             return BandedAtlas(pixels, em.projection, pad)
     return mip_atlas(em, level, top, pad)
