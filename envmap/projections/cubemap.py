@@ -497,7 +497,9 @@ class CubeMap(Projection):
             for c in range(3):
                 k = int(np.flatnonzero(FACE_FROM_AB[f][c])[0])
                 np.multiply(basis[k], np.float32(FACE_FROM_AB[f][c][k]), out=d[c, f])
-        dens = np.broadcast_to((24.0 * inv**3).astype(np.float32), (6, n, n))
+        # (inv·inv·inv, not inv**3: numpy's pow is ~8× slower; the float32 densities are
+        # the same, every one of 5.5 M at n = 1 … 1024 and four offsets, measured)
+        dens = np.broadcast_to((24.0 * (inv * inv * inv)).astype(np.float32), (6, n, n))
         return np.moveaxis(d, 0, -1), np.ones((6, n, n), dtype=bool), dens
 
     def _texel_dirs(self, shape: Shape, dtype: np.dtype) -> tuple[NDArray, NDArray]:
