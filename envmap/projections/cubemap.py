@@ -233,22 +233,32 @@ class CubeMap(Projection):
         only where ``floor(6u) ≠ f`` — bit-identical to the general path (finite ``d``;
         non-finite directions give NaN there and here)."""
         f32 = np.float32
-        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        # components as contiguous arrays (the passes below ran ~2× slower on the
+        # interleaved views), and the components' selections as sign flips: exact, so
+        # the same bits as the nested selections they replace
+        x, y, z = (np.ascontiguousarray(d[..., i]) for i in range(3))
         ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
         is_x = (ax >= ay) & (ax >= az)
         is_y = ~is_x & (ay >= az)
+        is_z = ~(is_x | is_y)
         xn, yn, zn = x < 0, y < 0, z < 0
-        f = np.where(is_x, f32(0), np.where(is_y, f32(2), f32(4)))
-        f += np.where(is_x, xn, np.where(is_y, yn, zn))
-        ma = np.where(is_x, ax, np.where(is_y, ay, az))
-        sc = np.where(is_x, np.where(xn, z, -z), np.where(is_y | ~zn, x, -x))
+        neg = (is_x & xn) | (is_y & yn) | (is_z & zn)
+        f = is_y.astype(f32)
+        f *= f32(2)
+        f += is_z.astype(f32) * f32(4)
+        f += neg  # face 2·axis + (the axis' component < 0)
+        ma = np.where(is_x, ax, np.where(is_y, ay, az))  # (not a max: NaN components)
+        sc = np.where(is_x, -z, x)  # −z on ±X (z on −X), x on ±Y, x on +Z (−x on −Z)
+        np.negative(sc, out=sc, where=(is_x & xn) | (is_z & zn))
+        tn = np.where(is_y, z, -y)  # −y, but z on +Y and −z on −Y
+        np.negative(tn, out=tn, where=is_y & yn)
         out = np.empty(d.shape[:-1] + (2,), dtype=np.float32)
         t = out[..., 1]
         with np.errstate(invalid="ignore", divide="ignore"):
             s = np.divide(sc, ma, out=sc)
             s += f32(1)
             s /= f32(2)
-            np.divide(np.where(is_y, np.where(yn, -z, z), -y), ma, out=t)
+            np.divide(tn, ma, out=t)
             t += f32(1)
             t /= f32(2)
         np.minimum(s, np.nextafter(f32(1), f32(0)), out=s)
