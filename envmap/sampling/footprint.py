@@ -17,7 +17,6 @@ from .atlas import _CHUNK_W as _REMAP_ROW
 from .atlas import BandedAtlas, build_atlas, remap, remap_points
 from .maps import _BLOCK as _MAP_BLOCK
 from .maps import (
-    _OUTSIDE,
     MAP_CACHE,
     _imap,
     _in_pool,
@@ -25,6 +24,7 @@ from .maps import (
     _pool,
     _remap_shape,
     _source_dirs,
+    outside_where,
 )
 from .mip import mip_pyramid
 
@@ -232,23 +232,9 @@ def _sample_terms(
         bad = wt == 0
         if not finite:
             bad |= ~np.isfinite(xy[..., 0] + xy[..., 1])  # (either non-finite)
-        _outside_where(xy, bad)
+        outside_where(xy, bad)
         terms.append((lev, rs.start * per, rs.stop * per, xy.reshape(-1, 2), wt.reshape(-1)))
     return terms
-
-
-#: both float32 coordinates of a point outside every atlas, as one 8-byte word
-_OUTSIDE_PAIR = np.array([_OUTSIDE, _OUTSIDE], dtype=np.float32).view(np.uint64)[0]
-
-
-def _outside_where(xy: NDArray[np.float32], mask: NDArray[np.bool_]) -> None:
-    """``xy[mask] = (_OUTSIDE, _OUTSIDE)`` in place, for C-contiguous float32 ``xy
-    (..., 2)``: each point's pair written as one 8-byte word (3× faster than a copy
-    broadcast over the pair's axis; the same bits)."""
-    if xy.flags.c_contiguous and xy.dtype == np.float32:
-        np.copyto(xy.view(np.uint64)[..., 0], _OUTSIDE_PAIR, where=mask)
-    else:
-        np.copyto(xy, np.float32(_OUTSIDE), where=mask[..., None])
 
 
 def _pack_groups(groups: list) -> tuple[NDArray, ...]:
@@ -341,10 +327,19 @@ def _pyramid(em: EnvMap, top: int) -> list[NDArray[np.float32]]:
     """Levels ``0 … top`` of ``em``'s mip pyramid (cached on the map): a pyramid held
     with more levels serves (each level is made from the one below, so its first levels
     are the same numbers)."""
+    key = _held_pyramid(em, top)
+    if key is not None:
+        return em.derived(key, list)[: top + 1]
+    return em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+
+
+def _held_pyramid(em: EnvMap, top: int = 0) -> tuple | None:
+    """The :meth:`~envmap.EnvMap.derived` key of a mip pyramid of ``em`` with levels up
+    to at least ``top``, or None."""
     for key in em.derived_keys():
         if isinstance(key, tuple) and key[:1] == ("mip",) and key[1] >= top:
-            return em.derived(key, list)[: top + 1]
-    return em.derived(("mip", top), lambda: mip_pyramid(em.pixels, em.projection, top + 1))
+            return key
+    return None
 
 
 def warm_source(em: EnvMap, filter: str | _filters.Filter) -> None:  # noqa: A002
@@ -446,9 +441,7 @@ def _pyramid_ahead(em: EnvMap, n_levels: int, k: int, args: tuple):
     key = (*args[:4], _matrix_key(args[4]))
     if n_levels < 2 or _threads.threads() <= 1 or _in_pool() or last is None or last[0] != key:
         return None
-    if em.pixels[..., 0].size < 4 * _MAP_BLOCK or any(
-        isinstance(held, tuple) and held[:1] == ("mip",) for held in em.derived_keys()
-    ):
+    if em.pixels[..., 0].size < 4 * _MAP_BLOCK or _held_pyramid(em) is not None:
         return None
     ratio, valid = last[1], last[2]
     with np.errstate(invalid="ignore"):
