@@ -127,19 +127,12 @@ def convert(
     """
     if not isinstance(em, EnvMap):
         raise UsageError(f"convert needs an EnvMap, got {type(em).__name__}")
-    dst = projections.get(to)
-    filt = _filters.get(filter)
-    m = _as_transform(rotation, transform)
-    chosen = ""
-    if size is None:
-        size = auto_size(em.projection, em.shape, dst, m)
-        chosen = f" (size {size} chosen to keep the source resolution)"
-        log.info("convert: %s → %s: size %d chosen automatically", em.projection, dst, size)
-    size = int(size)
-    if size < 1:
-        raise UsageError(f"size must be ≥ 1, got {size}")
-    dst_shape = dst.check_shape(dst.shape(size))
     src = em.projection
+    dst, filt, m, dst_shape, auto = _target(src, em.shape, to, size, filter, rotation, transform)
+    chosen = ""
+    if auto is not None:
+        chosen = f" (size {auto} chosen to keep the source resolution)"
+        log.info("convert: %s → %s: size %d chosen automatically", src, dst, auto)
 
     if _is_identity(src, em.shape, dst, dst_shape, m):
         out = em.pixels
@@ -166,6 +159,29 @@ def convert(
 DELEGATES["convert"] = convert  # EnvMap.to
 
 
+def _target(
+    src: Projection,
+    src_shape: Shape,
+    to: str | Projection,
+    size: int | None,
+    filter: str | _filters.Filter,  # noqa: A002
+    rotation: Any,
+    transform: ArrayLike | None,
+) -> tuple[Projection, _filters.Filter, NDArray | None, Shape, int | None]:
+    """:func:`convert`'s arguments resolved: ``(dst, filter, transform matrix, target
+    shape, the size auto_size chose or None)``."""
+    dst = projections.get(to)
+    filt = _filters.get(filter)
+    m = _as_transform(rotation, transform)
+    auto = None
+    if size is None:
+        size = auto = auto_size(src, src_shape, dst, m)
+    size = int(size)
+    if size < 1:
+        raise UsageError(f"size must be ≥ 1, got {size}")
+    return dst, filt, m, dst.check_shape(dst.shape(size)), auto
+
+
 def _is_identity(src: Projection, src_shape: Shape, dst: Projection, dst_shape: Shape, m) -> bool:
     return m is None and dst == src and dst_shape == src_shape
 
@@ -190,13 +206,9 @@ def prepare(
     e.g. ``(1024, 2048)`` or ``(6, 512, 512)``).  A conversion too large for the cache
     (applied as it is made) keeps nothing, and nothing is made for an identity.
     """
-    src_p, dst = projections.get(src), projections.get(to)
-    filt = _filters.get(filter)
-    m = _as_transform(rotation, transform)
+    src_p = projections.get(src)
     src_shape = src_p.check_shape(tuple(int(n) for n in src_shape))
-    if size is None:
-        size = auto_size(src_p, src_shape, dst, m)
-    dst_shape = dst.check_shape(dst.shape(int(size)))
+    dst, filt, m, dst_shape, _ = _target(src_p, src_shape, to, size, filter, rotation, transform)
     if _is_identity(src_p, src_shape, dst, dst_shape, m):
         return
     if filt.footprint and footprint_needed(src_p, src_shape, dst, dst_shape, m):
