@@ -93,10 +93,6 @@ def read_header(path: str) -> Header:
         except (IndexError, ValueError):
             raise InputFileError(f"{p}: not a PFM file (bad header)") from None
         return Header(w, h, 3 if head[:2] == b"PF" else 1, 4)
-    if head[:2] == b"#?":  # Radiance RGBE: its text header, without OpenImageIO
-        rgbe = _rgbe_header(p)
-        if rgbe is not None:
-            return rgbe
     import OpenImageIO as oiio
 
     try:
@@ -116,34 +112,6 @@ def read_header(path: str) -> Header:
         )
     finally:
         inp.close()
-
-
-def _rgbe_header(path: str) -> Header | None:
-    """The size of a Radiance RGBE file in the standard orientation (``-Y H +X W``, as
-    OpenImageIO reports it: 3 float channels), from its text header — the lines up to an
-    empty one, then the resolution line (Radiance file format, "Picture File Format",
-    Ward 1991).  None for any other orientation or a header it cannot parse (the caller
-    then asks OpenImageIO); this skips importing OpenImageIO (~30 ms) for the header."""
-    try:
-        with open(path, "rb") as f:
-            text = f.read(_RGBE_HEADER_MAX)
-    except OSError:
-        return None
-    end = text.find(b"\n\n")
-    if end < 0:
-        return None
-    line = text[end + 2 :].split(b"\n", 1)[0].split()
-    if len(line) != 4 or line[0] != b"-Y" or line[2] != b"+X":
-        return None
-    try:
-        h, w = int(line[1]), int(line[3])
-    except ValueError:
-        return None
-    return Header(w, h, 3, 4) if w > 0 and h > 0 else None
-
-
-#: bytes of an RGBE file read for its header and resolution line
-_RGBE_HEADER_MAX = 8192
 
 
 def _read_bytes(h: Header) -> float:

@@ -71,32 +71,37 @@ def _show_progress(path: str) -> bool:
 def _maps_ahead(args: argparse.Namespace):
     """Start making the conversion's maps on a thread while the input's pixels are read
     (:func:`envmap.sampling.prepare`: they depend on the grids only; the reader
-    releases the GIL), when envmap has more than one thread.  The source is guessed
-    from the header: a 2:1 image that ``--from`` does not name otherwise is read as a
-    lat-long (the reader's own rule, unless the file's metadata says dual paraboloid:
-    then the maps made are not the ones asked for, and ``convert`` makes its own).
-    Returns the thread, or None."""
+    releases the GIL), when envmap has more than one thread.  The source is ``--from``,
+    else the reader's own rule for the header's shape (a 2:1 image is a lat-long):
+    where the file's metadata says otherwise (a 2:1 dual paraboloid) the maps made are
+    not the ones asked for, and ``convert`` makes its own.  Only single-image
+    projections (a cube's faces depend on its layout).  Returns the thread, or None."""
     import threading
 
+    from .. import projections
     from ..batch.footprint import read_header
+    from ..hdr.io import _infer_from_shape
     from ..hdr.metadata import FACE_TOKEN
     from ..threads import threads
 
-    if threads() <= 1 or args.source not in (None, "latlong") or FACE_TOKEN in args.input:
+    if threads() <= 1 or FACE_TOKEN in args.input:
         return None  # (one thread asked for: the reading and the maps one after the other)
     try:
         head = read_header(args.input)
-    except Exception:  # noqa: BLE001 - the reader reports a bad file itself
+        shape = (head.height, head.width)
+        source = args.source or _infer_from_shape(args.input, shape)[0]
+    except Exception:  # noqa: BLE001 - the reader reports a bad file or shape itself
         return None
-    if head.width != 2 * head.height or not AHEAD_TEXELS <= head.texels <= AHEAD_MAX_TEXELS:
+    if projections.get(source).image_ndim != 2:
+        return None
+    if not AHEAD_TEXELS <= head.texels <= AHEAD_MAX_TEXELS:
         return None
 
     def work() -> None:
         from ..sampling import prepare
 
         try:
-            prepare("latlong", (head.height, head.width), args.to, args.size, args.filter,
-                    args.rotate)  # fmt: skip
+            prepare(source, shape, args.to, args.size, args.filter, args.rotate)
         except Exception:  # noqa: BLE001,S110 - convert raises the same, with its message
             pass
 
