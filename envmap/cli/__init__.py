@@ -457,5 +457,26 @@ def _say(e: object) -> None:
     print(f"envmap: error: {msg}", file=sys.stderr)
 
 
-def run() -> None:  # console-script entry point
-    sys.exit(main())
+def run() -> None:  # console-script entry point (and ``python -m envmap``)
+    _end(main())
+
+
+def _end(code: int) -> None:
+    """End the process with ``code``, without the interpreter's teardown when nothing is
+    left to wait for.
+
+    A command returns once every output is written, renamed into place and closed; what
+    the teardown would still do is free memory and unload modules (OpenCV,
+    OpenImageIO, OpenEXR and their thread pools), ~35 ms of a 0.6 s ``convert``
+    (BENCHMARKS.md "Whole processes").  So the buffered streams are flushed and the
+    process ends there (``os._exit``).  A process that has started others (``batch``'s
+    worker pool: :mod:`multiprocessing` loaded) exits the usual way, which stops them.
+    """
+    if "multiprocessing" in sys.modules:
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more to say
+            pass
+    os._exit(code)

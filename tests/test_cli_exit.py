@@ -1,0 +1,79 @@
+"""The CLI's process ends without the interpreter's teardown (``envmap.cli._end``):
+the buffered streams must be flushed first, the exit code kept, and a process that
+started others (``batch``'s workers: :mod:`multiprocessing` loaded) must exit the usual
+way, which stops them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from envmap import cli
+
+
+class _Stream:
+    def __init__(self, fail: bool = False) -> None:
+        self.flushed = 0
+        self.fail = fail
+
+    def flush(self) -> None:
+        self.flushed += 1
+        if self.fail:
+            raise BrokenPipeError("closed")
+
+
+class _Exited(Exception):
+    pass
+
+
+def _fake_exit(code: int) -> None:
+    raise _Exited(code)
+
+
+@pytest.mark.parametrize("code", [0, 1, 2])
+def test_end_flushes_then_exits_without_teardown(monkeypatch, code):
+    out, err = _Stream(), _Stream(fail=True)  # (a broken pipe on stderr is not fatal)
+    monkeypatch.setattr(sys, "stdout", out)
+    monkeypatch.setattr(sys, "stderr", err)
+    monkeypatch.delitem(sys.modules, "multiprocessing", raising=False)
+    monkeypatch.setattr(cli.os, "_exit", _fake_exit)
+    with pytest.raises(_Exited) as e:
+        cli._end(code)
+    assert e.value.args == (code,)
+    assert out.flushed == 1 and err.flushed == 1
+
+
+def test_end_with_child_processes_exits_the_usual_way(monkeypatch):
+    import multiprocessing  # noqa: F401 (loaded: batch's pool may have workers)
+
+    monkeypatch.setattr(cli.os, "_exit", _fake_exit)
+    with pytest.raises(SystemExit) as e:
+        cli._end(3)
+    assert e.value.code == 3
+
+
+def test_piped_output_is_complete(tmp_path):
+    """Every line a command prints reaches a pipe (stdout is block-buffered there) and
+    the codes are kept: 0, 1 for a bad file, 2 for bad usage."""
+    probe = Path(__file__).parent / "data" / "probes" / "dawn.exr"
+    r = subprocess.run(
+        [sys.executable, "-m", "envmap", "info", str(probe), "--json"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)  # (the whole document: a cut one does not parse)
+    assert report["shape"] == [256, 512] and report["projection"] == "latlong"
+    r = subprocess.run(
+        [sys.executable, "-m", "envmap", "info", str(tmp_path / "missing.exr")],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 1 and "missing.exr" in r.stderr and r.stderr.endswith("\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "envmap", "convert"], capture_output=True, text=True,
+        timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2 and "error" in r.stderr
