@@ -140,6 +140,7 @@ def test_sh_loads_only_the_exr_reader(tmp_path: Path) -> None:
             "report['prefilter'] = sorted(m for m in sys.modules",
             "                             if m.startswith('envmap.prefilter.'))",
             "report['polynomial'] = 'numpy.polynomial' in sys.modules",
+            "report['batch'] = sorted(m for m in sys.modules if m.startswith('envmap.batch.'))",
             "report['out'] = buf.getvalue()",
         ]
     )
@@ -149,4 +150,8 @@ def test_sh_loads_only_the_exr_reader(tmp_path: Path) -> None:
     # planner, the sun extractor … nor numpy.polynomial, which they import)
     assert report["prefilter"] == ["envmap.prefilter.sh", "envmap.prefilter.sh_export"]
     assert report["polynomial"] is False
+    # of envmap.batch only the memory check's header footprint model and its steps
+    # table (not the worker pool, the jobs, the report nor the spec's file globbing)
+    assert report["batch"] == ["envmap.batch.footprint", "envmap.batch.options",
+                               "envmap.batch.steps"]  # fmt: skip
     assert report["out"].strip()  # it did compute and print the coefficients

@@ -15,12 +15,30 @@ outputs; Dask distributed with ``dask="local"`` or a scheduler address.  See
 
 from __future__ import annotations
 
-from .footprint import Header, read_header
-from .job import Job, Result, execute
-from .report import Report
-from .runner import MemoryScheduler, plan_jobs, run_batch
-from .spec import BatchSpec, parse_memory
-from .steps import STEPS, Step
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_exports
+
+if TYPE_CHECKING:  # the names the package exports, loaded on first use (below)
+    from .footprint import Header, read_header
+    from .job import Job, Result, execute
+    from .report import Report
+    from .runner import MemoryScheduler, plan_jobs, run_batch
+    from .spec import BatchSpec, parse_memory
+    from .steps import STEPS, Step
+
+#: submodule → the names the package exports from it, loaded on first use: every
+#: command's memory check reads ``envmap.batch.footprint`` (and ``spec``, ``steps``)
+#: without loading the pool, the jobs and the report (~10 ms of each process; issue 18)
+_EXPORTS = {
+    "footprint": "Header read_header",
+    "job": "Job Result execute",
+    "report": "Report",
+    "runner": "MemoryScheduler plan_jobs run_batch",
+    "spec": "BatchSpec parse_memory",
+    "steps": "STEPS Step",
+}
+_LAZY, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "STEPS",

@@ -243,7 +243,6 @@ def check_memory(args: argparse.Namespace) -> None:
         The prediction exceeds the budget (the message gives both and the way out).
     """
     from ..batch import footprint
-    from ..batch.spec import parse_memory
     from ..hdr.metadata import FACE_TOKEN
 
     if FACE_TOKEN in str(args.input):
@@ -262,7 +261,12 @@ def check_memory(args: argparse.Namespace) -> None:
 
         need = footprint.predict(STEPS.get(model), head, opts)
     given = getattr(args, "max_memory", None)
-    budget = parse_memory(given) if given else _available_memory()
+    if given:
+        from ..batch.spec import parse_memory  # (with batch's glob: only when given)
+
+        budget = parse_memory(given)
+    else:
+        budget = _available_memory()
     if need > budget:
         gib = 2**30
         raise InputFileError(

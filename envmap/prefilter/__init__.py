@@ -3,9 +3,9 @@
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_exports
 
 if TYPE_CHECKING:  # the names the package exports, loaded on first use (below)
     from .blinn import BlinnTable, blinn_exact_at, build_blinn_table
@@ -69,23 +69,7 @@ _EXPORTS = {
     "spatial": "prefilter_spatial",
     "sun": "DirectionalLight extract_sun extract_suns irradiance_with_sun",
 }
-_LAZY = {name: mod for mod, names in _EXPORTS.items() for name in names.split()}
-
-
-def __getattr__(name: str) -> Any:
-    """An exported name (:data:`_LAZY`) or a submodule, imported on first use."""
-    mod = _LAZY.get(name)
-    if mod is not None:
-        value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
-        globals()[name] = value
-        return value
-    if not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}"):
-        return importlib.import_module(f"{__name__}.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+_LAZY, __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 
 __all__ = [
