@@ -56,6 +56,24 @@ def test_end_with_child_processes_exits_the_usual_way(monkeypatch):
     assert e.value.code == 3
 
 
+def test_end_under_a_profiler_exits_the_usual_way(monkeypatch):
+    # (python -m cProfile and coverage report at exit: the usual exit runs them)
+    monkeypatch.delitem(sys.modules, "multiprocessing", raising=False)
+    monkeypatch.setattr(cli.os, "_exit", _fake_exit)
+    monkeypatch.setattr(sys, "getprofile", lambda: object())
+    with pytest.raises(SystemExit) as e:
+        cli._end(0)
+    assert e.value.code == 0
+
+
+def test_profiled_cli_prints_its_profile(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "cProfile", "-m", "envmap", "--version"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0 and "function calls" in r.stdout, r.stdout[-500:]
+
+
 def test_piped_output_is_complete(tmp_path):
     """Every line a command prints reaches a pipe (stdout is block-buffered there) and
     the codes are kept: 0, 1 for a bad file, 2 for bad usage."""

@@ -474,9 +474,11 @@ def _end(code: int) -> None:
     OpenImageIO, OpenEXR and their thread pools), ~35 ms of a 0.6 s ``convert``
     (BENCHMARKS.md "Whole processes").  So the buffered streams are flushed and the
     process ends there (``os._exit``).  A process that has started others (``batch``'s
-    worker pool: :mod:`multiprocessing` loaded) exits the usual way, which stops them.
+    worker pool: :mod:`multiprocessing` loaded) exits the usual way, which stops them,
+    and so does one under a profiler or a tracer (``python -m cProfile``, coverage),
+    which report at exit.
     """
-    if "multiprocessing" in sys.modules:
+    if "multiprocessing" in sys.modules or sys.getprofile() or sys.gettrace():
         sys.exit(code)
     for stream in (sys.stdout, sys.stderr):
         try:
