@@ -95,3 +95,40 @@ def test_piped_output_is_complete(tmp_path):
         timeout=60,
     )  # fmt: skip
     assert r.returncode == 2 and "error" in r.stderr
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["convert", "{probe}", "{out}/c.exr", "--to", "cubemap", "--size", "16"],
+        ["convert", "{probe}", "{out}/c.hdr", "--to", "angular", "--size", "16"],
+        ["convert", "{probe}", "{out}/c.png", "--to", "octahedral", "--size", "16"],
+        ["prefilter", "{probe}", "{out}/chain", "--lobe", "phong", "--levels", "2",
+         "--size", "8"],
+        ["export", "{probe}", "{out}/e.ktx2", "--size", "8", "--levels", "2"],
+    ],
+    ids=["exr", "hdr", "png", "chain", "ktx2"],
+)  # fmt: skip
+def test_files_written_by_a_process_are_whole(tmp_path, argv):
+    """Every file a command writes is complete when the process ends without its
+    teardown (no writer may leave bytes to a destructor run at exit): the same bytes as
+    the same command in a process that exits the usual way (``multiprocessing``
+    loaded: teardown, destructors and atexit handlers run)."""
+    probe = Path(__file__).parent / "data" / "probes" / "dawn.exr"
+
+    def files(folder: Path) -> dict[str, bytes]:
+        return {str(f.relative_to(folder)): f.read_bytes() for f in folder.rglob("*")
+                if f.is_file()}  # fmt: skip
+
+    usual = "import multiprocessing, sys; from envmap.cli import run; sys.argv[0] = 'envmap'; run()"
+    got = {}
+    for name, head in (("fast", ["-m", "envmap"]), ("usual", ["-c", usual])):
+        (out := tmp_path / name).mkdir()
+        r = subprocess.run(
+            [sys.executable, *head, *(x.format(probe=probe, out=out) for x in argv)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        got[name] = files(out)
+    assert got["usual"] and got["fast"].keys() == got["usual"].keys()
+    assert all(got["fast"][k] == got["usual"][k] for k in got["usual"])
