@@ -351,6 +351,9 @@ def test_nearest_disk_texel_is_the_brute_force_nearest(rmax):
         for pts in ((ii, jj), (ii.astype(np.float64), jj.astype(np.float64))):
             bi, bj = nearest_disk_texel(*pts, n, rmax)
             assert np.array_equal(bi, vc[k]) and np.array_equal(bj, vr[k]), n
+    for empty in (np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 2))):
+        bi, bj = nearest_disk_texel(empty, empty, 16, rmax)  # (no points: no texels)
+        assert bi.shape == bj.shape == empty.shape and bi.dtype == bj.dtype == np.int64
 
 
 def test_cube_fused_atlas_xy_is_the_face_path():

@@ -197,6 +197,10 @@ def nearest_disk_texel(
     integral = np.asarray(i).dtype.kind in "iu" and np.asarray(j).dtype.kind in "iu"
     i = np.asarray(i, dtype=np.float64)
     j = np.asarray(j, dtype=np.float64)
+    if i.size == 0 or j.size == 0:  # (the dual paraboloid's atlas usually asks for
+        # none: 25 passes over empty arrays were ~0.9 ms of its first conversion)
+        shape = np.broadcast(i, j).shape
+        return np.zeros(shape, dtype=np.int64), np.zeros(shape, dtype=np.int64)
     c = (n - 1) / 2.0
     di, dj = i - c, j - c
     r = np.hypot(di, dj)
