@@ -28,8 +28,8 @@ if TYPE_CHECKING:  # the names the package exports, loaded on first use (below)
     from .steps import STEPS, Step
 
 #: submodule → the names the package exports from it, loaded on first use: every
-#: command's memory check reads ``envmap.batch.footprint`` (and ``spec``, ``steps``)
-#: without loading the pool, the jobs and the report (~10 ms of each process; issue 18)
+#: command's memory check reads ``envmap.batch.footprint`` and ``steps`` without
+#: loading the pool, the jobs, the report and the spec (≈ 8 ms of each process; issue 18)
 _EXPORTS = {
     "footprint": "Header read_header",
     "job": "Job Result execute",

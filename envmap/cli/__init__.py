@@ -471,7 +471,7 @@ def _end(code: int) -> None:
 
     A command returns once every output is written, renamed into place and closed; what
     the teardown would still do is free memory and unload modules (OpenCV,
-    OpenImageIO, OpenEXR and their thread pools), ~35 ms of a 0.6 s ``convert``
+    OpenImageIO, OpenEXR and their thread pools), 13–37 ms of a 0.6 s ``convert``
     (BENCHMARKS.md "Whole processes").  So the buffered streams are flushed and the
     process ends there (``os._exit``).  A process that has started others (``batch``'s
     worker pool: :mod:`multiprocessing` loaded) exits the usual way, which stops them,
