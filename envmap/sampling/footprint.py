@@ -368,10 +368,14 @@ _STREAM_CHUNK = 1 << 18
 _PLAN_BYTES_PER_SAMPLE = 32
 
 #: a one-shot conversion (:meth:`MAP_CACHE.bypass`, or a plan too large for the cache)
-#: reads a level whose padded atlas
-#: would be larger than this from row bands instead (:class:`~.atlas.BandedAtlas`): the
-#: working cube of an 8192×4096 chain input no longer holds a second 0.4 GB copy of it
-BANDED_ATLAS_BYTES = 64 * 2**20
+#: reads a level whose pixels are larger than this from row bands instead
+#: (:class:`~.atlas.BandedAtlas`, the same numbers, sums on one thread): an 8192×4096
+#: input (0.4 GB) converted to a chain's working cube holds no second copy of itself.
+#: Smaller levels get their whole padded atlas: a 4096×2048 HDR (0.1 GB) → 6×512² `area`
+#: process 2.91 → 1.25 s wall at 540 → 578 MB peak, → 6×1024² 3.70 → 1.76 s at 906 →
+#: 866 MB, its 9-level chain 5.87 → 4.14 s at 511 → 549 MB (two threads; banded above
+#: 64 MiB before); 8192×4096 → 6×512² stays banded (8.5 s, 1.0 GB; whole: 3.3 s, 1.37 GB)
+BANDED_ATLAS_BYTES = 256 * 2**20
 
 
 def _level_atlas(
