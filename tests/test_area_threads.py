@@ -10,6 +10,7 @@ import pytest
 import envmap
 from envmap import threads as _threads
 from envmap.bench.core import clear_caches
+from envmap.sampling import atlas, footprint
 from envmap.sampling.maps import MAP_CACHE
 
 
@@ -23,9 +24,14 @@ def _source() -> envmap.EnvMap:
 
 
 @pytest.mark.parametrize(("target", "size"), [("cubemap", 128), ("angular", 256)])
-@pytest.mark.parametrize("one_shot", [False, True])
-def test_area_threads_equal_one_thread(target, size, one_shot):
+@pytest.mark.parametrize("one_shot", [False, True, "banded"])
+def test_area_threads_equal_one_thread(target, size, one_shot, monkeypatch):
+    # ("banded": every level read from row bands and straight from the pixels, as a
+    # large one-shot source is — its sums on the pool too, the bands built under a lock)
     src = _source()
+    if one_shot == "banded":
+        monkeypatch.setattr(footprint, "BANDED_ATLAS_BYTES", 0)
+        monkeypatch.setattr(atlas, "_BAND_BYTES", 64 * 1032 * 3 * 4)  # 64-row bands
     results = []
     for n in (1, 2):
         clear_caches()

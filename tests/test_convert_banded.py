@@ -28,7 +28,7 @@ def test_atlas_rows_are_rows_of_the_atlas(name):
 
 
 @pytest.mark.parametrize("name", list(SIZES))
-@pytest.mark.parametrize("interp", [1, 2])  # bilinear, bicubic (widest footprint)
+@pytest.mark.parametrize("interp", [0, 1, 2])  # nearest, bilinear, bicubic (widest)
 def test_banded_lookup_equals_whole_atlas(name, interp, monkeypatch):
     proj = projections.get(name)
     shape = proj.shape(SIZES[name])
@@ -45,6 +45,45 @@ def test_banded_lookup_equals_whole_atlas(name, interp, monkeypatch):
     got = BandedAtlas(pix, proj, 3).lookup(xy, interp)
     want = remap_points(whole, xy, interp)
     assert np.array_equal(got, want)  # bit-identical: rows shift by whole numbers
+
+
+#: atlas blocks a banded lookup reads straight from the pixels: the image of the
+#: lat-long and the octahedral map, the cube's six faces; none where fix-ups lie inside
+#: the image (the disks' and the dual paraboloid's texels outside their disks)
+DIRECT = {"latlong": 1, "cubemap": 6, "mirror_ball": 0, "angular": 0,
+          "dual_paraboloid": 0, "octahedral": 1}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+@pytest.mark.parametrize("interp", [0, 1, 2])  # nearest, bilinear, bicubic
+def test_weighted_lookup_equals_whole_atlas(name, interp, monkeypatch):
+    """The lookup of a plan's term (weightless points moved outside the atlas, as
+    ``footprint`` stores them): straight from the pixels where the footprint allows,
+    from the bands elsewhere — the whole atlas's numbers at the weighted points, 0 at
+    the others; and the blocks it reads directly are the verbatim ones."""
+    proj = projections.get(name)
+    shape = proj.shape(SIZES[name])
+    pix = np.random.default_rng(6).random(shape + (3,), dtype=np.float32)
+    whole = build_atlas(pix, proj, 3)
+    ha, wa = whole.shape[:2]
+    rng = np.random.default_rng(7)
+    xy = np.stack([rng.uniform(-1, wa, 5000), rng.uniform(-1, ha, 5000)], -1)
+    xy[:40, 0] = np.arange(40) % 8 + 2.7  # (near the image's left edge and its pad)
+    xy[40:80, 1] = ha - 1 - np.arange(40) % 8 * 0.4  # (near the bottom)
+    wt = rng.random(5000).astype(np.float32)
+    wt[rng.random(5000) < 0.3] = 0
+    xy[wt == 0] = -10.0
+    xy = xy.astype(np.float32)
+    monkeypatch.setattr(atlas, "_BAND_BYTES", 8 * wa * 3 * 4)  # 8-row bands
+    banded = BandedAtlas(pix, proj, 3)
+    assert len(banded._direct_blocks()) == DIRECT[name]
+    want = remap_points(whole, xy, interp)
+    want[wt == 0] = 0
+    got = banded.weighted_lookup(xy, wt, interp)
+    if DIRECT[name] != 1:  # (one block only; the others are read with lookup)
+        assert got is None
+        return
+    assert np.array_equal(got, want)
 
 
 @pytest.mark.parametrize("name", ["latlong", "angular", "dual_paraboloid"])

@@ -11,6 +11,7 @@ reads only correct neighbours, and one ``cv2.remap`` call does all the filtering
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,6 +163,11 @@ _BAND_BYTES = 16 * 2**20
 _BAND_MARGIN = 3
 #: bands a :class:`BandedAtlas` keeps for the next lookup (4 × 16 MiB)
 _BAND_CACHE = 4
+#: OpenCV interpolation → how far (texels) a point must lie inside an image, below and
+#: above, for every tap of its footprint to be in it: nearest and bilinear read ⌊x⌋ …
+#: ⌊x⌋ + 1, bicubic ⌊x⌋ − 1 … ⌊x⌋ + 2, Lanczos ⌊x⌋ − 3 … ⌊x⌋ + 4 of ``x`` rounded to
+#: 1/32 texel (a quarter texel kept as margin)
+_FOOTPRINT = {0: (0.0, 1.25), 1: (0.0, 1.25), 2: (1.25, 2.25), 4: (3.25, 4.25)}
 
 
 def atlas_rows(
@@ -202,31 +208,111 @@ class BandedAtlas:
     #: the bands built so far, most recent last (at most :data:`_BAND_CACHE` of them:
     #: the terms of one level read the same rows again)
     _bands: dict = field(default_factory=dict, compare=False, repr=False)
+    #: the atlas blocks read straight from the pixels (:meth:`_direct_blocks`), once
+    _direct: list = field(default_factory=list, compare=False, repr=False)
+    #: held while the bands are looked up or built (lookups may run on several threads)
+    _lock: threading.Lock = field(default_factory=threading.Lock, compare=False, repr=False)
+
+    def _direct_blocks(self) -> list[tuple[NDArray, int, int, int, int]]:
+        """The atlas blocks (:meth:`~envmap.projections.Projection.atlas_blocks`) whose
+        atlas texels are the pixels verbatim — a C-contiguous 2-D view of the pixels, no
+        fix-up inside — as ``(view, row0, row1, col0, col1)`` in atlas texels: a point
+        whose whole footprint lies inside one is read from the view itself, its
+        coordinates shifted by whole texels (exact), which gives the atlas's numbers
+        without building any of it (the lat-long's image, the cube's faces)."""
+        with self._lock:
+            if not self._direct:
+                self._direct.append(self._verbatim_blocks())
+            return self._direct[0]
+
+    def _verbatim_blocks(self) -> list[tuple[NDArray, int, int, int, int]]:
+        plan = atlas_plan(self.projection, tuple(self.pixels.shape[:-1]), self.pad)
+        wa = plan.atlas_shape[1]
+        fr, fc = np.divmod(plan.fix_dst, wa)
+        out = []
+        for src_sl, (rows, cols) in plan.blocks:
+            view = self.pixels[src_sl]
+            if view.ndim != 3 or not view.flags.c_contiguous:
+                continue
+            r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop
+            if view.shape[:2] != (r1 - r0, c1 - c0):
+                continue
+            if np.any((fr >= r0) & (fr < r1) & (fc >= c0) & (fc < c1)):
+                continue  # (the disks fix texels inside their image)
+            out.append((view, r0, r1, c0, c1))
+        return out
 
     def _band(self, r0: int, r1: int) -> NDArray:
-        band = self._bands.pop((r0, r1), None)
-        if band is None:
-            band = atlas_rows(self.pixels, self.projection, self.pad, r0, r1)
-        self._bands[(r0, r1)] = band
-        while len(self._bands) > _BAND_CACHE:
-            self._bands.pop(next(iter(self._bands)))
-        return band
+        with self._lock:
+            band = self._bands.pop((r0, r1), None)
+            if band is None:
+                band = atlas_rows(self.pixels, self.projection, self.pad, r0, r1)
+            self._bands[(r0, r1)] = band
+            while len(self._bands) > _BAND_CACHE:
+                self._bands.pop(next(iter(self._bands)))
+            return band
 
     @property
     def shape(self) -> tuple[int, int, int]:
         plan = atlas_plan(self.projection, tuple(self.pixels.shape[:-1]), self.pad)
         return plan.atlas_shape + (self.pixels.shape[-1],)
 
+    def weighted_lookup(self, xy: NDArray, wt: NDArray, interpolation: int) -> NDArray | None:
+        """:meth:`lookup` at the points of ``xy (n, 2)`` with weight (``wt (n,)`` ≠ 0),
+        0 at the others, ``(n, C)`` — when the atlas has one verbatim block (a lat-long,
+        an octahedral map): every point is read from the pixels at once (no gather of
+        the weighted ones, no scatter back), and those whose footprint leaves the block
+        again from the bands.  None for other atlases (read with :meth:`lookup`)."""
+        margin = _FOOTPRINT.get(interpolation)
+        blocks = self._direct_blocks() if margin is not None else []
+        if len(blocks) != 1:
+            return None
+        view, r0, r1, c0, c1 = blocks[0]
+        lo, hi = margin
+        flat = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
+        x, y = flat[:, 0], flat[:, 1]
+        res = remap_points(view, flat - np.array([c0, r0], dtype=np.float32), interpolation)
+        inside = (x >= c0 + lo) & (x <= c1 - hi) & (y >= r0 + lo) & (y <= r1 - hi)
+        fix = np.flatnonzero(~inside & (np.asarray(wt).reshape(-1) != 0))
+        if fix.size:  # (the weightless points lie outside the atlas: 0 either way)
+            res[fix] = self.lookup(flat[fix], interpolation)
+        return res
+
     def lookup(self, xy: NDArray, interpolation: int) -> NDArray:
         ha, wa, c = self.shape
         flat = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
         out = np.zeros((flat.shape[0], c), dtype=np.float32)
+        todo = None  # the points left for the bands (None: all)
+        margin = _FOOTPRINT.get(interpolation)
+        if margin is not None:  # points inside a verbatim block: from the pixels
+            lo, hi = margin
+            x, y = flat[:, 0], flat[:, 1]
+            todo = np.ones(flat.shape[0], dtype=bool)
+            for view, r0, r1, c0, c1 in self._direct_blocks():
+                inside = (x >= c0 + lo) & (x <= c1 - hi) & (y >= r0 + lo) & (y <= r1 - hi)
+                idx = np.flatnonzero(inside)
+                if idx.size == 0:
+                    continue
+                shift = np.array([c0, r0], dtype=np.float32)  # (whole texels: exact)
+                if idx.size == flat.shape[0]:  # (every point: no gather, no scatter)
+                    res = remap_points(view, flat - shift, interpolation)
+                    return res.reshape(np.shape(xy)[:-1] + (c,))
+                pts = flat[idx]
+                pts -= shift
+                out[idx] = remap_points(view, pts, interpolation).reshape(-1, c)
+                todo[idx] = False
+            todo = np.flatnonzero(todo)
+            if todo.size == 0:
+                return out.reshape(np.shape(xy)[:-1] + (c,))
+        part = flat if todo is None else flat[todo]
         rows = max(8, _BAND_BYTES // max(1, wa * c * 4))
         nb = -(-ha // rows)
-        y = np.nan_to_num(flat[:, 1], nan=-10.0, posinf=ha, neginf=-10.0)
+        y = np.nan_to_num(part[:, 1], nan=-10.0, posinf=ha, neginf=-10.0)
         key = np.clip(np.floor(y / rows), 0, nb - 1).astype(np.uint16)  # (radix sort)
         order = np.argsort(key, kind="stable")
         cuts = np.searchsorted(key[order], np.arange(nb + 1))
+        if todo is not None:
+            order = todo[order]  # (indices of the points themselves)
         for b in range(nb):
             sel = order[cuts[b] : cuts[b + 1]]
             if sel.size == 0:

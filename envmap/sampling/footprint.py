@@ -368,13 +368,12 @@ _STREAM_CHUNK = 1 << 18
 _PLAN_BYTES_PER_SAMPLE = 32
 
 #: a one-shot conversion (:meth:`MAP_CACHE.bypass`, or a plan too large for the cache)
-#: reads a level whose pixels are larger than this from row bands instead
-#: (:class:`~.atlas.BandedAtlas`, the same numbers, sums on one thread): an 8192×4096
+#: reads a level whose pixels are larger than this from row bands and straight from
+#: the pixels instead (:class:`~.atlas.BandedAtlas`, the same numbers): an 8192×4096
 #: input (0.4 GB) converted to a chain's working cube holds no second copy of itself.
-#: Smaller levels get their whole padded atlas: a 4096×2048 HDR (0.1 GB) → 6×512² `area`
-#: process 2.91 → 1.25 s wall at 540 → 578 MB peak, → 6×1024² 3.70 → 1.76 s at 906 →
-#: 866 MB, its 9-level chain 5.87 → 4.14 s at 511 → 549 MB (two threads; banded above
-#: 64 MiB before); 8192×4096 → 6×512² stays banded (8.5 s, 1.0 GB; whole: 3.3 s, 1.37 GB)
+#: Smaller levels get their whole padded atlas, the faster path: a 4096×2048 HDR
+#: (0.1 GB) → 6×512² ``area`` 1.45 s banded, 1.10 s whole, at the same 580 MB peak (two
+#: threads, the reads from the pixels in both; BENCHMARKS.md "Whole processes")
 BANDED_ATLAS_BYTES = 256 * 2**20
 
 
@@ -499,7 +498,13 @@ def _footprint_resample(
         acc = np.zeros((n, c), dtype=np.float32)
         for lev, a, b, xy, wt in terms:
             at = atlases[lev]
-            if isinstance(at, BandedAtlas):  # only the weighted points (it sorts them)
+            if isinstance(at, BandedAtlas):
+                res = at.weighted_lookup(xy, wt, filt.interpolation)
+                if res is not None:  # (its weightless points read 0, as the atlas's do)
+                    np.multiply(res, wt[:, None], out=res)
+                    acc[a:b] += res
+                    continue
+                # only the weighted points (it sorts them)
                 sel = np.flatnonzero(wt)
                 res = at.lookup(xy[sel], filt.interpolation)
                 np.multiply(res, wt[sel, None], out=res)
@@ -523,10 +528,12 @@ def _footprint_resample(
                     atlases[lev] = _level_atlas(em, lev, top, filt.pad, one)
             yield group
 
-    # the groups' sums on the map pool (a banded atlas rebuilds its bands as it is
-    # read: those conversions stay on this thread); each sum is added to the target in
-    # the groups' order, so every texel is the same numbers as a serial run
+    # the groups' sums on the map pool; each sum is added to the target in the groups'
+    # order, so every texel is the same numbers as a serial run.  A banded atlas
+    # rebuilds its bands as it is read: where it reads no points straight from the
+    # pixels (the disks, the dual paraboloid) the sums stay on this thread
     serial = one_shot and em.pixels.nbytes > BANDED_ATLAS_BYTES
+    serial = serial and not BandedAtlas(em.pixels, src, filt.pad)._direct_blocks()
     work = 0 if serial else k * k * n_out
     for base, n, acc in _imap(group_sum, with_atlases(groups), work):
         out[base : base + n] += acc
