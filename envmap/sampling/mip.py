@@ -46,18 +46,25 @@ def downsample2(
 
     def one_band(r0: int) -> None:
         sl = (Ellipsis, slice(r0, r0 + band))
-        num = den = None
-        for i in (0, 1):
-            for j in (0, 1):
-                wij = wr[sl + (i, slice(None), j)]
-                term = p4[sl + (i, slice(None), j, slice(None))] * wij[..., None]
+        taps = [(i, j) for i in (0, 1) for j in (0, 1)]
+        ws = [wr[sl + (i, slice(None), j)] for i, j in taps]
+        den = ws[0].astype(np.float64)
+        for wij in ws[1:]:
+            den = den + wij
+        ok = den > 0
+        # channel by channel: each pass runs along a row of coarse texels (a loop over
+        # the 3 interleaved channels ran 3 elements at a time, ~3× slower); per texel
+        # the same products, sums, quotient and rounding as one pass over all of them
+        for ch in range(c):
+            num = None
+            for (i, j), wij in zip(taps, ws, strict=True):
+                term = p4[sl + (i, slice(None), j, ch)] * wij
                 if num is None:
-                    num, den = term, wij.astype(np.float64)
+                    num = term
                 else:
                     num += term
-                    den = den + wij
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out[..., r0 : r0 + band, :, :] = np.where(den[..., None] > 0, num / den[..., None], 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[..., r0 : r0 + band, :, ch] = np.where(ok, num / den, 0.0)
 
     # the bands write apart: on the map pool when the image is large (the same numbers)
     _run(one_band, list(range(0, h // 2, band)), int(np.prod(shape, dtype=np.int64)))
