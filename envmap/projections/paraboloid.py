@@ -235,7 +235,11 @@ class DualParaboloid(Projection):
         a1 = ea[1:][None, :]
         b1 = eb[:-1][:, None]
         b0 = eb[1:][:, None]
-        om = _q(a1, b1) - _q(a0, b1) - _q(a1, b0) + _q(a0, b0)
+        # the antiderivative once at every texel corner (the four corner terms of a
+        # texel are entries of this one table: the same numbers as four grids' worth,
+        # a quarter of the sqrt and arctan; 2048×1024 0.10 → 0.03 s)
+        qc = _q(ea[None, :], eb[:, None])  # (n + 1, n + 1): row j, column i
+        om = qc[:-1, 1:] - qc[:-1, :-1] - qc[1:, 1:] + qc[1:, :-1]
         # texels cut by the rim (or outside): integrate over texel ∩ disk
         fa = np.maximum(np.abs(a0), np.abs(a1))
         fb = np.maximum(np.abs(b0), np.abs(b1))
