@@ -108,8 +108,11 @@ def integrate_over_disk_texels(
     ea, eb = disk_texel_edges(n)
     a0, a1 = ea[:-1][None, :], ea[1:][None, :]
     b1, b0 = eb[:-1][:, None], eb[1:][:, None]  # top edge b1 > bottom edge b0
-    a0, a1 = np.broadcast_to(a0, (n, n)), np.broadcast_to(a1, (n, n))
-    b0, b1 = np.broadcast_to(b0, (n, n)), np.broadcast_to(b1, (n, n))
+    # (mirrored: only the top-left quadrant a ≤ 0, b ≥ 0 with the middle row / column
+    # of an odd n is classified and integrated — a quarter of the grid's tests)
+    g = (n + 1) // 2 if mirrored else n
+    a0, a1 = np.broadcast_to(a0[:, :g], (g, g)), np.broadcast_to(a1[:, :g], (g, g))
+    b0, b1 = np.broadcast_to(b0[:g], (g, g)), np.broadcast_to(b1[:g], (g, g))
     # farthest / nearest corner distance decides interior / rim / outside
     fa = np.maximum(np.abs(a0), np.abs(a1))
     fb = np.maximum(np.abs(b0), np.abs(b1))
@@ -117,12 +120,9 @@ def integrate_over_disk_texels(
     nb = np.where(b0 * b1 <= 0, 0.0, np.minimum(np.abs(b0), np.abs(b1)))
     interior = fa * fa + fb * fb <= rmax * rmax
     rim = ~interior & (na * na + nb * nb < rmax * rmax)
-    if mirrored:  # the quadrant a ≤ 0, b ≥ 0 (with the middle row / column, n odd)
-        q = np.arange(n) < (n + 1) // 2
-        quad = q[:, None] & q[None, :]
-        if radial:  # and of it the texels on and below the diagonal
-            quad &= np.arange(n)[None, :] <= np.arange(n)[:, None]
-        interior, rim = interior & quad, rim & quad
+    if mirrored and radial:  # and of the quadrant the texels on and below the diagonal
+        tri = np.arange(g)[None, :] <= np.arange(g)[:, None]
+        interior, rim = interior & tri, rim & tri
     out = np.zeros((n, n), dtype=np.float64)
     if order is None:
         order = 8 if n < 64 else 4
@@ -158,6 +158,7 @@ def integrate_over_disk_texels(
             ks += [k, -k]
         brk = np.sort(np.stack([lo, hi] + [np.clip(k, lo, hi) for k in ks], axis=-1), axis=-1)
         acc = np.zeros(A0.shape)
+        wb_all = wr * jac
         for p in range(brk.shape[-1] - 1):
             s0, s1 = brk[..., p], brk[..., p + 1]
             for xa, wa in zip(ar, wr * jac, strict=True):
@@ -166,9 +167,12 @@ def integrate_over_disk_texels(
                 blo = np.maximum(B0, -h)
                 bhi = np.minimum(B1, h)
                 length = np.maximum(bhi - blo, 0.0)
+                # the chord's nodes all at once (one density call, not rim_order), then
+                # summed node by node in order: the same numbers
+                dens = density(aa[:, None], blo[:, None] + length[:, None] * ar[None, :])
                 inner = np.zeros(A0.shape)
-                for xb, wb in zip(ar, wr * jac, strict=True):
-                    inner += wb * density(aa, blo + length * xb)
+                for t, wb in enumerate(wb_all):
+                    inner += wb * dens[:, t]
                 acc += wa * inner * length * (s1 - s0)
         out[idx] = acc
     if mirrored and radial:  # the quadrant's other triangle: out[i, j] = out[j, i]
