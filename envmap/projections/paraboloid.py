@@ -211,22 +211,56 @@ class DualParaboloid(Projection):
         return out
 
     def _dir_to_uv(self, d: NDArray) -> NDArray:
+        # a = ±x/(1 + |z|) (− behind), b = y/(1 + |z|), u = (1 + a)/4 (+ ½ behind),
+        # v = (1 − b)/2 — in place, in the dtype of d (the ``area`` plan's hot path for
+        # this source: 16 passes over the samples → 10, the same numbers: 1 + |z| is
+        # 1 − z behind, and (up + 1)/2 is taken only there)
+        lead = d.shape[:-1]
+        d = d.reshape(-1, 3)  # (one direction too: arrays to work in place)
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
-        front = z >= 0
-        den = np.where(front, 1.0 + z, 1.0 - z)
-        a = np.where(front, x, -x) / den
-        b = y / den
-        up = (1.0 + a) / 2.0
-        u = np.where(front, up / 2.0, (up + 1.0) / 2.0)
-        return np.stack([u, (1.0 - b) / 2.0], axis=-1).astype(d.dtype, copy=False)
+        one = d.dtype.type(1)
+        back = z < 0  # (z = −0 is in front, as z ≥ 0 said)
+        den = np.abs(z)
+        den += one
+        a = np.array(x, dtype=d.dtype)
+        np.negative(a, out=a, where=back)
+        a /= den
+        out = np.empty(d.shape[:-1] + (2,), dtype=d.dtype)
+        a += one  # up = (1 + a)/2, then u = up/2 in front, (up + 1)/2 behind
+        a /= d.dtype.type(2)
+        np.add(a, one, out=a, where=back)
+        a /= d.dtype.type(2)
+        out[..., 0] = a
+        b = np.divide(y, den, out=den)
+        np.subtract(one, b, out=b)
+        b /= d.dtype.type(2)
+        out[..., 1] = b
+        return out.reshape(lead + (2,))
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
+        # 32/(1 + r²)² inside the disks (da db = 8 du dv), 0 outside; in place (the
+        # ``area`` plan's density of every sample of this source: the same numbers)
         uv = as_float(uv)
-        up = np.where(uv[..., 0] >= 0.5, 2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 0])
-        a = 2.0 * up - 1.0
-        b = 1.0 - 2.0 * uv[..., 1]
-        r2 = a * a + b * b
-        return np.where(r2 <= 1.0, 32.0 / (1.0 + r2) ** 2, 0.0)  # da db = 8 du dv
+        lead = uv.shape[:-1]
+        uv = uv.reshape(-1, 2)  # (one point too: arrays to work in place)
+        u = uv[..., 0]
+        t = uv.dtype.type(2)
+        one = t / t
+        a = np.multiply(u, t)  # 2u, less 1 in the back half: up; then a = 2 up − 1
+        np.subtract(a, one, out=a, where=u >= 0.5)
+        a *= t
+        a -= one
+        b = np.multiply(uv[..., 1], t)
+        np.subtract(one, b, out=b)
+        a *= a
+        b *= b
+        a += b  # r²
+        inside = a <= 1.0
+        a += one
+        np.square(a, out=a)
+        np.divide(one * 32, a, out=a)
+        a[~inside] = 0
+        return a.reshape(lead)
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         n = shape[0]
