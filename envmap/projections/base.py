@@ -68,7 +68,9 @@ def soa_dirs(d: NDArray) -> NDArray:
 
 def sigma(t: NDArray[np.floating]) -> NDArray[np.floating]:
     """``σ(t) = +1 if t ≥ 0 else −1`` (never 0; ``σ(−0.0) = +1``), docs/conventions.md §0."""
-    return np.where(t >= 0, 1.0, -1.0).astype(t.dtype, copy=False)
+    t = np.asarray(t)
+    one = t.dtype.type(1) if t.dtype.kind == "f" else 1.0
+    return np.where(t >= 0, one, -one).astype(t.dtype, copy=False)  # (no float64 copy)
 
 
 def texel_centres(h: int, w: int, dtype: type = np.float64) -> NDArray[np.floating]:

@@ -13,11 +13,16 @@ from .base import Projection, Shape, as_float, centre_coords_f32, sigma, soa_dir
 
 def _oct_point(p: NDArray, q: NDArray) -> NDArray:
     """Octahedron point ``P(p, q)`` with ``|P|₁ = 1`` (not normalised)."""
+    return np.stack(_oct_components(p, q), axis=-1)
+
+
+def _oct_components(p: NDArray, q: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """The components ``(x, y, z)`` of :func:`_oct_point`, apart."""
     h = 1.0 - np.abs(p) - np.abs(q)
     lower = h < 0
     px = np.where(lower, (1.0 - np.abs(q)) * sigma(p), p)
     pz = np.where(lower, (1.0 - np.abs(p)) * sigma(q), q)
-    return np.stack([px, h, pz], axis=-1)
+    return px, h, pz
 
 
 def _triangle_solid_angle(a: NDArray, b: NDArray, c: NDArray) -> NDArray:
@@ -66,7 +71,13 @@ class Octahedral(Projection):
         lower = y < 0
         p = np.where(lower, (1.0 - np.abs(qp)) * sigma(pp), pp)
         q = np.where(lower, (1.0 - np.abs(pp)) * sigma(qp), qp)
-        return np.stack([(p + 1.0) / 2.0, (q + 1.0) / 2.0], axis=-1).astype(d.dtype, copy=False)
+        out = np.empty(np.shape(p) + (2,), dtype=d.dtype)
+        for k, t in enumerate((p, q)):  # (t + 1)/2 in place, then interleaved once
+            t = np.asarray(t)
+            t += 1.0
+            t /= 2.0
+            out[..., k] = t
+        return out
 
     def texel_dirs_block(
         self,
@@ -162,9 +173,15 @@ class Octahedral(Projection):
         return out
 
     def uv_density(self, uv: ArrayLike) -> NDArray:
+        # 4/|P|³; |P|² summed component by component, in the order of a sum over the
+        # last axis (the same numbers without the stacked points and their reduction:
+        # the ``area`` plan's density of every sample of this source)
         uv = as_float(uv)
-        pt = _oct_point(2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 1] - 1.0)
-        return 4.0 / np.sum(pt * pt, axis=-1) ** 1.5
+        px, h, pz = _oct_components(2.0 * uv[..., 0] - 1.0, 2.0 * uv[..., 1] - 1.0)
+        n2 = px * px
+        n2 += h * h
+        n2 += pz * pz
+        return 4.0 / n2**1.5
 
     def _texel_solid_angle(self, shape: Shape) -> NDArray[np.float64]:
         # the quadrant p, q < 0 (n even), mirrored onto the others: the grid and the
