@@ -194,6 +194,15 @@ def atlas_rows(
     return band
 
 
+def _footprint_inside(flat: NDArray, block: tuple, margin: tuple[float, float]) -> NDArray:
+    """Whether each point of ``flat (n, 2)`` (atlas x, y) has its whole footprint inside
+    ``block`` ``(view, row0, row1, col0, col1)``, ``margin`` from :data:`_FOOTPRINT`."""
+    _, r0, r1, c0, c1 = block
+    lo, hi = margin
+    x, y = flat[:, 0], flat[:, 1]
+    return (x >= c0 + lo) & (x <= c1 - hi) & (y >= r0 + lo) & (y <= r1 - hi)
+
+
 @dataclass(frozen=True)
 class BandedAtlas:
     """An atlas never built whole: :func:`remap_points` groups the points by atlas row
@@ -267,12 +276,10 @@ class BandedAtlas:
         blocks = self._direct_blocks() if margin is not None else []
         if len(blocks) != 1:
             return None
-        view, r0, r1, c0, c1 = blocks[0]
-        lo, hi = margin
+        view, r0, _, c0, _ = blocks[0]
         flat = np.asarray(xy, dtype=np.float32).reshape(-1, 2)
-        x, y = flat[:, 0], flat[:, 1]
         res = remap_points(view, flat - np.array([c0, r0], dtype=np.float32), interpolation)
-        inside = (x >= c0 + lo) & (x <= c1 - hi) & (y >= r0 + lo) & (y <= r1 - hi)
+        inside = _footprint_inside(flat, blocks[0], margin)
         fix = np.flatnonzero(~inside & (np.asarray(wt).reshape(-1) != 0))
         if fix.size:  # (the weightless points lie outside the atlas: 0 either way)
             res[fix] = self.lookup(flat[fix], interpolation)
@@ -285,11 +292,10 @@ class BandedAtlas:
         todo = None  # the points left for the bands (None: all)
         margin = _FOOTPRINT.get(interpolation)
         if margin is not None:  # points inside a verbatim block: from the pixels
-            lo, hi = margin
-            x, y = flat[:, 0], flat[:, 1]
             todo = np.ones(flat.shape[0], dtype=bool)
-            for view, r0, r1, c0, c1 in self._direct_blocks():
-                inside = (x >= c0 + lo) & (x <= c1 - hi) & (y >= r0 + lo) & (y <= r1 - hi)
+            for block in self._direct_blocks():
+                view, r0, _, c0, _ = block
+                inside = _footprint_inside(flat, block, margin)
                 idx = np.flatnonzero(inside)
                 if idx.size == 0:
                     continue
