@@ -6,6 +6,7 @@ way, which stops them."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -76,23 +77,26 @@ def test_profiled_cli_prints_its_profile(tmp_path):
 
 def test_piped_output_is_complete(tmp_path):
     """Every line a command prints reaches a pipe (stdout is block-buffered there) and
-    the codes are kept: 0, 1 for a bad file, 2 for bad usage."""
+    the codes are kept: 0, 1 for a bad file, 2 for bad usage.  (Without
+    ``PYTHONUNBUFFERED``, which some environments set: unbuffered streams would pass
+    without the flush before ``os._exit``.)"""
     probe = Path(__file__).parent / "data" / "probes" / "dawn.exr"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     r = subprocess.run(
         [sys.executable, "-m", "envmap", "info", str(probe), "--json"],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True, text=True, timeout=60, env=env,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)  # (the whole document: a cut one does not parse)
     assert report["shape"] == [256, 512] and report["projection"] == "latlong"
     r = subprocess.run(
         [sys.executable, "-m", "envmap", "info", str(tmp_path / "missing.exr")],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True, text=True, timeout=60, env=env,
     )  # fmt: skip
     assert r.returncode == 1 and "missing.exr" in r.stderr and r.stderr.endswith("\n")
     r = subprocess.run(
         [sys.executable, "-m", "envmap", "convert"], capture_output=True, text=True,
-        timeout=60,
+        timeout=60, env=env,
     )  # fmt: skip
     assert r.returncode == 2 and "error" in r.stderr
 
