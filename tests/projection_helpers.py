@@ -13,6 +13,11 @@ def unit(v) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def random_dirs(n: int, seed: int) -> np.ndarray:
+    """``n`` random unit directions ``(n, 3)`` (normal samples, normalised)."""
+    return unit(np.random.default_rng(seed).normal(size=(n, 3)))
+
+
 def angle(a, b) -> np.ndarray:
     """docs/conventions.md §0: ``atan2(|a×b|, a·b)``, stable near 0 and π (``acos`` would lose
     half the digits)."""

@@ -8,6 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
+from projection_helpers import random_dirs
 
 from envmap import projections
 from envmap.sampling import filters
@@ -128,9 +129,7 @@ def test_cube_pair_mirrors_are_the_face_rule():
     differences, exact there), bit for bit, outside pairs (−10) included; and against
     the atlas coordinates of the mirrored directions to float rounding."""
     cube = projections.get("cubemap")
-    rng = np.random.default_rng(8)
-    d = rng.standard_normal((4000, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d = random_dirs(4000, seed=8)
     for n, pad in ((512, 1), (13, 2)):
         shape = cube.shape(n)
         xy = cube.dir_to_atlas_xy(d, shape, pad).astype(np.float32)
@@ -181,9 +180,7 @@ def test_dual_paraboloid_atlas_x_mirror():
     against the coordinates of the mirrored directions, both halves, to float32
     rounding; outside pairs (−10) stay outside."""
     dp = projections.get("dual_paraboloid")
-    rng = np.random.default_rng(11)
-    d = rng.standard_normal((5000, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d = random_dirs(5000, seed=11)
     for n, pad in ((1024, 1), (13, 2)):
         shape = dp.shape(n)
         xy = dp.dir_to_atlas_xy(d.astype(np.float32), shape, pad, trusted=True)

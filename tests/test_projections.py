@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from projection_helpers import allowed_shapes, angle, unit
+from projection_helpers import allowed_shapes, angle, random_dirs, unit
 
 from envmap import projections
 from envmap.errors import UsageError
@@ -28,10 +28,6 @@ S2 = np.sqrt(0.5)
 
 
 # -- helpers ---------------------------------------------------------------------------------------
-def random_dirs(n: int, seed: int) -> np.ndarray:
-    return unit(np.random.default_rng(seed).normal(size=(n, 3)))
-
-
 def texel_boxes(proj, shape):
     """Texel-centre uv ``shape + (2,)`` and the half texel size ``(du, dv)`` in uv."""
     rows, cols = proj.uv_grid_shape(shape)
